@@ -1,0 +1,62 @@
+"""Tunnel airspeed: set-point and constant-rate ramps (seed 003's dynamic-pressure ramp).
+
+u(t) follows a piecewise-linear path: at each scheduled time (or on a command) a ramp
+towards ``target`` (m/s) at ``rate`` (m/s^2) begins; rate <= 0 steps at once.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class AirspeedSchedule:
+    """Sample-by-sample airspeed u (m/s).
+
+    Parameters
+    ----------
+    initial : float
+        u at t = 0, m/s.
+    dt : float
+        Sample period, s.
+    schedule : list of dict, optional
+        ``{t, target, rate}`` entries, applied when the run time reaches ``t`` (s).
+    """
+
+    def __init__(self, initial: float, dt: float, schedule=()):
+        self.u = float(initial)
+        self.target = float(initial)
+        self.rate = 0.0
+        self.dt = float(dt)
+        self.k = 0
+        self.pending = sorted(({"t": float(s.get("t", 0.0)), "target": float(s["target"]),
+                                "rate": float(s.get("rate", 0.0))} for s in schedule), key=lambda s: s["t"])
+
+    def command(self, target: float, rate: float = 0.0) -> None:
+        """Start a ramp to ``target`` m/s at ``rate`` m/s^2 (<= 0: step) from the next sample."""
+        if not 0.0 <= target <= 80.0:
+            raise ValueError(f"airspeed target must be within 0..80 m/s, got {target}")
+        self.target = float(target)
+        self.rate = float(rate)
+        if self.rate <= 0:
+            self.u = self.target
+
+    @property
+    def steady(self) -> bool:
+        return self.u == self.target
+
+    def block(self, n: int) -> np.ndarray:
+        """Airspeed at the next ``n`` samples, m/s."""
+        out = np.empty(n)
+        for i in range(n):
+            t = (self.k + i) * self.dt
+            while self.pending and self.pending[0]["t"] <= t + 1e-12:
+                s = self.pending.pop(0)
+                self.command(s["target"], s["rate"])
+            if self.u != self.target:
+                step = self.rate * self.dt
+                if abs(self.target - self.u) <= step:
+                    self.u = self.target
+                else:
+                    self.u += step if self.target > self.u else -step
+            out[i] = self.u
+        self.k += n
+        return out
