@@ -1,0 +1,83 @@
+"""Lockstep flow control for the deterministic (sim-time) mode.
+
+The time master (the gust generator) publishes block b, and /clock at its first sample,
+only while ``b < min_p(blocks_done_p) + window`` over the configured participants, so no
+queue ever holds more than ``window`` blocks and nothing is dropped however slow a
+participant is.  Participants publish :class:`store_rig_msgs.msg.LockstepAck` after each
+block they have fully processed, and re-send the latest one periodically (the topic is
+transient-local as well, so a master that joins late still hears it).
+"""
+from __future__ import annotations
+
+from store_rig_msgs.msg import LockstepAck
+
+from . import topics
+
+
+class LockstepParticipant:
+    """Acknowledges processed blocks on behalf of ``node``."""
+
+    def __init__(self, node, resend_period: float = 0.5):
+        self.node = node
+        self.name = node.get_fully_qualified_name()
+        self.blocks_done = 0
+        self.pub = node.create_publisher(LockstepAck, topics.LOCKSTEP_ACK, topics.LATCHED)
+        self._timer = node.create_timer(resend_period, self._send, clock=_steady_clock())
+        self._send()
+
+    def done(self, blocks_done: int) -> None:
+        """Report that ``blocks_done`` blocks are complete (monotonic)."""
+        if blocks_done > self.blocks_done:
+            self.blocks_done = blocks_done
+            self._send()
+
+    def _send(self) -> None:
+        msg = LockstepAck()
+        msg.node = self.name
+        msg.blocks_done = self.blocks_done
+        self.pub.publish(msg)
+
+
+class LockstepMaster:
+    """Tracks participants' acknowledgements for the time master."""
+
+    def __init__(self, node, participants, window: int = 8):
+        self.node = node
+        self.participants = {_fq(p): None for p in participants}
+        self.window = int(window)
+        # transient-local subscription so acks sent before we joined arrive too
+        node.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._on_ack, topics.LATCHED)
+
+    def _on_ack(self, msg: LockstepAck) -> None:
+        if msg.node in self.participants:
+            prev = self.participants[msg.node]
+            self.participants[msg.node] = msg.blocks_done if prev is None else max(prev, msg.blocks_done)
+
+    @property
+    def ready(self) -> bool:
+        """Every participant has been heard from."""
+        return all(v is not None for v in self.participants.values())
+
+    def missing(self) -> list[str]:
+        return [p for p, v in self.participants.items() if v is None]
+
+    def min_done(self) -> int:
+        vals = [v for v in self.participants.values() if v is not None]
+        return min(vals) if len(vals) == len(self.participants) else 0
+
+    def may_publish(self, block: int) -> bool:
+        """Whether block index ``block`` (0-based) may be published now."""
+        return self.ready and block < self.min_done() + self.window
+
+    def all_done(self, blocks: int) -> bool:
+        return self.ready and self.min_done() >= blocks
+
+
+def _fq(name: str) -> str:
+    return name if name.startswith("/") else "/" + name
+
+
+def _steady_clock():
+    from rclpy.clock import Clock, ClockType
+
+    return Clock(clock_type=ClockType.STEADY_TIME)
