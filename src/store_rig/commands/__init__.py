@@ -1,0 +1,1 @@
+"""Subcommands of ``store-rig``; each module has ``add_parser(subparsers)``."""
