@@ -1,0 +1,29 @@
+# Everything runs inside the project environment (scripts/env.sh) after scripts/bootstrap.sh,
+# which is fast when nothing changed.
+SHELL := /bin/bash
+ENV := source scripts/env.sh &&
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: venv build test demo bench clean distclean
+
+venv build:
+	@scripts/bootstrap.sh
+
+test: build
+	@$(ENV) { pytest -q tests; rc=$$?; \
+	  if [ $$rc -eq 5 ]; then echo "pytest: no tests collected in tests/"; rc=0; fi; exit $$rc; }
+
+demo: build
+	@$(ENV) store-rig demo
+
+bench: build
+	@if [ -f bench/run_all.sh ]; then $(ENV) bash bench/run_all.sh; \
+	 else echo "bench/run_all.sh not present: nothing to run"; fi
+
+clean:  # build outputs and logs; keeps .venv
+	rm -rf ros_ws/build ros_ws/install ros_ws/log log .pytest_cache .venv/.stamps/build
+	find src tests -name __pycache__ -prune -exec rm -rf {} + 2>/dev/null || true
+	rm -rf src/*.egg-info
+
+distclean: clean
+	rm -rf .venv
