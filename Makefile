@@ -9,9 +9,9 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 venv build:
 	@scripts/bootstrap.sh
 
-test: build
-	@$(ENV) { pytest -q tests; rc=$$?; \
-	  if [ $$rc -eq 5 ]; then echo "pytest: no tests collected in tests/"; rc=0; fi; exit $$rc; }
+test: build  # pytest's "no tests collected" (exit 5) is not a failure while tests/ is empty
+	@if [ ! -d tests ]; then echo "no tests/ directory: nothing to test"; exit 0; fi; \
+	 $(ENV) { pytest -q tests; rc=$$?; [ $$rc -eq 5 ] && rc=0; exit $$rc; }
 
 demo: build
 	@$(ENV) store-rig demo
