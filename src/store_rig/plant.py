@@ -320,7 +320,9 @@ def static_equilibrium(rp: P.RigParams, u: float) -> np.ndarray:
     phi0 = 0.0 if rp.dof_mode == "plunge_only" else q * s0 * ll * rp.a_M * rp.theta0 / kphi_eff
     h0 = 0.0 if rp.dof_mode == "pitch_only" else -q * s0 * rp.a_L * (rp.theta0 + phi0) / rp.K_h
     sol, info, ier, msg = fsolve(resid, [h0, phi0], full_output=True, xtol=1e-13)
-    if ier != 1:
+    # fsolve reports "not making good progress" when xtol cannot be met although the residual
+    # is already at round-off; only a residual that is not small is a failure.
+    if ier != 1 and not np.max(np.abs(info["fvec"])) < 1e-10:
         raise RuntimeError(f"static equilibrium not found at u = {u:g} m/s: {msg}")
     h, phi = float(sol[0]), float(sol[1])
     x = np.zeros(N_STATE)
