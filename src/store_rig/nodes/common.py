@@ -1,0 +1,346 @@
+"""Plumbing shared by the store_rig nodes: configuration, parameters, diagnostics, spin loop,
+block <-> message conversion.
+
+Every node reads the run file named by its parameter ``run_config`` (plus ``overrides``, a
+YAML mapping merged last, as :func:`store_rig.config.load_run` takes it), builds the core
+stages with :func:`store_rig.pipeline.build_rig` and keeps the one stage it runs, so the
+numbers it publishes are those of :func:`store_rig.pipeline.simulate_run`.
+
+Time: sample k of a run is stamped ``base + k / sample_rate`` (integer nanoseconds); the base
+is 0 in the sim-time mode (the run's own clock, published on /clock by the gust generator)
+and the wall-clock time of the first block in the real-time mode.  Only the gust generator
+chooses the base; the other nodes copy the stamp of the block they process.
+"""
+from __future__ import annotations
+
+import array
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+import yaml
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from store_rig_msgs.msg import GustState, PlantState, SensorSamples
+
+from ..config import ConfigError, load_run
+from ..pipeline import build_rig
+from ..plant import OUTPUT_FIELDS
+from ..ros import topics
+
+EXIT_OK = 0
+EXIT_FAILED = 1      # the run broke (lost block in lockstep, internal error)
+EXIT_CONFIG = 2      # the configuration was refused; nothing ran
+
+#: PlantState array fields, in message order (plant outputs plus the gust input)
+STATE_FIELDS = OUTPUT_FIELDS + ("alpha_g",)
+
+
+# -- configuration -------------------------------------------------------------------------
+def parse_overrides(text: str) -> dict:
+    """The ``overrides`` parameter: YAML text of a mapping laid out like a run file."""
+    if not text or not text.strip():
+        return {}
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError("overrides", f"not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError("overrides", f"must be a mapping, got {data!r}")
+    return data
+
+
+def load_rig(path: str, overrides: dict | None = None):
+    """Validated configuration and built stages: ``(cfg, rig)``.
+
+    Raises :class:`ConfigError` naming the offending key: schema errors, an unstable time
+    step (``run.sample_rate``), a sensor filter above Nyquist.  Nothing is started here,
+    so the runner calls this before it launches any process.
+    """
+    if not path:
+        raise ConfigError("run_config", "no run file given (e.g. -p run_config:=config/runs/identification_lift.yaml)")
+    cfg = load_run(path, overrides)
+    try:
+        rig = build_rig(cfg, check=True)
+    except ConfigError:
+        raise
+    except ValueError as exc:      # raised by a stage constructor; its text names the key
+        msg = str(exc)
+        key = msg.split(" ", 1)[0] if msg.startswith(("sensors.", "gust.", "run.", "rig.")) else "configuration"
+        raise ConfigError(key, msg.split(" ", 1)[1] if key != "configuration" else msg, path) from None
+    return cfg, rig
+
+
+def n_blocks(cfg: dict, n_samples: int) -> int:
+    bs = cfg["run"]["block_size"]
+    return (n_samples + bs - 1) // bs
+
+
+# -- parameters ----------------------------------------------------------------------------
+def describe(description: str, *, low=None, high=None, step=None, read_only: bool = False,
+             integer: bool = False, additional: str = "") -> ParameterDescriptor:
+    """ParameterDescriptor with an optional range (float or integer)."""
+    d = ParameterDescriptor(description=description, read_only=read_only,
+                            additional_constraints=additional)
+    if low is not None and high is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=int(step or 1))]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
+                                                         step=float(step or 0.0))]
+    return d
+
+
+def declare(node: Node, name: str, default, description: str, **kw):
+    """Declare ``name`` with ``default`` and a descriptor; return its (possibly overridden) value."""
+    return node.declare_parameter(name, default, describe(description, **kw)).value
+
+
+def declare_string_array(node: Node, name: str, default: list, description: str, read_only=True) -> list:
+    d = describe(description, read_only=read_only)
+    d.type = ParameterType.PARAMETER_STRING_ARRAY
+    return list(node.declare_parameter(name, list(default), d).value)
+
+
+class RigNode(Node):
+    """A node of the suite: loads the run configuration and builds the core stages.
+
+    Attributes: ``cfg`` (validated tree), ``rig`` (:class:`store_rig.pipeline.Rig`),
+    ``deterministic`` (sim-time lockstep mode), ``dt`` (s), ``fs`` (Hz), ``n_samples`` and
+    ``n_blocks`` of the run, ``stream_qos``.  ``finished`` / ``exit_code`` end :func:`spin`.
+    """
+
+    def __init__(self, name: str, **kwargs):
+        super().__init__(name, **kwargs)
+        path = declare(self, "run_config", "", "run file (YAML), e.g. config/runs/identification_lift.yaml",
+                       read_only=True)
+        text = declare(self, "overrides", "", "YAML mapping merged over the run file, e.g. '{run: {duration: 5.0}}'",
+                       read_only=True)
+        self.cfg, self.rig = load_rig(path, parse_overrides(text))
+        run = self.cfg["run"]
+        self.deterministic = run["mode"] == "sim_time"
+        self.dt = self.rig.dt
+        self.fs = float(run["sample_rate"])
+        self.block_size = int(run["block_size"])
+        self.n_samples = self.rig.n_samples
+        self.n_blocks = n_blocks(self.cfg, self.n_samples)
+        self.stream_qos = topics.stream_qos(self.deterministic)
+        self.finished = False
+        self.exit_code = EXIT_OK
+
+    def poll(self) -> float | None:
+        """Work that is not a callback; returns seconds until it wants to be called again."""
+        return None
+
+    def fail(self, message: str) -> None:
+        self.get_logger().error(message)
+        self.exit_code = EXIT_FAILED
+        self.finished = True
+
+
+# -- time ----------------------------------------------------------------------------------
+def sample_ns(k: int, fs: float) -> int:
+    """Time of sample ``k`` after the run's start, integer ns (exact for integer ``fs``)."""
+    if float(fs).is_integer():
+        f = int(fs)
+        return (2 * k * 10 ** 9 + f) // (2 * f)
+    return int(round(k * 1e9 / fs))
+
+
+def to_time(ns: int) -> Time:
+    return Time(sec=int(ns // 10 ** 9), nanosec=int(ns % 10 ** 9))
+
+
+def from_time(t: Time) -> int:
+    return int(t.sec) * 10 ** 9 + int(t.nanosec)
+
+
+# -- block <-> message ---------------------------------------------------------------------
+def farray(a) -> array.array:
+    """float64 sequence field from any array-like (one copy)."""
+    return array.array("d", np.ascontiguousarray(a, dtype=np.float64).tobytes())
+
+
+def gust_msg(g: dict, k0: int, dt: float, stamp_ns: int, airspeed) -> GustState:
+    """GustState for one block of :meth:`store_rig.gust.GustGenerator.block`.
+
+    ``airspeed`` (m/s, per sample) gives the lateral velocity u_y = alpha_G u (seed 000 Eq. 5).
+    """
+    m = GustState()
+    m.header.stamp = to_time(stamp_ns)
+    m.first_sample = int(k0)
+    m.sample_period = float(dt)
+    m.alpha_g = farray(g["alpha_g"])
+    m.alpha_g_dot = farray(g["alpha_g_dot"])
+    m.v_lateral = farray(np.asarray(g["alpha_g"]) * np.asarray(airspeed))
+    m.frequency_cmd = float(g["frequency_cmd"])
+    m.amplitude_cmd = float(g["amplitude_cmd"])
+    return m
+
+
+def gust_from_msg(m: GustState) -> dict:
+    return {"alpha_g": np.array(m.alpha_g, dtype=float), "alpha_g_dot": np.array(m.alpha_g_dot, dtype=float)}
+
+
+def state_msg(st: dict, k0: int, dt: float, stamp, theta0: float, h_bar: float, phi_bar: float) -> PlantState:
+    """PlantState from ``{field: array}`` of :func:`store_rig.pipeline.rows_to_dict`."""
+    m = PlantState()
+    m.header.stamp = stamp
+    m.first_sample = int(k0)
+    m.sample_period = float(dt)
+    for name in STATE_FIELDS:
+        setattr(m, name, farray(st[name]))
+    m.theta0 = float(theta0)
+    m.h_bar = float(h_bar)
+    m.phi_bar = float(phi_bar)
+    return m
+
+
+def state_from_msg(m: PlantState) -> dict:
+    return {name: np.array(getattr(m, name), dtype=float) for name in STATE_FIELDS}
+
+
+def sensor_msg(channel: str, unit: str, samples, k0: int, dt: float, stamp, noise_std: float,
+               quantization: float) -> SensorSamples:
+    m = SensorSamples()
+    m.header.stamp = stamp
+    m.first_sample = int(k0)
+    m.sample_period = float(dt)
+    m.channel = channel
+    m.unit = unit
+    m.samples = farray(samples)
+    m.noise_std = float(noise_std)
+    m.quantization_step = float(quantization)
+    return m
+
+
+# -- stream publisher that never speaks before its readers listen ---------------------------
+class StreamPublisher:
+    """Publisher of a block stream that holds messages until every subscriber the ROS graph
+    knows of is matched, so a lockstep reader that has just joined loses nothing.
+    After the first message is out it publishes straight through."""
+
+    def __init__(self, node: Node, msg_type, topic: str, qos):
+        self.node = node
+        self.topic = topic
+        self.pub = node.create_publisher(msg_type, topic, qos)
+        self.held: list = []
+        self.open = False
+        self.count = 0
+
+    def matched(self) -> bool:
+        return self.pub.get_subscription_count() >= self.node.count_subscribers(self.topic)
+
+    def publish(self, msg) -> None:
+        if not self.open:
+            self.held.append(msg)
+            self.flush()
+            return
+        self.pub.publish(msg)
+        self.count += 1
+
+    def flush(self) -> bool:
+        """Send held messages if the readers are matched; True when nothing is held."""
+        if self.held and (self.open or self.matched()):
+            self.open = True
+            for m in self.held:
+                self.pub.publish(m)
+                self.count += 1
+            self.held.clear()
+        return not self.held
+
+
+# -- diagnostics ---------------------------------------------------------------------------
+class Diagnostics:
+    """DiagnosticArray on /diagnostics about once a second (steady clock, so also while a
+    sim-time run stands still).  ``status()`` returns ``(level, message, {key: value})``."""
+
+    OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+    def __init__(self, node: Node, status, period: float = 1.0):
+        from rclpy.clock import Clock, ClockType
+
+        self.node = node
+        self.status = status
+        self.pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.RELIABLE)
+        self.timer = node.create_timer(period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def publish(self) -> None:
+        level, message, values = self.status()
+        st = DiagnosticStatus(level=level, name=self.node.get_fully_qualified_name(),
+                              message=message, hardware_id="store_rig")
+        st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        arr.status = [st]
+        self.pub.publish(arr)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+# -- spin loop -----------------------------------------------------------------------------
+#: below this wait the loop sleeps instead of waiting in the executor (finer timing)
+_SLEEP_BELOW = 0.002
+
+
+def spin(nodes, executor=None) -> int:
+    """Run ``nodes`` until Ctrl-C / SIGTERM or until one of them is ``finished``.
+
+    ``while rclpy.ok(): executor.spin_once(timeout)`` with the timeout set by the nodes'
+    :meth:`RigNode.poll` (a deadline-driven node is woken on time; callbacks run between).
+    Returns the largest ``exit_code`` of the nodes.
+    """
+    executor = executor or SingleThreadedExecutor()
+    for n in nodes:
+        executor.add_node(n)
+    try:
+        while rclpy.ok():
+            if any(getattr(n, "finished", False) for n in nodes):
+                break
+            waits = [w for w in (n.poll() if hasattr(n, "poll") else None for n in nodes) if w is not None]
+            if any(getattr(n, "finished", False) for n in nodes):
+                break
+            wait = min(min(waits, default=0.1), 0.1)
+            if wait <= 0:
+                executor.spin_once(timeout_sec=0)
+            elif wait < _SLEEP_BELOW:
+                time.sleep(wait)
+            else:
+                executor.spin_once(timeout_sec=wait - _SLEEP_BELOW / 2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    for n in nodes:
+        executor.remove_node(n)
+    return max((getattr(n, "exit_code", 0) for n in nodes), default=0)
+
+
+def run_node(cls, name: str, args=None) -> int:
+    """``main()`` of a node executable: init, build (refusing a bad config), spin, shut down."""
+    rclpy.init(args=args)
+    try:
+        try:
+            node = cls()
+        except ConfigError as exc:
+            print(f"{name}: error: {exc}", file=sys.stderr)
+            return EXIT_CONFIG
+        code = spin([node])
+        node.destroy_node()
+        return code
+    finally:
+        rclpy.try_shutdown()
+
+
+def percentile(values, q: float) -> float:
+    return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else math.nan

@@ -1,0 +1,247 @@
+"""``gust_generator``: the vane-driven lateral gust, and the time master of the suite.
+
+Publishes :class:`store_rig_msgs.msg.GustState` blocks on ``/gust_generator/gust`` from
+:class:`store_rig.gust.GustGenerator` (alpha_G of seed 000 Sec. II / III.D, rad; the
+lateral velocity u_y = alpha_G u of Eq. 5 with u the tunnel airspeed of the run's schedule
+and of the airspeed commands this node also hears).
+
+Time modes (``run.mode``):
+
+``sim_time``
+    Lockstep, as fast as the participants allow: block b (and before it ``/clock`` at the
+    time of its first sample) goes out only while ``b < min(acks) + lockstep_window``
+    (:class:`store_rig.ros.lockstep.LockstepMaster`).  Block stamps are k / f_s from 0, so
+    the same configuration and seed give the same messages, byte for byte.  When every block
+    is out and acknowledged the node exits (code 0).
+``real_time``
+    Paced to the wall clock: block b is published once the time of its last sample has
+    passed (deadline t_start + (k0 + n - 1) / f_s on the monotonic clock; the wait is a
+    deadline sleep, and after a stall the late blocks go out at once, so no sample is
+    skipped).  Stamps are t_start (ROS time) + k / f_s.  ``lateness`` = publish time minus
+    deadline is reported on /diagnostics and, with ``timing_log``, written per block.
+
+Set-points change at run time through the parameters ``frequency`` (Hz), ``amplitude_deg``
+(deg) and ``enabled``, or a :class:`store_rig_msgs.msg.GustCommand` on
+``/gust_generator/command`` (amplitude in rad, NaN = unchanged); they take effect at the
+next block.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from rcl_interfaces.msg import SetParametersResult
+from rosgraph_msgs.msg import Clock
+from store_rig_msgs.msg import AirspeedCommand, GustCommand, GustState
+
+from ..airspeed import AirspeedSchedule
+from ..ros import topics
+from ..ros.lockstep import LockstepMaster
+from . import common
+from .common import Diagnostics, RigNode, StreamPublisher
+
+#: the first block waits this long (steady clock) after every participant and reader is
+#: there, so that late endpoint discovery cannot swallow it
+SETTLE_S = 0.3
+MAX_FREQUENCY = 50.0   # Hz, vane drive limit
+MAX_AMPLITUDE_DEG = 10.0
+
+
+class GustGeneratorNode(RigNode):
+    def __init__(self, **kwargs):
+        super().__init__("gust_generator", **kwargs)
+        g = self.cfg["gust"]
+        self.gen = self.rig.gust
+        self.air = AirspeedSchedule(self.cfg["run"]["airspeed"], self.dt, self.cfg["run"]["airspeed_schedule"])
+        common.declare(self, "frequency", float(g["frequency"]), "vane (gust) frequency, Hz",
+                       low=0.01, high=MAX_FREQUENCY)
+        common.declare(self, "amplitude_deg", float(g["amplitude_deg"]), "gust-angle amplitude, deg",
+                       low=0.0, high=MAX_AMPLITUDE_DEG)
+        common.declare(self, "enabled", bool(g["enabled"]), "vanes running")
+        self.participants = common.declare_string_array(
+            self, "lockstep_participants", ["/store_plant", "/sensor_emulator"],
+            "fully qualified names of the nodes that acknowledge blocks in sim_time mode")
+        self.participants = [p for p in self.participants if p]
+        self.window = common.declare(self, "lockstep_window", 8, "blocks ahead of the slowest participant",
+                                     low=1, high=topics.LOCKSTEP_DEPTH // 2, integer=True, read_only=True)
+        self.timing_log = common.declare(self, "timing_log", "",
+                                         "real_time: CSV file of per-block deadline and publish time", read_only=True)
+        self.exit_on_complete = common.declare(self, "exit_on_complete", True,
+                                               "exit when the run's duration has been published", read_only=True)
+        self._apply_parameters({p.name: p.value for p in self.get_parameters(["frequency", "amplitude_deg", "enabled"])},
+                               initial=True)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._parameters_set)
+
+        self.pub = StreamPublisher(self, GustState, topics.GUST, self.stream_qos)
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS) if self.deterministic else None
+        self.create_subscription(GustCommand, topics.GUST_COMMAND, self._on_command, topics.RELIABLE)
+        self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
+        self.master = LockstepMaster(self, self.participants, self.window)
+        self.diag = Diagnostics(self, self._status)
+
+        self.block = 0          # next block to publish
+        self.k = 0              # its first sample
+        self.started = False
+        self._ready_since = None
+        self.t0 = None          # perf_counter at sample 0 (real time)
+        self.base_ns = 0        # stamp of sample 0
+        self.lateness: list[float] = []
+        self.timing: list[tuple] = []
+        self.t_first = None
+        self.t_last = None
+        mode = "sim_time lockstep" if self.deterministic else "real_time"
+        self.get_logger().info(
+            f"{self.cfg['run']['name']}: {mode}, {self.n_blocks} blocks of {self.block_size} samples at "
+            f"{self.fs:g} Hz, participants {self.participants or 'none'}")
+
+    # -- set-points ---------------------------------------------------------------------
+    def _validate_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == "frequency" and not (0 < p.value <= MAX_FREQUENCY):
+                return SetParametersResult(successful=False, reason=f"frequency must be within (0, {MAX_FREQUENCY}] Hz")
+            if p.name == "amplitude_deg" and not (0 <= p.value <= MAX_AMPLITUDE_DEG):
+                return SetParametersResult(successful=False,
+                                           reason=f"amplitude_deg must be within 0..{MAX_AMPLITUDE_DEG} deg")
+        return SetParametersResult(successful=True)
+
+    def _parameters_set(self, params) -> None:
+        self._apply_parameters({p.name: p.value for p in params})
+
+    def _apply_parameters(self, values: dict, initial: bool = False) -> None:
+        g = self.cfg["gust"]
+        f = values.get("frequency")
+        a = values.get("amplitude_deg")
+        e = values.get("enabled")
+        if initial:   # only what differs from the configuration (keeps a configured sweep)
+            f = None if f == g["frequency"] else f
+            a = None if a == g["amplitude_deg"] else a
+            e = None if e == g["enabled"] else e
+            if f is None and a is None and e is None:
+                return
+        self.gen.command(enabled=e, frequency=f, amplitude=None if a is None else math.radians(a))
+        if not initial:
+            self.get_logger().info(f"gust set-point: {values}")
+
+    def _on_command(self, msg: GustCommand) -> None:
+        try:
+            self.gen.command(enabled=msg.enabled, frequency=msg.frequency, amplitude=msg.amplitude)
+        except ValueError as exc:
+            self.get_logger().error(f"gust command refused: {exc}")
+            return
+        self.get_logger().info(f"gust command: enabled={msg.enabled} f={msg.frequency} Hz "
+                               f"A={math.degrees(msg.amplitude) if math.isfinite(msg.amplitude) else 'unchanged'} deg")
+
+    def _on_airspeed(self, msg: AirspeedCommand) -> None:
+        try:
+            self.air.command(msg.target, msg.rate)
+        except ValueError as exc:
+            self.get_logger().warn(f"airspeed command ignored for u_y: {exc}")
+
+    # -- publishing ---------------------------------------------------------------------
+    def _publish_block(self) -> None:
+        n = min(self.block_size, self.n_samples - self.k)
+        g = self.gen.block(n)
+        u = self.air.block(n)
+        stamp = self.base_ns + common.sample_ns(self.k, self.fs)
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=common.to_time(stamp)))
+        self.pub.publish(common.gust_msg(g, self.k, self.dt, stamp, u))
+        self.k += n
+        self.block += 1
+
+    def _may_publish(self) -> bool:
+        return not self.participants or self.master.may_publish(self.block)
+
+    def _can_start(self) -> bool:
+        now = time.monotonic()
+        if not (self.master.ready and self.pub.matched()
+                and (self.clock_pub is None or self.clock_pub.get_subscription_count() >= self.count_subscribers(topics.CLOCK))):
+            self._ready_since = None
+            return False
+        if self._ready_since is None:
+            self._ready_since = now
+        return now - self._ready_since >= SETTLE_S
+
+    def poll(self) -> float | None:
+        if self.finished:
+            return None
+        if not self.started:
+            if not self._can_start():
+                return 0.05
+            self.started = True
+            self.pub.open = True
+            self.t0 = time.perf_counter()
+            self.t_first = time.monotonic()
+            if not self.deterministic:
+                self.base_ns = self.get_clock().now().nanoseconds
+        if self.block >= self.n_blocks:
+            if self.deterministic and self.participants and not self.master.all_done(self.n_blocks):
+                return 0.1
+            self._complete()
+            return None
+        if self.deterministic:
+            sent = 0
+            while self.block < self.n_blocks and self._may_publish() and sent < self.window:
+                self._publish_block()
+                sent += 1
+            return 0.0 if sent else 0.1
+        # real time: publish every block whose deadline has passed (catch-up after a stall)
+        while self.block < self.n_blocks:
+            n = min(self.block_size, self.n_samples - self.k)
+            deadline = self.t0 + (self.k + n - 1) * self.dt
+            now = time.perf_counter()
+            if now < deadline:
+                return deadline - now
+            b, k0 = self.block, self.k
+            self._publish_block()
+            late = time.perf_counter() - deadline
+            self.lateness.append(late)
+            if self.timing_log:
+                self.timing.append((b, k0, deadline - self.t0, deadline - self.t0 + late, late))
+        return 0.0
+
+    def _complete(self) -> None:
+        self.t_last = time.monotonic()
+        wall = self.t_last - self.t_first
+        sim = self.n_samples * self.dt
+        msg = f"run complete: {self.block} blocks, {sim:g} s of samples in {wall:.2f} s wall ({sim / wall:.1f}x real time)"
+        if self.lateness:
+            msg += (f"; lateness p50 {common.percentile(self.lateness, 50) * 1e3:.3f} ms, "
+                    f"p99 {common.percentile(self.lateness, 99) * 1e3:.3f} ms, max {max(self.lateness) * 1e3:.3f} ms")
+        self.get_logger().info(msg)
+        if self.timing_log:
+            self._write_timing()
+        self.diag.publish()
+        if self.exit_on_complete:
+            self.finished = True
+
+    def _write_timing(self) -> None:
+        with open(self.timing_log, "w", encoding="utf-8") as fh:
+            fh.write("block,first_sample,deadline_s,publish_s,lateness_s\n")
+            for row in self.timing:
+                fh.write("%d,%d,%.9f,%.9f,%.9f\n" % row)
+
+    def _status(self):
+        values = {"blocks_published": self.block, "blocks_total": self.n_blocks,
+                  "sim_time_s": self.k * self.dt, "frequency_hz": self.gen.frequency,
+                  "amplitude_deg": math.degrees(self.gen.amplitude_target)}
+        if self.lateness:
+            values.update(lateness_p99_ms=common.percentile(self.lateness, 99) * 1e3,
+                          lateness_max_ms=max(self.lateness) * 1e3)
+        if not self.started:
+            missing = self.master.missing()
+            return Diagnostics.WARN, ("waiting for " + ", ".join(missing)) if missing else "waiting for readers", values
+        if self.block >= self.n_blocks:
+            return Diagnostics.OK, "run complete" if self.finished else "waiting for final acknowledgements", values
+        return Diagnostics.OK, "running", values
+
+
+def main(args=None) -> int:
+    import sys
+
+    sys.exit(common.run_node(GustGeneratorNode, "gust_generator", args))
+
+
+if __name__ == "__main__":
+    main()

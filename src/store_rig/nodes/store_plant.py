@@ -1,0 +1,156 @@
+"""``store_plant``: the store model integrated at the sample rate (seed 000 Eqs. 1-2, 7-10).
+
+For each gust block b from ``/gust_generator/gust`` it advances
+:class:`store_rig.plant.Plant` over the block's samples (RK4, ``plant.substeps`` steps per
+sample, alpha_G and alpha_G' interpolated by cubic Hermite) with the tunnel airspeed of its
+:class:`store_rig.airspeed.AirspeedSchedule` (the run's ``airspeed_schedule`` plus
+:class:`store_rig_msgs.msg.AirspeedCommand` on ``/store_plant/airspeed_command``, applied from
+the next block), and publishes the true state as :class:`store_rig_msgs.msg.PlantState`
+block b (same samples, same stamp) on ``/store_plant/state``.  The static equilibrium
+(h_bar, phi_bar) at the block's final airspeed is included.
+
+:class:`store_rig_msgs.msg.RunConditions` is published latched at start and whenever the
+airspeed set-point, its target or ramp rate changes.  In the sim-time mode a missing block
+is an error (the node exits with code 1); in the real-time mode (best-effort stream) the
+last input sample is held over the gap and the gap is counted on /diagnostics.
+
+A configuration the model cannot run (negative mass, zero stiffness, unknown key, an RK4
+step too large for stability) is refused at start with the offending key and exit code 2.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from store_rig_msgs.msg import AirspeedCommand, GustState, PlantState, RunConditions
+
+from ..pipeline import rows_to_dict
+from ..plant import X_H, X_PHI, static_equilibrium
+from ..ros import topics
+from ..ros.lockstep import LockstepParticipant
+from . import common
+from .common import Diagnostics, RigNode, StreamPublisher
+
+DOF_CODES = {"plunge_only": RunConditions.PLUNGE_ONLY, "pitch_only": RunConditions.PITCH_ONLY,
+             "coupled": RunConditions.COUPLED}
+
+
+class StorePlantNode(RigNode):
+    def __init__(self, **kwargs):
+        super().__init__("store_plant", **kwargs)
+        self.plant = self.rig.plant
+        self.air = self.rig.airspeed
+        self.rp = self.rig.rp
+        self.k = 0
+        self.blocks = 0
+        self.gaps = 0
+        self.lost_samples = 0
+        self._eq_cache: dict[float, tuple[float, float]] = {}
+        self._cond_key = None
+        self._last_input = None      # (alpha_g, alpha_g_dot) of the last sample, for gap hold
+        self.state_pub = StreamPublisher(self, PlantState, topics.PLANT_STATE, self.stream_qos)
+        self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, topics.LATCHED)
+        self.create_subscription(GustState, topics.GUST, self._on_gust, self.stream_qos)
+        self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
+        start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
+        self._publish_conditions(start, self.air.u)
+        self.lockstep = LockstepParticipant(self)
+        self.diag = Diagnostics(self, self._status)
+        self.get_logger().info(
+            f"{self.cfg['run']['name']}: {self.rp.dof_mode}, {self.rp.aero_model} aerodynamics, "
+            f"u = {self.air.u:g} m/s, theta0 = {math.degrees(self.rp.theta0):g} deg")
+
+    # -- inputs -------------------------------------------------------------------------
+    def _on_airspeed(self, msg: AirspeedCommand) -> None:
+        try:
+            self.air.command(msg.target, msg.rate)
+        except ValueError as exc:
+            self.get_logger().error(f"airspeed command refused: {exc}")
+            return
+        self.get_logger().info(f"airspeed command: target {msg.target:g} m/s at {msg.rate:g} m/s^2")
+
+    def _on_gust(self, msg: GustState) -> None:
+        if self.finished:
+            return
+        k0 = int(msg.first_sample)
+        if k0 < self.k:
+            self.get_logger().warn(f"gust block at sample {k0} is behind sample {self.k}: ignored")
+            return
+        if k0 > self.k:
+            if self.deterministic:
+                self.fail(f"lost gust samples {self.k}..{k0 - 1} in lockstep mode")
+                return
+            self._fill_gap(k0 - self.k, msg)
+        self._step(common.gust_from_msg(msg), msg.header.stamp, k0)
+
+    def _fill_gap(self, n: int, msg: GustState) -> None:
+        """Real time only: hold the last gust sample over ``n`` lost samples."""
+        ag, agd = self._last_input if self._last_input else (0.0, 0.0)
+        self.gaps += 1
+        self.lost_samples += n
+        stamp_ns = common.from_time(msg.header.stamp) - common.sample_ns(int(msg.first_sample), self.fs) \
+            + common.sample_ns(self.k, self.fs)
+        self._step({"alpha_g": np.full(n, ag), "alpha_g_dot": np.zeros(n)}, common.to_time(stamp_ns), self.k)
+
+    # -- integration --------------------------------------------------------------------
+    def _step(self, g: dict, stamp, k0: int) -> None:
+        n = g["alpha_g"].size
+        u = self.air.block(n)
+        rows = self.plant.step_block(g["alpha_g"], g["alpha_g_dot"], u)
+        st = rows_to_dict(rows, g["alpha_g"])
+        h_bar, phi_bar = self._equilibrium(float(u[-1]))
+        self.state_pub.publish(common.state_msg(st, k0, self.dt, stamp, self.rp.theta0, h_bar, phi_bar))
+        self._publish_conditions(stamp, float(u[-1]))
+        self._last_input = (float(g["alpha_g"][-1]), float(g["alpha_g_dot"][-1]))
+        self.k = k0 + n
+        self.blocks += 1
+        self.lockstep.done(self.blocks)
+
+    def _equilibrium(self, u: float) -> tuple[float, float]:
+        eq = self._eq_cache.get(u)
+        if eq is None:
+            x = static_equilibrium(self.rp, u)
+            eq = (float(x[X_H]), float(x[X_PHI]))
+            if len(self._eq_cache) > 64:
+                self._eq_cache.clear()
+            self._eq_cache[u] = eq
+        return eq
+
+    def _publish_conditions(self, stamp, u: float) -> None:
+        steady = self.air.steady
+        key = (u if steady else None, self.air.target, 0.0 if steady else self.air.rate)
+        if key == self._cond_key:
+            return
+        self._cond_key = key
+        run = self.cfg["run"]
+        m = RunConditions()
+        m.header.stamp = stamp
+        m.airspeed = float(u)
+        m.airspeed_target = float(self.air.target)
+        m.airspeed_rate = 0.0 if steady else float(self.air.rate)
+        m.theta0 = float(self.rp.theta0)
+        m.air_density = float(self.rp.rho)
+        m.dof_mode = DOF_CODES[self.rp.dof_mode]
+        m.aero_model = self.rp.aero_model
+        m.configuration = run["name"]
+        self.cond_pub.publish(m)
+
+    def poll(self) -> float | None:
+        return None if self.state_pub.flush() else 0.05
+
+    def _status(self):
+        values = {"blocks": self.blocks, "sample": self.k, "airspeed_m_s": self.air.u,
+                  "gaps": self.gaps, "lost_samples": self.lost_samples}
+        if self.gaps:
+            return Diagnostics.WARN, f"{self.lost_samples} input samples lost and held", values
+        return Diagnostics.OK, "integrating" if self.blocks else "waiting for gust", values
+
+
+def main(args=None) -> int:
+    import sys
+
+    sys.exit(common.run_node(StorePlantNode, "store_plant", args))
+
+
+if __name__ == "__main__":
+    main()
