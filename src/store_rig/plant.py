@@ -317,7 +317,8 @@ def static_equilibrium(rp: P.RigParams, u: float) -> np.ndarray:
 
     # linear first guess
     kphi_eff = rp.K_phi - q * s0 * ll * rp.a_M
-    phi0 = 0.0 if rp.dof_mode == "plunge_only" else q * s0 * ll * rp.a_M * rp.theta0 / kphi_eff
+    phi0 = 0.0 if rp.dof_mode == "plunge_only" or kphi_eff == 0.0 \
+        else q * s0 * ll * rp.a_M * rp.theta0 / kphi_eff
     h0 = 0.0 if rp.dof_mode == "pitch_only" else -q * s0 * rp.a_L * (rp.theta0 + phi0) / rp.K_h
     sol, info, ier, msg = fsolve(resid, [h0, phi0], full_output=True, xtol=1e-13)
     # fsolve reports "not making good progress" when xtol cannot be met although the residual
