@@ -72,7 +72,7 @@ print("\n".join(sorted(rows, key=str.lower)))
 EOF
   } > "$ROOT/constraints.txt.new"
   mv "$ROOT/constraints.txt.new" "$ROOT/constraints.txt"
-  say "constraints.txt rewritten ($(grep -c '==' "$ROOT/constraints.txt") pins); run scripts/bootstrap.sh --force"
+  say "constraints.txt rewritten ($(grep -c '==' "$ROOT/constraints.txt") pins); scripts/bootstrap.sh will install them"
   exit 0
 fi
 
