@@ -1,0 +1,551 @@
+"""The runner behind ``store-rig launch``: validate a run file, start the node suite, watch it,
+stop it in order.
+
+1. :func:`plan_run` loads and checks the configuration (schema, RK4 stability of the time
+   step, sensor filters) *before* anything starts: a bad file raises
+   :class:`~store_rig.config.ConfigError` naming the key and no process is launched.
+2. :func:`launch` starts one process per node (``python -m store_rig.nodes.<node> --ros-args
+   --params-file <run folder>/params.yaml``) in its own session, the recorder first and the
+   time master last, or with ``composed`` all nodes in this process on one executor.
+   The lockstep participants the master waits for are the nodes started here (plus any
+   ``extra_participants``), so a sim-time run cannot lose a block.
+3. It prints what runs (node, pid, state), shows the run's progress (sim seconds done) and
+   stops: at the end of the run (sim time: the master has published every block and every
+   participant acknowledged it; real time: the master has published the run's duration), on
+   Ctrl-C / SIGTERM, or when a node fails.  Stopping sends SIGINT to the suite, the recorder
+   last so its bag is closed after everything it could receive, and escalates to SIGTERM /
+   SIGKILL only after a timeout.
+
+Child output goes to ``<run folder>/<node>.log`` (the run folder is printed); ROS variables
+(ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE = LOCALHOST unless set) pass to the children.
+"""
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+import yaml
+
+from .errors import UserError
+
+MASTER = "gust_generator"
+#: the node modules of the suite, in start order (recorder first, time master last)
+SUITE = ("store_plant", "sensor_emulator")
+RECORDER = "recorder"
+STOP_TIMEOUT_S = 10.0
+RECORDER_STOP_TIMEOUT_S = 60.0
+STARTUP_TIMEOUT_S = 180.0
+REALTIME_GRACE_S = 0.5   # let the last real-time blocks travel before stopping
+
+
+@dataclass
+class NodeSpec:
+    """One node of a run: executable module and its ROS parameters."""
+
+    name: str
+    module: str
+    params: dict
+    role: str            # "master", "participant" or "recorder"
+
+
+@dataclass
+class RunPlan:
+    run_file: str
+    cfg: dict
+    overrides: dict
+    record: bool
+    bag: str | None
+    composed: bool
+    nodes: list[NodeSpec]
+    participants: list[str]
+    run_dir: Path
+    n_blocks: int
+
+    @property
+    def deterministic(self) -> bool:
+        return self.cfg["run"]["mode"] == "sim_time"
+
+    @property
+    def duration(self) -> float:
+        return self.cfg["run"]["duration"]
+
+
+@dataclass
+class RunResult:
+    exit_code: int
+    completed: bool
+    interrupted: bool
+    wall_s: float
+    run_wall_s: float | None       # first block to end of run
+    blocks_done: int
+    bag: str | None
+    run_dir: Path
+    exit_codes: dict = field(default_factory=dict)
+
+
+def recorder_available() -> bool:
+    return importlib.util.find_spec(f"store_rig.nodes.{RECORDER}") is not None
+
+
+def _default_run_dir(name: str, stamp: str) -> Path:
+    base = os.environ.get("ROS_LOG_DIR")
+    root = Path(base).parent if base else Path.home() / ".ros"
+    return root / "runs" / f"{name}_{stamp}"
+
+
+def plan_run(run_file: str, *, duration: float | None = None, mode: str | None = None,
+             record: bool | None = None, bag: str | None = None, composed: bool = False,
+             extra_participants=(), timing_log: str | None = None, run_dir: str | None = None) -> RunPlan:
+    """Validate ``run_file`` (with the command-line overrides) and lay out the run.
+
+    Raises :class:`ConfigError` (a key of the file is wrong) or :class:`UserError` (a
+    command-line choice cannot be honoured); nothing has been started then.
+    """
+    from .config import ConfigError
+    from .nodes.common import load_rig, n_blocks
+
+    if not os.path.isfile(run_file):
+        raise ConfigError("file", f"no such run file: {run_file}")
+    overrides: dict = {}
+    if duration is not None:
+        if not duration > 0:
+            raise UserError(f"--duration must be > 0 s, got {duration}")
+        overrides.setdefault("run", {})["duration"] = float(duration)
+    if mode is not None:
+        overrides.setdefault("run", {})["mode"] = mode
+    cfg, rig = load_rig(run_file, overrides)
+    run = cfg["run"]
+    record = run["record"] if record is None else record
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    bag_dir = None
+    if record:
+        if not recorder_available():
+            raise UserError("recording needs the recorder node (store_rig.nodes.recorder), which is not "
+                            "installed; run with --no-record")
+        bag_dir = bag or run["bag"] or os.path.join("bags", f"{run['name']}_{stamp}")
+        bag_dir = os.path.abspath(bag_dir)
+        if os.path.exists(bag_dir):
+            raise UserError(f"bag {bag_dir} exists already; choose another --bag (nothing is overwritten)")
+    sim = run["mode"] == "sim_time"
+    common = {"run_config": os.path.abspath(run_file), "overrides": yaml.safe_dump(overrides) if overrides else "",
+              "use_sim_time": sim}
+    nodes: list[NodeSpec] = []
+    if record:
+        nodes.append(NodeSpec(RECORDER, f"store_rig.nodes.{RECORDER}", dict(common, bag=bag_dir), "recorder"))
+    for name in SUITE:
+        nodes.append(NodeSpec(name, f"store_rig.nodes.{name}", dict(common), "participant"))
+    participants = [f"/{n.name}" for n in nodes] + [p if p.startswith("/") else "/" + p for p in extra_participants]
+    master = dict(common, lockstep_participants=participants, exit_on_complete=True)
+    if timing_log:
+        master["timing_log"] = os.path.abspath(timing_log)
+    nodes.append(NodeSpec(MASTER, f"store_rig.nodes.{MASTER}", master, "master"))
+    rd = Path(run_dir) if run_dir else _default_run_dir(run["name"], stamp)
+    return RunPlan(os.path.abspath(run_file), cfg, overrides, bool(record), bag_dir, composed, nodes,
+                   participants, rd, n_blocks(cfg, rig.n_samples))
+
+
+def write_params(plan: RunPlan) -> Path:
+    """The ROS parameters file of the run (one section per node), as ``ros2 run`` takes it."""
+    plan.run_dir.mkdir(parents=True, exist_ok=True)
+    doc = {f"/{n.name}": {"ros__parameters": n.params} for n in plan.nodes}
+    path = plan.run_dir / "params.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    return path
+
+
+# -- child processes -----------------------------------------------------------------------
+def _child_setup() -> None:
+    """In the child before exec: own session (a terminal Ctrl-C reaches only the runner,
+    which stops the suite in order) and SIGINT when the runner dies."""
+    os.setsid()
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGINT)   # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def child_env() -> dict:
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class Child:
+    def __init__(self, spec: NodeSpec, params_file: Path, run_dir: Path):
+        self.spec = spec
+        self.log_path = run_dir / f"{spec.name}.log"
+        self._log = open(self.log_path, "wb")
+        cmd = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(params_file)]
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=child_env(), preexec_fn=_child_setup)
+        self.state = "starting"
+        self.signalled = False
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def poll(self):
+        rc = self.proc.poll()
+        if rc is not None and not self.state.startswith(("exited", "failed", "stopped")):
+            if rc in (0, -2, 130) and self.signalled:
+                self.state = "stopped"
+            else:
+                self.state = "exited 0" if rc == 0 else f"failed ({rc})"
+            self._log.close()
+        return rc
+
+    def signal(self, sig) -> None:
+        self.signalled = True
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(sig)
+            except ProcessLookupError:
+                pass
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            text = self.log_path.read_text(encoding="utf-8", errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join("    " + s for s in text[-lines:])
+
+
+def stop_children(children: list[Child], out=sys.stderr) -> None:
+    """SIGINT to all but the recorder, then to the recorder; escalate after timeouts."""
+    first = [c for c in children if c.spec.role != "recorder"]
+    last = [c for c in children if c.spec.role == "recorder"]
+    for group, timeout in ((first, STOP_TIMEOUT_S), (last, RECORDER_STOP_TIMEOUT_S)):
+        for c in group:
+            c.signal(signal.SIGINT)
+        _wait(group, timeout, out)
+
+
+def _wait(group: list[Child], timeout: float, out) -> None:
+    end = time.monotonic() + timeout
+    for sig, grace in ((None, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        if sig is not None:
+            alive = [c for c in group if c.proc.poll() is None]
+            for c in alive:
+                print(f"store-rig launch: {c.spec.name} (pid {c.pid}) did not stop; sending {sig.name}", file=out)
+                c.signal(sig)
+            end = time.monotonic() + grace
+        while time.monotonic() < end and any(c.proc.poll() is None for c in group):
+            time.sleep(0.05)
+        if all(c.proc.poll() is not None for c in group):
+            break
+    for c in group:
+        c.poll()
+
+
+def format_table(rows) -> str:
+    """``rows`` of (node, pid, state) as an aligned table."""
+    rows = [("node", "pid", "state")] + [(str(a), str(b), str(c)) for a, b, c in rows]
+    w = [max(len(r[i]) for r in rows) for i in range(3)]
+    return "\n".join("  " + "  ".join(r[i].ljust(w[i]) for i in range(3)).rstrip() for r in rows)
+
+
+# -- progress --------------------------------------------------------------------------------
+def _make_monitor(plan: RunPlan, context=None):
+    """A small node that follows the run: lockstep acks (sim time) or gust blocks (real time)."""
+    from rclpy.node import Node
+    from store_rig_msgs.msg import GustState, LockstepAck
+
+    from .ros import topics
+
+    class RunMonitor(Node):
+        def __init__(self):
+            super().__init__("store_rig_runner", context=context, start_parameter_services=False)
+            self.acks: dict[str, int] = {}
+            self.gust_blocks = 0
+            if plan.deterministic:
+                self.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._ack, topics.LATCHED)
+            else:
+                self.create_subscription(GustState, topics.GUST, self._gust, topics.stream_qos(False))
+
+        def _ack(self, m):
+            self.acks[m.node] = max(self.acks.get(m.node, 0), int(m.blocks_done))
+
+        def _gust(self, m):
+            self.gust_blocks = max(self.gust_blocks, int(m.first_sample) // plan.cfg["run"]["block_size"] + 1)
+
+        def blocks_done(self) -> int:
+            if not plan.deterministic:
+                return self.gust_blocks
+            vals = [self.acks.get(p) for p in plan.participants]
+            return min(vals) if vals and all(v is not None for v in vals) else 0
+
+        def seen(self) -> set[str]:
+            return {("/" + ns.strip("/") + "/" + n).replace("//", "/") for n, ns in self.get_node_names_and_namespaces()}
+
+    return RunMonitor()
+
+
+class _Progress:
+    def __init__(self, plan: RunPlan, enabled: bool):
+        self.plan = plan
+        self.bar = None
+        self.enabled = enabled
+        self.done = 0
+
+    def update(self, blocks: int) -> None:
+        if not self.enabled or blocks <= self.done:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=round(self.plan.duration, 3), unit="s", desc=f"{self.plan.cfg['run']['name']} (sim s)",
+                            dynamic_ncols=True, leave=True, file=sys.stderr,
+                            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+        bs = self.plan.cfg["run"]["block_size"]
+        dt = 1.0 / self.plan.cfg["run"]["sample_rate"]
+        t = min(blocks * bs * dt, self.plan.duration)
+        self.bar.update(round(t - self.bar.n, 6))
+        self.done = blocks
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def _on_sigterm(signum, frame):
+    raise _Interrupt()
+
+
+# -- launch ----------------------------------------------------------------------------------
+def launch(plan: RunPlan, *, progress: bool = True, out=sys.stdout) -> RunResult:
+    """Run ``plan`` to its end (or Ctrl-C); returns a :class:`RunResult`."""
+    if plan.composed:
+        return _launch_composed(plan, progress=progress, out=out)
+    return _launch_processes(plan, progress=progress, out=out)
+
+
+def _header(plan: RunPlan) -> str:
+    run = plan.cfg["run"]
+    return (f"store-rig launch: {run['name']} ({run['mode']}, {plan.duration:g} s, {plan.n_blocks} blocks of "
+            f"{run['block_size']} samples at {run['sample_rate']:g} Hz, ROS_DOMAIN_ID="
+            f"{os.environ.get('ROS_DOMAIN_ID', '0')})")
+
+
+def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    params = write_params(plan)
+    print(_header(plan), file=out)
+    t_start = time.monotonic()
+    children: list[Child] = []
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    interrupted = completed = False
+    failure = None
+    t_run0 = t_end = None
+    prog = _Progress(plan, progress)
+    monitor = None
+    context = None
+    try:
+        for spec in plan.nodes:
+            children.append(Child(spec, params, plan.run_dir))
+        context = rclpy.Context()
+        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+        monitor = _make_monitor(plan, context)
+        ex = SingleThreadedExecutor(context=context)
+        ex.add_node(monitor)
+        shown = False
+        master = next(c for c in children if c.spec.role == "master")
+        while True:
+            ex.spin_once(timeout_sec=0.1)
+            seen = monitor.seen()
+            for c in children:
+                if c.poll() is None and c.state == "starting" and f"/{c.spec.name}" in seen:
+                    c.state = "running"
+            if not shown and all(c.state != "starting" for c in children):
+                print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
+                print(f"  logs and parameters: {plan.run_dir}", file=out)
+                if plan.bag:
+                    print(f"  recording to: {plan.bag}", file=out)
+                out.flush()
+                shown = True
+            blocks = monitor.blocks_done()
+            if blocks and t_run0 is None:
+                t_run0 = time.monotonic()
+            if blocks >= plan.n_blocks and t_end is None:
+                t_end = time.monotonic()
+            prog.update(blocks)
+            bad = [c for c in children if c.proc.poll() not in (None, 0) or (c is not master and c.proc.poll() == 0)]
+            if bad:
+                failure = bad[0]
+                break
+            if master.proc.poll() == 0:
+                t_end = t_end or time.monotonic()
+                if not plan.deterministic:
+                    deadline = time.monotonic() + REALTIME_GRACE_S
+                    while time.monotonic() < deadline:
+                        ex.spin_once(timeout_sec=0.05)
+                prog.update(plan.n_blocks if plan.deterministic else monitor.blocks_done())
+                completed = True
+                break
+            if t_run0 is None and time.monotonic() - t_start > STARTUP_TIMEOUT_S:
+                missing = [c.spec.name for c in children if c.state == "starting"]
+                failure = f"the run did not start within {STARTUP_TIMEOUT_S:g} s" + (
+                    f" (not seen: {', '.join(missing)})" if missing else " (see the gust_generator log)")
+                break
+    except (KeyboardInterrupt, _Interrupt):
+        interrupted = True
+    finally:
+        prog.close()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            stop_children(children)
+        finally:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.signal(signal.SIGTERM, old_term)
+            if monitor is not None:
+                blocks = monitor.blocks_done()
+                monitor.destroy_node()
+            else:
+                blocks = 0
+            if context is not None:
+                rclpy.try_shutdown(context=context)
+    codes = {c.spec.name: c.proc.returncode for c in children}
+    if failure is not None:
+        if isinstance(failure, Child):
+            print(f"store-rig launch: {failure.spec.name} {failure.state}; its log ({failure.log_path}) ends:",
+                  file=sys.stderr)
+            print(failure.tail(), file=sys.stderr)
+        else:
+            print(f"store-rig launch: {failure}", file=sys.stderr)
+    print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
+    bad_stop = [n for n, rc in codes.items() if rc not in (0, -2, 130)]
+    if interrupted:
+        code = 130
+        print("store-rig launch: interrupted; suite stopped", file=out)
+    elif failure is not None or bad_stop or not completed:
+        code = 1
+    else:
+        code = 0
+    wall = time.monotonic() - t_start
+    run_wall = (t_end - t_run0) if (t_end and t_run0) else None
+    if completed and code == 0:
+        msg = f"store-rig launch: run complete, {plan.duration:g} s of samples, {wall:.1f} s wall"
+        if run_wall:
+            msg += f" ({run_wall:.2f} s from the first block, {plan.duration / run_wall:.1f}x real time)"
+        print(msg, file=out)
+    return RunResult(code, completed, interrupted, wall, run_wall, blocks, plan.bag, plan.run_dir, codes)
+
+
+def _node_classes():
+    from .nodes.gust_generator import GustGeneratorNode
+    from .nodes.sensor_emulator import SensorEmulatorNode
+    from .nodes.store_plant import StorePlantNode
+
+    classes = {"gust_generator": GustGeneratorNode, "store_plant": StorePlantNode,
+               "sensor_emulator": SensorEmulatorNode}
+    if recorder_available():
+        from .nodes import recorder
+
+        cls = getattr(recorder, "RecorderNode", None)
+        if cls is not None:
+            classes["recorder"] = cls
+    return classes
+
+
+def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
+    """All nodes in this process, one SingleThreadedExecutor, the loop of common.spin."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    from .config import ConfigError
+
+    classes = _node_classes()
+    missing = [n.name for n in plan.nodes if n.name not in classes]
+    if missing:
+        raise UserError(f"--composed cannot host {', '.join(missing)} (no node class found)")
+    write_params(plan)
+    print(_header(plan) + " [composed]", file=out)
+    t_start = time.monotonic()
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    nodes = []
+    interrupted = completed = False
+    prog = _Progress(plan, progress)
+    t_run0 = t_end = None
+    monitor = None
+    try:
+        for spec in plan.nodes:
+            ov = [Parameter(k, value=v) for k, v in spec.params.items()]
+            nodes.append(classes[spec.name](parameter_overrides=ov))
+        monitor = _make_monitor(plan)
+        ex = SingleThreadedExecutor()
+        for n in nodes + [monitor]:
+            ex.add_node(n)
+        print(format_table((s.name, os.getpid(), "running") for s in plan.nodes), file=out)
+        master = nodes[-1]
+        from .nodes.common import _SLEEP_BELOW
+
+        while rclpy.ok():
+            waits = [w for w in (n.poll() for n in nodes if hasattr(n, "poll")) if w is not None]
+            if any(getattr(n, "finished", False) for n in nodes):
+                break
+            wait = min(min(waits, default=0.1), 0.1)
+            if wait <= 0:
+                ex.spin_once(timeout_sec=0)
+            elif wait < _SLEEP_BELOW:
+                time.sleep(wait)
+            else:
+                ex.spin_once(timeout_sec=wait - _SLEEP_BELOW / 2)
+            blocks = monitor.blocks_done()
+            if blocks and t_run0 is None:
+                t_run0 = time.monotonic()
+            prog.update(blocks)
+        completed = master.finished and master.exit_code == 0
+        failed = [n for n in nodes if getattr(n, "exit_code", 0)]
+        t_end = time.monotonic()
+        if completed and not plan.deterministic:
+            end = time.monotonic() + REALTIME_GRACE_S
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
+        prog.update(plan.n_blocks)
+    except (KeyboardInterrupt, _Interrupt):
+        interrupted = True
+        failed = []
+    except ConfigError:
+        raise
+    finally:
+        prog.close()
+        blocks = monitor.blocks_done() if monitor is not None else 0
+        # recorder last: destroy the others first
+        for n in sorted(nodes, key=lambda n: n.get_name() == RECORDER):
+            close = getattr(n, "close", None)
+            if close:
+                close()
+            n.destroy_node()
+        if monitor is not None:
+            monitor.destroy_node()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGTERM, old_term)
+    code = 130 if interrupted else (0 if completed and not failed else 1)
+    wall = time.monotonic() - t_start
+    run_wall = (t_end - t_run0) if (t_end and t_run0) else None
+    if code == 0:
+        msg = f"store-rig launch: run complete [composed], {plan.duration:g} s of samples, {wall:.1f} s wall"
+        if run_wall:
+            msg += f" ({run_wall:.2f} s from the first block, {plan.duration / run_wall:.1f}x real time)"
+        print(msg, file=out)
+    return RunResult(code, completed, interrupted, wall, run_wall, blocks, plan.bag, plan.run_dir,
+                     {n.get_name(): getattr(n, "exit_code", 0) for n in nodes})
