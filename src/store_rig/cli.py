@@ -18,6 +18,9 @@ from .errors import UserError
 COMMANDS = [
     "flutter",
     "launch",
+    "record",
+    "play",
+    "info",
 ]
 
 

@@ -1,0 +1,74 @@
+"""``store-rig record``: run the recorder node in this process until Ctrl-C (or --duration).
+
+With ``--config RUN.yaml`` the run file is validated first (a bad file stops here, exit 2),
+its validated tree is stored in the bag (``store_rig.run_config``) and its ``run.mode``,
+``run.bag`` and ``run.topics`` are the defaults of ``--mode``, ``-o`` and ``--topics``.
+On exit the bag's ``info`` report is printed.
+"""
+from __future__ import annotations
+
+import os
+import time
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "record", help="record topics to a rosbag2-compatible MCAP bag",
+        description="Record topics (all discovered by default) to a bag folder until Ctrl-C, "
+                    "SIGTERM or --duration; the bag is closed and indexed on exit.")
+    p.add_argument("-o", "--output", help="bag folder to create (default: run.bag of --config, "
+                                          "else bags/recording_<date>_<time>)")
+    p.add_argument("-t", "--topics", nargs="+", metavar="TOPIC", help="topics to record (default: all)")
+    p.add_argument("--exclude", nargs="+", metavar="TOPIC",
+                   help="topics not recorded when recording all (default: /rosout /parameter_events)")
+    p.add_argument("--mode", choices=("real_time", "sim_time"),
+                   help="sim_time: reliable streams, lockstep participant, use_sim_time (default: "
+                        "run.mode of --config, else real_time)")
+    p.add_argument("--config", metavar="RUN.yaml", help="run configuration to validate and store in the bag")
+    p.add_argument("--duration", type=float, default=0.0, metavar="S",
+                   help="stop after S seconds of wall time (default: until Ctrl-C)")
+    p.add_argument("--chunk-size", type=int, default=256 * 1024, metavar="BYTES")
+    p.add_argument("--flush-period", type=float, default=0.5, metavar="S",
+                   help="close a chunk at least this often (bounds the loss on a crash)")
+    p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing bag folder")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..errors import UserError
+
+    run_config_text = None
+    overrides: dict = {}
+    mode, bag, topics = args.mode, args.output, args.topics
+    if args.config:
+        from ..config import dump_yaml, load_run
+
+        cfg = load_run(args.config)
+        run_config_text = dump_yaml(cfg)
+        mode = mode or cfg["run"]["mode"]
+        bag = bag or cfg["run"]["bag"] or os.path.join("bags", cfg["run"]["name"])
+        topics = topics or list(cfg["run"]["topics"] or [])
+    mode = mode or "real_time"
+    bag = bag or os.path.join("bags", time.strftime("recording_%Y%m%d_%H%M%S"))
+    if args.duration < 0:
+        raise UserError(f"--duration {args.duration}: must be >= 0")
+    overrides.update({"bag": bag, "mode": mode, "duration": float(args.duration),
+                      "chunk_size": int(args.chunk_size), "flush_period": float(args.flush_period),
+                      "compression": args.compression, "overwrite": bool(args.overwrite)})
+    if topics:
+        overrides["topics"] = list(topics)
+    if args.exclude:
+        overrides["exclude_topics"] = list(args.exclude)
+    if mode == "sim_time":
+        overrides["use_sim_time"] = True
+    from ..nodes.recorder import run as run_recorder
+
+    rc = run_recorder(overrides, run_config_text, args=[])
+    if rc == 2:
+        return 2
+    from ..bag.info import bag_info, format_info
+
+    if os.path.isdir(bag):
+        print(format_info(bag_info(bag)))
+    return rc

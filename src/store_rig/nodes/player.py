@@ -1,0 +1,308 @@
+"""``player`` node: replays a bag onto its topics, publishing ``/clock``.
+
+Each recorded topic is published with the recorded QoS (reliability and durability of its
+publishers' offers when they agree, else reliable/volatile; history keep-last ``qos_depth``)
+and the recorded CDR bytes (``publisher.publish(bytes)``: nothing is re-serialized), with
+the message class imported from the type name (``pkg/msg/Name`` -> ``pkg.msg.Name``).
+Messages go out in log-time order:
+
+- ``rate > 0``: at the recorded timing scaled by ``rate`` (1.0 = as recorded, 2.0 = twice as
+  fast), paced on the wall clock from the first message;
+- ``rate == 0``: as fast as possible.
+
+``/clock`` (rosgraph_msgs/Clock, reliable) carries each message's recorded log time just
+before the first message with that time, so nodes with ``use_sim_time`` follow the replay;
+it is monotonic.  The recorded ``/clock`` itself is not replayed (``exclude_topics``).
+
+As fast as possible, a slow subscriber would lose messages (a reliable keep-last writer
+overwrites what its reader has not taken).  Two remedies:
+
+- ``lockstep_participants``: the player is the lockstep time master
+  (:class:`store_rig.ros.lockstep.LockstepMaster`): the k-th message (0-based) of every
+  lockstep topic is published only when every participant has acknowledged more than
+  ``k - lockstep_window`` blocks, so no queue holds more than ``lockstep_window`` messages
+  per topic.  Participants count blocks as messages of those topics (the recorder does).
+  This guarantees no loss however slow the participants are.
+- ``throttle_acks``: after each message, wait until every reliable subscriber has
+  acknowledged it (``wait_for_all_acked``).  This paces the player to the subscribers'
+  reception, not to their processing: it stops writer-side overwrites, but a subscriber whose
+  callback is slower than the player can still overflow its own queue.  Use lockstep when
+  nothing may be lost.
+
+``wait_for_subscribers`` (count per topic) delays the start until the subscribers are
+matched, since a volatile topic's messages published before matching are not delivered.
+The node exits when the bag is done (after the last messages are acknowledged).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+
+import rclpy
+from rclpy.duration import Duration
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+
+from ..bag import qos as qosmod
+from ..bag.reader import BagReader, ros_message_class
+from ..errors import UserError
+from ..ros import topics as T
+
+DEFAULT_EXCLUDE = [T.CLOCK, T.LOCKSTEP_ACK, "/rosout", "/parameter_events"]
+
+
+def _descr(text, ptype, *, fmin=None, fmax=None, imin=None, imax=None):
+    d = ParameterDescriptor(description=text, type=ptype, read_only=True)
+    if fmin is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
+    if imin is not None:
+        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
+    return d
+
+
+PARAMETERS = {
+    "bag": ("", _descr("bag folder (or .mcap file) to replay", ParameterType.PARAMETER_STRING)),
+    "rate": (1.0, _descr("playback speed factor on recorded timing; 0: as fast as possible",
+                         ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=1000.0)),
+    "topics": ([], _descr("topics to replay; empty: all recorded (minus exclude_topics)",
+                          ParameterType.PARAMETER_STRING_ARRAY)),
+    "exclude_topics": (DEFAULT_EXCLUDE, _descr("recorded topics not replayed",
+                                               ParameterType.PARAMETER_STRING_ARRAY)),
+    "clock": (True, _descr("publish /clock from the recorded log times", ParameterType.PARAMETER_BOOL)),
+    "qos_depth": (T.LOCKSTEP_DEPTH, _descr("keep-last depth of the replay publishers",
+                                           ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
+    "delay": (0.0, _descr("s (wall) to wait after creating the publishers, before the first message",
+                          ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
+    "wait_for_subscribers": (0, _descr("before starting, wait until every replayed topic has at "
+                                       "least this many matched subscriptions",
+                                       ParameterType.PARAMETER_INTEGER, imin=0, imax=1000)),
+    "wait_timeout": (30.0, _descr("s (wall): give up waiting for subscribers/participants (error)",
+                                  ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
+    "lockstep_participants": ([], _descr("node names (fully qualified) the player waits for as "
+                                         "lockstep master; empty: no lockstep",
+                                         ParameterType.PARAMETER_STRING_ARRAY)),
+    "lockstep_topics": (list(T.STREAM_TOPICS), _descr("topics gated by lockstep",
+                                                      ParameterType.PARAMETER_STRING_ARRAY)),
+    "lockstep_window": (8, _descr("messages per topic a participant may lag behind",
+                                  ParameterType.PARAMETER_INTEGER, imin=1, imax=T.LOCKSTEP_DEPTH)),
+    "lockstep_timeout": (30.0, _descr("s (wall) without lockstep progress before the player warns "
+                                      "and stops waiting (0: wait forever)",
+                                      ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
+    "throttle_acks": (False, _descr("after each message wait until reliable subscribers acknowledged it",
+                                    ParameterType.PARAMETER_BOOL)),
+}
+
+
+class Player(Node):
+    """Bag replay (see module docstring)."""
+
+    def __init__(self, overrides: dict | None = None, **kwargs):
+        params = [Parameter(k, Parameter.Type.STRING_ARRAY, list(v)) if isinstance(v, (list, tuple))
+                  else Parameter(k, value=v) for k, v in (overrides or {}).items()]
+        super().__init__("player", parameter_overrides=params, **kwargs)
+        for name, (default, descr) in PARAMETERS.items():
+            if isinstance(default, list) and not default:
+                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descr)
+            else:
+                self.declare_parameter(name, default, descr)
+        p = {name: self.get_parameter_or(name, Parameter(name, Parameter.Type.STRING_ARRAY, [])).value
+             for name in PARAMETERS}
+        for k in ("topics", "exclude_topics", "lockstep_participants", "lockstep_topics"):
+            p[k] = list(p[k] or [])
+        if not p["bag"]:
+            raise UserError("player parameter bag: no bag given")
+        self.p = p
+        self.reader = BagReader(p["bag"])
+        if self.reader.truncated:
+            self.get_logger().warn(f"{p['bag']} is truncated ({self.reader.problem}); replaying the "
+                                   f"{self.reader.message_count} messages of its complete chunks")
+        recorded = self.reader.topics
+        if p["topics"]:
+            missing = [t for t in p["topics"] if t not in recorded]
+            if missing:
+                raise UserError(f"player parameter topics: not in {p['bag']}: {', '.join(missing)}")
+            chosen = list(p["topics"])
+        else:
+            chosen = [t for t in recorded if t not in p["exclude_topics"]]
+        self.pubs: dict = {}
+        self.totals: dict = {}
+        for topic in chosen:
+            info = recorded[topic]
+            try:
+                cls = ros_message_class(info.type)
+            except UserError as exc:
+                self.get_logger().warn(f"{topic}: not replayed: {exc}")
+                continue
+            pol = qosmod.playback_policies(info.offered_qos)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=int(p["qos_depth"]),
+                reliability=(ReliabilityPolicy.BEST_EFFORT if pol["reliability"] == "best_effort"
+                             else ReliabilityPolicy.RELIABLE),
+                durability=(DurabilityPolicy.TRANSIENT_LOCAL if pol["durability"] == "transient_local"
+                            else DurabilityPolicy.VOLATILE))
+            self.pubs[topic] = self.create_publisher(cls, topic, qos)
+            self.totals[topic] = info.count
+        if not self.pubs:
+            raise UserError(f"{p['bag']}: nothing to replay (topics {chosen or 'none'})")
+        self.clock_pub = self.create_publisher(Clock, T.CLOCK, T.CLOCK_QOS) if p["clock"] else None
+        self.master = None
+        self.gated = [t for t in p["lockstep_topics"] if t in self.pubs]
+        if p["lockstep_participants"]:
+            from ..ros.lockstep import LockstepMaster
+
+            if not self.gated:
+                raise UserError("player: lockstep_participants given but none of lockstep_topics "
+                                f"({', '.join(p['lockstep_topics'])}) is replayed")
+            self.master = LockstepMaster(self, p["lockstep_participants"], int(p["lockstep_window"]))
+        self.published = 0
+        self.clock_ticks = 0
+        self.stop_reason: str | None = None
+        self.last_clock: int | None = None
+
+    # ------------------------------------------------------------------ helpers
+    def _spin_until(self, executor, done, timeout: float | None, step: float = 0.01) -> bool:
+        """Spin until ``done()`` or ``timeout`` (s, None: forever) or a stop signal."""
+        t_end = None if timeout is None else time.monotonic() + timeout
+        while not done():
+            if self.stop_reason:
+                return False
+            if t_end is not None and time.monotonic() >= t_end:
+                return False
+            executor.spin_once(timeout_sec=step)
+        return True
+
+    def _publish_clock(self, ns: int) -> None:
+        if self.clock_pub is None or (self.last_clock is not None and ns <= self.last_clock):
+            return
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(int(ns), 1_000_000_000)
+        self.clock_pub.publish(msg)
+        self.last_clock = ns
+        self.clock_ticks += 1
+
+    # --------------------------------------------------------------------- play
+    def play(self, executor) -> int:
+        p = self.p
+        log = self.get_logger()
+        need = int(p["wait_for_subscribers"])
+        t_wait = time.monotonic()
+        if need and not self._spin_until(
+                executor, lambda: all(pub.get_subscription_count() >= need for pub in self.pubs.values()),
+                float(p["wait_timeout"]) or None):
+            if self.stop_reason:
+                return 130
+            short = [t for t, pub in self.pubs.items() if pub.get_subscription_count() < need]
+            raise UserError(f"player: after {p['wait_timeout']} s, fewer than {need} subscribers on "
+                            + ", ".join(short))
+        if need:
+            log.info(f"subscribers matched after {time.monotonic() - t_wait:.2f} s")
+        if self.master is not None and not self._spin_until(
+                executor, lambda: self.master.ready, float(p["wait_timeout"]) or None):
+            if self.stop_reason:
+                return 130
+            raise UserError("player: no lockstep acknowledgement from "
+                            + ", ".join(self.master.missing()) + f" within {p['wait_timeout']} s")
+        if p["delay"] > 0:
+            self._spin_until(executor, lambda: False, float(p["delay"]))
+        rate = float(p["rate"])
+        ordinal = {t: 0 for t in self.gated}
+        t0_log = wall0 = None
+        window_timeout = float(p["lockstep_timeout"]) or None
+        log.info(f"replaying {self.reader.message_count} messages from {p['bag']} "
+                 f"({'as fast as possible' if rate == 0 else f'rate {rate:g}'}"
+                 f"{', lockstep' if self.master else ''})")
+        t_start = time.monotonic()
+        for m in self.reader.messages(topics=list(self.pubs)):
+            if self.stop_reason:
+                break
+            if self.master is not None and m.topic in ordinal:
+                k = ordinal[m.topic]
+                if not self.master.may_publish(k):
+                    ok = self._spin_until(executor, lambda: self.master.may_publish(k), window_timeout,
+                                          step=0.005)
+                    if not ok and not self.stop_reason:
+                        log.warn(f"lockstep: no progress for {window_timeout} s at {m.topic} message {k} "
+                                 f"(acks {self.master.participants}); continuing without waiting")
+                        window_timeout = 0.0
+                ordinal[m.topic] = k + 1
+            if rate > 0:
+                if t0_log is None:
+                    t0_log, wall0 = m.log_time, time.monotonic()
+                target = wall0 + (m.log_time - t0_log) * 1e-9 / rate
+                while not self.stop_reason:
+                    left = target - time.monotonic()
+                    if left <= 0:
+                        break
+                    executor.spin_once(timeout_sec=min(left, 0.05))
+            if self.stop_reason:
+                break
+            self._publish_clock(m.log_time)
+            pub = self.pubs[m.topic]
+            pub.publish(m.data)
+            self.published += 1
+            if p["throttle_acks"]:
+                pub.wait_for_all_acked(Duration(seconds=5.0))
+            if self.master is not None:
+                executor.spin_once(timeout_sec=0.0)
+        elapsed = time.monotonic() - t_start
+        # let reliable subscribers receive the tail before the publishers go away
+        for pub in list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else []):
+            try:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+            except Exception:  # best-effort publishers have nothing to wait for
+                pass
+        if self.master is not None and not self.stop_reason and self.gated:
+            blocks = min(self.totals[t] for t in self.gated)
+            self._spin_until(executor, lambda: self.master.all_done(blocks), window_timeout or 5.0)
+        print(f"player: published {self.published} messages on {len(self.pubs)} topics in "
+              f"{elapsed:.3f} s; /clock ticks {self.clock_ticks}"
+              f"{'; interrupted (' + self.stop_reason + ')' if self.stop_reason else ''}", flush=True)
+        return 130 if self.stop_reason else 0
+
+
+def run(overrides: dict | None = None, args=None) -> int:
+    """Replay in this process; returns the exit code (0 done, 2 bad input, 130 interrupted)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    old = {}
+    try:
+        try:
+            node = Player(overrides)
+        except UserError as exc:
+            print(f"player: error: {exc}", file=sys.stderr)
+            return 2
+
+        def on_signal(signum, frame):
+            node.stop_reason = signal.Signals(signum).name
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            return node.play(executor)
+        except UserError as exc:
+            print(f"player: error: {exc}", file=sys.stderr)
+            return 2
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def main(args=None) -> int:
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return run(args=args if args is not None else sys.argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

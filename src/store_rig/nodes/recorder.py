@@ -1,0 +1,384 @@
+"""``recorder`` node: writes the suite's topics to a rosbag2-compatible MCAP bag.
+
+Generic: it subscribes with ``raw=True`` and stores the CDR bytes exactly as received (never
+re-serialized), to the configured topics or, when ``topics`` is empty, to every topic it
+discovers (minus ``exclude_topics``), polling the graph every ``discovery_period``.
+The offered QoS of every publisher is recorded (MCAP channel user data and metadata.yaml).
+
+Timing: ``log_time`` is the node clock at reception (sim time with ``use_sim_time``, as
+rosbag2 does), ``publish_time`` the publisher's source timestamp; the MCAP ``sequence`` is
+the publication sequence number, whose gaps (single-publisher topics) are counted as
+dropped messages and reported on /diagnostics.
+
+Crash safety: chunks are closed every ``flush_period`` seconds (wall) or at ``chunk_size``
+bytes, whichever comes first, and metadata.yaml is refreshed at every flush, so a SIGKILL
+loses at most about ``flush_period`` of data; ``store-rig info`` reads such a file up to
+its last complete chunk.  SIGINT/SIGTERM: the queued messages are drained, the bag is closed
+(summary, indexes, footer, final metadata.yaml) and the node exits 0.
+
+Deterministic mode (``mode: sim_time``): stream topics are subscribed with
+``topics.stream_qos(True)`` and the node is a lockstep participant: it acknowledges
+``blocks_done = min`` over the lockstep stream topics present in the run of messages
+received, so the time master never runs ahead of what is on disk.  It only starts
+acknowledging once its subscriptions to those topics are matched with their publishers
+(or after ``lockstep_start_timeout`` with the topics found by then).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..bag import qos as qosmod
+from ..bag.reader import ros_message_class
+from ..bag.writer import COMPRESSION, BagWriter
+from ..errors import UserError
+from ..ros import topics as T
+
+DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
+
+
+def _descr(text: str, ptype: int, *, fmin=None, fmax=None, imin=None, imax=None,
+           read_only: bool = True) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=text, type=ptype, read_only=read_only)
+    if fmin is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
+    if imin is not None:
+        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
+    return d
+
+
+PARAMETERS = {
+    # name: (default, descriptor)
+    "bag": ("", _descr("bag folder to create (metadata.yaml + .mcap); empty: bags/recording_<date>_<time>",
+                       ParameterType.PARAMETER_STRING)),
+    "topics": ([], _descr("topics to record; empty: every topic discovered (minus exclude_topics)",
+                          ParameterType.PARAMETER_STRING_ARRAY)),
+    "exclude_topics": (DEFAULT_EXCLUDE, _descr("topics never recorded when recording all",
+                                               ParameterType.PARAMETER_STRING_ARRAY)),
+    "mode": ("real_time", _descr("real_time: sensor-data QoS on streams; sim_time: reliable streams "
+                                 "and lockstep participation", ParameterType.PARAMETER_STRING)),
+    "lockstep_topics": (list(T.STREAM_TOPICS), _descr(
+        "stream topics whose minimum message count is acknowledged as blocks_done (sim_time)",
+        ParameterType.PARAMETER_STRING_ARRAY)),
+    "lockstep_start_timeout": (5.0, _descr(
+        "s (wall): how long to wait for every lockstep topic's publisher before acknowledging "
+        "with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
+    "chunk_size": (256 * 1024, _descr("bytes of uncompressed messages per MCAP chunk",
+                                      ParameterType.PARAMETER_INTEGER, imin=1024, imax=64 * 2**20)),
+    "flush_period": (0.5, _descr("s (wall): close the open chunk and refresh metadata.yaml this often; "
+                                 "bounds what a SIGKILL loses", ParameterType.PARAMETER_DOUBLE,
+                                 fmin=0.05, fmax=60.0)),
+    "compression": ("zstd", _descr("chunk compression: zstd, lz4 or none", ParameterType.PARAMETER_STRING)),
+    "queue_depth": (T.LOCKSTEP_DEPTH, _descr("history depth of non-stream subscriptions",
+                                             ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
+    "discovery_period": (0.2, _descr("s (wall) between graph polls for new topics/publishers",
+                                     ParameterType.PARAMETER_DOUBLE, fmin=0.01, fmax=10.0)),
+    "diagnostics_period": (1.0, _descr("s (wall) between /diagnostics reports",
+                                       ParameterType.PARAMETER_DOUBLE, fmin=0.1, fmax=60.0)),
+    "run_config": ("", _descr("path of a run-configuration YAML stored in the bag as "
+                              "store_rig.run_config (empty: none)", ParameterType.PARAMETER_STRING)),
+    "overwrite": (False, _descr("replace an existing bag at `bag`", ParameterType.PARAMETER_BOOL)),
+    "duration": (0.0, _descr("s (wall): stop and close after this long; 0: until SIGINT/SIGTERM",
+                             ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=1e7)),
+}
+
+
+def _steady() -> Clock:
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+class Recorder(Node):
+    """Generic bag recorder (see module docstring)."""
+
+    def __init__(self, overrides: dict | None = None, run_config_text: str | None = None, **kwargs):
+        params = [Parameter(k, Parameter.Type.STRING_ARRAY, list(v)) if isinstance(v, (list, tuple))
+                  else Parameter(k, value=v) for k, v in (overrides or {}).items()]
+        super().__init__("recorder", parameter_overrides=params, **kwargs)
+        for name, (default, descr) in PARAMETERS.items():
+            if isinstance(default, list) and not default:
+                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descr)
+            else:
+                self.declare_parameter(name, default, descr)
+        p = {name: self.get_parameter_or(name, Parameter(name, Parameter.Type.STRING_ARRAY, [])).value
+             for name in PARAMETERS}
+        p["topics"] = list(p["topics"] or [])
+        p["exclude_topics"] = list(p["exclude_topics"] or [])
+        p["lockstep_topics"] = list(p["lockstep_topics"] or [])
+        if p["mode"] not in ("real_time", "sim_time"):
+            raise UserError(f"recorder parameter mode: {p['mode']!r} is not real_time or sim_time")
+        if p["compression"] not in COMPRESSION:
+            raise UserError(f"recorder parameter compression: {p['compression']!r} is not one of "
+                            f"{sorted(COMPRESSION)}")
+        self.p = p
+        self.deterministic = p["mode"] == "sim_time"
+        bag = p["bag"] or os.path.join("bags", time.strftime("recording_%Y%m%d_%H%M%S"))
+        if run_config_text is None and p["run_config"]:
+            try:
+                with open(p["run_config"], encoding="utf-8") as f:
+                    run_config_text = f.read()
+            except OSError as exc:
+                raise UserError(f"recorder parameter run_config: cannot read {p['run_config']}: "
+                                f"{exc.strerror}") from None
+        self.writer = BagWriter(bag, chunk_size=int(p["chunk_size"]), compression=p["compression"],
+                                run_config=run_config_text, overwrite=bool(p["overwrite"]))
+        self.bag_path = str(self.writer.path)
+        self._subs: dict = {}              # topic -> Subscription
+        self._types: dict = {}             # topic -> type
+        self._counts: dict = {}            # topic -> messages received
+        self._last_seq: dict = {}          # topic -> last publication sequence number
+        self.gaps = 0
+        self.failed: str | None = None
+        self._warned: set = set()
+        self._participant = None
+        self._lockstep_present: list[str] = []
+        self._t_start = time.monotonic()
+        self._diag_prev = (time.monotonic(), 0, 0)
+        self.diag_pub = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, 10)
+        steady = _steady()
+        self.create_timer(float(p["discovery_period"]), self._discover, clock=steady)
+        self.create_timer(float(p["flush_period"]), self._flush, clock=steady)
+        self.create_timer(float(p["diagnostics_period"]), self._diagnostics, clock=steady)
+        self.get_logger().info(f"recording to {self.bag_path} (mode {p['mode']}, "
+                               f"{'topics ' + ', '.join(p['topics']) if p['topics'] else 'all topics'})")
+        self._discover()
+
+    # -------------------------------------------------------------- discovery
+    def _wanted(self, topic: str) -> bool:
+        if self.p["topics"]:
+            return topic in self.p["topics"]
+        return topic not in self.p["exclude_topics"]
+
+    def _offers(self, topic: str) -> list:
+        return [qosmod.from_profile(e.qos_profile) for e in self.get_publishers_info_by_topic(topic)]
+
+    def _type_hash(self, topic: str) -> str:
+        for e in self.get_publishers_info_by_topic(topic):
+            h = getattr(e, "topic_type_hash", None)
+            if h is not None:
+                return str(h)
+        return ""
+
+    def _sub_qos(self, topic: str, offers: list) -> QoSProfile:
+        best_effort = any(o["reliability"] == "best_effort" for o in offers)
+        if topic in T.STREAM_TOPICS or topic in self.p["lockstep_topics"]:
+            if self.deterministic and best_effort:
+                self._warn(f"{topic}: a publisher offers best_effort in sim_time mode; "
+                           "subscribing best_effort, messages may be lost")
+                return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=T.LOCKSTEP_DEPTH,
+                                  reliability=ReliabilityPolicy.BEST_EFFORT)
+            return T.stream_qos(self.deterministic)
+        transient = bool(offers) and all(o["durability"] == "transient_local" for o in offers)
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=int(self.p["queue_depth"]),
+            reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
+
+    def _discover(self) -> None:
+        if self.failed:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if not self._wanted(topic):
+                continue
+            if topic in self._subs:
+                offers = self._offers(topic)
+                if offers:
+                    self.writer.update_qos(topic, offers)
+                continue
+            if len(types) != 1:
+                self._warn(f"{topic}: several types {types}; recording {types[0]}")
+            type_name = types[0]
+            try:
+                cls = ros_message_class(type_name)
+                offers = self._offers(topic)
+                self.writer.add_topic(topic, type_name, offers, self._type_hash(topic))
+            except UserError as exc:
+                self._warn(f"{topic}: not recorded: {exc}")
+                continue
+            self._types[topic] = type_name
+            self._counts[topic] = 0
+            self._subs[topic] = self.create_subscription(
+                cls, topic, self._callback_for(topic), self._sub_qos(topic, offers), raw=True)
+            self.get_logger().info(f"recording {topic} [{type_name}]")
+        if self.deterministic and self._participant is None:
+            self._maybe_start_lockstep()
+
+    def _maybe_start_lockstep(self) -> None:
+        from ..ros.lockstep import LockstepParticipant
+
+        wanted = [t for t in self.p["lockstep_topics"] if self._wanted(t)]
+        present = [t for t in wanted if t in self._subs]
+        matched = all(self._subs[t].get_publisher_count() > 0 for t in present)
+        waited = time.monotonic() - self._t_start
+        if not present or not matched:
+            return
+        if len(present) < len(wanted) and waited < float(self.p["lockstep_start_timeout"]):
+            return
+        if len(present) < len(wanted):
+            self.get_logger().warn("lockstep without " + ", ".join(sorted(set(wanted) - set(present)))
+                                   + f" (no publisher after {waited:.1f} s)")
+        self._lockstep_present = present
+        self._participant = LockstepParticipant(self)
+        self._ack()
+        self.get_logger().info("lockstep participant on " + ", ".join(present))
+
+    # --------------------------------------------------------------- messages
+    def _callback_for(self, topic: str):
+        def callback(data, info):
+            self._on_message(topic, data, info)
+        return callback
+
+    def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        if self.failed:
+            return
+        seq = info.get("publication_sequence_number") if info else None
+        if seq is not None:
+            last = self._last_seq.get(topic)
+            if last is not None and seq > last + 1:
+                self.gaps += seq - last - 1
+            self._last_seq[topic] = seq
+        try:
+            self.writer.write(topic, data, self.get_clock().now().nanoseconds,
+                              info.get("source_timestamp") if info else None, seq or 0)
+        except Exception as exc:  # disk full, closed file: stop cleanly, say why
+            self.failed = f"writing {topic} to {self.bag_path}: {exc}"
+            self.get_logger().error(self.failed)
+            return
+        self._counts[topic] += 1
+        if self._participant is not None and topic in self._lockstep_present:
+            self._ack()
+
+    def _ack(self) -> None:
+        self._participant.done(min(self._counts[t] for t in self._lockstep_present))
+
+    @property
+    def received(self) -> int:
+        return sum(self._counts.values())
+
+    # ------------------------------------------------------------------ timers
+    def _flush(self) -> None:
+        if self.failed:
+            return
+        try:
+            self.writer.flush()
+        except Exception as exc:
+            self.failed = f"flushing {self.bag_path}: {exc}"
+            self.get_logger().error(self.failed)
+
+    def _diagnostics(self) -> None:
+        now = time.monotonic()
+        t0, n0, b0 = self._diag_prev
+        n, b = self.received, self.writer.bytes_in
+        dt = max(now - t0, 1e-9)
+        self._diag_prev = (now, n, b)
+        st = DiagnosticStatus()
+        st.name = f"{self.get_fully_qualified_name()}: bag"
+        st.hardware_id = self.bag_path
+        if self.failed:
+            st.level, st.message = DiagnosticStatus.ERROR, self.failed
+        elif self.gaps:
+            st.level, st.message = DiagnosticStatus.WARN, f"{self.gaps} messages lost upstream (sequence gaps)"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "recording"
+        vals = {"messages_written": n, "rate_msgs_per_s": f"{(n - n0) / dt:.1f}",
+                "rate_MB_per_s": f"{(b - b0) / dt / 1e6:.3f}", "bytes_written": b,
+                "dropped_sequence_gaps": self.gaps, "topics": len(self._subs),
+                "blocks_done": self._participant.blocks_done if self._participant else -1}
+        vals.update({f"count {t}": c for t, c in self._counts.items()})
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [st]
+        self.diag_pub.publish(msg)
+
+    def _warn(self, text: str) -> None:
+        if text not in self._warned:
+            self._warned.add(text)
+            self.get_logger().warn(text)
+
+    # ------------------------------------------------------------------- close
+    def close(self) -> None:
+        """Close the bag (summary, indexes, final metadata.yaml); idempotent."""
+        if not self.writer.closed:
+            self.writer.close()
+            per_topic = ", ".join(f"{t}={c}" for t, c in self._counts.items())
+            # one parseable line on stdout, also for tests and the launcher
+            print(f"recorder: closed {self.bag_path}: {self.received} messages received and written"
+                  f" ({per_topic}); sequence gaps {self.gaps}", flush=True)
+
+
+def spin_until_stopped(node: Recorder, executor, duration: float = 0.0) -> str:
+    """Spin ``node`` until SIGINT/SIGTERM, ``duration`` (s, wall) or a write failure; then drain.
+
+    Returns the reason it stopped.
+    """
+    reason = []
+
+    def on_signal(signum, frame):
+        reason.append(signal.Signals(signum).name)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        t_end = time.monotonic() + duration if duration > 0 else None
+        while not reason and not node.failed and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+            if t_end is not None and time.monotonic() >= t_end:
+                reason.append("duration")
+        # drain what DDS has already delivered: until 50 ms pass with nothing new (max 0.5 s)
+        t_stop = time.monotonic() + 0.5
+        quiet_since, seen = time.monotonic(), node.received
+        while time.monotonic() < t_stop and time.monotonic() - quiet_since < 0.05 and not node.failed:
+            executor.spin_once(timeout_sec=0.01)
+            if node.received != seen:
+                seen, quiet_since = node.received, time.monotonic()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    return reason[0] if reason else ("failed" if node.failed else "shutdown")
+
+
+def run(overrides: dict | None = None, run_config_text: str | None = None, args=None) -> int:
+    """Run a recorder in this process until stopped; returns the exit code."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        try:
+            node = Recorder(overrides, run_config_text)
+        except UserError as exc:
+            print(f"recorder: error: {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        why = spin_until_stopped(node, executor, float(node.p["duration"]))
+        node.get_logger().info(f"stopping ({why})")
+        node.close()
+        return 1 if node.failed else 0
+    finally:
+        if node is not None:
+            try:
+                node.close()
+            except Exception as exc:  # report, keep shutting down
+                print(f"recorder: error closing bag: {exc}", file=sys.stderr)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def main(args=None) -> int:
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return run(args=args if args is not None else sys.argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
