@@ -17,6 +17,7 @@ from .errors import UserError
 #: subcommand modules under store_rig.commands, in the order shown by --help
 COMMANDS = [
     "flutter",
+    "sweep",
     "launch",
     "record",
     "play",
