@@ -89,7 +89,7 @@ def measure_window(phi_deg: np.ndarray, dt: float) -> dict:
     Returns mean_deg, max_deg, min_deg, amplitude_peak_deg = (max - min)/2, amplitude_rms_deg
     (about the mean), frequency_hz (Welch PSD peak, parabolic interpolation; NaN if the
     record is flat), growth_rate (1/s, slope of log peak height against time; NaN with
-    fewer than 3 peaks).
+    fewer than 3 cycles; the envelope is half the rise from each trough to the next peak).
     """
     from scipy.signal import find_peaks, welch
 
@@ -111,10 +111,20 @@ def measure_window(phi_deg: np.ndarray, dt: float) -> dict:
         out["frequency_hz"] = float(f[k] + shift * (f[1] - f[0]))
     else:
         out["frequency_hz"] = float(f[k])
-    pk, _ = find_peaks(xc)
-    pk = pk[xc[pk] > 0]
-    if len(pk) >= 3:
-        out["growth_rate"] = float(np.polyfit(pk * dt, np.log(xc[pk]), 1)[0])
+    # envelope from half the rise of each trough-to-peak pair: independent of the window mean
+    pk, _ = find_peaks(x)
+    tr, _ = find_peaks(-x)
+    pairs = []
+    for p in pk:
+        before = tr[tr < p]
+        if len(before):
+            q = before[-1]
+            a = 0.5 * (x[p] - x[q])
+            if a > 0:
+                pairs.append((0.5 * (p + q) * dt, a))
+    if len(pairs) >= 3:
+        tt, aa = np.array(pairs).T
+        out["growth_rate"] = float(np.polyfit(tt, np.log(aa), 1)[0])
     return out
 
 
