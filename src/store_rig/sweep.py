@@ -110,7 +110,7 @@ def _connect(scheduler: str):
     except ImportError as exc:   # pragma: no cover - dask is in requirements.txt
         raise UserError(f"--scheduler needs dask[distributed]: {exc}") from None
     try:
-        return Client(scheduler, timeout=10, set_as_default=False)
+        return Client(scheduler, timeout=10)
     except (OSError, TimeoutError) as exc:
         raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
 
@@ -124,7 +124,7 @@ def _run_dask(branches, scheduler, results, bar) -> None:
         index = {f.key: i for i, f in enumerate(futs)}
         for f in as_completed(futs):
             i = index[f.key]
-            results[i] = f.result()
+            results[i] = client.gather(f)
             bar.update(branches[i].n_points)
     finally:
         client.close()
