@@ -117,8 +117,10 @@ class BagWriter:
                   type_hash: str = "", schema_text: str | None = None) -> int:
         """Register a topic (idempotent for the same type); returns its channel id.
 
-        ``offered_qos`` is a list of profile dicts (:mod:`store_rig.bag.qos`); ``schema_text``
-        defaults to the complete definition found on AMENT_PREFIX_PATH.
+        ``offered_qos`` is a list of profile dicts (:mod:`store_rig.bag.qos`), fixed from now
+        on: metadata.yaml repeats the channel's list exactly (rosbags pairs them by it).
+        ``type_hash`` (RIHS01_...) must be the type's real hash or empty (rosbags checks it).
+        ``schema_text`` defaults to the complete definition found on AMENT_PREFIX_PATH.
         """
         type_name = full_type(type_name)
         if name in self._topics:
@@ -136,11 +138,6 @@ class BagWriter:
             metadata={"offered_qos_profiles": qosmod.dump(offered), "topic_type_hash": type_hash or ""})
         self._topics[name] = _Topic(name, type_name, channel_id, offered, type_hash or "")
         return channel_id
-
-    def update_qos(self, name: str, offered_qos: list) -> None:
-        """Add offers of publishers that appeared later (metadata.yaml only)."""
-        topic = self._topics[name]
-        topic.qos = qosmod.dedupe(topic.qos + list(offered_qos))
 
     # ---------------------------------------------------------------- messages
     def write(self, topic: str, data: bytes, log_time: int, publish_time: int | None = None,

@@ -2,7 +2,8 @@
 
 With ``--config RUN.yaml`` the run file is validated first (a bad file stops here, exit 2),
 its validated tree is stored in the bag (``store_rig.run_config``) and its ``run.mode``,
-``run.bag`` and ``run.topics`` are the defaults of ``--mode``, ``-o`` and ``--topics``.
+``run.bag`` and ``run.topics`` are the defaults of ``--mode``, ``-o`` and ``--topics``; in
+sim_time mode the recorder is a lockstep participant on the streams that run publishes.
 On exit the bag's ``info`` report is printed.
 """
 from __future__ import annotations
@@ -38,17 +39,16 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     from ..errors import UserError
 
-    run_config_text = None
     overrides: dict = {}
-    mode, bag, topics = args.mode, args.output, args.topics
+    mode, bag = args.mode, args.output
     if args.config:
-        from ..config import dump_yaml, load_run
+        from ..config import load_run
 
-        cfg = load_run(args.config)
-        run_config_text = dump_yaml(cfg)
+        cfg = load_run(args.config)           # a bad run file stops here (exit 2), nothing made
+        overrides["run_config"] = os.path.abspath(args.config)
         mode = mode or cfg["run"]["mode"]
-        bag = bag or cfg["run"]["bag"] or os.path.join("bags", cfg["run"]["name"])
-        topics = topics or list(cfg["run"]["topics"] or [])
+        bag = bag or cfg["run"]["bag"] or os.path.join(
+            "bags", f"{cfg['run']['name']}_{time.strftime('%Y%m%d_%H%M%S')}")
     mode = mode or "real_time"
     bag = bag or os.path.join("bags", time.strftime("recording_%Y%m%d_%H%M%S"))
     if args.duration < 0:
@@ -56,15 +56,15 @@ def run(args) -> int:
     overrides.update({"bag": bag, "mode": mode, "duration": float(args.duration),
                       "chunk_size": int(args.chunk_size), "flush_period": float(args.flush_period),
                       "compression": args.compression, "overwrite": bool(args.overwrite)})
-    if topics:
-        overrides["topics"] = list(topics)
+    if args.topics:
+        overrides["topics"] = list(args.topics)
     if args.exclude:
         overrides["exclude_topics"] = list(args.exclude)
     if mode == "sim_time":
         overrides["use_sim_time"] = True
     from ..nodes.recorder import run as run_recorder
 
-    rc = run_recorder(overrides, run_config_text, args=[])
+    rc = run_recorder(overrides, args=[])
     if rc == 2:
         return 2
     from ..bag.info import bag_info, format_info

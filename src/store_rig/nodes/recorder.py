@@ -67,11 +67,13 @@ PARAMETERS = {
                           ParameterType.PARAMETER_STRING_ARRAY)),
     "exclude_topics": (DEFAULT_EXCLUDE, _descr("topics never recorded when recording all",
                                                ParameterType.PARAMETER_STRING_ARRAY)),
-    "mode": ("real_time", _descr("real_time: sensor-data QoS on streams; sim_time: reliable streams "
-                                 "and lockstep participation", ParameterType.PARAMETER_STRING)),
-    "lockstep_topics": (list(T.STREAM_TOPICS), _descr(
-        "stream topics whose minimum message count is acknowledged as blocks_done (sim_time)",
-        ParameterType.PARAMETER_STRING_ARRAY)),
+    "mode": ("", _descr("real_time: sensor-data QoS on streams; sim_time: reliable streams and lockstep "
+                        "participation; empty: run.mode of run_config, else real_time",
+                        ParameterType.PARAMETER_STRING)),
+    "lockstep_topics": ([], _descr(
+        "stream topics whose minimum message count is acknowledged as blocks_done (sim_time); "
+        "empty: the streams the run publishes (gust, plant state, enabled sensors) when run_config "
+        "is given, else all the suite's stream topics", ParameterType.PARAMETER_STRING_ARRAY)),
     "lockstep_start_timeout": (5.0, _descr(
         "s (wall): how long to wait for every lockstep topic's publisher before acknowledging "
         "with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
@@ -87,8 +89,11 @@ PARAMETERS = {
                                      ParameterType.PARAMETER_DOUBLE, fmin=0.01, fmax=10.0)),
     "diagnostics_period": (1.0, _descr("s (wall) between /diagnostics reports",
                                        ParameterType.PARAMETER_DOUBLE, fmin=0.1, fmax=60.0)),
-    "run_config": ("", _descr("path of a run-configuration YAML stored in the bag as "
-                              "store_rig.run_config (empty: none)", ParameterType.PARAMETER_STRING)),
+    "run_config": ("", _descr("run file (as the other nodes take it): validated with `overrides` and "
+                              "stored in the bag as store_rig.run_config; gives the defaults of mode, "
+                              "topics, bag and lockstep_topics (empty: none)", ParameterType.PARAMETER_STRING)),
+    "overrides": ("", _descr("YAML mapping merged over run_config (same layout as a run file)",
+                             ParameterType.PARAMETER_STRING)),
     "overwrite": (False, _descr("replace an existing bag at `bag`", ParameterType.PARAMETER_BOOL)),
     "duration": (0.0, _descr("s (wall): stop and close after this long; 0: until SIGINT/SIGTERM",
                              ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=1e7)),
@@ -99,23 +104,55 @@ def _steady() -> Clock:
     return Clock(clock_type=ClockType.STEADY_TIME)
 
 
-class Recorder(Node):
-    """Generic bag recorder (see module docstring)."""
+def parameter_overrides(values: dict | None) -> list:
+    """ROS parameters from a plain dict (lists become string arrays)."""
+    return [Parameter(k, Parameter.Type.STRING_ARRAY, list(v)) if isinstance(v, (list, tuple))
+            else Parameter(k, value=v) for k, v in (values or {}).items()]
 
-    def __init__(self, overrides: dict | None = None, run_config_text: str | None = None, **kwargs):
-        params = [Parameter(k, Parameter.Type.STRING_ARRAY, list(v)) if isinstance(v, (list, tuple))
-                  else Parameter(k, value=v) for k, v in (overrides or {}).items()]
-        super().__init__("recorder", parameter_overrides=params, **kwargs)
-        for name, (default, descr) in PARAMETERS.items():
+
+def run_streams(cfg: dict) -> list[str]:
+    """Stream topics a run publishes: gust, plant state and the enabled sensor channels."""
+    sensors = cfg.get("sensors", {})
+    return [T.GUST, T.PLANT_STATE] + [T.sensor_topic(c) for c in T.SENSOR_CHANNELS
+                                       if sensors.get(c, {}).get("enabled", True)]
+
+
+class RecorderNode(Node):
+    """Generic bag recorder (see module docstring).
+
+    ``run_config_text`` (YAML) is stored as the run configuration when given directly (the
+    ``store-rig record`` command passes the validated tree); otherwise parameter
+    ``run_config`` names a run file, validated with ``overrides`` by
+    :func:`store_rig.config.load_run` (a bad file raises ConfigError before any file is made).
+    """
+
+    def __init__(self, name: str = "recorder", *, run_config_text: str | None = None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.finished = False
+        self.exit_code = 0
+        for pname, (default, descr) in PARAMETERS.items():
             if isinstance(default, list) and not default:
-                self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descr)
+                self.declare_parameter(pname, Parameter.Type.STRING_ARRAY, descr)
             else:
-                self.declare_parameter(name, default, descr)
-        p = {name: self.get_parameter_or(name, Parameter(name, Parameter.Type.STRING_ARRAY, [])).value
-             for name in PARAMETERS}
-        p["topics"] = list(p["topics"] or [])
-        p["exclude_topics"] = list(p["exclude_topics"] or [])
-        p["lockstep_topics"] = list(p["lockstep_topics"] or [])
+                self.declare_parameter(pname, default, descr)
+        p = {pname: self.get_parameter_or(pname, Parameter(pname, Parameter.Type.STRING_ARRAY, [])).value
+             for pname in PARAMETERS}
+        for k in ("topics", "exclude_topics", "lockstep_topics"):
+            p[k] = list(p[k] or [])
+        cfg = None
+        if p["run_config"]:
+            from ..config import dump_yaml, load_run
+            from .common import parse_overrides
+
+            cfg = load_run(p["run_config"], parse_overrides(p["overrides"]))
+            if run_config_text is None:
+                run_config_text = dump_yaml(cfg)
+        if not p["mode"]:
+            p["mode"] = cfg["run"]["mode"] if cfg else "real_time"
+        if not p["topics"] and cfg and cfg["run"]["topics"]:
+            p["topics"] = list(cfg["run"]["topics"])
+        if not p["lockstep_topics"]:
+            p["lockstep_topics"] = run_streams(cfg) if cfg else list(T.STREAM_TOPICS)
         if p["mode"] not in ("real_time", "sim_time"):
             raise UserError(f"recorder parameter mode: {p['mode']!r} is not real_time or sim_time")
         if p["compression"] not in COMPRESSION:
@@ -123,14 +160,12 @@ class Recorder(Node):
                             f"{sorted(COMPRESSION)}")
         self.p = p
         self.deterministic = p["mode"] == "sim_time"
-        bag = p["bag"] or os.path.join("bags", time.strftime("recording_%Y%m%d_%H%M%S"))
-        if run_config_text is None and p["run_config"]:
-            try:
-                with open(p["run_config"], encoding="utf-8") as f:
-                    run_config_text = f.read()
-            except OSError as exc:
-                raise UserError(f"recorder parameter run_config: cannot read {p['run_config']}: "
-                                f"{exc.strerror}") from None
+        bag = p["bag"]
+        if not bag and cfg and cfg["run"]["bag"]:
+            bag = cfg["run"]["bag"]
+        if not bag:
+            name = cfg["run"]["name"] if cfg else "recording"
+            bag = os.path.join("bags", f"{name}_{time.strftime('%Y%m%d_%H%M%S')}")
         self.writer = BagWriter(bag, chunk_size=int(p["chunk_size"]), compression=p["compression"],
                                 run_config=run_config_text, overwrite=bool(p["overwrite"]))
         self.bag_path = str(self.writer.path)
@@ -138,6 +173,7 @@ class Recorder(Node):
         self._types: dict = {}             # topic -> type
         self._counts: dict = {}            # topic -> messages received
         self._last_seq: dict = {}          # topic -> last publication sequence number
+        self._n_publishers: dict = {}      # topic -> publishers at the last graph poll
         self.gaps = 0
         self.failed: str | None = None
         self._warned: set = set()
@@ -191,17 +227,17 @@ class Recorder(Node):
         for topic, types in self.get_topic_names_and_types():
             if not self._wanted(topic):
                 continue
+            offers = self._offers(topic)
+            self._n_publishers[topic] = len(offers)
             if topic in self._subs:
-                offers = self._offers(topic)
-                if offers:
-                    self.writer.update_qos(topic, offers)
-                continue
+                continue        # offers stay as first seen: metadata.yaml must equal the channel's
+            if not offers:
+                continue        # only subscribers so far: wait for a publisher (and its QoS)
             if len(types) != 1:
                 self._warn(f"{topic}: several types {types}; recording {types[0]}")
             type_name = types[0]
             try:
                 cls = ros_message_class(type_name)
-                offers = self._offers(topic)
                 self.writer.add_topic(topic, type_name, offers, self._type_hash(topic))
             except UserError as exc:
                 self._warn(f"{topic}: not recorded: {exc}")
@@ -243,7 +279,8 @@ class Recorder(Node):
         if self.failed:
             return
         seq = info.get("publication_sequence_number") if info else None
-        if seq is not None:
+        if seq is not None and self._n_publishers.get(topic) == 1:
+            # sequence numbers are per publisher: gaps are meaningful on single-publisher topics
             last = self._last_seq.get(topic)
             if last is not None and seq > last + 1:
                 self.gaps += seq - last - 1
@@ -252,8 +289,7 @@ class Recorder(Node):
             self.writer.write(topic, data, self.get_clock().now().nanoseconds,
                               info.get("source_timestamp") if info else None, seq or 0)
         except Exception as exc:  # disk full, closed file: stop cleanly, say why
-            self.failed = f"writing {topic} to {self.bag_path}: {exc}"
-            self.get_logger().error(self.failed)
+            self._fail(f"writing {topic} to {self.bag_path}: {exc}")
             return
         self._counts[topic] += 1
         if self._participant is not None and topic in self._lockstep_present:
@@ -273,8 +309,7 @@ class Recorder(Node):
         try:
             self.writer.flush()
         except Exception as exc:
-            self.failed = f"flushing {self.bag_path}: {exc}"
-            self.get_logger().error(self.failed)
+            self._fail(f"flushing {self.bag_path}: {exc}")
 
     def _diagnostics(self) -> None:
         now = time.monotonic()
@@ -302,6 +337,12 @@ class Recorder(Node):
         msg.status = [st]
         self.diag_pub.publish(msg)
 
+    def _fail(self, text: str) -> None:
+        self.failed = text
+        self.finished = True
+        self.exit_code = 1
+        self.get_logger().error(text)
+
     def _warn(self, text: str) -> None:
         if text not in self._warned:
             self._warned.add(text)
@@ -310,6 +351,7 @@ class Recorder(Node):
     # ------------------------------------------------------------------- close
     def close(self) -> None:
         """Close the bag (summary, indexes, final metadata.yaml); idempotent."""
+        self.finished = True
         if not self.writer.closed:
             self.writer.close()
             per_topic = ", ".join(f"{t}={c}" for t, c in self._counts.items())
@@ -318,7 +360,7 @@ class Recorder(Node):
                   f" ({per_topic}); sequence gaps {self.gaps}", flush=True)
 
 
-def spin_until_stopped(node: Recorder, executor, duration: float = 0.0) -> str:
+def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> str:
     """Spin ``node`` until SIGINT/SIGTERM, ``duration`` (s, wall) or a write failure; then drain.
 
     Returns the reason it stopped.
@@ -349,13 +391,17 @@ def spin_until_stopped(node: Recorder, executor, duration: float = 0.0) -> str:
 
 
 def run(overrides: dict | None = None, run_config_text: str | None = None, args=None) -> int:
-    """Run a recorder in this process until stopped; returns the exit code."""
+    """Run a recorder in this process until stopped; returns the exit code
+    (0 closed cleanly, 1 a write failed, 2 bad parameters or run file)."""
+    from ..config import ConfigError
+
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         try:
-            node = Recorder(overrides, run_config_text)
-        except UserError as exc:
+            node = RecorderNode(run_config_text=run_config_text,
+                                parameter_overrides=parameter_overrides(overrides))
+        except (UserError, ConfigError) as exc:
             print(f"recorder: error: {exc}", file=sys.stderr)
             return 2
         executor = SingleThreadedExecutor()
@@ -382,3 +428,7 @@ def main(args=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+#: short name
+Recorder = RecorderNode
