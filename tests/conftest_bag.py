@@ -144,7 +144,7 @@ def cdr(type_name: str, **fields) -> bytes:
     cls = ts.types[type_name]
     values = {}
     for fname, fdef in cls.__dataclass_fields__.items():
-        if fname == "__msgtype__":
+        if fname == "__msgtype__" or str(fdef.type).startswith("ClassVar"):
             continue
         if fname in fields:
             v = fields[fname]
@@ -173,7 +173,8 @@ def _default(ts, annotation):
     # nested message type name, e.g. "std_msgs__msg__Header"
     name = a.strip("'\"").replace("__msg__", "/msg/").replace("__", "/")
     cls = ts.types[name]
-    return cls(**{f: _default(ts, d.type) for f, d in cls.__dataclass_fields__.items() if f != "__msgtype__"})
+    return cls(**{f: _default(ts, d.type) for f, d in cls.__dataclass_fields__.items()
+                  if f != "__msgtype__" and not str(d.type).startswith("ClassVar")})
 
 
 def header(sec: int = 0, nanosec: int = 0, frame_id: str = ""):

@@ -26,8 +26,6 @@ def add_parser(subparsers) -> None:
                    help="wait until every replayed topic has N matched subscribers")
     p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S")
     p.add_argument("--delay", type=float, default=0.0, metavar="S", help="wait S seconds before playing")
-    p.add_argument("--throttle-acks", action="store_true",
-                   help="wait for subscribers' acknowledgement after each message")
     p.add_argument("--qos-depth", type=int, default=1000)
     p.set_defaults(func=run)
 
@@ -43,7 +41,7 @@ def run(args) -> int:
         "bag": args.bag, "rate": 0.0 if args.fast else float(args.rate),
         "clock": not args.no_clock, "lockstep_window": int(args.window),
         "wait_for_subscribers": int(args.wait_subscribers), "wait_timeout": float(args.wait_timeout),
-        "delay": float(args.delay), "throttle_acks": bool(args.throttle_acks),
+        "delay": float(args.delay),
         "qos_depth": int(args.qos_depth),
     }
     if args.topics:

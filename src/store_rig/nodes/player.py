@@ -15,19 +15,15 @@ before the first message with that time, so nodes with ``use_sim_time`` follow t
 it is monotonic.  The recorded ``/clock`` itself is not replayed (``exclude_topics``).
 
 As fast as possible, a slow subscriber would lose messages (a reliable keep-last writer
-overwrites what its reader has not taken).  Two remedies:
-
-- ``lockstep_participants``: the player is the lockstep time master
-  (:class:`store_rig.ros.lockstep.LockstepMaster`): the k-th message (0-based) of every
-  lockstep topic is published only when every participant has acknowledged more than
-  ``k - lockstep_window`` blocks, so no queue holds more than ``lockstep_window`` messages
-  per topic.  Participants count blocks as messages of those topics (the recorder does).
-  This guarantees no loss however slow the participants are.
-- ``throttle_acks``: after each message, wait until every reliable subscriber has
-  acknowledged it (``wait_for_all_acked``).  This paces the player to the subscribers'
-  reception, not to their processing: it stops writer-side overwrites, but a subscriber whose
-  callback is slower than the player can still overflow its own queue.  Use lockstep when
-  nothing may be lost.
+overwrites what its reader has not taken, and Fast DDS acknowledges only at its heartbeat
+period, about 3 s, so waiting for acknowledgements per message is no usable throttle).
+The remedy is lockstep: with ``lockstep_participants`` the player is the lockstep time
+master (:class:`store_rig.ros.lockstep.LockstepMaster`): the k-th message (0-based) of every
+lockstep topic is published only when every participant has acknowledged more than
+``k - lockstep_window`` blocks, so no queue holds more than ``lockstep_window`` messages per
+topic however slow the participants are.  Participants count blocks as messages of those
+topics (the recorder does).  Without lockstep, a rate factor (``rate: 10``) is the throttle:
+the player then never publishes faster than 10x the recorded rate.
 
 ``wait_for_subscribers`` (count per topic) delays the start until the subscribers are
 matched, since a volatile topic's messages published before matching are not delivered.
@@ -95,8 +91,6 @@ PARAMETERS = {
     "lockstep_timeout": (30.0, _descr("s (wall) without lockstep progress before the player warns "
                                       "and stops waiting (0: wait forever)",
                                       ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
-    "throttle_acks": (False, _descr("after each message wait until reliable subscribers acknowledged it",
-                                    ParameterType.PARAMETER_BOOL)),
 }
 
 
@@ -247,20 +241,19 @@ class Player(Node):
             pub = self.pubs[m.topic]
             pub.publish(m.data)
             self.published += 1
-            if p["throttle_acks"]:
-                pub.wait_for_all_acked(Duration(seconds=5.0))
             if self.master is not None:
                 executor.spin_once(timeout_sec=0.0)
         elapsed = time.monotonic() - t_start
-        # let reliable subscribers receive the tail before the publishers go away
-        for pub in list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else []):
-            try:
-                pub.wait_for_all_acked(Duration(seconds=2.0))
-            except Exception:  # best-effort publishers have nothing to wait for
-                pass
         if self.master is not None and not self.stop_reason and self.gated:
             blocks = min(self.totals[t] for t in self.gated)
             self._spin_until(executor, lambda: self.master.all_done(blocks), window_timeout or 5.0)
+        # let reliable subscribers receive the tail before the publishers go away
+        # (acknowledgements come with the writer heartbeat, about every 3 s)
+        pending = [pub for pub in list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
+                   if pub.get_subscription_count() > 0]
+        deadline = time.monotonic() + 4.0
+        while pending and time.monotonic() < deadline and not self.stop_reason:
+            pending = [pub for pub in pending if not pub.wait_for_all_acked(Duration(nanoseconds=20_000_000))]
         print(f"player: published {self.published} messages on {len(self.pubs)} topics in "
               f"{elapsed:.3f} s; /clock ticks {self.clock_ticks}"
               f"{'; interrupted (' + self.stop_reason + ')' if self.stop_reason else ''}", flush=True)
