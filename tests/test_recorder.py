@@ -19,7 +19,7 @@ import time
 
 import yaml
 
-from conftest_bag import bag_env, node_cmd, read_until, spawn, stop, store_rig  # noqa: F401
+from conftest_bag import REPO, bag_env, node_cmd, read_until, spawn, stop, store_rig  # noqa: F401
 from store_rig.bag import BagReader
 
 # A reliable publisher of std_msgs/UInt64 0, 1, 2, ... on /test/seq at RATE Hz, plus a latched
@@ -68,7 +68,7 @@ def _values(bag, topic):
 
 
 def _closed_counts(text: str) -> dict:
-    m = re.search(r"recorder: closed (\S+): (\d+) messages received and written \((.*)\)", text)
+    m = re.search(r"recorder: closed (\S+): (\d+) messages received and written \((.*?)\); sequence", text)
     assert m, text
     return {k: int(v) for k, v in (item.split("=") for item in m.group(3).split(", ") if item)}
 
@@ -223,3 +223,35 @@ def test_sim_time_recorder_is_a_lockstep_participant(bag_env, tmp_path):
     assert all(list(m.msg.samples) == [float(k)] * 40 for k, m in enumerate(msgs))
     acks = [m.msg for m in BagReader(bag).messages(topics=["/lockstep/ack"], decode=True)]
     assert max(a.blocks_done for a in acks if a.node == "/recorder") == n_blocks
+
+
+def test_records_every_block_of_a_launched_sim_time_run(bag_env, tmp_path):
+    """The real suite (store-rig launch, sim time, lockstep with the recorder as a participant):
+    every block of every stream is in the bag, which rosbags opens with the publishers' type
+    hashes checked, and the stored run configuration is the validated run file."""
+    from rosbags.highlevel import AnyReader
+
+    from store_rig.ros import topics as T
+
+    bag = tmp_path / "launched"
+    run = store_rig("launch", REPO / "config" / "runs" / "identification_lift.yaml", "--duration", "0.5",
+                    "--bag", bag, "--run-dir", tmp_path / "run", "--no-progress", env=bag_env, timeout=240,
+                    cwd=tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    n_blocks = 10                                   # 0.5 s at 800 Hz in blocks of 40
+    r = BagReader(bag)
+    assert r.indexed
+    streams = [t for t in T.STREAM_TOPICS if t in r.topics]
+    assert T.GUST in streams and T.PLANT_STATE in streams and len(streams) >= 3
+    for topic in streams:
+        firsts = [m.msg.first_sample for m in r.messages(topics=[topic], decode=True)]
+        assert firsts == [40 * k for k in range(n_blocks)], topic
+    with AnyReader([bag]) as ar:
+        counts = {}
+        for conn, _, raw in ar.messages():
+            ar.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+        assert all(c.digest.startswith("RIHS01_") for c in ar.connections if c.topic in streams)
+    assert counts == {t: i.count for t, i in r.topics.items() if i.count}
+    cfg = yaml.safe_load(r.run_config)
+    assert cfg["run"]["name"] == "identification_lift" and cfg["run"]["duration"] == 0.5

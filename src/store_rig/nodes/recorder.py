@@ -13,9 +13,12 @@ dropped messages and reported on /diagnostics.
 Crash safety: chunks are closed every ``flush_period`` seconds (wall) or at ``chunk_size``
 bytes, whichever comes first, and metadata.yaml is refreshed at every flush, so a SIGKILL
 loses at most about ``flush_period`` of data; ``store-rig info`` reads such a file up to
-its last complete chunk.  SIGINT/SIGTERM: the queued messages are drained, the bag is closed
-(summary, indexes, footer, final metadata.yaml) and the node exits 0.
+its last complete chunk.  SIGINT/SIGTERM: the messages already queued that were published
+before the signal are drained and written (later ones are not), the bag is closed (summary,
+indexes, footer, final metadata.yaml) and the node exits 0.
 
+Real-time mode: stream topics are subscribed with the sensor-data profile of
+``topics.stream_qos(False)`` (best effort) but a reader queue of ``queue_depth``.
 Deterministic mode (``mode: sim_time``): stream topics are subscribed with
 ``topics.stream_qos(True)`` and the node is a lockstep participant: it acknowledges
 ``blocks_done = min`` over the lockstep stream topics present in the run of messages
@@ -47,6 +50,7 @@ from ..errors import UserError
 from ..ros import topics as T
 
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
+DRAIN_MAX_S = 10.0      # longest drain of queued messages after a stop request, s
 
 
 def _descr(text: str, ptype: int, *, fmin=None, fmax=None, imin=None, imax=None,
@@ -175,6 +179,10 @@ class RecorderNode(Node):
         self._last_seq: dict = {}          # topic -> last publication sequence number
         self._n_publishers: dict = {}      # topic -> publishers at the last graph poll
         self.gaps = 0
+        self.taken = 0                     # messages taken from DDS (written or discarded)
+        self.discarded = 0                 # published after the stop request: not written
+        self._stop_ns: int | None = None
+        self._caught_up: set = set()
         self.failed: str | None = None
         self._warned: set = set()
         self._participant = None
@@ -214,7 +222,13 @@ class RecorderNode(Node):
                            "subscribing best_effort, messages may be lost")
                 return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=T.LOCKSTEP_DEPTH,
                                   reliability=ReliabilityPolicy.BEST_EFFORT)
-            return T.stream_qos(self.deterministic)
+            if self.deterministic:
+                return T.stream_qos(True)
+            # real time: the streams' sensor-data profile (best effort) with a deep reader
+            # queue, so a recorder stall of a few ms does not overwrite unread blocks
+            profile = T.stream_qos(False)
+            return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(self.p["queue_depth"]),
+                              reliability=profile.reliability, durability=profile.durability)
         transient = bool(offers) and all(o["durability"] == "transient_local" for o in offers)
         return QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=int(self.p["queue_depth"]),
@@ -275,8 +289,23 @@ class RecorderNode(Node):
             self._on_message(topic, data, info)
         return callback
 
+    def begin_stop(self) -> None:
+        """From now on, messages published after this instant are discarded (see spin_until_stopped)."""
+        if self._stop_ns is None:
+            self._stop_ns = time.time_ns()
+
+    def caught_up(self) -> bool:
+        """Every topic that carried messages has delivered one published after the stop."""
+        active = [t for t, c in self._counts.items() if c]
+        return bool(active) and all(t in self._caught_up for t in active)
+
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        self.taken += 1
         if self.failed:
+            return
+        if self._stop_ns is not None and info and (info.get("source_timestamp") or 0) > self._stop_ns:
+            self._caught_up.add(topic)
+            self.discarded += 1
             return
         seq = info.get("publication_sequence_number") if info else None
         if seq is not None and self._n_publishers.get(topic) == 1:
@@ -357,13 +386,17 @@ class RecorderNode(Node):
             per_topic = ", ".join(f"{t}={c}" for t, c in self._counts.items())
             # one parseable line on stdout, also for tests and the launcher
             print(f"recorder: closed {self.bag_path}: {self.received} messages received and written"
-                  f" ({per_topic}); sequence gaps {self.gaps}", flush=True)
+                  f" ({per_topic}); sequence gaps {self.gaps}; {self.discarded} published after the "
+                  "stop request not written", flush=True)
 
 
 def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> str:
     """Spin ``node`` until SIGINT/SIGTERM, ``duration`` (s, wall) or a write failure; then drain.
 
-    Returns the reason it stopped.
+    Draining: :meth:`RecorderNode.begin_stop` marks the stop instant; the messages already
+    queued that were published before it are still written, later ones are discarded, until
+    every topic has caught up (a message published after the stop) or no message published
+    before the stop arrives for 0.1 s (at most ``DRAIN_MAX_S``).  Returns the reason it stopped.
     """
     reason = []
 
@@ -377,12 +410,13 @@ def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> s
             executor.spin_once(timeout_sec=0.05)
             if t_end is not None and time.monotonic() >= t_end:
                 reason.append("duration")
-        # drain what DDS has already delivered: until 50 ms pass with nothing new (max 0.5 s)
-        t_stop = time.monotonic() + 0.5
+        node.begin_stop()
+        t_give_up = time.monotonic() + DRAIN_MAX_S
         quiet_since, seen = time.monotonic(), node.received
-        while time.monotonic() < t_stop and time.monotonic() - quiet_since < 0.05 and not node.failed:
+        while (time.monotonic() < t_give_up and time.monotonic() - quiet_since < 0.1
+               and not node.failed and not node.caught_up()):
             executor.spin_once(timeout_sec=0.01)
-            if node.received != seen:
+            if node.received != seen:          # still taking messages published before the stop
                 seen, quiet_since = node.received, time.monotonic()
     finally:
         for s, h in old.items():
