@@ -82,6 +82,17 @@ def test_schema_has_every_nested_definition_once():
         msg_definition("no_such_pkg/msg/Nothing")
 
 
+def test_stamp_of_stamped_types_read_from_cdr():
+    from store_rig.bag.schema import cdr_stamp_ns, msg_text, starts_with_stamp
+
+    for t in ("store_rig_msgs/msg/PlantState", "store_rig_msgs/msg/LcoStatus", "rosgraph_msgs/msg/Clock"):
+        assert starts_with_stamp(msg_text(t)), t
+    for t in ("store_rig_msgs/msg/LockstepAck", "std_msgs/msg/String"):
+        assert not starts_with_stamp(msg_text(t)), t
+    data = cdr("store_rig_msgs/msg/PlantState", header=header(12, 345, "x"), first_sample=9)
+    assert cdr_stamp_ns(data) == 12 * 10**9 + 345
+
+
 def test_bag_opens_in_rosbags_and_mcap_with_all_fields(tmp_path):
     from rosbags.highlevel import AnyReader
 

@@ -94,6 +94,7 @@ def test_sigint_leaves_indexed_bag_with_every_message_received(bag_env, tmp_path
     n = counts["/test/seq"]
     assert n >= 400
     assert vals == list(range(n)), "bag must hold 0..N-1 without gap or duplicate"
+    assert "sequence gaps 0;" in out
     r = BagReader(bag)
     assert r.indexed and not r.truncated
     assert r.topics["/test/seq"].count == n
@@ -244,8 +245,12 @@ def test_records_every_block_of_a_launched_sim_time_run(bag_env, tmp_path):
     streams = [t for t in T.STREAM_TOPICS if t in r.topics]
     assert T.GUST in streams and T.PLANT_STATE in streams and len(streams) >= 3
     for topic in streams:
-        firsts = [m.msg.first_sample for m in r.messages(topics=[topic], decode=True)]
-        assert firsts == [40 * k for k in range(n_blocks)], topic
+        msgs = list(r.messages(topics=[topic], decode=True))
+        assert [m.msg.first_sample for m in msgs] == [40 * k for k in range(n_blocks)], topic
+        # sim time: each block is logged at its sample time (header stamp), k0 / 800 Hz
+        assert [m.log_time for m in msgs] == [k * 50_000_000 for k in range(n_blocks)], topic
+        assert [m.msg.header.stamp.sec * 10**9 + m.msg.header.stamp.nanosec for m in msgs] == \
+            [m.log_time for m in msgs]
     with AnyReader([bag]) as ar:
         counts = {}
         for conn, _, raw in ar.messages():
@@ -255,3 +260,48 @@ def test_records_every_block_of_a_launched_sim_time_run(bag_env, tmp_path):
     assert counts == {t: i.count for t, i in r.topics.items() if i.count}
     cfg = yaml.safe_load(r.run_config)
     assert cfg["run"]["name"] == "identification_lift" and cfg["run"]["duration"] == 0.5
+
+
+BURST = r"""
+import sys, time, rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import UInt64
+rclpy.init()
+node = Node("burst_publisher")
+pub = node.create_publisher(UInt64, "/test/burst", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+t0 = time.monotonic()
+while pub.get_subscription_count() < 1 and time.monotonic() - t0 < 60:
+    rclpy.spin_once(node, timeout_sec=0.02)
+time.sleep(0.5)
+for i in range(5000):
+    pub.publish(UInt64(data=i))
+pub.publish(UInt64(data=5000))
+print("SENT 5001", flush=True)
+time.sleep(1.0)
+"""
+
+
+def test_sequence_gaps_of_a_lossy_publisher_are_counted(bag_env, tmp_path):
+    """A best-effort burst into a 1-deep queue loses messages; the recorder's gap count equals
+    the values missing between the first and last message it got."""
+    bag = tmp_path / "gaps"
+    rec = subprocess.Popen(node_cmd("store_rig.nodes.recorder", "-p", f"bag:={bag}", "-p", "queue_depth:=1",
+                                    "-p", "topics:=['/test/burst']"),
+                           env=bag_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                           cwd=str(tmp_path))
+    pub = spawn(BURST, bag_env, tmp_path, "burst")
+    try:
+        read_until(pub, "^SENT", 90)
+        pub.wait(10)
+        rec.send_signal(signal.SIGINT)
+        out, _ = rec.communicate(timeout=30)
+    finally:
+        stop(pub)
+        stop(rec)
+    gaps = int(re.search(r"sequence gaps (\d+)", out).group(1))
+    vals = [m.msg.data for m in BagReader(bag).messages(decode=True)]
+    assert vals == sorted(vals) and len(vals) > 0
+    missing = vals[-1] - vals[0] + 1 - len(vals)
+    assert missing > 0, "the burst should overflow a 1-deep queue"
+    assert gaps == missing

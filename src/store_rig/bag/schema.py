@@ -141,6 +141,36 @@ def msg_definition(type_name: str) -> str:
     return "\n".join(parts) + "\n"
 
 
+_STAMP_TYPES = {"std_msgs/Header", "Header", "std_msgs/msg/Header", "builtin_interfaces/Time",
+                "builtin_interfaces/msg/Time"}
+
+
+def starts_with_stamp(text: str) -> bool:
+    """Whether the first field of a ``.msg`` text is a std_msgs/Header or a builtin Time.
+
+    Then the CDR of such a message begins (after the 4-byte encapsulation header) with the
+    stamp's int32 sec and uint32 nanosec: see :func:`cdr_stamp_ns`.
+    """
+    for raw in text.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.split()
+        if len(parts) >= 2 and "=" in line.split(None, 1)[1]:
+            continue            # constant
+        return parts[0] in _STAMP_TYPES
+    return False
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """Stamp (ns) of a CDR message whose first field is a Header or Time (see above)."""
+    import struct
+
+    endian = "<" if data[1] & 1 else ">"
+    sec, nsec = struct.unpack_from(endian + "iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 def nested_names(schema_text: str) -> list[str]:
     """Types named by ``MSG:`` lines of a schema text (for checks and ``info``)."""
     return [line[4:].strip() for line in schema_text.splitlines() if line.startswith("MSG: ")]

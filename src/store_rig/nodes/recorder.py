@@ -5,10 +5,15 @@ re-serialized), to the configured topics or, when ``topics`` is empty, to every 
 discovers (minus ``exclude_topics``), polling the graph every ``discovery_period``.
 The offered QoS of every publisher is recorded (MCAP channel user data and metadata.yaml).
 
-Timing: ``log_time`` is the node clock at reception (sim time with ``use_sim_time``, as
-rosbag2 does), ``publish_time`` the publisher's source timestamp; the MCAP ``sequence`` is
-the publication sequence number, whose gaps (single-publisher topics) are counted as
-dropped messages and reported on /diagnostics.
+Timing: ``log_time`` is, with ``log_time: receive`` (default in real time), the node clock
+at reception, as rosbag2 does; with ``log_time: header`` (default in sim time) the stamp of
+messages whose first field is a std_msgs/Header or a Time (streams, /clock, conditions), so
+that a sim-time bag carries each block at its sample time, independent of how the executor
+interleaved /clock (a reception clock advances in lockstep windows), and the player's /clock
+reproduces the run's clock; other types get the node clock.  ``publish_time`` is the
+publisher's source timestamp; the MCAP ``sequence`` is
+the publication sequence number, whose gaps (on topics with one volatile publisher) are
+counted as dropped messages and reported on /diagnostics.
 
 Crash safety: chunks are closed every ``flush_period`` seconds (wall) or at ``chunk_size``
 bytes, whichever comes first, and metadata.yaml is refreshed at every flush, so a SIGKILL
@@ -45,6 +50,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..bag import qos as qosmod
 from ..bag.reader import ros_message_class
+from ..bag.schema import cdr_stamp_ns, msg_text, starts_with_stamp
 from ..bag.writer import COMPRESSION, BagWriter
 from ..errors import UserError
 from ..ros import topics as T
@@ -81,6 +87,10 @@ PARAMETERS = {
     "lockstep_start_timeout": (5.0, _descr(
         "s (wall): how long to wait for every lockstep topic's publisher before acknowledging "
         "with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
+    "log_time": ("", _descr("what a message's MCAP log time is: receive (node clock at reception, as "
+                            "rosbag2) or header (the header/clock stamp for types that start with one, "
+                            "else the node clock); empty: header in sim_time mode, receive in real_time",
+                            ParameterType.PARAMETER_STRING)),
     "chunk_size": (256 * 1024, _descr("bytes of uncompressed messages per MCAP chunk",
                                       ParameterType.PARAMETER_INTEGER, imin=1024, imax=64 * 2**20)),
     "flush_period": (0.5, _descr("s (wall): close the open chunk and refresh metadata.yaml this often; "
@@ -159,6 +169,10 @@ class RecorderNode(Node):
             p["lockstep_topics"] = run_streams(cfg) if cfg else list(T.STREAM_TOPICS)
         if p["mode"] not in ("real_time", "sim_time"):
             raise UserError(f"recorder parameter mode: {p['mode']!r} is not real_time or sim_time")
+        if not p["log_time"]:
+            p["log_time"] = "header" if p["mode"] == "sim_time" else "receive"
+        if p["log_time"] not in ("header", "receive"):
+            raise UserError(f"recorder parameter log_time: {p['log_time']!r} is not header or receive")
         if p["compression"] not in COMPRESSION:
             raise UserError(f"recorder parameter compression: {p['compression']!r} is not one of "
                             f"{sorted(COMPRESSION)}")
@@ -175,9 +189,10 @@ class RecorderNode(Node):
         self.bag_path = str(self.writer.path)
         self._subs: dict = {}              # topic -> Subscription
         self._types: dict = {}             # topic -> type
+        self._stamped: dict = {}           # topic -> log time taken from the message's stamp
         self._counts: dict = {}            # topic -> messages received
         self._last_seq: dict = {}          # topic -> last publication sequence number
-        self._n_publishers: dict = {}      # topic -> publishers at the last graph poll
+        self._gap_checked: dict = {}       # topic -> sequence gaps counted (one volatile publisher)
         self.gaps = 0
         self.taken = 0                     # messages taken from DDS (written or discarded)
         self.discarded = 0                 # published after the stop request: not written
@@ -242,7 +257,9 @@ class RecorderNode(Node):
             if not self._wanted(topic):
                 continue
             offers = self._offers(topic)
-            self._n_publishers[topic] = len(offers)
+            # sequence gaps mean loss only for one volatile publisher: latched (transient-local)
+            # topics keep the latest value and may legitimately skip intermediate ones
+            self._gap_checked[topic] = len(offers) == 1 and offers[0]["durability"] != "transient_local"
             if topic in self._subs:
                 continue        # offers stay as first seen: metadata.yaml must equal the channel's
             if not offers:
@@ -257,6 +274,7 @@ class RecorderNode(Node):
                 self._warn(f"{topic}: not recorded: {exc}")
                 continue
             self._types[topic] = type_name
+            self._stamped[topic] = self.p["log_time"] == "header" and starts_with_stamp(msg_text(type_name))
             self._counts[topic] = 0
             self._subs[topic] = self.create_subscription(
                 cls, topic, self._callback_for(topic), self._sub_qos(topic, offers), raw=True)
@@ -308,14 +326,18 @@ class RecorderNode(Node):
             self.discarded += 1
             return
         seq = info.get("publication_sequence_number") if info else None
-        if seq is not None and self._n_publishers.get(topic) == 1:
-            # sequence numbers are per publisher: gaps are meaningful on single-publisher topics
+        if seq is not None and self._gap_checked.get(topic):
             last = self._last_seq.get(topic)
             if last is not None and seq > last + 1:
                 self.gaps += seq - last - 1
             self._last_seq[topic] = seq
+        log_time = None
+        if self._stamped[topic] and len(data) >= 12:
+            log_time = cdr_stamp_ns(data)
+        if log_time is None or log_time < 0:
+            log_time = self.get_clock().now().nanoseconds
         try:
-            self.writer.write(topic, data, self.get_clock().now().nanoseconds,
+            self.writer.write(topic, data, log_time,
                               info.get("source_timestamp") if info else None, seq or 0)
         except Exception as exc:  # disk full, closed file: stop cleanly, say why
             self._fail(f"writing {topic} to {self.bag_path}: {exc}")
