@@ -11,9 +11,10 @@ messages whose first field is a std_msgs/Header or a Time (streams, /clock, cond
 that a sim-time bag carries each block at its sample time, independent of how the executor
 interleaved /clock (a reception clock advances in lockstep windows), and the player's /clock
 reproduces the run's clock; other types get the node clock.  ``publish_time`` is the
-publisher's source timestamp; the MCAP ``sequence`` is
-the publication sequence number, whose gaps (on topics with one volatile publisher) are
-counted as dropped messages and reported on /diagnostics.
+publisher's source timestamp; the MCAP ``sequence`` is the publication sequence number.
+Gaps in it count as messages lost upstream, reported on /diagnostics, on streams and on
+volatile topics with one publisher (sequence numbers are per publisher, and latched
+latest-value topics may legitimately skip values).
 
 Crash safety: chunks are closed every ``flush_period`` seconds (wall) or at ``chunk_size``
 bytes, whichever comes first, and metadata.yaml is refreshed at every flush, so a SIGKILL
@@ -25,11 +26,13 @@ indexes, footer, final metadata.yaml) and the node exits 0.
 Real-time mode: stream topics are subscribed with the sensor-data profile of
 ``topics.stream_qos(False)`` (best effort) but a reader queue of ``queue_depth``.
 Deterministic mode (``mode: sim_time``): stream topics are subscribed with
-``topics.stream_qos(True)`` and the node is a lockstep participant: it acknowledges
-``blocks_done = min`` over the lockstep stream topics present in the run of messages
-received, so the time master never runs ahead of what is on disk.  It only starts
-acknowledging once its subscriptions to those topics are matched with their publishers
-(or after ``lockstep_start_timeout`` with the topics found by then).
+``topics.stream_qos(True)`` (transient-local instead of volatile when every publisher offers
+it, so blocks sent before the match come from the writers' history) and the node is a
+lockstep participant: it acknowledges ``blocks_done = min`` over the lockstep stream
+topics present in the run of messages received, so the time master never runs ahead of
+what is on disk.  It only starts acknowledging once its subscriptions to those topics are
+matched with their publishers (or after ``lockstep_start_timeout`` with the topics found
+by then).
 """
 from __future__ import annotations
 
@@ -231,24 +234,32 @@ class RecorderNode(Node):
 
     def _sub_qos(self, topic: str, offers: list) -> QoSProfile:
         best_effort = any(o["reliability"] == "best_effort" for o in offers)
-        if topic in T.STREAM_TOPICS or topic in self.p["lockstep_topics"]:
+        transient = bool(offers) and all(o["durability"] == "transient_local" for o in offers)
+        if self._is_stream(topic):
             if self.deterministic and best_effort:
                 self._warn(f"{topic}: a publisher offers best_effort in sim_time mode; "
                            "subscribing best_effort, messages may be lost")
                 return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=T.LOCKSTEP_DEPTH,
                                   reliability=ReliabilityPolicy.BEST_EFFORT)
             if self.deterministic:
-                return T.stream_qos(True)
+                # reliable deep queue; transient-local when every publisher offers it, so blocks
+                # sent before this reader was matched still arrive from the writers' history
+                profile = T.stream_qos(True)
+                return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=profile.depth,
+                                  reliability=profile.reliability,
+                                  durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else profile.durability)
             # real time: the streams' sensor-data profile (best effort) with a deep reader
             # queue, so a recorder stall of a few ms does not overwrite unread blocks
             profile = T.stream_qos(False)
             return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(self.p["queue_depth"]),
                               reliability=profile.reliability, durability=profile.durability)
-        transient = bool(offers) and all(o["durability"] == "transient_local" for o in offers)
         return QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=int(self.p["queue_depth"]),
             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
+
+    def _is_stream(self, topic: str) -> bool:
+        return topic in T.STREAM_TOPICS or topic in self.p["lockstep_topics"]
 
     def _discover(self) -> None:
         if self.failed:
@@ -257,9 +268,10 @@ class RecorderNode(Node):
             if not self._wanted(topic):
                 continue
             offers = self._offers(topic)
-            # sequence gaps mean loss only for one volatile publisher: latched (transient-local)
-            # topics keep the latest value and may legitimately skip intermediate ones
-            self._gap_checked[topic] = len(offers) == 1 and offers[0]["durability"] != "transient_local"
+            # sequence gaps mean loss for one publisher of a stream or of a volatile topic; latched
+            # latest-value topics (conditions, lockstep acks) may legitimately skip values
+            self._gap_checked[topic] = len(offers) == 1 and (
+                self._is_stream(topic) or offers[0]["durability"] != "transient_local")
             if topic in self._subs:
                 continue        # offers stay as first seen: metadata.yaml must equal the channel's
             if not offers:
