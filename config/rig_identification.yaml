@@ -27,17 +27,22 @@ published:
 chosen:
   air_density: 1.225  # kg/m^3, standard sea level (seed gives none)
   x_m: 0.0            # X_m/l: not given for the identification model (DOF locked, no effect)
-  stall_lift:         # Eq. (10) and Eq. (9) curves; seed Figs. 3 and 6 are plots only
-    alpha_s_deg: 8.0
-    k_stall: 4.0
-    w: [0.04, 0.5]
-    d: [0.30, 0.5]
-    e: [0.0, -0.6]
+  # Eq. (10) static stall and Eq. (9) coefficients: seed Figs. 3 and 6 are plots only.
+  # Chosen (docs/flutter.md, "Chosen stall curves") so that the Sec. V trends come out:
+  # unsteady flutter speed falls and quasi-steady rises with theta0 beyond stall, LCO with
+  # unsteady aerodynamics only for theta0 > ~8 deg, quasi-steady LCO at theta0 = -5 deg
+  # of ~2.4 deg just above flutter.  Identical in rig_flutter.yaml.
+  stall_lift:
+    alpha_s_deg: 8.5
+    k_stall: 23.4
+    w: [0.003, 0.012]
+    d: [0.011, 0.046]
+    e: [-2.7, -1.65]
   stall_moment:
-    alpha_s_deg: 8.0
-    k_stall: 1.2
-    w: [0.03, 0.5]
-    d: [0.25, 0.5]
-    e: [0.0, -0.6]
+    alpha_s_deg: 8.5
+    k_stall: 0.25
+    w: [0.006, 1.32]
+    d: [0.86, 0.19]
+    e: [3.3, -4.4]
   probe_gain: 2.0     # 1/rad: Delta p = probe_gain q alpha_G (two-tube probe calibration)
 extra_physics: {}     # none: the nominal model of rig-model.md
