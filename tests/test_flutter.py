@@ -275,6 +275,8 @@ def test_cli_flutter_json_and_bad_input(tmp_path, capsys):
     assert main(["flutter", str(CONFIG / "rig_flutter.yaml"), "--u", "5:1:1"]) == 2
     assert "--u" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
-    bad.write_text((CONFIG / "rig_flutter.yaml").read_text().replace("alpha_s_deg: 8.0", "alpha_s_deg: 2.0", 1))
+    import re
+
+    bad.write_text(re.sub(r"alpha_s_deg: [0-9.]+", "alpha_s_deg: 2.0", (CONFIG / "rig_flutter.yaml").read_text(), 1))
     assert main(["flutter", str(bad)]) == 2
     assert "alpha_s_deg" in capsys.readouterr().err

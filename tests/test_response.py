@@ -26,10 +26,10 @@ def linear_settings(**kw):
 
 
 def plunge_root(rp, u):
-    lam, _, frac, _, _ = flutter.eigen(rp, u)
-    osc = lam.imag > 1.0
-    lam, frac = lam[osc], frac[osc]
-    return lam[np.argmax(frac)]
+    """The root of the plunge branch at ``u``, followed from low speed by the flutter code."""
+    sw = flutter.eigen_sweep(rp, [u - 0.25, u], refine=False)
+    b = next(b for b in sw.upper_branches() if sw.origin[b] == "plunge" and sw.lam[-1, b].imag > 0)
+    return sw.lam[-1, b]
 
 
 @pytest.mark.parametrize("model", ["unsteady", "quasi_steady"])
@@ -108,7 +108,7 @@ def test_divergent_motion_stops_early_and_is_classified(cfg):
     s = response.ResponseSettings(duration=600.0, window=30.0, perturb_phi_deg=1.0, diverge_deg=5.0,
                                   classify=False)
     r = response.simulate_point(rp, 45.0, s)
-    assert r.diverged and r.classification == "divergent"
+    assert r.diverged and r.classification == "diverged"
     assert 0 < r.simulated < 600.0
     assert np.max(np.abs(r.window_phi_deg - r.phi_bar_deg)) <= 5.0
     none = response.simulate_point(rig_for(cfg, "quasi_steady", 10.0), 75.0, s)
@@ -143,6 +143,6 @@ def test_classification_uses_the_live_detector(cfg):
     s = response.ResponseSettings(duration=300.0, window=60.0)
     r = response.simulate_point(rp, uf + 1.0, s)
     phi_rel = np.radians(r.window_phi_deg - r.phi_bar_deg)
-    direct = lco.classify_record(phi_rel, s.dt)
+    direct = lco.classify_record(phi_rel, s.dt, **response.detector_kw(s, uf + 1.0))
     assert r.classification == str(direct.classification)
     assert r.report["amplitude_peak"] == pytest.approx(direct.amplitude_peak)

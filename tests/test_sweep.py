@@ -38,7 +38,7 @@ def assert_identical(a, b):
             assert (x.u, x.aero_model, x.theta0_deg, x.start, x.classification, x.diverged) == \
                 (y.u, y.aero_model, y.theta0_deg, y.start, y.classification, y.diverged)
             for f in FIELDS:
-                assert np.array_equal(getattr(x, f), getattr(y, f)), f
+                assert np.array_equal(getattr(x, f), getattr(y, f), equal_nan=True), f
             assert x.metrics.keys() == y.metrics.keys()
             for k in x.metrics:
                 assert x.metrics[k] == y.metrics[k] or (math.isnan(x.metrics[k]) and math.isnan(y.metrics[k]))

@@ -29,7 +29,12 @@ from . import plant
 from .params import RigParams
 
 #: a pitch excursion about the equilibrium beyond this is reported as divergent (and stops)
-DIVERGE_DEG = 60.0
+#: (the seed's static curves cover theta0 = -25..25 deg, Fig. 3; beyond them the model is
+#: extrapolated, so a larger excursion is not an LCO of the model but its divergence)
+DIVERGE_DEG = 30.0
+#: columns of :data:`store_rig.plant.OUTPUT_FIELDS` that hold the state vector, in X_* order
+_ROW_STATE = [plant.OUTPUT_FIELDS.index(n) for n in
+              ("h", "h_dot", "phi", "phi_dot", "c_l1", "c_l2", "c_l2_dot", "c_m1", "c_m2", "c_m2_dot")]
 
 
 @dataclass
@@ -140,8 +145,23 @@ def poincare_points(t, a, b, c) -> np.ndarray:
     return np.column_stack([bb, cc])
 
 
+def detector_kw(s: "ResponseSettings", u: float) -> dict:
+    """Keyword arguments of :func:`store_rig.lco.classify_record` for a sweep point.
+
+    The emulated model has no amplitude stops unless configured, so the detector's stop
+    amplitude is the sweep's divergence limit ``s.diverge_deg`` (the live node keeps the
+    rig's +-10 deg of seed 003); ``s.classify_kw`` overrides.
+    """
+    lim = math.radians(s.diverge_deg)
+    return {"stop_amplitude": lim, "divergence_bound": 2.0 * lim, "airspeed": float(u), **s.classify_kw}
+
+
 def _classify(phi_rel_deg: np.ndarray, dt: float, kw: dict):
-    """Classification by the live detector, :func:`store_rig.lco.classify_record`."""
+    """Classification by the live detector, :func:`store_rig.lco.classify_record`.
+
+    Returns (classification, report as a dict) or (None, None) if the detector module is
+    not installed.
+    """
     try:
         from . import lco
     except ImportError:
@@ -190,6 +210,7 @@ def simulate_point(rp: RigParams, u: float, s: ResponseSettings, x0: np.ndarray 
     lim = math.radians(s.diverge_deg)
     hist_t, hist_phi, hist_h = [], [], []
     win = []
+    last_row_state = None
     done = 0
     diverged = False
     while done < n_total:
@@ -202,6 +223,8 @@ def simulate_point(rp: RigParams, u: float, s: ResponseSettings, x0: np.ndarray 
             k = int(np.argmax(bad))
             rows = rows[:k]
             diverged = True
+        if len(rows):
+            last_row_state = rows[-1, _ROW_STATE]
         t = (done + np.arange(len(rows))) * dt
         if dec:
             sel = ((done + np.arange(len(rows))) % dec) == 0
@@ -232,16 +255,20 @@ def simulate_point(rp: RigParams, u: float, s: ResponseSettings, x0: np.ndarray 
         metrics["offset_deg"] = metrics["mean_deg"] - math.degrees(phi_bar)
     cls, rep = (None, None)
     if s.classify and len(w_phi) > 16 and not diverged:
-        cls, rep = _classify(w_phi - math.degrees(phi_bar), dt, s.classify_kw)
+        cls, rep = _classify(w_phi - math.degrees(phi_bar), dt, detector_kw(s, u))
     if diverged:
-        cls = "divergent"
+        cls = "diverged"
     ph = poincare_points(wt, w_h - h_bar, w_phi, np.degrees(wr[:, 2])) if len(wt) > 2 else np.zeros((0, 2))
     pp = poincare_points(wt, -wr[:, 2], w_phi, w_h * 1e3) if len(wt) > 2 else np.zeros((0, 2))
     cat = (lambda a: np.concatenate(a) if a else np.zeros(0))
+    x_final = pl.x.copy()
+    if diverged:
+        # the block ran on past the limit: keep the last state inside it (rows hold all states)
+        x_final = last_row_state if last_row_state is not None else np.full(plant.N_STATE, np.nan)
     return ResponsePoint(
         u=float(u), aero_model=rp.aero_model, theta0_deg=theta0_deg,
         phi_bar_deg=math.degrees(phi_bar), h_bar=h_bar, start=start, simulated=float(simulated),
-        diverged=diverged, no_equilibrium=False, x_final=pl.x.copy(), metrics=metrics,
+        diverged=diverged, no_equilibrium=False, x_final=x_final, metrics=metrics,
         classification=cls, report=rep, poincare_h=ph, poincare_phidot=pp,
         window_t=wt, window_phi_deg=w_phi, window_h=w_h,
         history_t=cat(hist_t), history_phi_deg=cat(hist_phi), history_h=cat(hist_h))
