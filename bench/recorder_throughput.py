@@ -125,6 +125,7 @@ def main(argv=None) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
     rows = []
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         for mult in args.multipliers:
             row = run_step(mult, args.seconds, args.mode, env, Path(tmp))
@@ -136,7 +137,9 @@ def main(argv=None) -> int:
     lines = [f"# Recorder throughput ({args.mode})", "",
              f"Command (inside `source scripts/env.sh`): `{cmd}`", "",
              f"Machine: {platform.node()}, {os.cpu_count()} CPUs, Python {platform.python_version()}; "
-             f"publisher and recorder share the CPUs. {time.strftime('%Y-%m-%d %H:%M')}", "",
+             f"publisher and recorder share the CPUs; 1-min load average {load0:.1f} before and "
+             f"{os.getloadavg()[0]:.1f} after the sweep (other jobs were running). "
+             f"{time.strftime('%Y-%m-%d %H:%M')}", "",
              "7 stream topics (GustState ~1 KB, PlantState ~5.6 KB, 5 x SensorSamples ~0.4 KB; "
              "blocks of 40 samples); each topic at 20 x M Hz (M = 1: the real-time suite, 800 Hz / 40).",
              "", "| M | Hz per topic (achieved) | msgs sent | recorded | lost | msgs/s | MB/s (payload) |",
@@ -147,6 +150,22 @@ def main(argv=None) -> int:
             continue
         lines.append(f"| {r['mult']:g} | {r['hz_per_topic']:g} ({r['achieved_hz']:.1f}) | {r['sent']} | "
                      f"{r['recorded']} | {r['lost']} | {r['msgs_per_s']:.0f} | {r['mb_per_s']:.2f} |")
+    ok = [r for r in rows if "error" not in r and r["lost"] == 0
+          and r["achieved_hz"] >= 0.95 * r["hz_per_topic"]]
+    bad = [r for r in rows if r not in ok]
+    lines.append("")
+    if ok:
+        best = ok[-1]
+        lines.append(f"Sustained without loss up to M = {best['mult']:g}: {best['msgs_per_s']:.0f} msgs/s, "
+                     f"{best['mb_per_s']:.2f} MB/s of CDR payload ({best['mult']:g}x the real-time suite's "
+                     f"{7 * 20} msgs/s).")
+    if bad:
+        b = bad[0]
+        what = (f"{b['lost']} of {b['sent']} messages lost" if "lost" in b and b["lost"] > 0
+                else "publisher below the requested rate" if "achieved_hz" in b else b.get("error", ""))
+        lines.append(f"First step beyond: M = {b['mult']:g} ({what}); the recorder then took "
+                     f"{b.get('msgs_per_s', 0):.0f} msgs/s.")
+    lines.append("The bag of every step was read back (BagReader) and counted per topic.")
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
