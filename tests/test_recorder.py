@@ -283,11 +283,11 @@ time.sleep(1.0)
 
 
 def test_sequence_gaps_of_a_lossy_publisher_are_counted(bag_env, tmp_path):
-    """A best-effort burst into a 1-deep queue loses messages; the recorder's gap count equals
-    the values missing between the first and last message it got."""
+    """A best-effort burst into a 1-deep queue loses messages; the recorder's gap count (kept
+    on stream topics) equals the values missing between the first and last message it got."""
     bag = tmp_path / "gaps"
     rec = subprocess.Popen(node_cmd("store_rig.nodes.recorder", "-p", f"bag:={bag}", "-p", "queue_depth:=1",
-                                    "-p", "topics:=['/test/burst']"),
+                                    "-p", "topics:=['/test/burst']", "-p", "lockstep_topics:=['/test/burst']"),
                            env=bag_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            cwd=str(tmp_path))
     pub = spawn(BURST, bag_env, tmp_path, "burst")

@@ -146,7 +146,7 @@ def resolve(path) -> tuple[Path, Path | None, dict | None]:
     raise BagError(f"{p}: {len(mcaps)} .mcap files and no metadata.yaml to choose one")
 
 
-def _read_record_body(f, opcode: int, length: int, body: bytes):
+def _read_record_body(opcode: int, length: int, body: bytes):
     stream = ReadDataStream(io.BytesIO(body))
     if opcode == Opcode.CHUNK:
         return Chunk.read(stream)
@@ -204,7 +204,7 @@ def scan(mcap_path, progress=None) -> ScanResult:
                                f"({len(body)} of {length} bytes present)")
                 break
             try:
-                rec = _read_record_body(f, opcode, length, body)
+                rec = _read_record_body(opcode, length, body)
             except Exception as exc:  # malformed record body
                 res.truncated_at, res.problem = pos, f"malformed {_opname(opcode)} record: {exc}"
                 break

@@ -12,9 +12,9 @@ that a sim-time bag carries each block at its sample time, independent of how th
 interleaved /clock (a reception clock advances in lockstep windows), and the player's /clock
 reproduces the run's clock; other types get the node clock.  ``publish_time`` is the
 publisher's source timestamp; the MCAP ``sequence`` is the publication sequence number.
-Gaps in it count as messages lost upstream, reported on /diagnostics, on streams and on
-volatile topics with one publisher (sequence numbers are per publisher, and latched
-latest-value topics may legitimately skip values).
+On the stream topics (one publisher each) gaps in it count as messages lost upstream,
+reported on /diagnostics and in the closing line (sequence numbers are per publisher and the
+message info does not name the publisher, so other topics are not checked).
 
 Crash safety: chunks are closed every ``flush_period`` seconds (wall) or at ``chunk_size``
 bytes, whichever comes first, and metadata.yaml is refreshed at every flush, so a SIGKILL
@@ -88,8 +88,8 @@ PARAMETERS = {
         "empty: the streams the run publishes (gust, plant state, enabled sensors) when run_config "
         "is given, else all the suite's stream topics", ParameterType.PARAMETER_STRING_ARRAY)),
     "lockstep_start_timeout": (5.0, _descr(
-        "s (wall): how long to wait for every lockstep topic's publisher before acknowledging "
-        "with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
+        "s (wall): after the first lockstep topic is matched, how long to wait for the others "
+        "before acknowledging with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
     "log_time": ("", _descr("what a message's MCAP log time is: receive (node clock at reception, as "
                             "rosbag2) or header (the header/clock stamp for types that start with one, "
                             "else the node clock); empty: header in sim_time mode, receive in real_time",
@@ -205,7 +205,7 @@ class RecorderNode(Node):
         self._warned: set = set()
         self._participant = None
         self._lockstep_present: list[str] = []
-        self._t_start = time.monotonic()
+        self._t_first_stream: float | None = None   # when the first lockstep stream was matched
         self._diag_prev = (time.monotonic(), 0, 0)
         self.diag_pub = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, 10)
         steady = _steady()
@@ -268,10 +268,9 @@ class RecorderNode(Node):
             if not self._wanted(topic):
                 continue
             offers = self._offers(topic)
-            # sequence gaps mean loss for one publisher of a stream or of a volatile topic; latched
-            # latest-value topics (conditions, lockstep acks) may legitimately skip values
-            self._gap_checked[topic] = len(offers) == 1 and (
-                self._is_stream(topic) or offers[0]["durability"] != "transient_local")
+            # sequence numbers are per publisher and the message info does not say which: gaps
+            # are counted on the streams, which have one publisher each
+            self._gap_checked[topic] = self._is_stream(topic) and len(offers) == 1
             if topic in self._subs:
                 continue        # offers stay as first seen: metadata.yaml must equal the channel's
             if not offers:
@@ -300,9 +299,11 @@ class RecorderNode(Node):
         wanted = [t for t in self.p["lockstep_topics"] if self._wanted(t)]
         present = [t for t in wanted if t in self._subs]
         matched = all(self._subs[t].get_publisher_count() > 0 for t in present)
-        waited = time.monotonic() - self._t_start
         if not present or not matched:
             return
+        if self._t_first_stream is None:
+            self._t_first_stream = time.monotonic()
+        waited = time.monotonic() - self._t_first_stream
         if len(present) < len(wanted) and waited < float(self.p["lockstep_start_timeout"]):
             return
         if len(present) < len(wanted):
