@@ -145,6 +145,12 @@ def test_sigkill_leaves_bag_info_reads_to_last_complete_chunk(bag_env, tmp_path)
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["custom_data"]["store_rig.status"] == "recording"
     assert 0 < meta["message_count"] <= recovered
+    # --recover: the readable part becomes a closed bag that rosbags opens
+    fixed = tmp_path / "kill_bag_recovered"
+    rec2 = store_rig("info", bag, "--recover", fixed, env=bag_env)
+    assert rec2.returncode == 0 and f"recovered {recovered} messages" in rec2.stdout, rec2.stderr
+    assert _values(fixed, "/test/seq") == list(range(recovered))
+    assert BagReader(fixed).indexed
 
 
 # A lockstep master of N blocks on /test/stream (SensorSamples, reliable deep queue): block k

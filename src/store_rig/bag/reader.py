@@ -472,3 +472,27 @@ def ros_message_class(type_name: str):
     except (ImportError, AttributeError) as exc:
         raise BagError(f"message type {pkg}/msg/{name} is not importable here ({exc}); "
                        "source scripts/env.sh or build the interface package") from None
+
+
+def recover(src, dst, overwrite: bool = False) -> int:
+    """Copy every readable message of the bag ``src`` (e.g. truncated by a killed recorder)
+    into a new, closed and indexed bag ``dst``; returns the number of messages copied.
+
+    Topics keep their type, schema text, offered QoS and type hash; messages keep their log
+    time, publish time, sequence and bytes; the stored run configuration is carried over.
+    """
+    from .writer import BagWriter
+
+    reader = BagReader(src)
+    topics = reader.topics
+    writer = BagWriter(dst, run_config=reader.run_config, overwrite=overwrite)
+    try:
+        for name, ti in topics.items():
+            writer.add_topic(name, ti.type, ti.offered_qos, ti.type_hash, schema_text=ti.schema_text)
+        n = 0
+        for m in reader.messages():
+            writer.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
+            n += 1
+    finally:
+        writer.close()
+    return n
