@@ -65,8 +65,8 @@ class TopicInfo:
     offered_qos: list = field(default_factory=list)
     type_hash: str = ""
     count: int = 0
-    first_time: int | None = None
-    last_time: int | None = None
+    first_time: int | None = None   # ns; known without a full pass only for a scanned
+    last_time: int | None = None    # (truncated) file; bag_info() gives them for every bag
 
 
 @dataclass
@@ -308,6 +308,7 @@ class BagReader:
         if self._summary is None:
             self._scan = scan(self.mcap_path)
         self._decoders: dict = {}
+        self._topics: dict | None = None
 
     # ----------------------------------------------------------------- facts
     @property
@@ -341,6 +342,11 @@ class BagReader:
     @property
     def topics(self) -> dict[str, TopicInfo]:
         """Topic name -> TopicInfo (counts from the summary, or from the scan if truncated)."""
+        if self._topics is None:
+            self._topics = self._make_topics()
+        return self._topics
+
+    def _make_topics(self) -> dict[str, TopicInfo]:
         schemas, channels = self._schemas_channels()
         if self._summary is not None:
             counts = dict(self._summary.statistics.channel_message_counts) if self._summary.statistics else {}
