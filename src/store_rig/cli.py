@@ -22,6 +22,7 @@ COMMANDS = [
     "record",
     "play",
     "info",
+    "analyze",
 ]
 
 

@@ -98,6 +98,26 @@ def _cond(J: np.ndarray) -> float:
 
 # -- linear step ----------------------------------------------------------------------------
 @njit(cache=True)
+def lag_response_and_slope(alpha, lam, t_tau, dt):
+    """X of :func:`lag_response` and dX/dlambda (recursion differentiated), from rest."""
+    n = alpha.size
+    X = np.empty(n)
+    dX = np.empty(n)
+    den = 2.0 * t_tau + lam * dt
+    p = (2.0 * t_tau - lam * dt) / den
+    g = lam * dt / den
+    dp = -4.0 * t_tau * dt / (den * den)
+    dg = 2.0 * t_tau * dt / (den * den)
+    X[0] = alpha[0]
+    dX[0] = 0.0
+    for i in range(1, n):
+        s = alpha[i] + alpha[i - 1]
+        X[i] = p * X[i - 1] + g * s
+        dX[i] = dp * X[i - 1] + p * dX[i - 1] + dg * s
+    return X, dX
+
+
+@njit(cache=True)
 def lag_response(alpha, lam, t_tau, dt):
     """X = lambda / (t_tau s + lambda) of alpha by the trapezoidal rule, from rest at alpha[0]."""
     n = alpha.size
@@ -263,15 +283,21 @@ def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, lags: int
         b_lo, b_hi = grid_bracket()             # minimum at the edge of the bracket: search all
         x = _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, b_lo, b_hi, 1e-8)
     lam = math.exp(x)
-    X, A = _lag_basis(alpha, alpha_dot, lam, t_tau, dt)
+    X, dX = lag_response_and_slope(alpha, lam, t_tau, dt)
+    eps = lam * dt / (2 * t_tau)
+    pole = (1 - eps) / (1 + eps)
+    k = np.arange(alpha.size)
+    hom = pole ** k
+    A = np.column_stack([alpha - X, t_tau * alpha_dot, np.ones(alpha.size), hom])
     y = c - a * X
     th = _solve(A, y)
     model = a * X + A @ th
     r = c - model
-    h = 1e-6 * lam
-    Xp, Ap = _lag_basis(alpha, alpha_dot, lam + h, t_tau, dt)
-    Xm, Am = _lag_basis(alpha, alpha_dot, lam - h, t_tau, dt)
-    dmodel = ((a * Xp + Ap @ th) - (a * Xm + Am @ th)) / (2 * h)
+    # d model / d lambda: a X - delta X + x0 p^k, with dp/dlambda = -(dt / t_tau) / (1 + eps)^2
+    dpole = -(dt / t_tau) / (1 + eps) ** 2
+    dhom = np.zeros(alpha.size)
+    dhom[1:] = k[1:] * pole ** (k[1:] - 1) * dpole
+    dmodel = (a - th[0]) * dX + th[3] * dhom
     J = np.column_stack([dmodel, A])
     cov = hac_covariance(J, r, lags)
     se = np.sqrt(np.maximum(np.diag(cov)[:3], 0.0))

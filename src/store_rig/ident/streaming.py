@@ -727,15 +727,15 @@ class OnlineIdentifier:
                            cycle_values=fit.values, cycle_stderr=fit.stderr, extra=dict(fit.extra))
         if not fit.valid:
             return res
-        # per-cycle estimates inside the window (one Gauss-Newton step each) for the scatter
-        per = []
-        for h in win:
-            a, b = h["k0"] - (win[0]["k0"]), h["k1"] - (win[0]["k0"])
-            if one is not None:
-                per.append(oe.one_step(one["J"], one["r"], one["theta"], slice(a, b)))
+        # per-cycle estimate of this cycle (one Gauss-Newton step from the window solution on its
+        # samples); the scatter is over those of the cycles in the window
+        per = [h["oe_cycle"] for h in win[:-1] if h.get("oe_cycle") is not None]
+        if one is not None:
+            a, b = entry["k0"] - win[0]["k0"], entry["k1"] - win[0]["k0"]
+            entry["oe_cycle"] = oe.one_step(one["J"], one["r"], one["theta"], slice(a, b))
+            per.append(entry["oe_cycle"])
         if not step_nl:
             self.lam_prev = float(fit.values[0])
-            entry["oe_cycle"] = per[-1] if per else None
             self.linear_identified = tuple(float(v) for v in fit.values)
         else:
             self._nl_prev = fit.values.copy()

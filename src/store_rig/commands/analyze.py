@@ -1,0 +1,204 @@
+"""``store-rig analyze <bag> [--json]``: re-run identification and LCO detection on a bag.
+
+No DDS: the bag is read directly (:mod:`store_rig.bag`) and the recorded sensor blocks are
+fed, in their recorded order, to the same :class:`store_rig.ident.OnlineIdentifier` and
+:class:`store_rig.lco.LcoDetector` the nodes run; the results are compared with the ones
+the nodes published live into the bag.  The JSON document is specified in
+``docs/analyze-json.md`` (schema ``store_rig.analyze/1``).
+
+Exit codes: 0 done; 1 with ``--require-live-equal`` when the live results in the bag differ
+from the offline ones (or are absent); 2 the bag cannot be analysed (unreadable, no run
+configuration, none of the needed topics).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "analyze", help="identification and LCO detection over a recorded bag, offline",
+        description="Feed the recorded sensor streams of a bag to the live identifier and LCO detector "
+                    "(no DDS), print or write the coefficients (per method, with standard errors), the C(k) "
+                    "points of a gust sweep, the LCO events and the comparison with the results published "
+                    "live in the bag.")
+    p.add_argument("bag", help="bag folder, its metadata.yaml, or the .mcap file")
+    p.add_argument("--json", nargs="?", const="-", metavar="FILE",
+                   help="write the JSON document (docs/analyze-json.md) to FILE, or to stdout without FILE")
+    p.add_argument("--cycles", action="store_true", help="include the per-cycle results in the JSON")
+    p.add_argument("--no-lco", action="store_true", help="skip the LCO detector")
+    p.add_argument("--tolerance", type=float, default=1e-9,
+                   help="relative tolerance of the live/offline comparison (default 1e-9)")
+    p.add_argument("--require-live-equal", action="store_true",
+                   help="exit 1 unless the bag's live identification results equal the offline ones")
+    p.add_argument("--bode", metavar="PNG", help="write the Bode plot of the C(k) points here")
+    p.add_argument("--loops", metavar="PNG", help="write the hysteresis loops of the last valid cycle here")
+    p.set_defaults(func=run)
+
+
+def _progress():
+    try:
+        from tqdm import tqdm
+    except ImportError:       # pragma: no cover
+        return None, None
+    bar = tqdm(desc="analyze", unit=" msg", file=sys.stderr, mininterval=0.5, leave=False)
+    state = {"n": 0}
+
+    def step(n):
+        bar.update(n - state["n"])
+        state["n"] = n
+
+    return step, bar
+
+
+def run(args) -> int:
+    from ..errors import UserError
+    from ..ident.replay import analyze_bag
+
+    if not args.tolerance > 0:
+        raise UserError(f"--tolerance must be > 0, got {args.tolerance}")
+    step, bar = _progress() if sys.stderr.isatty() else (None, None)
+    try:
+        a = analyze_bag(args.bag, lco=not args.no_lco, tolerance=args.tolerance, progress=step)
+    finally:
+        if bar is not None:
+            bar.close()
+    doc = a.to_json(per_cycle=args.cycles)
+    if args.json:
+        text = json.dumps(doc, indent=2, allow_nan=False, default=_default)
+        if args.json == "-":
+            print(text)
+        else:
+            with open(args.json, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+    if not args.json or args.json != "-":
+        print(format_text(doc))
+    if args.bode:
+        _bode(a, args.bode)
+    if args.loops:
+        _loops(a, args.loops)
+    if args.require_live_equal:
+        cmp = doc["live_comparison"]["identification"]
+        if not cmp or not cmp.get("equal"):
+            print("store-rig analyze: live identification results absent or different from the offline ones",
+                  file=sys.stderr)
+            return 1
+    return 0
+
+
+def _default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        v = o.item()
+        return v if not isinstance(v, float) or math.isfinite(v) else None
+    if isinstance(o, np.ndarray):
+        return [_default(v) for v in o.tolist()]
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _fmt(v, spec=".4g") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def format_text(doc: dict) -> str:
+    """Human-readable summary of the analysis document."""
+    lines = [f"bag: {doc['bag']}", f"run: {doc['run']['name']} ({doc['run']['dof_mode']}, "
+             f"u = {doc['run']['airspeed']:g} m/s, theta0 = {doc['run']['theta0_deg']:g} deg, "
+             f"gust {doc['run']['gust_frequency_hz']:g} Hz)"]
+    for p in doc["problems"]:
+        lines.append(f"note: {p}")
+    idn = doc["identification"]
+    if idn:
+        c = idn["cycles"]
+        lines.append(f"identification of C_{idn['coefficient']}: {c['reports']} cycle reports, valid: "
+                     + ", ".join(f"{m} {n}" for m, n in c["valid"].items()))
+        for reason, n in sorted(c["invalid_reasons"].items(), key=lambda x: -x[1])[:6]:
+            lines.append(f"  not identified ({n}x): {reason}")
+        for r in idn["runs"]:
+            z = "lift" if r["coefficient"] == "L" else "moment"
+            lines.append(f"  run {r['t_start']:.2f}-{r['t_end']:.2f} s, {r['frequency_hz']:.3g} Hz, "
+                         f"u = {r['airspeed']:g} m/s, theta0 = {r['theta0_deg']:g} deg ({r['step']}):")
+            for m, blk in (r[z] or {}).items():
+                vals = ", ".join(f"{n} = {_fmt(v['value'])} +- {_fmt(v['stderr'], '.2g')}"
+                                 for n, v in blk["coefficients"].items())
+                lines.append(f"    {m:13s} {vals}   [{blk['cycles']} cycles; {blk['how']}]")
+    if doc["ck"]:
+        lines.append("C(k) (3 sigma):            k     gain            phase, deg       Theodorsen gain/phase")
+        for p in doc["ck"]:
+            lines.append(f"  C_{p['coefficient']} {p['frequency_hz']:7.3f} Hz  {p['k']:.4f}  {p['gain']:.4f} +- "
+                         f"{3 * p['gain_sigma']:.4f}  {p['phase_deg']:8.2f} +- {3 * p['phase_sigma_deg']:.2f}"
+                         f"   {p['theodorsen']['gain']:.4f} / {p['theodorsen']['phase_deg']:.2f}")
+    lco = doc["lco"]
+    if lco:
+        lines.append(f"LCO detector on {lco['channel']}: {lco['reports']} reports, "
+                     + ", ".join(f"{k} {v}" for k, v in lco["counts"].items()))
+        for e in lco["events"][-8:]:
+            lines.append(f"  t = {e['t']:.2f} s: {e['class']}, amplitude {_fmt(e['amplitude_peak'])}, "
+                         f"f = {_fmt(e['frequency_hz'])} Hz, u = {_fmt(e['airspeed'])} m/s")
+    fl = doc["flutter_speed"]
+    if fl and fl.get("value") is not None:
+        lines.append(f"predicted flutter speed: {fl['value']:.4g} +- {_fmt(fl['stderr'], '.2g')} m/s ({fl['source']})")
+    cmp = doc["live_comparison"]["identification"]
+    if cmp:
+        lines.append(f"live vs offline identification: {cmp['matched']}/{cmp['messages_live']} messages matched, "
+                     f"max relative difference {cmp['max_rel_diff']:.3g} -> "
+                     + ("EQUAL" if cmp["equal"] else f"DIFFERENT ({len(cmp['mismatches'])} mismatches)"))
+    else:
+        lines.append("live vs offline identification: no live results in the bag")
+    lc = doc["live_comparison"]["lco"]
+    if lc:
+        lines.append(f"live vs offline LCO: {lc['matched']}/{lc['messages_live']} matched, max relative difference "
+                     f"{lc['max_rel_diff']:.3g} -> " + ("EQUAL" if lc["equal"] else "DIFFERENT"))
+    t = doc["timing"]
+    if t["speed_x_real_time"]:
+        lines.append(f"analysed {t['data_seconds']:.1f} s of data in {t['cpu_seconds']:.2f} s CPU "
+                     f"({t['speed_x_real_time']:.0f}x real time)")
+    return "\n".join(lines)
+
+
+def _bode(a, path: str) -> None:
+    from ..ident.freqresp import bode_plot, onera_ck
+    from ..params import rig_params
+
+    if not a.ck:
+        print(f"no C(k) points: {path} not written", file=sys.stderr)
+        return
+    rp = rig_params(a.cfg)
+    z = a.ck[0].coefficient
+    lam, dl, slope = (rp.lambda_L, rp.delta_L, rp.a_L) if z == "L" else (rp.lambda_M, rp.delta_M, rp.a_M)
+    bode_plot(a.ck, path, {"ONERA Eq. (8), configured": lambda k: onera_ck(k, lam, dl, slope)},
+              title=f"C(k) of C_{z}, {a.cfg['run']['name']}")
+    print(f"Bode plot: {path}")
+
+
+def _loops(a, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    last = {}
+    for rep in a.reports:
+        for m, r in rep.methods.items():
+            if r.valid and r.loop_alpha.size:
+                last[m] = (rep, r)
+    if not last:
+        print(f"no valid cycle: {path} not written", file=sys.stderr)
+        return
+    fig, axes = plt.subplots(1, len(last), figsize=(5.5 * len(last), 4.2), squeeze=False)
+    for ax, (m, (rep, r)) in zip(axes[0], sorted(last.items())):
+        ax.plot(np.degrees(r.loop_alpha), r.loop_measured, "--", lw=1, label="measured")
+        ax.plot(np.degrees(r.loop_alpha), r.loop_simulated, "-", lw=1.2, label="re-simulated")
+        ax.set_xlabel("alpha, deg")
+        ax.set_ylabel(f"C_{rep.coefficient}")
+        ax.set_title(f"{m}, {rep.t_start:.2f}-{rep.t_end:.2f} s ({r.cycles} cycles)", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"hysteresis loops: {path}")

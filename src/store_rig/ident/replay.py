@@ -1,0 +1,654 @@
+"""Offline re-analysis of a recorded bag: the live identifier and LCO detector, no DDS.
+
+:func:`analyze_bag` reads a bag (:class:`store_rig.bag.BagReader`), takes the run
+configuration stored in it, and feeds the recorded sensor blocks in their recorded order to
+the same :class:`~store_rig.ident.OnlineIdentifier` and :class:`store_rig.lco.LcoDetector`
+the nodes run, with the run conditions applied at the samples their stamps name (exactly as
+the ``online_identifier`` node does).  The results are compared with the messages the nodes
+published live into the same bag (``/identification/*``, ``/lco/status``).
+
+``SensorSamples`` are decoded here from their CDR bytes (numpy, no ROS install needed); the
+sparse topics through ``mcap_ros2`` with the schema stored in the bag.
+"""
+from __future__ import annotations
+
+import math
+import struct
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from ..config import ConfigError, validate
+from ..errors import UserError
+from . import METHODS, IdentOptions, OnlineIdentifier
+from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
+from .freqresp import onera_ck, theodorsen
+
+SENSOR_PREFIX = "/sensors/"
+CONDITIONS = "/store_plant/conditions"
+IDENT_TOPICS = {"L": "/identification/lift", "M": "/identification/moment"}
+LCO_STATUS = "/lco/status"
+DOF_NAMES = {0: "plunge_only", 1: "pitch_only", 2: "coupled"}
+NAMES = {"L": "lift", "M": "moment"}
+
+
+# -- CDR (little endian, XCDR1) ----------------------------------------------------------
+class CdrReader:
+    """Sequential reader of a CDR_LE payload (4-byte encapsulation header first)."""
+
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[1] not in (0x01, 0x03):
+            raise ValueError("not a little-endian CDR payload")
+        self.b = data
+        self.o = 4
+
+    def _align(self, n: int) -> None:
+        self.o += (-(self.o - 4)) % n
+
+    def _prim(self, fmt: str, n: int):
+        self._align(n)
+        v = struct.unpack_from("<" + fmt, self.b, self.o)[0]
+        self.o += n
+        return v
+
+    def u32(self) -> int:
+        return self._prim("I", 4)
+
+    def i32(self) -> int:
+        return self._prim("i", 4)
+
+    def u64(self) -> int:
+        return self._prim("Q", 8)
+
+    def f64(self) -> float:
+        return self._prim("d", 8)
+
+    def string(self) -> str:
+        n = self.u32()
+        s = self.b[self.o:self.o + max(n - 1, 0)].decode("utf-8")
+        self.o += n
+        return s
+
+    def f64_seq(self) -> np.ndarray:
+        n = self.u32()
+        if n == 0:
+            return np.zeros(0)
+        self._align(8)
+        a = np.frombuffer(self.b, dtype="<f8", count=n, offset=self.o)
+        self.o += 8 * n
+        return a
+
+    def u8(self) -> int:
+        v = self.b[self.o]
+        self.o += 1
+        return v
+
+    def string_seq(self) -> list:
+        return [self.string() for _ in range(self.u32())]
+
+    def header(self):
+        sec, nsec = self.i32(), self.u32()
+        frame = self.string()
+        return _Header(_Stamp(sec, nsec), frame)
+
+
+@dataclass
+class SensorBlock:
+    stamp_ns: int
+    first_sample: int
+    sample_period: float
+    channel: str
+    unit: str
+    samples: np.ndarray
+    noise_std: float
+    quantization: float
+
+
+def decode_sensor_samples(data: bytes) -> SensorBlock:
+    """store_rig_msgs/msg/SensorSamples from its CDR bytes."""
+    r = CdrReader(data)
+    sec, nsec = r.i32(), r.u32()
+    r.string()                                   # frame_id
+    k0 = r.u64()
+    dt = r.f64()
+    channel = r.string()
+    unit = r.string()
+    samples = r.f64_seq()
+    noise = r.f64()
+    q = r.f64()
+    return SensorBlock(sec * 10 ** 9 + nsec, k0, dt, channel, unit, samples, noise, q)
+
+
+class _Stamp:
+    __slots__ = ("sec", "nanosec")
+
+    def __init__(self, sec, nanosec):
+        self.sec, self.nanosec = sec, nanosec
+
+
+class _Header:
+    __slots__ = ("stamp", "frame_id")
+
+    def __init__(self, stamp, frame_id):
+        self.stamp, self.frame_id = stamp, frame_id
+
+
+class _Msg:
+    """Attribute bag for a decoded message."""
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+def decode_run_conditions(data: bytes) -> _Msg:
+    """store_rig_msgs/msg/RunConditions from its CDR bytes."""
+    r = CdrReader(data)
+    h = r.header()
+    return _Msg(header=h, airspeed=r.f64(), airspeed_target=r.f64(), airspeed_rate=r.f64(), theta0=r.f64(),
+                air_density=r.f64(), dof_mode=r.u8(), aero_model=r.string(), configuration=r.string())
+
+
+def decode_aero_coefficients(data: bytes) -> _Msg:
+    """store_rig_msgs/msg/AeroCoefficients from its CDR bytes."""
+    r = CdrReader(data)
+    h = r.header()
+    m = _Msg(header=h, coefficient=r.string(), method=r.string(), valid=bool(r.u8()), reason=r.string(),
+             cycles=r.u32(), airspeed=r.f64(), theta0=r.f64(), frequency=r.f64(), names=r.string_seq(),
+             values=r.f64_seq(), stderr=r.f64_seq(), scatter=r.f64_seq(), condition_number=r.f64(),
+             snr=r.f64(), loop_alpha=r.f64_seq(), loop_measured=r.f64_seq(), loop_simulated=r.f64_seq())
+    return m
+
+
+def decode_lco_status(data: bytes) -> _Msg:
+    """store_rig_msgs/msg/LcoStatus from its CDR bytes."""
+    r = CdrReader(data)
+    h = r.header()
+    return _Msg(header=h, classification=r.u8(), label=r.string(), channel=r.string(), airspeed=r.f64(),
+                amplitude_peak=r.f64(), amplitude_rms=r.f64(), frequencies=r.f64_seq(), growth_rate=r.f64(),
+                onset_time=r.f64(), poincare_x=r.f64_seq(), poincare_y=r.f64_seq(),
+                flutter_speed_predicted=r.f64(), flutter_speed_stderr=r.f64())
+
+
+DECODERS = {"store_rig_msgs/msg/RunConditions": decode_run_conditions,
+            "store_rig_msgs/msg/AeroCoefficients": decode_aero_coefficients,
+            "store_rig_msgs/msg/LcoStatus": decode_lco_status}
+
+
+def _stamp_ns(msg) -> int:
+    return int(msg.header.stamp.sec) * 10 ** 9 + int(msg.header.stamp.nanosec)
+
+
+def _sample_ns(k: int, fs: float) -> int:
+    """Time of sample k after the run start, integer ns (as the nodes stamp it)."""
+    if float(fs).is_integer():
+        f = int(fs)
+        return (2 * k * 10 ** 9 + f) // (2 * f)
+    return int(round(k * 1e9 / fs))
+
+
+# -- configuration ------------------------------------------------------------------------
+def config_from_bag(reader) -> dict:
+    """The validated run configuration stored in the bag (``store_rig.run_config``)."""
+    text = reader.run_config
+    if not text:
+        raise UserError(f"{reader.mcap_path}: the bag holds no run configuration (store_rig.run_config); "
+                        "it was not recorded by the store_rig recorder with run_config set")
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise UserError(f"{reader.mcap_path}: stored run configuration is not valid YAML: {exc}") from None
+    if not isinstance(raw, dict):
+        raise UserError(f"{reader.mcap_path}: stored run configuration is not a mapping")
+    raw.pop("source", None)
+    try:
+        return validate(raw, source=f"{reader.mcap_path} (stored run configuration)")
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+
+
+# -- comparison with the live messages ----------------------------------------------------
+def _rel(a, b) -> float:
+    """Largest relative difference of two numbers or arrays (NaN equals NaN)."""
+    a = np.atleast_1d(np.asarray(a, dtype=float))
+    b = np.atleast_1d(np.asarray(b, dtype=float))
+    if a.shape != b.shape:
+        return math.inf
+    if a.size == 0:
+        return 0.0
+    both_nan = np.isnan(a) & np.isnan(b)
+    same_inf = np.isinf(a) & np.isinf(b) & (np.sign(a) == np.sign(b))
+    ok = ~(both_nan | same_inf)
+    if not ok.any():
+        return 0.0
+    a, b = a[ok], b[ok]
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return math.inf
+    den = np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-300)
+    return float(np.max(np.abs(a - b) / den))
+
+
+NUMERIC_FIELDS = ("values", "stderr", "scatter", "condition_number", "snr", "frequency", "airspeed", "theta0",
+                  "loop_alpha", "loop_measured", "loop_simulated")
+
+
+def offline_message_fields(rep, res) -> dict:
+    """The AeroCoefficients fields the node would publish for ``res`` of ``rep``."""
+    valid = bool(res.valid)
+    empty = np.zeros(0)
+    return {
+        "coefficient": rep.coefficient, "method": res.method, "valid": valid, "reason": res.reason,
+        "cycles": int(res.cycles), "airspeed": rep.airspeed, "theta0": rep.theta0, "frequency": rep.frequency,
+        "names": [str(n) for n in res.names],
+        "values": res.values if valid else empty, "stderr": res.stderr if valid else empty,
+        "scatter": res.scatter if valid else empty, "condition_number": res.condition_number, "snr": rep.snr,
+        "loop_alpha": res.loop_alpha if valid else empty, "loop_measured": res.loop_measured if valid else empty,
+        "loop_simulated": res.loop_simulated if valid else empty, "frame_id": f"cycle {rep.index}",
+    }
+
+
+def live_message_fields(msg) -> dict:
+    return {
+        "coefficient": msg.coefficient, "method": msg.method, "valid": bool(msg.valid), "reason": msg.reason,
+        "cycles": int(msg.cycles), "airspeed": msg.airspeed, "theta0": msg.theta0, "frequency": msg.frequency,
+        "names": list(msg.names), "values": np.asarray(msg.values, float), "stderr": np.asarray(msg.stderr, float),
+        "scatter": np.asarray(msg.scatter, float), "condition_number": msg.condition_number, "snr": msg.snr,
+        "loop_alpha": np.asarray(msg.loop_alpha, float), "loop_measured": np.asarray(msg.loop_measured, float),
+        "loop_simulated": np.asarray(msg.loop_simulated, float), "frame_id": msg.header.frame_id,
+    }
+
+
+def compare_identification(live: list[tuple], offline: list[tuple], tol: float) -> dict:
+    """Match live and offline results by (stamp, method) and compare every field."""
+    off = {(s, f["method"]): f for s, f in offline}
+    out = {"messages_live": len(live), "messages_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
+           "tolerance": tol, "mismatches": []}
+    for stamp, lf in live:
+        of = off.get((stamp, lf["method"]))
+        if of is None:
+            out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "problem": "no offline result"})
+            continue
+        out["matched"] += 1
+        for key in ("coefficient", "valid", "reason", "cycles", "names", "frame_id"):
+            if lf[key] != of[key]:
+                out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "field": key,
+                                          "live": lf[key], "offline": of[key]})
+        for key in NUMERIC_FIELDS:
+            d = _rel(lf[key], of[key])
+            out["max_rel_diff"] = max(out["max_rel_diff"], d)
+            if d > tol:
+                out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "field": key,
+                                          "rel_diff": d})
+    live_keys = {(s, f["method"]) for s, f in live}
+    extra = [k for k in off if k not in live_keys]
+    out["offline_only"] = len(extra)
+    out["equal"] = bool(live) and not out["mismatches"] and out["matched"] == len(live)
+    return out
+
+
+# -- results -----------------------------------------------------------------------------
+@dataclass
+class Analysis:
+    """Everything :func:`analyze_bag` found; ``to_json()`` gives the documented schema."""
+
+    bag: str
+    cfg: dict
+    coefficient: str | None
+    reports: list = field(default_factory=list)
+    summaries: list = field(default_factory=list)
+    ck: list = field(default_factory=list)
+    lco_reports: list = field(default_factory=list)
+    lco_channel: str | None = None
+    live_lco: list = field(default_factory=list)
+    flutter_live: dict | None = None
+    problems: list = field(default_factory=list)
+    comparison: dict | None = None
+    lco_comparison: dict | None = None
+    data_seconds: float = 0.0
+    cpu_seconds: float = 0.0
+    events: list = field(default_factory=list)
+    truncated: bool = False
+
+    def to_json(self, per_cycle: bool = False) -> dict:
+        return analysis_json(self, per_cycle)
+
+
+def _coeff_block(names, values, stderr, scatter) -> dict:
+    return {str(n): {"value": _num(v), "stderr": _num(e), "scatter": _num(s)}
+            for n, v, e, s in zip(names, values, stderr, scatter)}
+
+
+def _num(v):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def analysis_json(a: Analysis, per_cycle: bool = False) -> dict:
+    """The ``store-rig analyze --json`` document (schema in docs/analyze-json.md)."""
+    run = a.cfg["run"]
+    runs = []
+    for s in a.summaries:
+        entry = {"coefficient": s.coefficient, "t_start": s.k0 * (1.0 / run["sample_rate"]),
+                 "t_end": s.k1 * (1.0 / run["sample_rate"]), "airspeed": s.airspeed,
+                 "theta0_deg": math.degrees(s.theta0), "frequency_hz": s.frequency, "step": s.step,
+                 "lift": None, "moment": None}
+        block = {}
+        for m, v in s.methods.items():
+            block[m] = {"coefficients": _coeff_block(v["names"], v["values"], v["stderr"], v["scatter"]),
+                        "cycles": v["cycles"], "how": v.get("how", "")}
+        entry[NAMES[s.coefficient]] = block
+        runs.append(entry)
+    last = {}
+    valid_counts = {m: 0 for m in METHODS}
+    reasons: dict = {}
+    for rep in a.reports:
+        for m, res in rep.methods.items():
+            if res.valid:
+                valid_counts[m] += 1
+                last[m] = {"t_end": rep.t_end, "cycles": res.cycles, "step": res.step,
+                           "condition_number": _num(res.condition_number),
+                           "coefficients": _coeff_block(res.names, res.values, res.stderr, res.scatter)}
+            elif res.reason:
+                key = _reason_key(res.reason)
+                reasons[key] = reasons.get(key, 0) + 1
+    ck = []
+    for p in a.ck:
+        th = complex(theodorsen(p.k))
+        d = {"coefficient": p.coefficient, "frequency_hz": p.frequency, "k": p.k, "real": p.real, "imag": p.imag,
+             "gain": p.gain, "gain_sigma": p.gain_sigma, "phase_deg": math.degrees(p.phase),
+             "phase_sigma_deg": math.degrees(p.phase_sigma), "cycles": p.cycles, "airspeed": p.airspeed,
+             "t_start": p.t_start, "t_end": p.t_end,
+             "theodorsen": {"gain": abs(th), "phase_deg": math.degrees(math.atan2(th.imag, th.real))}}
+        rp = _rp(a.cfg)
+        lam, dl, slope = ((rp.lambda_L, rp.delta_L, rp.a_L) if p.coefficient == "L" else
+                          (rp.lambda_M, rp.delta_M, rp.a_M))
+        on = complex(onera_ck(p.k, lam, dl, slope))
+        d["onera_configured"] = {"gain": abs(on), "phase_deg": math.degrees(math.atan2(on.imag, on.real))}
+        ck.append(d)
+    lco = None
+    if a.lco_channel is not None:
+        events, prev = [], None
+        counts: dict = {}
+        for r in a.lco_reports:
+            counts[r.classification] = counts.get(r.classification, 0) + 1
+            if r.classification != prev:
+                events.append(_lco_event(r))
+                prev = r.classification
+        lco = {"channel": a.lco_channel, "reports": len(a.lco_reports), "counts": counts, "events": events,
+               "final": _lco_event(a.lco_reports[-1]) if a.lco_reports else None}
+    doc = {
+        "schema": "store_rig.analyze/1",
+        "bag": a.bag,
+        "run": {"name": run["name"], "mode": run["mode"], "dof_mode": run["dof_mode"],
+                "aero_model": run["aero_model"], "airspeed": run["airspeed"], "theta0_deg": run["theta0_deg"],
+                "gust_frequency_hz": a.cfg["gust"]["frequency"], "duration": run["duration"],
+                "sample_rate": run["sample_rate"], "seed": run["seed"]},
+        "truncated": a.truncated,
+        "problems": list(a.problems),
+        "identification": None if a.coefficient is None else {
+            "coefficient": a.coefficient, "runs": runs, "last": last,
+            "cycles": {"reports": len(a.reports), "valid": valid_counts, "invalid_reasons": reasons},
+            "data_events": [{"channel": e.channel, "t_start": e.k0 / run["sample_rate"],
+                             "t_end": e.k1 / run["sample_rate"], "cause": e.cause} for e in a.events],
+        },
+        "runs": runs,
+        "ck": ck,
+        "lco": lco,
+        "flutter_speed": a.flutter_live,
+        "live_comparison": {"identification": a.comparison, "lco": a.lco_comparison},
+        "timing": {"data_seconds": a.data_seconds, "cpu_seconds": a.cpu_seconds,
+                   "speed_x_real_time": (a.data_seconds / a.cpu_seconds) if a.cpu_seconds > 0 else None},
+    }
+    if per_cycle and a.coefficient is not None:
+        doc["identification"]["per_cycle"] = [_cycle_json(r) for r in a.reports]
+    return doc
+
+
+def _reason_key(reason: str) -> str:
+    """Group reasons by their kind (numbers stripped)."""
+    return reason.split(":")[0] if ":" in reason else reason
+
+
+def _lco_event(r) -> dict:
+    freqs = [float(f) for f in np.asarray(r.frequencies).ravel()]
+    return {"t": r.t, "airspeed": _num(r.airspeed), "amplitude_peak": _num(r.amplitude_peak),
+            "amplitude_rms": _num(r.amplitude_rms), "frequency_hz": freqs[0] if freqs else None,
+            "frequencies_hz": freqs, "class": r.classification, "growth_rate": _num(r.growth_rate)}
+
+
+def _cycle_json(rep) -> dict:
+    return {"index": rep.index, "t_start": rep.t_start, "t_end": rep.t_end, "frequency_hz": _num(rep.frequency),
+            "snr": _num(rep.snr), "reason": rep.reason,
+            "methods": {m: {"valid": r.valid, "reason": r.reason, "step": r.step, "cycles": r.cycles,
+                            "condition_number": _num(r.condition_number),
+                            "coefficients": _coeff_block(r.names, r.values, r.stderr, r.scatter) if r.valid else {},
+                            "cycle_values": [_num(v) for v in r.cycle_values]}
+                        for m, r in rep.methods.items()}}
+
+
+_RP_CACHE: dict = {}
+
+
+def _rp(cfg):
+    from ..params import rig_params
+
+    key = id(cfg)
+    if key not in _RP_CACHE:
+        _RP_CACHE[key] = rig_params(cfg)
+    return _RP_CACHE[key]
+
+
+# -- the replay ---------------------------------------------------------------------------
+def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, tolerance: float = 1e-9,
+                progress=None) -> Analysis:
+    """Re-run identification (and LCO detection) over a bag; compare with its live results.
+
+    Raises :class:`UserError` when the bag cannot be read or holds no run configuration.
+    Parts that cannot run (missing topics) are skipped and named in ``problems``.
+    """
+    from ..bag import BagReader
+
+    t_cpu = time.process_time()
+    reader = BagReader(path)
+    cfg = config_from_bag(reader)
+    fs = float(cfg["run"]["sample_rate"])
+    topics = reader.topics
+    a = Analysis(str(path), cfg, COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"]))
+    a.truncated = bool(reader.truncated)
+    if a.truncated:
+        a.problems.append(f"bag truncated at byte {reader.truncated_at} ({reader.problem}); "
+                          "the complete part was analysed")
+    have = {t for t, info in topics.items() if info.count > 0}
+    ident = None
+    wanted: set = set()
+    if a.coefficient is not None:
+        need = [SENSOR_PREFIX + c for c in CHANNELS[a.coefficient]]
+        missing = [t for t in need if t not in have]
+        if missing:
+            a.problems.append(f"identification of the {NAMES[a.coefficient]} skipped: the bag has no messages on "
+                              + ", ".join(missing))
+            a.coefficient = None
+        else:
+            ident = OnlineIdentifier(cfg, a.coefficient, options)
+            wanted.update(need)
+            if IDENT_TOPICS[a.coefficient] in have:
+                wanted.add(IDENT_TOPICS[a.coefficient])
+    else:
+        a.problems.append(f"no identification: DOF mode {cfg['run']['dof_mode']} (the lift needs plunge_only, "
+                          "the moment pitch_only)")
+    det = None
+    if lco:
+        try:
+            from ..lco import LcoDetector
+        except ImportError:
+            LcoDetector = None
+            a.problems.append("LCO detection skipped: store_rig.lco is not available")
+        if LcoDetector is not None:
+            ch = "rvdt_pitch" if cfg["run"]["dof_mode"] != "plunge_only" else "rvdt_plunge"
+            if LCO_STATUS in have:          # the channel the live detector watched
+                for bm in reader.messages([LCO_STATUS]):
+                    m = reader_decode(reader, bm)
+                    if m is not None and m.channel:
+                        ch = m.channel
+                        break
+            if SENSOR_PREFIX + ch in have:
+                det = LcoDetector(1.0 / fs, channel=ch)
+                a.lco_channel = ch
+                wanted.add(SENSOR_PREFIX + ch)
+            else:
+                a.problems.append(f"LCO detection skipped: the bag has no messages on {SENSOR_PREFIX + ch}")
+        if LCO_STATUS in have:
+            wanted.add(LCO_STATUS)
+    if CONDITIONS in have:
+        wanted.add(CONDITIONS)
+    elif ident is not None:
+        a.problems.append(f"the bag has no {CONDITIONS}: the run file's airspeed and theta0 are used throughout")
+    if ident is None and det is None:
+        raise UserError(f"{path}: nothing to analyse: " + "; ".join(a.problems))
+
+    deterministic = cfg["run"]["mode"] == "sim_time"
+    base_ns = 0 if deterministic else None
+    pending_cond = []
+    live_ident: list[tuple] = []
+    offline: list[tuple] = []
+    airspeed = float(cfg["run"]["airspeed"])
+    k_last = 0
+
+    def apply_cond(m):
+        nonlocal airspeed
+        k = int(round((_stamp_ns(m) - base_ns) * fs / 1e9))
+        ident_set = DOF_NAMES.get(int(m.dof_mode), "coupled")
+        if ident is not None:
+            ident.set_conditions(k, m.airspeed, m.theta0, m.air_density, ident_set, m.airspeed_rate)
+        airspeed = float(m.airspeed)
+
+    def take(reps):
+        for rep in reps:
+            a.reports.append(rep)
+            stamp = (base_ns or 0) + _sample_ns(rep.k1, fs)
+            for res in rep.methods.values():
+                offline.append((stamp, offline_message_fields(rep, res)))
+
+    # the LCO detector's reports do not depend on the block split: contiguous blocks at one
+    # airspeed are joined into ~1 s batches (its per-call cost dominates otherwise)
+    lco_buf = {"k0": None, "parts": [], "n": 0, "u": None}
+
+    def lco_flush():
+        if lco_buf["parts"]:
+            x = np.concatenate(lco_buf["parts"])
+            try:
+                a.lco_reports.extend(det.update(x, lco_buf["k0"] / fs, lco_buf["u"]))
+            except ValueError as exc:       # out-of-order block: the detector refuses it
+                a.problems.append(str(exc))
+        lco_buf.update(k0=None, parts=[], n=0, u=None)
+
+    def lco_feed(blk):
+        if lco_buf["parts"] and (blk.first_sample != lco_buf["k0"] + lco_buf["n"] or airspeed != lco_buf["u"]
+                                 or lco_buf["n"] >= int(fs)):
+            lco_flush()
+        if not lco_buf["parts"]:
+            lco_buf.update(k0=blk.first_sample, u=airspeed)
+        lco_buf["parts"].append(blk.samples)
+        lco_buf["n"] += blk.samples.size
+
+    sensor_topics = {t for t in wanted if t.startswith(SENSOR_PREFIX)}
+    decode_topics = wanted - sensor_topics
+    n_msgs = 0
+    for bm in reader.messages(sorted(wanted)):
+        n_msgs += 1
+        if progress is not None and n_msgs % 200 == 0:
+            progress(n_msgs)
+        if bm.topic in sensor_topics:
+            try:
+                blk = decode_sensor_samples(bm.data)
+            except (ValueError, struct.error, UnicodeDecodeError) as exc:
+                a.problems.append(f"undecodable message on {bm.topic} at log time {bm.log_time} ns: {exc}")
+                continue
+            if base_ns is None:
+                base_ns = blk.stamp_ns - _sample_ns(blk.first_sample, fs)
+                for m in pending_cond:
+                    apply_cond(m)
+                pending_cond.clear()
+            if ident is not None and blk.channel in ident.channels:
+                take(ident.feed(blk.channel, blk.first_sample, blk.samples, blk.noise_std, blk.quantization))
+            if det is not None and blk.channel == a.lco_channel:
+                lco_feed(blk)
+            k_last = max(k_last, blk.first_sample + blk.samples.size)
+            continue
+        msg = reader_decode(reader, bm)
+        if msg is None:
+            continue
+        if bm.topic == CONDITIONS:
+            if base_ns is None:
+                pending_cond.append(msg)
+            else:
+                apply_cond(msg)
+        elif bm.topic in IDENT_TOPICS.values():
+            live_ident.append((_stamp_ns(msg), live_message_fields(msg)))
+        elif bm.topic == LCO_STATUS:
+            a.live_lco.append(msg)
+    if det is not None:
+        lco_flush()
+    if ident is not None:
+        take(ident.finalize())
+        a.summaries = ident.summaries
+        a.ck = ident.ck_points
+        a.events = ident.events
+        if live_ident:
+            a.comparison = compare_identification(live_ident, offline, tolerance)
+    if a.live_lco:
+        a.lco_comparison = compare_lco(a.live_lco, a.lco_reports, base_ns or 0, tolerance)
+        fl = [m for m in a.live_lco if math.isfinite(m.flutter_speed_predicted)]
+        if fl:
+            m = fl[-1]
+            a.flutter_live = {"value": m.flutter_speed_predicted, "stderr": _num(m.flutter_speed_stderr),
+                              "source": "last finite prediction published live on /lco/status",
+                              "t": _stamp_ns(m) / 1e9}
+    if a.flutter_live is None:
+        a.flutter_live = {"value": None, "stderr": None, "source": "no flutter-speed prediction in the bag"}
+    a.data_seconds = k_last / fs
+    a.cpu_seconds = time.process_time() - t_cpu
+    return a
+
+
+def reader_decode(reader, bm):
+    """Decode one sparse-topic message (RunConditions, AeroCoefficients, LcoStatus); None if
+    the type is unknown or the bytes do not parse."""
+    dec = DECODERS.get(bm.type)
+    if dec is None:
+        return None
+    try:
+        return dec(bm.data)
+    except (ValueError, struct.error, UnicodeDecodeError, IndexError):
+        return None
+
+
+def compare_lco(live: list, offline: list, base_ns: int, tol: float) -> dict:
+    """Live /lco/status messages against the offline detector's reports (by time)."""
+    off = {int(round(r.t * 1e9)) + base_ns: r for r in offline}
+    out = {"messages_live": len(live), "reports_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
+           "tolerance": tol, "mismatches": []}
+    for m in live:
+        st = _stamp_ns(m)
+        r = off.get(st)
+        if r is None:
+            # stamps may be rounded to the sample: nearest within half a microsecond
+            near = [k for k in off if abs(k - st) < 500]
+            r = off[near[0]] if near else None
+        if r is None:
+            out["mismatches"].append({"stamp_ns": st, "problem": "no offline report"})
+            continue
+        out["matched"] += 1
+        if m.label != r.classification:
+            out["mismatches"].append({"stamp_ns": st, "field": "label", "live": m.label, "offline": r.classification})
+        for key, lv, ov in (("amplitude_peak", m.amplitude_peak, r.amplitude_peak),
+                            ("amplitude_rms", m.amplitude_rms, r.amplitude_rms),
+                            ("growth_rate", m.growth_rate, r.growth_rate),
+                            ("frequencies", np.asarray(m.frequencies, float), np.asarray(r.frequencies, float))):
+            d = _rel(lv, ov)
+            out["max_rel_diff"] = max(out["max_rel_diff"], d)
+            if d > tol:
+                out["mismatches"].append({"stamp_ns": st, "field": key, "rel_diff": d})
+    out["equal"] = bool(live) and not out["mismatches"] and out["matched"] == len(live)
+    return out

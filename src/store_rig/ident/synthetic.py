@@ -1,0 +1,144 @@
+"""Recordings of emulated runs without ROS: sensor blocks in memory or as a bag folder.
+
+For tests and benchmarks of the identification: the blocks come from
+:func:`store_rig.pipeline.blocks` (the numbers the node suite publishes), and
+:func:`write_bag` stores them with :class:`store_rig.bag.BagWriter` exactly as the recorder
+would (``/sensors/<channel>`` SensorSamples, ``/store_plant/conditions`` RunConditions, the
+run configuration as ``store_rig.run_config``), optionally damaged: non-finite samples,
+dropped blocks (gaps), swapped blocks (out of order), topics left out.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import dump_yaml
+from ..pipeline import blocks, build_rig
+from .replay import _sample_ns
+
+DOF_CODES = {"plunge_only": 0, "pitch_only": 1, "coupled": 2}
+
+
+@dataclass
+class Block:
+    channel: str
+    first_sample: int
+    samples: np.ndarray
+    noise_std: float
+    quantization: float
+    unit: str
+
+
+def sensor_blocks(cfg: dict, n_samples: int | None = None) -> list[Block]:
+    """All sensor blocks of a run, in publication order (block by block, channels in turn)."""
+    rig = build_rig(cfg)
+    out = []
+    for b in blocks(rig, n_samples):
+        for ch, y in b.sensors.items():
+            c = rig.sensors.channels[ch]
+            out.append(Block(ch, b.k0, np.asarray(y, float), c.noise_std, c.q, c.unit))
+    return out
+
+
+def feed(identifier, blks) -> list:
+    """Feed blocks to an :class:`~store_rig.ident.OnlineIdentifier`; all reports incl. finalize."""
+    reps = []
+    for b in blks:
+        reps += identifier.feed(b.channel, b.first_sample, b.samples, b.noise_std, b.quantization)
+    return reps + identifier.finalize()
+
+
+# -- CDR writing (little endian, XCDR1; mirror of replay.CdrReader) ----------------------
+class _W:
+    def __init__(self):
+        self.parts = [b"\x00\x01\x00\x00"]
+        self.n = 0
+
+    def _pad(self, a):
+        p = (-self.n) % a
+        if p:
+            self.parts.append(bytes(p))
+            self.n += p
+
+    def prim(self, fmt, size, v):
+        self._pad(size)
+        self.parts.append(struct.pack("<" + fmt, v))
+        self.n += size
+
+    def string(self, s):
+        b = s.encode() + b"\x00"
+        self.prim("I", 4, len(b))
+        self.parts.append(b)
+        self.n += len(b)
+
+    def f64_seq(self, a):
+        a = np.ascontiguousarray(a, dtype="<f8")
+        self.prim("I", 4, a.size)
+        if a.size:
+            self._pad(8)
+            self.parts.append(a.tobytes())
+            self.n += 8 * a.size
+
+    def header(self, ns):
+        self.prim("i", 4, int(ns // 10 ** 9))
+        self.prim("I", 4, int(ns % 10 ** 9))
+        self.string("")
+
+    def data(self):
+        return b"".join(self.parts)
+
+
+def sensor_cdr(b: Block, dt: float, stamp_ns: int) -> bytes:
+    w = _W()
+    w.header(stamp_ns)
+    w.prim("Q", 8, b.first_sample)
+    w.prim("d", 8, dt)
+    w.string(b.channel)
+    w.string(b.unit)
+    w.f64_seq(b.samples)
+    w.prim("d", 8, b.noise_std)
+    w.prim("d", 8, b.quantization)
+    return w.data()
+
+
+def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rate: float = 0.0) -> bytes:
+    w = _W()
+    w.header(stamp_ns)
+    for v in (airspeed, airspeed, rate, theta0, cfg["rig"]["chosen"]["air_density"]):
+        w.prim("d", 8, float(v))
+    w.prim("B", 1, DOF_CODES[cfg["run"]["dof_mode"]])
+    w.string(cfg["run"]["aero_model"])
+    w.string(cfg["run"]["name"])
+    return w.data()
+
+
+def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(), conditions: bool = True) -> str:
+    """Bag folder at ``path`` with the sensor blocks (and conditions) of ``cfg``'s run.
+
+    ``blks`` default to :func:`sensor_blocks`; pass a modified list to damage the record.
+    Log times are the block stamps (sim time), as the recorder writes them in sim-time mode.
+    """
+    import math
+
+    from ..bag import BagWriter
+
+    fs = float(cfg["run"]["sample_rate"])
+    dt = 1.0 / fs
+    blks = sensor_blocks(cfg) if blks is None else blks
+    text = dump_yaml({k: v for k, v in cfg.items() if k != "source"})
+    with BagWriter(path, run_config=text) as w:
+        if conditions and "/store_plant/conditions" not in drop_topics:
+            w.add_topic("/store_plant/conditions", "store_rig_msgs/msg/RunConditions")
+            w.write("/store_plant/conditions",
+                    conditions_cdr(cfg, 0, cfg["run"]["airspeed"], math.radians(cfg["run"]["theta0_deg"])), 0)
+        for b in blks:
+            topic = "/sensors/" + b.channel
+            if topic in drop_topics:
+                continue
+            if topic not in w.topics:
+                w.add_topic(topic, "store_rig_msgs/msg/SensorSamples")
+            stamp = _sample_ns(b.first_sample, fs)
+            w.write(topic, sensor_cdr(b, dt, stamp), stamp)
+    return str(path)
