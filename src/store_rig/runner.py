@@ -44,6 +44,7 @@ STOP_TIMEOUT_S = 10.0
 RECORDER_STOP_TIMEOUT_S = 60.0
 STARTUP_TIMEOUT_S = 180.0
 REALTIME_GRACE_S = 0.5   # let the last real-time blocks travel before stopping
+EFFECTIVE_RUN_FILE = "run.yaml"
 
 
 @dataclass
@@ -137,6 +138,7 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     sim = run["mode"] == "sim_time"
     common = {"run_config": os.path.abspath(run_file), "overrides": yaml.safe_dump(overrides) if overrides else "",
               "use_sim_time": sim}
+    rd = Path(run_dir) if run_dir else _default_run_dir(run["name"], stamp)
     nodes: list[NodeSpec] = []
     if record:
         nodes.append(NodeSpec(RECORDER, f"store_rig.nodes.{RECORDER}", dict(common, bag=bag_dir), "recorder"))
@@ -147,7 +149,6 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     if timing_log:
         master["timing_log"] = os.path.abspath(timing_log)
     nodes.append(NodeSpec(MASTER, f"store_rig.nodes.{MASTER}", master, "master"))
-    rd = Path(run_dir) if run_dir else _default_run_dir(run["name"], stamp)
     return RunPlan(os.path.abspath(run_file), cfg, overrides, bool(record), bag_dir, composed, nodes,
                    participants, rd, n_blocks(cfg, rig.n_samples))
 
@@ -158,6 +159,10 @@ def write_params(plan: RunPlan) -> Path:
     doc = {f"/{n.name}": {"ros__parameters": n.params} for n in plan.nodes}
     path = plan.run_dir / "params.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    eff = {k: v for k, v in plan.cfg.items() if k != "source"}
+    (plan.run_dir / EFFECTIVE_RUN_FILE).write_text(
+        f"# effective run configuration of {plan.run_file}\n# (rig file inlined, command-line overrides applied)\n"
+        + yaml.safe_dump(eff, sort_keys=False), encoding="utf-8")
     return path
 
 
@@ -401,7 +406,8 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
             if t_run0 is None and time.monotonic() - t_start > STARTUP_TIMEOUT_S:
                 missing = [c.spec.name for c in children if c.state == "starting"]
                 failure = f"the run did not start within {STARTUP_TIMEOUT_S:g} s" + (
-                    f" (not seen: {', '.join(missing)})" if missing else " (see the gust_generator log)")
+                    f" (not seen: {', '.join(missing)})" if missing else "") + \
+                    f"; the {MASTER} log ({master.log_path}) ends:\n" + master.tail()
                 break
     except (KeyboardInterrupt, _Interrupt):
         interrupted = True
@@ -457,9 +463,7 @@ def _node_classes():
     if recorder_available():
         from .nodes import recorder
 
-        cls = getattr(recorder, "RecorderNode", None)
-        if cls is not None:
-            classes["recorder"] = cls
+        classes["recorder"] = recorder.RecorderNode
     return classes
 
 
@@ -548,4 +552,4 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
             msg += f" ({run_wall:.2f} s from the first block, {plan.duration / run_wall:.1f}x real time)"
         print(msg, file=out)
     return RunResult(code, completed, interrupted, wall, run_wall, blocks, plan.bag, plan.run_dir,
-                     {n.get_name(): getattr(n, "exit_code", 0) for n in nodes})
+                     {spec.name: getattr(n, "exit_code", 0) for spec, n in zip(plan.nodes, nodes)})

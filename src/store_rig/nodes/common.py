@@ -13,8 +13,8 @@ chooses the base; the other nodes copy the stamp of the block they process.
 """
 from __future__ import annotations
 
-import array
 import math
+import struct
 import sys
 import time
 
@@ -27,6 +27,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from store_rig_msgs.msg import GustState, PlantState, SensorSamples
 
 from ..config import ConfigError, load_run
@@ -77,6 +78,28 @@ def load_rig(path: str, overrides: dict | None = None):
         key = msg.split(" ", 1)[0] if msg.startswith(("sensors.", "gust.", "run.", "rig.")) else "configuration"
         raise ConfigError(key, msg.split(" ", 1)[1] if key != "configuration" else msg, path) from None
     return cfg, rig
+
+
+def stream_qos(deterministic: bool) -> QoSProfile:
+    """QoS of the block streams (and /clock) as the nodes offer and read them.
+
+    Real time: :func:`store_rig.ros.topics.stream_qos` (sensor-data profile).  Lockstep:
+    reliable, keep-last ``LOCKSTEP_DEPTH`` as there, but TRANSIENT_LOCAL: a reader whose
+    endpoint is discovered only after the first blocks went out (endpoint discovery can lag
+    the lockstep acknowledgement that lets the master start) still receives them from the
+    writer's history instead of stalling the run.  Volatile readers stay compatible.
+    """
+    if not deterministic:
+        return topics.stream_qos(False)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=topics.LOCKSTEP_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+#: RunConditions: reliable, transient local like topics.LATCHED, but keeping the last 100
+#: changes, so that a reader discovered late (e.g. the recorder) still gets every change of
+#: the run in order, the current one last
+CONDITIONS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def n_blocks(cfg: dict, n_samples: int) -> int:
@@ -132,7 +155,7 @@ class RigNode(Node):
         self.block_size = int(run["block_size"])
         self.n_samples = self.rig.n_samples
         self.n_blocks = n_blocks(self.cfg, self.n_samples)
-        self.stream_qos = topics.stream_qos(self.deterministic)
+        self.stream_qos = stream_qos(self.deterministic)
         self.finished = False
         self.exit_code = EXIT_OK
 
@@ -164,62 +187,112 @@ def from_time(t: Time) -> int:
 
 
 # -- block <-> message ---------------------------------------------------------------------
-def farray(a) -> array.array:
-    """float64 sequence field from any array-like (one copy)."""
-    return array.array("d", np.ascontiguousarray(a, dtype=np.float64).tobytes())
+# The stream messages are serialized here, not by the middleware: Fast CDR leaves the
+# alignment padding of a buffer uninitialised, and its payload pool reuses buffers, so a
+# block whose layout differs from the previous one (the short last block of a run) would
+# carry stale bytes in its padding, differing from run to run.  This writer emits the same
+# little-endian CDR (encapsulation CDR_LE, XCDR1 alignment: each primitive aligned to its
+# size counted from the end of the 4-byte encapsulation header; string = uint32 length with
+# the terminating NUL, then the bytes; sequence = uint32 count, then the elements) with zero
+# padding, so equal values give equal bytes.  ``publisher.publish(bytes)`` sends it as is.
+_PRIM = {"double": ("d", 8), "float": ("f", 4), "uint64": ("Q", 8), "int64": ("q", 8), "uint32": ("I", 4),
+         "int32": ("i", 4), "uint16": ("H", 2), "int16": ("h", 2), "uint8": ("B", 1), "int8": ("b", 1),
+         "octet": ("B", 1), "boolean": ("?", 1)}
+_ZEROS = bytes(8)
 
 
-def gust_msg(g: dict, k0: int, dt: float, stamp_ns: int, airspeed) -> GustState:
+class _CdrWriter:
+    def __init__(self):
+        self.parts = [b"\x00\x01\x00\x00"]
+        self.n = 0                       # bytes after the encapsulation header
+
+    def _pad(self, align: int) -> None:
+        p = (-self.n) % align
+        if p:
+            self.parts.append(_ZEROS[:p])
+            self.n += p
+
+    def prim(self, fmt: str, size: int, value) -> None:
+        self._pad(size)
+        self.parts.append(struct.pack("<" + fmt, value))
+        self.n += size
+
+    def string(self, text: str) -> None:
+        b = text.encode("utf-8") + b"\x00"
+        self.prim("I", 4, len(b))
+        self.parts.append(b)
+        self.n += len(b)
+
+    def f64_sequence(self, values) -> None:
+        a = np.ascontiguousarray(values, dtype="<f8")
+        self.prim("I", 4, a.size)
+        if a.size:
+            self._pad(8)
+            self.parts.append(a.tobytes())
+            self.n += 8 * a.size
+
+    def data(self) -> bytes:
+        return b"".join(self.parts)
+
+
+def serialize(msg_type, values: dict) -> bytes:
+    """CDR bytes of a ``msg_type`` message with field ``values`` (every field given).
+
+    Supported field types: std_msgs/Header (value: stamp in integer ns, or
+    ``(stamp_ns, frame_id)``), string, primitives, sequence<double> (any array-like).
+    """
+    w = _CdrWriter()
+    for name, typ in msg_type.get_fields_and_field_types().items():
+        v = values[name]
+        if typ == "std_msgs/Header":
+            ns, frame = (v, "") if isinstance(v, int) else v
+            w.prim("i", 4, int(ns // 10 ** 9))
+            w.prim("I", 4, int(ns % 10 ** 9))
+            w.string(frame)
+        elif typ == "string":
+            w.string(v)
+        elif typ == "sequence<double>":
+            w.f64_sequence(v)
+        elif typ in _PRIM:
+            w.prim(*_PRIM[typ], v)
+        else:
+            raise TypeError(f"{msg_type.__name__}.{name}: field type {typ} not supported")
+    return w.data()
+
+
+def gust_cdr(g: dict, k0: int, dt: float, stamp_ns: int, airspeed) -> bytes:
     """GustState for one block of :meth:`store_rig.gust.GustGenerator.block`.
 
     ``airspeed`` (m/s, per sample) gives the lateral velocity u_y = alpha_G u (seed 000 Eq. 5).
     """
-    m = GustState()
-    m.header.stamp = to_time(stamp_ns)
-    m.first_sample = int(k0)
-    m.sample_period = float(dt)
-    m.alpha_g = farray(g["alpha_g"])
-    m.alpha_g_dot = farray(g["alpha_g_dot"])
-    m.v_lateral = farray(np.asarray(g["alpha_g"]) * np.asarray(airspeed))
-    m.frequency_cmd = float(g["frequency_cmd"])
-    m.amplitude_cmd = float(g["amplitude_cmd"])
-    return m
+    ag = np.asarray(g["alpha_g"], dtype=float)
+    return serialize(GustState, {
+        "header": int(stamp_ns), "first_sample": int(k0), "sample_period": float(dt), "alpha_g": ag,
+        "alpha_g_dot": g["alpha_g_dot"], "v_lateral": ag * np.asarray(airspeed, dtype=float),
+        "frequency_cmd": float(g["frequency_cmd"]), "amplitude_cmd": float(g["amplitude_cmd"])})
 
 
 def gust_from_msg(m: GustState) -> dict:
     return {"alpha_g": np.array(m.alpha_g, dtype=float), "alpha_g_dot": np.array(m.alpha_g_dot, dtype=float)}
 
 
-def state_msg(st: dict, k0: int, dt: float, stamp, theta0: float, h_bar: float, phi_bar: float) -> PlantState:
+def state_cdr(st: dict, k0: int, dt: float, stamp_ns: int, theta0: float, h_bar: float, phi_bar: float) -> bytes:
     """PlantState from ``{field: array}`` of :func:`store_rig.pipeline.rows_to_dict`."""
-    m = PlantState()
-    m.header.stamp = stamp
-    m.first_sample = int(k0)
-    m.sample_period = float(dt)
-    for name in STATE_FIELDS:
-        setattr(m, name, farray(st[name]))
-    m.theta0 = float(theta0)
-    m.h_bar = float(h_bar)
-    m.phi_bar = float(phi_bar)
-    return m
+    values = {name: st[name] for name in STATE_FIELDS}
+    values.update(header=int(stamp_ns), first_sample=int(k0), sample_period=float(dt), theta0=float(theta0),
+                  h_bar=float(h_bar), phi_bar=float(phi_bar))
+    return serialize(PlantState, values)
 
 
 def state_from_msg(m: PlantState) -> dict:
     return {name: np.array(getattr(m, name), dtype=float) for name in STATE_FIELDS}
 
 
-def sensor_msg(channel: str, unit: str, samples, k0: int, dt: float, stamp, noise_std: float,
-               quantization: float) -> SensorSamples:
-    m = SensorSamples()
-    m.header.stamp = stamp
-    m.first_sample = int(k0)
-    m.sample_period = float(dt)
-    m.channel = channel
-    m.unit = unit
-    m.samples = farray(samples)
-    m.noise_std = float(noise_std)
-    m.quantization_step = float(quantization)
-    return m
+def sensor_cdr(channel: str, unit: str, samples, k0: int, dt: float, stamp_ns: int, noise_std: float,
+               quantization: float) -> bytes:
+    return serialize(SensorSamples, {
+        "header": int(stamp_ns), "first_sample": int(k0), "sample_period": float(dt), "channel": channel,
+        "unit": unit, "samples": samples, "noise_std": float(noise_std), "quantization_step": float(quantization)})
 
 
 # -- stream publisher that never speaks before its readers listen ---------------------------

@@ -74,7 +74,8 @@ class GustGeneratorNode(RigNode):
         self.add_post_set_parameters_callback(self._parameters_set)
 
         self.pub = StreamPublisher(self, GustState, topics.GUST, self.stream_qos)
-        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS) if self.deterministic else None
+        # /clock offered like the streams (transient local in lockstep; volatile readers match)
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, self.stream_qos) if self.deterministic else None
         self.create_subscription(GustCommand, topics.GUST_COMMAND, self._on_command, topics.RELIABLE)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         self.master = LockstepMaster(self, self.participants, self.window)
@@ -84,6 +85,7 @@ class GustGeneratorNode(RigNode):
         self.k = 0              # its first sample
         self.started = False
         self._ready_since = None
+        self._last_wait_log = time.monotonic()
         self.t0 = None          # perf_counter at sample 0 (real time)
         self.base_ns = 0        # stamp of sample 0
         self.lateness: list[float] = []
@@ -146,18 +148,46 @@ class GustGeneratorNode(RigNode):
         stamp = self.base_ns + common.sample_ns(self.k, self.fs)
         if self.clock_pub is not None:
             self.clock_pub.publish(Clock(clock=common.to_time(stamp)))
-        self.pub.publish(common.gust_msg(g, self.k, self.dt, stamp, u))
+        self.pub.publish(common.gust_cdr(g, self.k, self.dt, stamp, u))
         self.k += n
         self.block += 1
 
     def _may_publish(self) -> bool:
         return not self.participants or self.master.may_publish(self.block)
 
+    def _reads_gust(self, fq_name: str) -> bool:
+        """The ROS graph shows node ``fq_name`` subscribed to the gust stream."""
+        ns, _, name = fq_name.rpartition("/")
+        try:
+            subs = self.get_subscriber_names_and_types_by_node(name, ns or "/")
+        except Exception:       # node not (yet) in the graph
+            return False
+        return any(t == topics.GUST for t, _ in subs)
+
+    def _waiting_for(self) -> list[str]:
+        missing = self.master.missing()
+        if not self.deterministic:
+            # real time: the participants only gate the start; a node that does not
+            # acknowledge (a recorder outside lockstep) is ready once it reads the gust stream
+            missing = [p for p in missing if not self._reads_gust(p)]
+        why = [f"participant {p}" for p in missing]
+        if not self.pub.matched():
+            why.append(f"{topics.GUST} readers ({self.pub.pub.get_subscription_count()} matched of "
+                       f"{self.count_subscribers(topics.GUST)})")
+        if self.clock_pub is not None:
+            n, m = self.clock_pub.get_subscription_count(), self.count_subscribers(topics.CLOCK)
+            if n < m:
+                why.append(f"{topics.CLOCK} readers ({n} matched of {m})")
+        return why
+
     def _can_start(self) -> bool:
         now = time.monotonic()
-        if not (self.master.ready and self.pub.matched()
-                and (self.clock_pub is None or self.clock_pub.get_subscription_count() >= self.count_subscribers(topics.CLOCK))):
+        why = self._waiting_for()
+        if why:
             self._ready_since = None
+            if now - self._last_wait_log > 5.0:
+                self._last_wait_log = now
+                self.get_logger().info("waiting for " + "; ".join(why))
             return False
         if self._ready_since is None:
             self._ready_since = now

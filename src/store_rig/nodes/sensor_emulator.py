@@ -60,10 +60,10 @@ class SensorEmulatorNode(RigNode):
                 return
             self.gaps += 1   # real time: the filters continue across the gap
         out = self.bank.process(common.state_from_msg(msg))
+        stamp_ns = common.from_time(msg.header.stamp)
         for c, y in out.items():
             ch = self.bank.channels[c]
-            self.pubs[c].publish(common.sensor_msg(c, ch.unit, y, k0, self.dt, msg.header.stamp,
-                                                   ch.noise_std, ch.q))
+            self.pubs[c].publish(common.sensor_cdr(c, ch.unit, y, k0, self.dt, stamp_ns, ch.noise_std, ch.q))
         self.k = k0 + len(msg.h)
         self.blocks += 1
         self.lockstep.done(self.blocks)

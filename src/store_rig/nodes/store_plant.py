@@ -49,7 +49,7 @@ class StorePlantNode(RigNode):
         self._cond_key = None
         self._last_input = None      # (alpha_g, alpha_g_dot) of the last sample, for gap hold
         self.state_pub = StreamPublisher(self, PlantState, topics.PLANT_STATE, self.stream_qos)
-        self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, topics.LATCHED)
+        self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, common.CONDITIONS_QOS)
         self.create_subscription(GustState, topics.GUST, self._on_gust, self.stream_qos)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
@@ -81,7 +81,7 @@ class StorePlantNode(RigNode):
                 self.fail(f"lost gust samples {self.k}..{k0 - 1} in lockstep mode")
                 return
             self._fill_gap(k0 - self.k, msg)
-        self._step(common.gust_from_msg(msg), msg.header.stamp, k0)
+        self._step(common.gust_from_msg(msg), common.from_time(msg.header.stamp), k0)
 
     def _fill_gap(self, n: int, msg: GustState) -> None:
         """Real time only: hold the last gust sample over ``n`` lost samples."""
@@ -90,17 +90,17 @@ class StorePlantNode(RigNode):
         self.lost_samples += n
         stamp_ns = common.from_time(msg.header.stamp) - common.sample_ns(int(msg.first_sample), self.fs) \
             + common.sample_ns(self.k, self.fs)
-        self._step({"alpha_g": np.full(n, ag), "alpha_g_dot": np.zeros(n)}, common.to_time(stamp_ns), self.k)
+        self._step({"alpha_g": np.full(n, ag), "alpha_g_dot": np.zeros(n)}, stamp_ns, self.k)
 
     # -- integration --------------------------------------------------------------------
-    def _step(self, g: dict, stamp, k0: int) -> None:
+    def _step(self, g: dict, stamp_ns: int, k0: int) -> None:
         n = g["alpha_g"].size
         u = self.air.block(n)
         rows = self.plant.step_block(g["alpha_g"], g["alpha_g_dot"], u)
         st = rows_to_dict(rows, g["alpha_g"])
         h_bar, phi_bar = self._equilibrium(float(u[-1]))
-        self.state_pub.publish(common.state_msg(st, k0, self.dt, stamp, self.rp.theta0, h_bar, phi_bar))
-        self._publish_conditions(stamp, float(u[-1]))
+        self.state_pub.publish(common.state_cdr(st, k0, self.dt, stamp_ns, self.rp.theta0, h_bar, phi_bar))
+        self._publish_conditions(common.to_time(stamp_ns), float(u[-1]))
         self._last_input = (float(g["alpha_g"][-1]), float(g["alpha_g_dot"][-1]))
         self.k = k0 + n
         self.blocks += 1
@@ -122,18 +122,11 @@ class StorePlantNode(RigNode):
         if key == self._cond_key:
             return
         self._cond_key = key
-        run = self.cfg["run"]
-        m = RunConditions()
-        m.header.stamp = stamp
-        m.airspeed = float(u)
-        m.airspeed_target = float(self.air.target)
-        m.airspeed_rate = 0.0 if steady else float(self.air.rate)
-        m.theta0 = float(self.rp.theta0)
-        m.air_density = float(self.rp.rho)
-        m.dof_mode = DOF_CODES[self.rp.dof_mode]
-        m.aero_model = self.rp.aero_model
-        m.configuration = run["name"]
-        self.cond_pub.publish(m)
+        self.cond_pub.publish(common.serialize(RunConditions, {
+            "header": common.from_time(stamp), "airspeed": float(u), "airspeed_target": float(self.air.target),
+            "airspeed_rate": 0.0 if steady else float(self.air.rate), "theta0": float(self.rp.theta0),
+            "air_density": float(self.rp.rho), "dof_mode": DOF_CODES[self.rp.dof_mode],
+            "aero_model": self.rp.aero_model, "configuration": self.cfg["run"]["name"]}))
 
     def poll(self) -> float | None:
         return None if self.state_pub.flush() else 0.05

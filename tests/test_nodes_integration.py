@@ -1,0 +1,409 @@
+"""The node suite as real processes (``store-rig launch``), heard by a subscriber in this
+test process that is itself a lockstep participant, so in sim time nothing can be lost.
+
+- sim time: every block arrives once, in order; /clock carries each block's first-sample
+  time; the numbers equal :func:`store_rig.pipeline.simulate_run` exactly; two runs and a
+  ``--composed`` run give byte-identical message sequences;
+- record + replay: the bag holds exactly what was published (independent readers: the
+  ``mcap`` / ``mcap_ros2`` libraries and ``rosbags``); ``store-rig play`` puts the same
+  messages back on the topics, field by field;
+- real time: paced, no sample missed, stamps exact; set-points changed at run time by
+  parameter (a bad value refused) and by command topic; airspeed command and RunConditions;
+- Ctrl-C on the runner stops every process and leaves a valid indexed bag.
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("store_rig_msgs.msg")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from store_rig_msgs.msg import (AirspeedCommand, GustCommand, GustState, PlantState,  # noqa: E402
+                                RunConditions, SensorSamples)
+
+from store_rig.config import load_run  # noqa: E402
+from store_rig.nodes.common import CONDITIONS_QOS, STATE_FIELDS, from_time, sample_ns, stream_qos  # noqa: E402
+from store_rig.pipeline import simulate_run  # noqa: E402
+from store_rig.ros import topics  # noqa: E402
+from store_rig.ros.lockstep import LockstepParticipant  # noqa: E402
+
+STREAMS = {topics.GUST: GustState, topics.PLANT_STATE: PlantState,
+           **{topics.sensor_topic(c): SensorSamples for c in topics.SENSOR_CHANNELS}}
+DURATION = 1.51          # s: 1208 samples = 30 blocks of 40 and a last one of 8
+
+
+class Collector:
+    """Raw subscriber of the suite's topics in this process; lockstep participant."""
+
+    def __init__(self, name: str, deterministic: bool, participant: bool = True, clock_qos=None):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = Node(name, context=self.ctx)
+        self.raw: dict[str, list[bytes]] = {t: [] for t in STREAMS}
+        self.raw[topics.CLOCK] = []
+        self.raw[topics.CONDITIONS] = []
+        q = stream_qos(deterministic)
+        for t, cls in STREAMS.items():
+            self.node.create_subscription(cls, t, self._cb(t), q, raw=True)
+        self.node.create_subscription(Clock, topics.CLOCK, self._cb(topics.CLOCK), clock_qos or q, raw=True)
+        self.node.create_subscription(RunConditions, topics.CONDITIONS, self._cb(topics.CONDITIONS),
+                                      CONDITIONS_QOS, raw=True)
+        self.lockstep = LockstepParticipant(self.node) if participant else None
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+
+    def _cb(self, topic):
+        def cb(data):
+            self.raw[topic].append(bytes(data))
+            if self.lockstep is not None and topic in STREAMS:
+                self.lockstep.done(min(len(self.raw[t]) for t in STREAMS))
+        return cb
+
+    def decoded(self, topic):
+        cls = STREAMS.get(topic) or {topics.CLOCK: Clock, topics.CONDITIONS: RunConditions}[topic]
+        return [deserialize_message(b, cls) for b in self.raw[topic]]
+
+    def spin_while(self, proc, timeout: float, tick=None):
+        end = time.monotonic() + timeout
+        while proc.poll() is None:
+            if time.monotonic() > end:
+                proc.send_signal(signal.SIGINT)
+                proc.wait(30)
+                pytest.fail(f"{proc.args} did not finish within {timeout} s")
+            self.ex.spin_once(timeout_sec=0.02)
+            if tick:
+                tick()
+        drain = time.monotonic() + 0.3
+        while time.monotonic() < drain:
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def _random_values(cls, n, rng):
+    vals = {}
+    for name, typ in cls.get_fields_and_field_types().items():
+        if typ == "std_msgs/Header":
+            vals[name] = (int(rng.integers(0, 10 ** 12)), "")
+        elif typ == "sequence<double>":
+            vals[name] = rng.standard_normal(n)
+        elif typ == "string":
+            vals[name] = "x" * int(rng.integers(0, 7))
+        elif typ == "double":
+            vals[name] = float(rng.standard_normal())
+        elif typ == "uint64":
+            vals[name] = int(rng.integers(0, 2 ** 40))
+        elif typ == "uint8":
+            vals[name] = int(rng.integers(0, 3))
+        else:
+            raise AssertionError(typ)
+    return vals
+
+
+def _to_msg(cls, vals):
+    from builtin_interfaces.msg import Time
+
+    m = cls()
+    for name, v in vals.items():
+        if name == "header":
+            m.header.stamp = Time(sec=v[0] // 10 ** 9, nanosec=v[0] % 10 ** 9)
+            m.header.frame_id = v[1]
+        else:
+            setattr(m, name, v.tolist() if isinstance(v, np.ndarray) else v)
+    return m
+
+
+@pytest.mark.parametrize("cls", [GustState, PlantState, SensorSamples, RunConditions])
+def test_cdr_writer_matches_the_typesupport(cls):
+    """The nodes' own CDR: same data bytes as rclpy's serializer, padding always zero."""
+    from rclpy.serialization import serialize_message
+    from store_rig.nodes.common import serialize
+
+    rng = np.random.default_rng(1)
+    for n in (0, 1, 8, 39, 40):
+        vals = _random_values(cls, n, rng)
+        mine = serialize(cls, vals)
+        msg = _to_msg(cls, vals)
+        assert deserialize_message(mine, cls) == msg
+        ref = serialize_message(msg)
+        # rclpy's serialize_message may report stray bytes after the message (ros-wheels.md)
+        assert len(ref) >= len(mine) and deserialize_message(ref[:len(mine)], cls) == msg
+        diff = [i for i in range(len(mine)) if mine[i] != ref[i]]
+        assert all(mine[i] == 0 for i in diff), "differences must be padding only"
+        assert serialize(cls, vals) == mine
+
+
+def _launch(run_path, env, tmp_path, *extra, tag="run"):
+    cmd = [sys.executable, "-m", "store_rig.cli", "launch", str(run_path), "--no-progress",
+           "--run-dir", str(tmp_path / f"rundir_{tag}"), *extra]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _sim_run_file(run_file):
+    # coupled, theta0 = 2 deg, an airspeed ramp inside the run: exercises the schedule and
+    # RunConditions changes besides the plain stream
+    return run_file(name="it_sim", run={"duration": DURATION, "mode": "sim_time", "seed": 11, "dof_mode": "coupled",
+                                        "theta0_deg": 2.0, "airspeed": 25.7,
+                                        "airspeed_schedule": [{"t": 0.5, "target": 22.0, "rate": 10.0}]},
+                    gust={"frequency": 4.29, "amplitude_deg": 1.0, "harmonic2_ratio": 0.08,
+                          "wander_amplitude": 0.03, "turbulence_deg": 0.02})
+
+
+def _run_sim(run_path, env, tmp_path, tag, *extra):
+    col = Collector("test_collector", deterministic=True)
+    try:
+        proc = _launch(run_path, env, tmp_path, "--participant", "/test_collector", *extra, tag=tag)
+        col.spin_while(proc, timeout=240)
+        out = proc.stdout.read()
+        assert proc.returncode == 0, out
+        return col.raw, [col.decoded(t) for t in (topics.CLOCK, topics.CONDITIONS)], out
+    finally:
+        col.close()
+
+
+def _check_against_offline(raw, run_path):
+    cfg = load_run(str(run_path))
+    off = simulate_run(cfg)
+    fs = cfg["run"]["sample_rate"]
+    n = int(round(DURATION * fs))
+    bs = cfg["run"]["block_size"]
+    nb = math.ceil(n / bs)
+    for topic, cls in STREAMS.items():
+        msgs = [deserialize_message(b, cls) for b in raw[topic]]
+        assert len(msgs) == nb, f"{topic}: {len(msgs)} blocks, expected {nb}"
+        assert [m.first_sample for m in msgs] == [i * bs for i in range(nb)]
+        assert [from_time(m.header.stamp) for m in msgs] == [sample_ns(i * bs, fs) for i in range(nb)]
+        if cls is GustState:
+            for f in ("alpha_g", "alpha_g_dot"):
+                assert np.array_equal(np.concatenate([m.__getattribute__(f) for m in msgs]), off["gust"][f]), f
+            airspeed = off["state"]["airspeed"]
+            assert np.array_equal(np.concatenate([m.v_lateral for m in msgs]), off["gust"]["alpha_g"] * airspeed)
+        elif cls is PlantState:
+            for f in STATE_FIELDS:
+                assert np.array_equal(np.concatenate([getattr(m, f) for m in msgs]), off["state"][f]), f
+        else:
+            ch = topic.rsplit("/", 1)[1]
+            assert all(m.channel == ch for m in msgs)
+            assert np.array_equal(np.concatenate([m.samples for m in msgs]), off["sensors"][ch]), ch
+    return nb, bs, fs
+
+
+def test_sim_time_lockstep_exact_and_deterministic(run_file, ros_env, tmp_path):
+    path = _sim_run_file(run_file)
+    raw1, (clock, cond), out = _run_sim(path, ros_env, tmp_path, "a", "--no-record")
+    assert "run complete" in out
+    nb, bs, fs = _check_against_offline(raw1, path)
+    # /clock: one tick per block, at the block's first sample, before the block
+    assert [from_time(c.clock) for c in clock] == [sample_ns(i * bs, fs) for i in range(nb)]
+    # RunConditions: start, ramp to 22 m/s begins (t = 0.5 s), ramp ends
+    assert [(round(c.airspeed_target, 9), c.airspeed_rate) for c in cond] == [(25.7, 0.0), (22.0, 10.0), (22.0, 0.0)]
+    assert cond[-1].airspeed == 22.0 and cond[0].dof_mode == RunConditions.COUPLED
+    assert cond[0].theta0 == pytest.approx(math.radians(2.0))
+
+    raw2, _, _ = _run_sim(path, ros_env, tmp_path, "b", "--no-record")
+    raw3, _, out3 = _run_sim(path, ros_env, tmp_path, "c", "--no-record", "--composed")
+    assert "[composed]" in out3
+    for topic in raw1:
+        assert raw2[topic] == raw1[topic], f"{topic}: second run differs"
+        assert raw3[topic] == raw1[topic], f"{topic}: composed run differs"
+
+
+def test_record_and_replay(run_file, ros_env, tmp_path):
+    from store_rig.runner import recorder_available
+
+    if not recorder_available():
+        pytest.skip("recorder node not installed")
+    path = _sim_run_file(run_file)
+    bag = tmp_path / "bag"
+    raw, _, out = _run_sim(path, ros_env, tmp_path, "rec", "--bag", str(bag))
+    assert "recording to" in out
+    mcaps = sorted(bag.glob("*.mcap"))
+    assert len(mcaps) == 1 and (bag / "metadata.yaml").exists()
+
+    # independent reader 1: the mcap library, its ros2 decoder for field values
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    recorded: dict[str, list[bytes]] = {}
+    decoded: dict[str, list] = {}
+    with open(mcaps[0], "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        for schema, channel, message, ros_msg in reader.iter_decoded_messages(log_time_order=True):
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            recorded.setdefault(channel.topic, []).append(message.data)
+            decoded.setdefault(channel.topic, []).append(ros_msg)
+    for topic in STREAMS:
+        assert recorded[topic] == raw[topic], f"{topic}: bag differs from what was published"
+    assert len(recorded[topics.CLOCK]) == len(raw[topics.GUST])
+    # independent reader 2: rosbags on the bag folder (metadata.yaml)
+    from rosbags.highlevel import AnyReader
+    from pathlib import Path
+
+    with AnyReader([Path(bag)]) as rb:
+        counts = {c.topic: c.msgcount for c in rb.connections}
+        for topic in STREAMS:
+            assert counts[topic] == len(raw[topic])
+        conn = [c for c in rb.connections if c.topic == topics.PLANT_STATE]
+        first = next(rb.messages(connections=conn))
+        h0 = rb.deserialize(first[2], conn[0].msgtype).h
+        assert np.array_equal(np.asarray(h0), np.asarray(deserialize_message(raw[topics.PLANT_STATE][0], PlantState).h))
+
+    # replay as fast as possible, lockstep with a fresh collector: same messages back
+    col = Collector("test_replay", deterministic=True, clock_qos=topics.CLOCK_QOS)   # the player's /clock is volatile
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "play", str(bag), "--fast",
+                                 "--lockstep", "/test_replay"], env=ros_env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        col.spin_while(proc, timeout=240)
+        out = proc.stdout.read()
+        assert proc.returncode == 0, out
+        for topic, cls in STREAMS.items():
+            assert col.raw[topic] == recorded[topic], f"{topic}: replay differs"
+            replayed = col.decoded(topic)
+            assert len(replayed) == len(decoded[topic])
+            for a, b in zip(replayed, decoded[topic]):
+                for field in a.get_fields_and_field_types():
+                    va, vb = getattr(a, field), getattr(b, field)
+                    if field == "header":
+                        assert (va.stamp.sec, va.stamp.nanosec, va.frame_id) == \
+                               (vb.stamp.sec, vb.stamp.nanosec, vb.frame_id)
+                    elif isinstance(vb, (list, tuple)) or hasattr(va, "typecode"):
+                        assert np.array_equal(np.asarray(va), np.asarray(vb)), (topic, field)
+                    else:
+                        assert va == vb, (topic, field)
+        clock = [from_time(c.clock) for c in col.decoded(topics.CLOCK)]
+        assert clock and clock == sorted(clock), "replayed /clock must be monotonic"
+    finally:
+        col.close()
+
+
+def test_real_time_paced_and_setpoints(run_file, ros_env, tmp_path):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    seconds = 4.0
+    path = run_file(name="it_rt", run={"duration": seconds, "mode": "real_time", "seed": 5, "dof_mode": "plunge_only"})
+    col = Collector("test_collector", deterministic=False)
+    pc = AsyncParameterClient(col.node, "/gust_generator")
+    gust_cmd = col.node.create_publisher(GustCommand, topics.GUST_COMMAND, topics.RELIABLE)
+    air_cmd = col.node.create_publisher(AirspeedCommand, topics.AIRSPEED_COMMAND, topics.RELIABLE)
+    futures = {}
+
+    def tick():
+        n = len(col.raw[topics.GUST])
+        if n >= 16 and "freq" not in futures and pc.services_are_ready():
+            futures["freq"] = pc.set_parameters([Parameter("frequency", value=5.5)])
+            futures["bad"] = pc.set_parameters([Parameter("amplitude_deg", value=20.0)])
+            futures["neg"] = pc.set_parameters([Parameter("frequency", value=-1.0)])
+        if n >= 40 and "cmd" not in futures and gust_cmd.get_subscription_count() >= 1 \
+                and air_cmd.get_subscription_count() >= 2:
+            futures["cmd"] = True
+            gust_cmd.publish(GustCommand(enabled=True, frequency=float("nan"), amplitude=math.radians(0.5)))
+            air_cmd.publish(AirspeedCommand(target=20.0, rate=20.0))
+
+    try:
+        t0 = time.monotonic()
+        proc = _launch(path, ros_env, tmp_path, "--participant", "/test_collector", "--no-record", tag="rt")
+        col.spin_while(proc, timeout=240, tick=tick)
+        out = proc.stdout.read()
+        assert proc.returncode == 0, out
+        results = {k: f.result() for k, f in futures.items() if k != "cmd"}
+        gust = col.decoded(topics.GUST)
+        state = col.decoded(topics.PLANT_STATE)
+        cond = col.decoded(topics.CONDITIONS)
+    finally:
+        col.close()
+    assert results["freq"].results[0].successful
+    assert not results["bad"].results[0].successful
+    assert not results["neg"].results[0].successful
+    fs, bs = 800.0, 40
+    nb = int(seconds * fs) // bs
+    for topic in STREAMS:
+        msgs = col.decoded(topic)
+        assert [m.first_sample for m in msgs] == [i * bs for i in range(nb)], f"{topic}: missed or repeated blocks"
+    base = from_time(gust[0].header.stamp)
+    assert [from_time(m.header.stamp) - base for m in gust] == [sample_ns(i * bs, fs) for i in range(nb)]
+    assert [m.header.stamp for m in state] == [m.header.stamp for m in gust]
+    # paced: the run's samples took about their own duration of wall time
+    assert time.monotonic() - t0 > seconds
+    fcmd = [m.frequency_cmd for m in gust]
+    switch = fcmd.index(5.5)
+    assert set(fcmd[:switch]) == {4.29} and set(fcmd[switch:]) == {5.5}
+    assert 16 <= switch < nb
+    acmd = [m.amplitude_cmd for m in gust]
+    assert acmd[0] == pytest.approx(math.radians(1.0)) and acmd[-1] == pytest.approx(math.radians(0.5))
+    # before any change the real-time numbers are the offline ones
+    off = simulate_run(load_run(str(path)))
+    k = switch * bs
+    assert np.array_equal(np.concatenate([m.alpha_g for m in gust])[:k], off["gust"]["alpha_g"][:k])
+    assert np.array_equal(np.concatenate([m.h for m in state])[:k], off["state"]["h"][:k])
+    # airspeed command: ramp to 20 m/s reported and reached
+    assert any(c.airspeed_target == 20.0 and c.airspeed_rate == 20.0 for c in cond)
+    assert cond[-1].airspeed == 20.0 and cond[-1].airspeed_rate == 0.0
+    assert state[-1].airspeed[-1] == 20.0
+
+
+def test_ctrl_c_stops_everything_and_bag_is_valid(run_file, ros_env, tmp_path):
+    from store_rig.runner import recorder_available
+
+    record = recorder_available()
+    path = run_file(name="it_ctrlc", run={"duration": 120.0, "mode": "real_time", "dof_mode": "plunge_only"})
+    bag = tmp_path / "bag_ctrlc"
+    extra = ["--bag", str(bag)] if record else ["--no-record"]
+    proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "launch", str(path), "--no-progress",
+                             "--run-dir", str(tmp_path / "rd"), *extra], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    pids = {}
+    end = time.monotonic() + 120
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        m = re.match(r"\s+(\w+)\s+(\d+)\s+running", line)
+        if m:
+            pids[m.group(1)] = int(m.group(2))
+        if line.strip().startswith(("logs and parameters", "recording to")) and len(pids) >= 3:
+            break
+    assert {"gust_generator", "store_plant", "sensor_emulator"} <= set(pids), "".join(lines)
+    time.sleep(2.0)                       # let it run a little
+    t_int = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=90)
+    stop_s = time.monotonic() - t_int
+    assert proc.returncode == 130, "".join(lines) + rest
+    assert "interrupted" in rest
+    for name, pid in pids.items():
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert stop_s < 30
+    if record:
+        from store_rig.bag import BagReader
+
+        r = BagReader(str(bag))
+        assert r.indexed and not r.truncated, r.problem
+        counts = {t: r.topics[t].count for t in STREAMS}
+        assert counts[topics.GUST] >= 20, counts      # about 2 s at 20 blocks/s were running
+        # every block the recorder got of one stream it got of the others, give or take the
+        # blocks in flight when the stop came
+        assert max(counts.values()) - min(counts.values()) <= 3, counts
+        # the stream is gap-free in the bag
+        firsts = [deserialize_message(m.data, GustState).first_sample for m in r.messages([topics.GUST])]
+        assert firsts == [i * 40 for i in range(len(firsts))]
