@@ -19,6 +19,7 @@ COMMANDS = [
     "flutter",
     "sweep",
     "launch",
+    "demo",
     "record",
     "play",
     "info",

@@ -313,8 +313,8 @@ class _Progress:
                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
         bs = self.plan.cfg["run"]["block_size"]
         dt = 1.0 / self.plan.cfg["run"]["sample_rate"]
-        t = min(blocks * bs * dt, self.plan.duration)
-        self.bar.update(round(t - self.bar.n, 6))
+        self.bar.n = round(min(blocks * bs * dt, self.plan.duration), 6)
+        self.bar.refresh()
         self.done = blocks
 
     def close(self) -> None:
