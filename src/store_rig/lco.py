@@ -1,0 +1,971 @@
+"""Limit-cycle (LCO) detection on a streamed response signal, cycle by cycle (ROS-free).
+
+The detector reads one channel (by default the pitch RVDT, rad) block by block and, after
+every oscillation cycle it finds, classifies the response as one of :data:`CLASSES`::
+
+    unknown, decaying, growing, limit_cycle, quasi_periodic, chaotic, diverged
+
+following the response types of seed 000 Sec. V (single-harmonic LCO, LCO with harmonics
+whose Poincare section has several clusters, quasi-periodic motion with 1.63 Hz and 2.2 Hz
+components, chaotic-like motion at theta0 = 12.5 deg, divergence) and the protection of the
+flutter test procedure of seed 003 (amplitude stops at +-10 deg about the equilibrium).
+
+Method, in the order applied to every completed cycle (thresholds: :class:`LcoThresholds`)
+-------------------------------------------------------------------------------------------
+1. Baseline and cycles.  The static equilibrium moves with airspeed, so the signal x is
+   high-passed (2nd-order Butterworth, ``highpass_hz``; the filter starts at the mean of the
+   first ``init_seconds``) to y.  A cycle runs from one upward zero crossing of y to the
+   next, with hysteresis h: after a crossing y must exceed +h and then fall below -h before
+   the next crossing counts (a Schmitt trigger), with
+   h = max(hysteresis_abs, hysteresis_noise * sigma_n, hysteresis_rel * A_median),
+   sigma_n the measurement-noise estimate and A_median the median amplitude of the last
+   five cycles.  Crossing times are interpolated linearly between samples.  Per cycle:
+   amplitude A = (max y - min y) / 2, peak = max |y|, rms of y, period T.
+2. Noise floor.  sigma_n = 1.4826 MAD(second difference of x) / sqrt(6) over the last
+   ``noise_seconds`` (the second difference of white noise has variance 6 sigma^2; that of
+   a smooth oscillation A (2 pi f dt)^2 is negligible at 800 Hz), updated once per second of
+   data.  An oscillation is "above the noise floor" when A >= floor with
+   floor = max(amplitude_floor, snr_min * sigma_n, background_factor * background), where
+   background is the rms of y over the cycles the detector last judged stationary and not
+   oscillating on its own (turbulence response of a stable model; see 6).
+3. Divergence (checked on every sample block, not only per cycle): a non-finite sample, a
+   deviation |y| >= stop_fraction * stop_amplitude (the model reaches its amplitude stops),
+   or |x - x_0| > divergence_bound (a static divergence; x_0 the first sample).
+4. Envelope growth.  Ordinary least squares of ln A_k on the cycle mid-times t_k over the
+   last ``growth_cycles`` cycles: slope g (1/s), standard error s_g from the residuals,
+   two-sided confidence interval g +- t_{1-a/2, dof} s_g at level ``confidence``.  The
+   residuals of successive cycles are correlated when the envelope is randomly modulated
+   (turbulence response), which would make the plain s_g optimistic: s_g is inflated by
+   sqrt((1 + r1)/(1 - r1)) and dof = n_eff - 2 with n_eff = N (1 - r1)/(1 + r1), r1 the
+   lag-1 autocorrelation of the residuals (:func:`envelope_growth`); the growth must also
+   persist for ``confirm_cycles``.  "growing" when the interval lies above zero,
+   g >= growth_rate_min and the last amplitude is above the floor; "decaying" when the
+   interval lies below zero and g <= -growth_rate_min.
+5. Limit cycle.  With no significant trend, the amplitudes are tested for periodicity:
+   for p = 1 .. max_period_multiple, the cycles of each residue class modulo p over the
+   last p * steady_cycles cycles must all lie within +-tol of their mean
+   (tol = max(steady_tolerance, 2 sigma_n / A)), and so must the periods.  p = 1 is the
+   single-harmonic LCO, p > 1 the LCO whose Poincare section has p clusters (seed Fig. 13).
+   Not rejecting growth is not enough: an equivalence test (two one-sided tests) must show
+   the trend small, i.e. the ``steady_confidence`` interval of the slope of the log
+   p-cycle mean amplitudes lies within +-min(tol / D, steady_rate_max) (D the duration of
+   those cycles).  This check precedes the growth test of step 4, so that an LCO reached by
+   growth is called as soon as its last cycles are steady.
+   The amplitude must be above the floor.
+6. Sustained but not periodic (amplitude above the floor, no trend): spectrum and dynamics.
+   Welch PSD (Hann, ``spectrum_segment`` s segments, 50 % overlap, over the last
+   ``spectrum_window`` s), peaks above ``peak_rel_power`` of the strongest between
+   ``f_min`` and ``f_max``, refined by parabolic interpolation of log PSD, strongest first.
+   Two peaks are commensurate when f2/f1 is within the resolution of a ratio p/q with
+   q <= ``max_ratio_denominator``.  The largest-Lyapunov-like exponent lambda is
+   estimated by Rosenstein's method (delay embedding of y, dimension ``embed_dim``, delay a
+   quarter period, nearest neighbours outside one period, slope of the mean log distance
+   from 0.5 to ``lyapunov_horizon`` cycles).  "chaotic" when lambda / f1 >=
+   ``lyapunov_min`` per cycle; otherwise "quasi_periodic" when two strong incommensurate
+   peaks exist; otherwise "unknown".  A stable model shaken by turbulence is not
+   self-sustained: its amplitude stays at the background level, below the floor, so it
+   never reaches 5 or 6.
+7. Quiet: when no cycle completes within max(``quiet_seconds``, 3 T) a report is still
+   issued: "decaying" if the response had decayed into the noise (stable), else "unknown".
+
+Poincare section: the return map of successive cycle maxima (y_max,n, y_max,n+1) of the last
+``poincare_cycles`` cycles, a section of the flow at y' = 0, y > 0 (seed Fig. 15b uses
+theta' = 0): one point for a single-harmonic LCO, p clusters for a period-p LCO, a closed
+curve for quasi-periodic motion, a scattered set for chaotic motion.
+
+The classification at a cycle depends only on the samples up to its end, and the block
+boundaries do not matter (the same samples in other blocks give the same reports); the
+offline sweep (:func:`classify_record`) and the live node therefore agree exactly.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+from numba import njit
+from scipy import signal, stats
+
+CLASSES = ("unknown", "decaying", "growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged")
+#: codes of store_rig_msgs/LcoStatus
+CLASS_CODES = {name: i for i, name in enumerate(CLASSES)}
+#: classes that mean "the model oscillates on its own or departs": stop the airspeed ramp
+ALARM_CLASSES = ("growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged")
+
+
+@dataclass
+class LcoThresholds:
+    """Thresholds and windows of :class:`LcoDetector` (units in brackets; signal unit = channel).
+
+    Defaults suit the pitch RVDT (rad) of the flutter configuration (1.5-2.2 Hz modes,
+    800 Hz); see the module docstring for where each enters.
+    """
+
+    highpass_hz: float = 0.3            # [Hz] baseline removal, 2nd-order Butterworth
+    init_seconds: float = 2.0           # [s] mean of this start initialises the high-pass
+    hysteresis_abs: float = 1.0e-5      # [unit] smallest hysteresis of the crossing trigger
+    hysteresis_noise: float = 4.0       # [1] hysteresis in noise standard deviations
+    hysteresis_rel: float = 0.2         # [1] hysteresis relative to the recent amplitude
+    max_period: float = 5.0             # [s] a cycle longer than this is dropped
+    noise_seconds: float = 4.0          # [s] window of the noise estimate
+    amplitude_floor: float = 0.0        # [unit] absolute floor of an oscillation
+    snr_min: float = 10.0               # [1] floor in noise standard deviations
+    background_factor: float = 4.0      # [1] floor in background amplitudes (turbulence response)
+    background_seconds: float = 300.0   # [s] memory of the background
+    background_min_seconds: float = 60.0  # [s] learnt cycles needed before it counts
+    min_cycles: int = 4                 # cycles before any classification
+    growth_cycles: int = 10             # N, cycles of the envelope regression
+    confidence: float = 0.99            # level of the growth-rate interval
+    growth_rate_min: float = 0.004      # [1/s] smallest rate called growing/decaying
+    confirm_cycles: int = 2             # consecutive significant cycles before "growing"
+    steady_cycles: int = 4              # K, cycles per residue class of the periodicity test
+    sustain_cycles: int = 16            # cycles a non-periodic oscillation must persist
+    sustain_window: float = 40.0        # [s] the rms of its 4 quarters must agree ...
+    sustain_tolerance: float = 0.25     # [1] ... within max/min <= 1 + this
+    steady_tolerance: float = 0.05      # [1] +- relative band of a steady amplitude/period
+    steady_confidence: float = 0.90     # level of the interval of the equivalence test
+    steady_rate_max: float = 0.01       # [1/s] largest trend bound of the equivalence test
+    max_period_multiple: int = 4        # largest p of a period-p limit cycle
+    stop_amplitude: float = math.radians(10.0)  # [unit] amplitude stops about the equilibrium
+    stop_fraction: float = 0.95         # [1] |y| >= this * stop_amplitude is diverged
+    divergence_bound: float = math.radians(30.0)  # [unit] |x - x_0| beyond this is diverged
+    spectrum_window: float = 60.0       # [s] Welch input
+    spectrum_segment: float = 40.0      # [s] Welch segment (bin width 1/segment)
+    ratio_tolerance_bins: float = 0.25  # [bins] peak-frequency uncertainty in the ratio test
+    f_min: float = 0.3                  # [Hz] peak search band
+    f_max: float = 20.0                 # [Hz]
+    peak_rel_power: float = 0.02        # [1] peaks above this fraction of the strongest
+    max_peaks: int = 4                  # frequencies reported
+    max_ratio_denominator: int = 4      # q of the commensurability test
+    lyapunov_window: float = 60.0       # [s] data for the Lyapunov-like estimate
+    lyapunov_horizon: float = 6.0       # [cycles] divergence followed over
+    lyapunov_min: float = 0.02          # [1/cycle] lambda / f1 at or above this is chaotic
+    embed_dim: int = 4                  # delay-embedding dimension
+    poincare_cycles: int = 64           # cycles kept for the Poincare section
+    quiet_seconds: float = 2.0          # [s] report interval without cycles
+
+    @classmethod
+    def from_kw(cls, **kw) -> "LcoThresholds":
+        """Thresholds with some fields replaced; an unknown name raises ``TypeError``."""
+        names = {f.name for f in fields(cls)}
+        bad = sorted(set(kw) - names)
+        if bad:
+            raise TypeError(f"unknown LCO threshold(s): {', '.join(bad)} (known: {', '.join(sorted(names))})")
+        th = cls(**kw)
+        th.validate()
+        return th
+
+    def validate(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"LCO threshold {f.name} must be a finite number, got {v!r}")
+        for name in ("highpass_hz", "init_seconds", "max_period", "noise_seconds", "spectrum_window",
+                     "spectrum_segment", "stop_amplitude", "divergence_bound", "lyapunov_window",
+                     "lyapunov_horizon", "quiet_seconds", "background_seconds"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"LCO threshold {name} must be > 0, got {getattr(self, name)!r}")
+        if not 0.5 < self.confidence < 1:
+            raise ValueError(f"LCO threshold confidence must be in (0.5, 1), got {self.confidence!r}")
+        for name, lo in (("min_cycles", 3), ("growth_cycles", 4), ("steady_cycles", 2),
+                         ("max_period_multiple", 1), ("confirm_cycles", 1), ("embed_dim", 2),
+                         ("poincare_cycles", 2), ("max_peaks", 1), ("max_ratio_denominator", 1)):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < lo:
+                raise ValueError(f"LCO threshold {name} must be an integer >= {lo}, got {getattr(self, name)!r}")
+
+
+@dataclass
+class CycleReport:
+    """Classification after one cycle (or a quiet interval) of the response.
+
+    t: s, end of the cycle (upward crossing) or of the quiet interval;
+    classification: one of :data:`CLASSES`;
+    amplitude_peak: signal unit, max |y| over the cycle (zero-to-peak about the baseline);
+    amplitude_rms: signal unit, rms of y over the cycle;
+    frequencies: Hz, dominant spectral peaks, strongest first (1/T when the window is short);
+    growth_rate: 1/s, envelope slope g of step 4 (NaN with too few cycles);
+    onset_time: s, first report of the present run of this classification (NaN: unknown);
+    poincare: (n, 2) return-map points of successive cycle maxima, signal unit;
+    airspeed: m/s at the end of the cycle (NaN when not given).
+    The remaining fields carry the statistics behind the decision.
+    """
+
+    t: float
+    classification: str
+    amplitude_peak: float
+    amplitude_rms: float
+    frequencies: np.ndarray
+    growth_rate: float
+    onset_time: float
+    poincare: np.ndarray
+    airspeed: float
+    growth_rate_ci: tuple = (math.nan, math.nan)   # 1/s, confidence interval of g
+    amplitude: float = math.nan                    # signal unit, (max - min) / 2 of the cycle
+    period: float = math.nan                       # s
+    cycle: int = -1                                # index of the cycle since the start
+    noise_std: float = math.nan                    # signal unit, sigma_n
+    floor: float = math.nan                        # signal unit, oscillation floor
+    period_multiple: int = 0                       # p of a period-p limit cycle, else 0
+    lyapunov: float = math.nan                     # 1/s, largest-Lyapunov-like estimate
+    reason: str = ""                               # what decided the classification
+
+    @property
+    def code(self) -> int:
+        return CLASS_CODES[self.classification]
+
+    @property
+    def alarm(self) -> bool:
+        return self.classification in ALARM_CLASSES
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["frequencies"] = [float(v) for v in np.asarray(self.frequencies).ravel()]
+        d["poincare"] = np.asarray(self.poincare, dtype=float).reshape(-1, 2).tolist()
+        d["growth_rate_ci"] = [float(v) for v in self.growth_rate_ci]
+        return d
+
+
+# -- cycle segmentation (compiled: one pass per sample) -----------------------------------
+# integer state: [phase, have_start]; phase 0 wait for y < -h, 1 armed (wait for the upward
+# zero crossing), 2 wait for y > +h
+# float state: [y_prev, t_start, ymax, ymin, sumsq, count, k_max, k_prev_valid]
+@njit(cache=True)
+def _scan(y, k0, h, max_len, ist, fst, out):
+    """Run the Schmitt trigger over ``y`` (global index of y[0] is ``k0``).
+
+    Writes one row per completed cycle into ``out``: [t_start, t_end (fractional sample
+    indices), y_max, y_min, rms, k_of_max]; returns the number of rows.
+    """
+    n_out = 0
+    for i in range(y.shape[0]):
+        v = y[i]
+        k = k0 + i
+        phase = ist[0]
+        if fst[7] > 0.0:
+            yp = fst[0]
+            if phase == 1 and yp < 0.0 <= v:
+                tc = (k - 1) + (-yp) / (v - yp)
+                if ist[1] == 1 and tc - fst[1] <= max_len and fst[5] > 0:
+                    out[n_out, 0] = fst[1]
+                    out[n_out, 1] = tc
+                    out[n_out, 2] = fst[2]
+                    out[n_out, 3] = fst[3]
+                    out[n_out, 4] = math.sqrt(fst[4] / fst[5])
+                    out[n_out, 5] = fst[6]
+                    n_out += 1
+                ist[1] = 1
+                fst[1] = tc
+                fst[2] = -1e300
+                fst[3] = 1e300
+                fst[4] = 0.0
+                fst[5] = 0.0
+                phase = 2
+        if phase == 2 and v > h:
+            phase = 0
+        elif phase == 0 and v < -h:
+            phase = 1
+        ist[0] = phase
+        if ist[1] == 1:
+            if k - fst[1] > max_len:      # too long: drop the partial cycle
+                ist[1] = 0
+            else:
+                if v > fst[2]:
+                    fst[2] = v
+                    fst[6] = k
+                if v < fst[3]:
+                    fst[3] = v
+                fst[4] += v * v
+                fst[5] += 1.0
+        fst[0] = v
+        fst[7] = 1.0
+    return n_out
+
+
+# -- statistics -----------------------------------------------------------------------------
+def noise_std(x: np.ndarray) -> float:
+    """Measurement-noise standard deviation from the second difference (robust, MAD)."""
+    x = np.asarray(x, dtype=float)
+    if x.size < 8:
+        return 0.0
+    d2 = np.diff(x, 2)
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+
+
+def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99):
+    """Slope of ln(amp) against t by least squares: ``(g, se, lo, hi)`` in 1/s.
+
+    se is the OLS standard error inflated for serially correlated residuals (a randomly
+    modulated envelope varies smoothly from cycle to cycle): with r1 the lag-1
+    autocorrelation of the residuals (clipped to [0, 0.95]), se = se_OLS sqrt((1 + r1) / (1 - r1))
+    and the Student quantile uses n_eff - 2 degrees of freedom, n_eff = n (1 - r1) / (1 + r1)
+    (at least 1).  The interval is g +- t_{(1+confidence)/2} se.  NaN for fewer than 3
+    points; se = 0 (lo = hi = g) for an exact fit.
+    """
+    t = np.asarray(t, dtype=float)
+    a = np.asarray(amp, dtype=float)
+    n = t.size
+    if n < 3 or np.any(a <= 0):
+        return math.nan, math.nan, math.nan, math.nan
+    la = np.log(a)
+    tm = t - t.mean()
+    sxx = float(np.dot(tm, tm))
+    if sxx <= 0:
+        return math.nan, math.nan, math.nan, math.nan
+    g = float(np.dot(tm, la - la.mean()) / sxx)
+    res = la - la.mean() - g * tm
+    ss = float(np.dot(res, res))
+    s2 = ss / (n - 2)
+    r1 = float(np.dot(res[1:], res[:-1]) / ss) if ss > 0 else 0.0
+    r1 = min(max(r1, 0.0), 0.95)
+    infl = (1 + r1) / (1 - r1)
+    se = math.sqrt(s2 / sxx * infl)
+    dof = max(1.0, n / infl - 2)
+    q = float(stats.t.ppf(0.5 + 0.5 * confidence, dof))
+    return g, se, g - q * se, g + q * se
+
+
+def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max: float,
+                   rel_power: float, max_peaks: int):
+    """Welch PSD peaks of ``y``: ``(freqs Hz, powers, resolution Hz)``, strongest first.
+
+    Hann segments of ``segment`` s (at most the record), 50 % overlap, mean removed;
+    local maxima above ``rel_power`` times the strongest one in [f_min, f_max], refined by
+    a parabola through the log PSD of the three bins around each.
+    """
+    y = np.asarray(y, dtype=float)
+    nper = int(min(y.size, round(segment / dt)))
+    if nper < 16:
+        return np.zeros(0), np.zeros(0), math.nan
+    f, p = signal.welch(y, fs=1.0 / dt, window="hann", nperseg=nper, noverlap=nper // 2,
+                        detrend="constant")
+    df = f[1] - f[0]
+    band = (f >= f_min) & (f <= f_max)
+    if not band.any() or p[band].max() <= 0:
+        return np.zeros(0), np.zeros(0), df
+    pmax = p[band].max()
+    idx = [i for i in np.nonzero(band)[0]
+           if 0 < i < f.size - 1 and p[i] >= p[i - 1] and p[i] > p[i + 1] and p[i] >= rel_power * pmax]
+    idx.sort(key=lambda i: -p[i])
+    fr, pw = [], []
+    for i in idx[:max_peaks]:
+        a, b, c = np.log(p[i - 1:i + 2] + 1e-300)
+        den = a - 2 * b + c
+        s = 0.5 * (a - c) / den if den < 0 else 0.0
+        fr.append(f[i] + s * df)
+        pw.append(p[i])
+    return np.array(fr), np.array(pw), df
+
+
+def commensurate(f1: float, f2: float, tol: float, qmax: int) -> tuple[int, int] | None:
+    """``(p, q)`` with |f2/f1 - p/q| within the ratio uncertainty, q <= qmax; else None.
+
+    ``tol`` is the frequency uncertainty (Hz) of each peak; the ratio's uncertainty is
+    (f2/f1) (tol/f1 + tol/f2).
+    """
+    r = f2 / f1
+    dr = r * (tol / f1 + tol / f2)
+    for q in range(1, qmax + 1):
+        p = round(r * q)
+        if p > 0 and abs(r - p / q) <= dr:
+            return int(p), q
+    return None
+
+
+def lyapunov_rosenstein(y: np.ndarray, dt: float, f0: float, dim: int = 4, horizon: float = 6.0,
+                        points_per_cycle: int = 24) -> float:
+    """Largest-Lyapunov-like exponent (1/s) of ``y`` by Rosenstein et al. (1993).
+
+    y is block-averaged to about ``points_per_cycle`` samples per period 1/f0, embedded with
+    delay = a quarter period in ``dim`` dimensions and scaled by its rms.  Each point's
+    nearest neighbour more than one period away in time is followed for ``horizon`` periods;
+    lambda is the least-squares slope of the mean log distance between 0.5 and ``horizon``
+    periods.  About 0 for periodic and quasi-periodic motion, > 0 for chaotic motion
+    (and for noise-driven motion, which the floor excludes before this is asked).
+    """
+    from scipy.spatial import cKDTree
+
+    y = np.asarray(y, dtype=float)
+    if not (f0 > 0) or y.size < 16:
+        return math.nan
+    r = max(1, int(round(1.0 / (f0 * dt * points_per_cycle))))
+    m = y.size // r
+    z = y[: m * r].reshape(m, r).mean(axis=1)
+    h = r * dt
+    ppc = 1.0 / (f0 * h)                    # points per cycle after averaging
+    tau = max(1, int(round(ppc / 4)))
+    theiler = int(math.ceil(ppc))
+    kmax = int(math.ceil(horizon * ppc))
+    n = m - (dim - 1) * tau
+    if n - kmax < 4 * theiler + 8:
+        return math.nan
+    s = np.std(z)
+    if s <= 0:
+        return math.nan
+    z = (z - z.mean()) / s
+    emb = np.column_stack([z[i * tau: i * tau + n] for i in range(dim)])
+    nref = n - kmax
+    tree = cKDTree(emb[:nref])
+    kq = min(nref, 2 * theiler + 3)
+    dist, nb = tree.query(emb[:nref], k=kq)
+    idx = np.arange(nref)
+    far = np.abs(nb - idx[:, None]) > theiler
+    has = far.any(axis=1)
+    first = np.argmax(far, axis=1)
+    i_ref = idx[has]
+    j_ref = nb[has, first[has]]
+    d0 = dist[has, first[has]]
+    ok = d0 > 0
+    i_ref, j_ref = i_ref[ok], j_ref[ok]
+    if i_ref.size < 8:
+        return math.nan
+    ks = np.arange(kmax + 1)
+    dd = np.linalg.norm(emb[i_ref[:, None] + ks[None, :]] - emb[j_ref[:, None] + ks[None, :]], axis=2)
+    curve = np.mean(np.log(np.maximum(dd, 1e-300)), axis=0)
+    sel = ks >= 0.5 * ppc
+    if sel.sum() < 3:
+        return math.nan
+    slope = np.polyfit(ks[sel] * h, curve[sel], 1)[0]
+    return float(slope)
+
+
+def periodic_multiple(amp: np.ndarray, per: np.ndarray, k: int, pmax: int, tol: np.ndarray | float) -> int:
+    """Smallest p <= pmax for which the last p*k cycles are period-p steady, else 0.
+
+    Steady: in every residue class modulo p, amplitudes and periods lie within +-tol of
+    the class mean (``tol`` relative; may be per-class-free scalar).
+    """
+    amp = np.asarray(amp, dtype=float)
+    per = np.asarray(per, dtype=float)
+    for p in range(1, pmax + 1):
+        n = p * k
+        if amp.size < n:
+            break
+        a = amp[-n:]
+        T = per[-n:]
+        good = True
+        for rcls in range(p):
+            ac = a[rcls::p]
+            tc = T[rcls::p]
+            ma = ac.mean()
+            mt = tc.mean()
+            if ma <= 0 or np.max(np.abs(ac - ma)) > tol * ma or np.max(np.abs(tc - mt)) > tol * mt:
+                good = False
+                break
+        if good:
+            return p
+    return 0
+
+
+# -- the detector -------------------------------------------------------------------------
+class _Ring:
+    """Fixed-size buffer of the latest samples."""
+
+    def __init__(self, n: int):
+        self.buf = np.zeros(n)
+        self.n = n
+        self.pos = 0            # where the next sample goes
+        self.count = 0          # samples written since the last clear
+
+    def extend(self, x: np.ndarray) -> None:
+        m = x.size
+        if m >= self.n:
+            self.buf[:] = x[-self.n:]
+            self.pos = 0
+        else:
+            j = self.pos + m
+            if j <= self.n:
+                self.buf[self.pos:j] = x
+            else:
+                self.buf[self.pos:] = x[: self.n - self.pos]
+                self.buf[: j - self.n] = x[self.n - self.pos:]
+            self.pos = j % self.n
+        self.count += m
+
+    def last(self, m: int) -> np.ndarray:
+        """The latest ``m`` samples (fewer if not yet written), oldest first."""
+        m = min(m, self.count, self.n)
+        if m <= 0:
+            return np.zeros(0)
+        start = self.pos - m
+        if start >= 0:
+            return self.buf[start:self.pos].copy()
+        return np.concatenate((self.buf[start:], self.buf[:self.pos]))
+
+    def clear(self) -> None:
+        self.count = 0
+        self.pos = 0
+
+
+class LcoDetector:
+    """Streaming LCO detector: feed blocks of samples, get one :class:`CycleReport` per cycle.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period, s.
+    channel : str
+        Name of the signal (for reports and messages), e.g. ``"rvdt_pitch"`` (rad).
+    **thresholds
+        Fields of :class:`LcoThresholds` to change.
+    """
+
+    def __init__(self, dt: float, channel: str = "rvdt_pitch", **thresholds):
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"sample period dt must be > 0, got {dt!r}")
+        self.dt = float(dt)
+        self.channel = channel
+        self.th = LcoThresholds.from_kw(**thresholds)
+        th = self.th
+        if th.highpass_hz >= 0.5 / self.dt:
+            raise ValueError(f"highpass_hz {th.highpass_hz} must be below the Nyquist frequency {0.5 / self.dt}")
+        self._sos = signal.butter(2, th.highpass_hz, btype="highpass", fs=1.0 / self.dt, output="sos")
+        n_buf = int(round(max(th.spectrum_window, th.lyapunov_window, th.noise_seconds) / self.dt)) + 1
+        self._ring = _Ring(n_buf)
+        self._n_init = max(1, int(round(th.init_seconds / self.dt)))
+        self._n_noise = max(16, int(round(th.noise_seconds / self.dt)))
+        self._noise_every = max(1, int(round(1.0 / self.dt)))
+        self._max_len = th.max_period / self.dt
+        self.reset()
+
+    # -- state ----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget everything (a new run)."""
+        self.t_first = None          # s, time of sample 0
+        self.k = 0                   # samples processed (index of the next one)
+        self._k_in = 0               # samples received (processed + held)
+        self._zi = None
+        self._init_x, self._init_u = [], []   # held until the filter is initialised
+        self._x0 = None
+        self._sigma = 0.0
+        self._cycles = []            # dicts of completed cycles
+        self._n_cycles = 0
+        self._reset_trigger()
+        self._ring.clear()
+        self._ring_y = _Ring(self._ring.n)
+        self._last_class = "unknown"
+        self._onset = math.nan
+        self._grow_streak = 0
+        self._sustain = 0
+        self._last_report_t = -math.inf
+        self._bg = []                # (t, rms) of stationary background cycles
+        self._diverged_reason = ""
+        self._settled = False
+        self.reports = 0
+
+    def _reset_trigger(self) -> None:
+        self._ist = np.zeros(2, dtype=np.int64)
+        self._fst = np.zeros(8)
+        self._fst[2], self._fst[3] = -1e300, 1e300
+
+    @property
+    def noise(self) -> float:
+        """Current measurement-noise estimate sigma_n, signal unit."""
+        return self._sigma
+
+    # -- input ----------------------------------------------------------------------------
+    def update(self, samples: np.ndarray, t0: float | None = None,
+               airspeed: float | np.ndarray | None = None) -> list[CycleReport]:
+        """Consume a block of samples; return the reports of the cycles completed in it.
+
+        ``t0`` is the time (s) of ``samples[0]``; without it the block follows the previous
+        one.  A ``t0`` later than expected by more than half a sample is a gap: the cycle
+        in progress and the spectrum window are dropped and the envelope history kept.
+        A ``t0`` earlier than expected raises ``ValueError`` (out-of-order block, ignored).
+        ``airspeed`` (m/s) is a scalar or one value per sample.
+        """
+        x = np.asarray(samples, dtype=float).ravel()
+        if self.t_first is None:
+            self.t_first = 0.0 if t0 is None else float(t0)
+        elif t0 is not None:
+            expected = self.t_first + self._k_in * self.dt
+            if t0 < expected - 0.5 * self.dt:
+                raise ValueError(f"{self.channel}: out-of-order block: starts at t = {t0:.6f} s, "
+                                 f"expected {expected:.6f} s; block ignored")
+            if t0 > expected + 0.5 * self.dt:
+                self._gap(int(round((t0 - expected) / self.dt)))
+        if x.size == 0:
+            return []
+        if airspeed is None:
+            u = np.full(x.size, math.nan)
+        else:
+            u = np.array(np.broadcast_to(np.asarray(airspeed, dtype=float), x.shape))
+        reports: list[CycleReport] = []
+        good = np.isfinite(x)
+        if good.all():
+            return self._consume(x, u)
+        # finite runs are processed; each non-finite run is a divergence and breaks the cycles
+        edges = np.flatnonzero(np.diff(good.astype(np.int8))) + 1
+        for a, b in zip(np.r_[0, edges], np.r_[edges, x.size]):
+            if good[a]:
+                reports += self._consume(x[a:b], u[a:b])
+            else:
+                t_bad = self.t_first + self._k_in * self.dt
+                rep = self._diverged_report(t_bad, float(u[a]), f"non-finite sample ({b - a} in a row)")
+                if rep is not None:
+                    reports.append(rep)
+                self._gap(b - a)
+        return reports
+
+    def _gap(self, missing: int) -> None:
+        """``missing`` samples absent: drop the cycle in progress and the spectrum window."""
+        self._flush_init()
+        self._k_in += missing
+        self.k = self._k_in
+        self._reset_trigger()
+        self._ring.clear()
+        self._ring_y.clear()
+
+    def _flush_init(self) -> None:
+        if self._zi is None and self._init_x:
+            self._init_x, self._init_u = [], []
+            self.k = self._k_in
+
+    def _consume(self, x: np.ndarray, u: np.ndarray) -> list[CycleReport]:
+        out: list[CycleReport] = []
+        self._k_in += x.size
+        if self._zi is None:
+            # hold samples until init_seconds are in: the filter starts at their mean
+            self._init_x.append(x)
+            self._init_u.append(u)
+            held = sum(a.size for a in self._init_x)
+            if held < self._n_init:
+                return out
+            x = np.concatenate(self._init_x)
+            u = np.concatenate(self._init_u)
+            self._init_x, self._init_u = [], []
+            if self._x0 is None:
+                self._x0 = float(x[0])
+            self._zi = signal.sosfilt_zi(self._sos) * float(x[: self._n_init].mean())
+            self._sigma = noise_std(x[: self._n_init])
+        # process in chunks that end at the noise-update instants (block-split invariant)
+        pos = 0
+        while pos < x.size:
+            k_next = (self.k // self._noise_every + 1) * self._noise_every
+            m = min(x.size - pos, k_next - self.k)
+            out += self._chunk(x[pos:pos + m], u[pos:pos + m])
+            pos += m
+            if self.k % self._noise_every == 0:
+                self._sigma = noise_std(self._ring.last(self._n_noise))
+        return out
+
+    def _hysteresis(self) -> float:
+        th = self.th
+        h = max(th.hysteresis_abs, th.hysteresis_noise * self._sigma)
+        if self._cycles:
+            recent = [c["amp"] for c in self._cycles[-5:]]
+            h = max(h, th.hysteresis_rel * float(np.median(recent)))
+        return h
+
+    def _chunk(self, x: np.ndarray, u: np.ndarray) -> list[CycleReport]:
+        th = self.th
+        y, self._zi = signal.sosfilt(self._sos, x, zi=self._zi)
+        self._ring.extend(x)
+        self._ring_y.extend(y)
+        k0 = self.k
+        rows = np.empty((x.size // 2 + 2, 6))
+        n = _scan(y, k0, self._hysteresis(), self._max_len, self._ist, self._fst, rows)
+        self.k += x.size
+        reports: list[CycleReport] = []
+        for r in range(n):
+            i_end = min(x.size - 1, max(0, int(math.ceil(rows[r, 1])) - k0))
+            reports.append(self._on_cycle(rows[r], float(u[i_end])))
+        # divergence within this chunk: stops reached, static divergence
+        lim = th.stop_fraction * th.stop_amplitude
+        ay = np.abs(y)
+        hit = (ay >= lim) | (np.abs(x - self._x0) > th.divergence_bound)
+        if hit.any() and self._last_class != "diverged":
+            i = int(np.argmax(hit))
+            why = (f"|y| = {ay[i]:.4g} reached {th.stop_fraction:g} x stop {th.stop_amplitude:.4g}" if ay[i] >= lim
+                   else f"|x - x0| = {abs(x[i] - self._x0):.4g} > divergence_bound {th.divergence_bound:.4g}")
+            t_hit = self.t_first + (k0 + i) * self.dt
+            # cycles that ended before the hit come first
+            before = [rp for rp in reports if rp.t <= t_hit]
+            after = [rp for rp in reports if rp.t > t_hit]
+            rep = self._diverged_report(t_hit, float(u[i]), why)
+            reports = before + ([rep] if rep is not None else []) + after
+        elif not n:
+            t_now = self.t_first + (self.k - 1) * self.dt
+            quiet = max(th.quiet_seconds, 3 * self._cycles[-1]["T"] if self._cycles else 0.0)
+            if t_now - self._last_report_t >= quiet and t_now - self.t_first >= quiet:
+                reports.append(self._quiet_report(t_now, float(u[-1])))
+        return reports
+
+    # -- classification ------------------------------------------------------------------
+    def _floor(self) -> float:
+        th = self.th
+        fl = max(th.amplitude_floor, th.snr_min * self._sigma)
+        bg = self.background
+        if math.isfinite(bg):
+            fl = max(fl, th.background_factor * math.sqrt(2.0) * bg)
+        return fl
+
+    @property
+    def background(self) -> float:
+        """Median rms of the learnt background cycles (NaN until background_min_seconds)."""
+        if not self._bg or sum(b[2] for b in self._bg) < self.th.background_min_seconds:
+            return math.nan
+        return float(np.median([b[1] for b in self._bg]))
+
+    def _on_cycle(self, row, u: float) -> CycleReport:
+        th = self.th
+        ts = self.t_first + row[0] * self.dt
+        te = self.t_first + row[1] * self.dt
+        amp = 0.5 * (row[2] - row[3])
+        cyc = dict(ts=ts, te=te, tm=0.5 * (ts + te), T=te - ts, amp=amp,
+                   peak=max(row[2], -row[3]), ymax=row[2], rms=row[4], u=u)
+        self._cycles.append(cyc)
+        self._n_cycles += 1
+        keep = max(th.growth_cycles, th.steady_cycles * th.max_period_multiple, th.poincare_cycles + 1) + 2
+        if len(self._cycles) > keep:
+            del self._cycles[: len(self._cycles) - keep]
+        th = self.th
+        if cyc["peak"] >= th.stop_fraction * th.stop_amplitude:
+            return self._cycle_diverged(te, u, f"cycle peak |y| = {cyc['peak']:.4g} reached {th.stop_fraction:g} "
+                                               f"x stop {th.stop_amplitude:.4g}")
+        return self._classify(te, u)
+
+    def _cycle_diverged(self, t: float, u: float, why: str) -> CycleReport:
+        return self._report(t, "diverged", u, math.nan, (math.nan, math.nan),
+                            np.array([1.0 / self._cycles[-1]["T"]]), 0, math.nan, why, self._floor())
+
+    def _classify(self, t: float, u: float) -> CycleReport:
+        th = self.th
+        cy = self._cycles
+        last = cy[-1]
+        floor = self._floor()
+        ncyc = len(cy)
+        freqs = np.array([1.0 / last["T"]])
+        lyap = math.nan
+        pmult = 0
+        g = se = lo = hi = math.nan
+        reason = ""
+        cls = "unknown"
+        sustained_branch = False
+        if ncyc < th.min_cycles:
+            reason = f"{ncyc} cycle(s), {th.min_cycles} needed"
+        else:
+            w = cy[-th.growth_cycles:]
+            g, se, lo, hi = envelope_growth([c["tm"] for c in w], [c["amp"] for c in w], th.confidence)
+            amp_last = last["amp"]
+            amp_ref = float(np.mean([c["amp"] for c in w]))
+            sig_up = math.isfinite(lo) and lo > 0 and g >= th.growth_rate_min
+            sig_dn = math.isfinite(hi) and hi < 0 and g <= -th.growth_rate_min
+            self._grow_streak = self._grow_streak + 1 if (sig_up and amp_last >= floor) else 0
+            # limit cycle first: the last cycles are steady even if the longer window still
+            # holds the growth that led to it
+            amps = np.array([c["amp"] for c in cy])
+            pers = np.array([c["T"] for c in cy])
+            tol = max(th.steady_tolerance, 2.0 * self._sigma / max(amp_last, 1e-300))
+            pmult = periodic_multiple(amps, pers, th.steady_cycles, th.max_period_multiple, tol)
+            steady_why = ""
+            if pmult:
+                a_steady = float(np.mean(amps[-pmult * th.steady_cycles:]))
+                eq_ok, steady_why = self._steady_trend(pmult, tol)
+                if not eq_ok or a_steady < floor:
+                    if eq_ok:
+                        steady_why = f"steady amplitude {a_steady:.3g} below floor {floor:.3g}"
+                    pmult = 0
+            if pmult:
+                cls = "limit_cycle"
+                reason = (f"amplitude steady within +-{100 * tol:.3g}% over {pmult * th.steady_cycles} cycles"
+                          + (f", period {pmult} cycles" if pmult > 1 else ""))
+            elif sig_up and amp_last >= floor and self._grow_streak >= th.confirm_cycles:
+                cls = "growing"
+                reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] > 0"
+            elif sig_dn:
+                cls = "decaying"
+                reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] < 0"
+            elif sig_up:
+                cls = self._last_class if self._last_class == "growing" else "unknown"
+                reason = (f"growth g = {g:.4g} 1/s significant but amplitude {amp_last:.3g} below floor "
+                          f"{floor:.3g}" if amp_last < floor else
+                          f"growth g = {g:.4g} 1/s significant, confirming ({self._grow_streak}/{th.confirm_cycles})")
+            elif amp_ref < floor:
+                cls = "unknown"
+                reason = f"no significant trend; mean amplitude {amp_ref:.3g} below floor {floor:.3g}"
+                self._add_background(last)
+            else:
+                sustained_branch = True
+                self._sustain += 1
+                steady_rms = self._rms_steady()
+                if self._sustain < th.sustain_cycles or not steady_rms[0]:
+                    cls = "unknown"
+                    reason = (f"oscillation above the floor, not periodic ({steady_why or 'amplitudes vary'}), "
+                              f"sustained {self._sustain}/{th.sustain_cycles} cycles; {steady_rms[1]}")
+                else:
+                    cls, reason, freqs, lyap = self._sustained(freqs)
+                if cls == "unknown":
+                    self._add_background(last)
+        if not sustained_branch:
+            self._sustain = 0
+        if cls in ("limit_cycle", "growing", "decaying") or (cls == "unknown" and ncyc >= th.min_cycles):
+            f, _, _ = self._spectrum()
+            if f.size:
+                freqs = f
+        return self._report(t, cls, u, g, (lo, hi), freqs, pmult, lyap, reason, floor)
+
+    def _spectrum(self):
+        th = self.th
+        y = self._ring_y.last(int(round(th.spectrum_window / self.dt)))
+        if y.size < 4 * max(1, int(round(1.0 / (self.th.f_min * self.dt)))) // 4:
+            return np.zeros(0), np.zeros(0), math.nan
+        return spectral_peaks(y, self.dt, th.spectrum_segment, th.f_min, th.f_max, th.peak_rel_power, th.max_peaks)
+
+    def _steady_trend(self, p: int, tol: float):
+        """Equivalence test of step 5: the envelope trend is shown to be small.
+
+        Means of groups of p consecutive cycles over the last p * steady_cycles cycles are
+        regressed in log against time; steady when the ``steady_confidence`` interval of the
+        slope lies within +-min(tol / D, steady_rate_max), D the duration of those cycles
+        (the drift over the window is then within the tolerance band).
+        """
+        th = self.th
+        n = p * th.steady_cycles
+        cy = self._cycles[-n:]
+        a = np.array([c["amp"] for c in cy]).reshape(th.steady_cycles, p).mean(axis=1)
+        tm = np.array([c["tm"] for c in cy]).reshape(th.steady_cycles, p).mean(axis=1)
+        dur = cy[-1]["te"] - cy[0]["ts"]
+        g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence)
+        lim = min(tol / dur, th.steady_rate_max)
+        ok = bool(math.isfinite(lo) and -lim <= lo and hi <= lim)
+        return ok, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s not within +-{lim:.3g} 1/s"
+
+    def _rms_steady(self):
+        """Whether the rms of y in the four quarters of ``sustain_window`` agree (step 6)."""
+        th = self.th
+        n = int(round(th.sustain_window / self.dt))
+        y = self._ring_y.last(n)
+        if y.size < n:
+            return False, f"{y.size * self.dt:.0f} of {th.sustain_window:g} s of data for the rms test"
+        q = np.sqrt(np.mean(y[: 4 * (n // 4)].reshape(4, -1) ** 2, axis=1))
+        ratio = q.max() / max(q.min(), 1e-300)
+        ok = ratio <= 1 + th.sustain_tolerance
+        return ok, f"quarter-window rms max/min = {ratio:.3g} ({'<=' if ok else '>'} {1 + th.sustain_tolerance:g})"
+
+    def _sustained(self, freqs):
+        """Step 6: sustained, not periodic: chaotic, quasi-periodic or unknown."""
+        th = self.th
+        f, pw, df = self._spectrum()
+        if f.size == 0:
+            return "unknown", "no spectral peak", freqs, math.nan
+        y = self._ring_y.last(int(round(th.lyapunov_window / self.dt)))
+        lyap = lyapunov_rosenstein(y, self.dt, f[0], th.embed_dim, th.lyapunov_horizon)
+        per_cycle = lyap / f[0] if math.isfinite(lyap) else math.nan
+        incomm = []
+        for j in range(1, f.size):
+            if commensurate(f[0], f[j], th.ratio_tolerance_bins * df, th.max_ratio_denominator) is None:
+                incomm.append(f[j])
+        if math.isfinite(per_cycle) and per_cycle >= th.lyapunov_min:
+            return "chaotic", (f"largest Lyapunov-like exponent {lyap:.3g} 1/s = {per_cycle:.3g} per cycle "
+                               f">= {th.lyapunov_min:g}"), f, lyap
+        if incomm:
+            return "quasi_periodic", (f"incommensurate peaks {f[0]:.4g} Hz and {incomm[0]:.4g} Hz "
+                                      f"(ratio {incomm[0] / f[0]:.4g}); Lyapunov-like {per_cycle:.3g} per cycle"), f, lyap
+        return "unknown", (f"sustained, modulated, commensurate peaks; Lyapunov-like {per_cycle:.3g} per cycle"), f, lyap
+
+    def _add_background(self, cyc) -> None:
+        self._bg.append((cyc["te"], cyc["rms"], cyc["T"]))
+        t_min = cyc["te"] - self.th.background_seconds
+        while self._bg and self._bg[0][0] < t_min:
+            self._bg.pop(0)
+
+    def _poincare(self) -> np.ndarray:
+        ym = np.array([c["ymax"] for c in self._cycles[-(self.th.poincare_cycles + 1):]])
+        if ym.size < 2:
+            return np.zeros((0, 2))
+        return np.column_stack((ym[:-1], ym[1:]))
+
+    def _report(self, t, cls, u, g, ci, freqs, pmult, lyap, reason, floor) -> CycleReport:
+        if cls != self._last_class:
+            self._onset = t if cls != "unknown" else math.nan
+        self._last_class = cls
+        self._settled = cls == "decaying"
+        self._last_report_t = t
+        self.reports += 1
+        last = self._cycles[-1]
+        return CycleReport(
+            t=float(t), classification=cls, amplitude_peak=float(last["peak"]), amplitude_rms=float(last["rms"]),
+            frequencies=np.asarray(freqs, dtype=float), growth_rate=float(g), onset_time=float(self._onset),
+            poincare=self._poincare(), airspeed=float(u), growth_rate_ci=(float(ci[0]), float(ci[1])),
+            amplitude=float(last["amp"]), period=float(last["T"]), cycle=self._n_cycles - 1,
+            noise_std=float(self._sigma), floor=float(floor), period_multiple=int(pmult),
+            lyapunov=float(lyap), reason=reason)
+
+    def _quiet_report(self, t: float, u: float) -> CycleReport:
+        cls = "decaying" if self._last_class == "decaying" else "unknown"
+        reason = ("decayed into the noise: no cycle above the hysteresis" if cls == "decaying"
+                  else "no cycle above the hysteresis")
+        y = self._ring_y.last(int(round(self.th.quiet_seconds / self.dt)))
+        rms = float(np.sqrt(np.mean(y * y))) if y.size else math.nan
+        peak = float(np.max(np.abs(y))) if y.size else math.nan
+        if cls != self._last_class:
+            self._onset = t if cls != "unknown" else math.nan
+        self._last_class = cls
+        self._last_report_t = t
+        self.reports += 1
+        return CycleReport(t=float(t), classification=cls, amplitude_peak=peak, amplitude_rms=rms,
+                           frequencies=np.zeros(0), growth_rate=math.nan, onset_time=float(self._onset),
+                           poincare=self._poincare(), airspeed=float(u), noise_std=float(self._sigma),
+                           floor=float(self._floor()), reason=reason)
+
+    def _diverged_report(self, t: float, u: float, why: str) -> CycleReport | None:
+        """One report when divergence starts, then at most one per quiet interval."""
+        if self._last_class == "diverged" and t - self._last_report_t < self.th.quiet_seconds:
+            return None
+        if self._last_class != "diverged":
+            self._onset = t
+        self._last_class = "diverged"
+        self._diverged_reason = why
+        self._last_report_t = t
+        self.reports += 1
+        last = self._cycles[-1] if self._cycles else None
+        y = self._ring_y.last(int(round(2.0 / self.dt)))
+        peak = float(np.max(np.abs(y))) if y.size else math.nan
+        return CycleReport(t=float(t), classification="diverged", amplitude_peak=peak,
+                           amplitude_rms=float(np.sqrt(np.mean(y * y))) if y.size else math.nan,
+                           frequencies=np.array([1.0 / last["T"]]) if last else np.zeros(0),
+                           growth_rate=math.nan, onset_time=float(self._onset), poincare=self._poincare(),
+                           airspeed=float(u), amplitude=float(last["amp"]) if last else math.nan,
+                           noise_std=float(self._sigma), floor=float(self._floor()), reason=why)
+
+
+def detect_record(x: np.ndarray, dt: float, t0: float = 0.0, airspeed=None, block: int = 4000,
+                  **thresholds) -> list[CycleReport]:
+    """All reports of :class:`LcoDetector` over a whole record (fed in blocks of ``block``)."""
+    det = LcoDetector(dt, **thresholds)
+    x = np.asarray(x, dtype=float).ravel()
+    u = None if airspeed is None else np.broadcast_to(np.asarray(airspeed, dtype=float), x.shape)
+    out = []
+    for i in range(0, x.size, block):
+        out += det.update(x[i:i + block], t0 + i * dt if i == 0 else None,
+                          None if u is None else u[i:i + block])
+    return out
+
+
+def classify_record(x: np.ndarray, dt: float, **kw) -> CycleReport:
+    """Classification of a whole record: the last report of the streaming detector.
+
+    ``kw``: ``t0``, ``airspeed``, ``channel`` and any :class:`LcoThresholds` field.  The
+    record is fed through :class:`LcoDetector` exactly as the live node feeds its blocks,
+    so the sweep and the node agree.  A record in which no report arose (too short) gives
+    "unknown".
+    """
+    t0 = kw.pop("t0", 0.0)
+    airspeed = kw.pop("airspeed", None)
+    channel = kw.pop("channel", "rvdt_pitch")
+    det = LcoDetector(dt, channel=channel, **kw)
+    x = np.asarray(x, dtype=float).ravel()
+    u = None if airspeed is None else np.broadcast_to(np.asarray(airspeed, dtype=float), x.shape)
+    last = None
+    for i in range(0, x.size, 4000):
+        reps = det.update(x[i:i + 4000], t0 if i == 0 else None, None if u is None else u[i:i + 4000])
+        if reps:
+            last = reps[-1]
+    if last is None:
+        y = x - np.mean(x) if x.size else x
+        last = CycleReport(t=float(t0 + max(x.size - 1, 0) * dt), classification="unknown",
+                           amplitude_peak=float(np.max(np.abs(y))) if y.size else math.nan,
+                           amplitude_rms=float(np.std(y)) if y.size else math.nan, frequencies=np.zeros(0),
+                           growth_rate=math.nan, onset_time=math.nan, poincare=np.zeros((0, 2)),
+                           airspeed=math.nan if u is None else float(u[-1]), reason="record too short")
+    return last
