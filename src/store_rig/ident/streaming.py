@@ -374,6 +374,8 @@ class OnlineIdentifier:
         return cur
 
     def _conditions_in(self, a: int, b: int) -> list[Conditions]:
+        """Conditions at sample a, then every change within (a, b)."""
+        a = max(a, 0)
         out = [self.conditions_at(a)]
         out += [c for c in self.conditions if a < c.k_from < b]
         return out
@@ -461,7 +463,14 @@ class OnlineIdentifier:
             fused = self.model.force_coefficient(y, zd, af, 1.0)
             self.noise_gain[name] = (float(np.sqrt(np.nansum(direct ** 2))), float(np.sqrt(np.nansum(fused ** 2))))
         probe_ir = pc.chain.impulse_response(L)
-        self.detector.set_floor(4.0 * pc.sigma * float(np.sqrt(np.sum(probe_ir ** 2))))
+        # hysteresis floor: above the conditioned probe noise, and 0.7 x the smallest gust
+        # amplitude accepted (in Pa at the configured airspeed), so turbulence alone (vanes
+        # off) makes no cycles
+        q_cfg = 0.5 * self.rp.rho * float(self.cfg["run"]["airspeed"]) ** 2
+        gust_floor = 0.7 * math.radians(self.opt.limits.min_gust_deg) * self.rp.probe_gain * q_cfg
+        self.detector.set_floor(max(4.0 * pc.sigma * float(np.sqrt(np.sum(probe_ir ** 2))), gust_floor))
+        # the no-cycle clock starts once the filters have settled after the start
+        self.timeout_from = max(self.timeout_from, self.settle + self.pad)
         self._setup_done = True
 
     def _noise_rms(self, q: float) -> tuple[float, float]:
