@@ -5,7 +5,8 @@ For tests and benchmarks of the identification: the blocks come from
 :func:`write_bag` stores them with :class:`store_rig.bag.BagWriter` exactly as the recorder
 would (``/sensors/<channel>`` SensorSamples, ``/store_plant/conditions`` RunConditions, the
 run configuration as ``store_rig.run_config``), optionally damaged: non-finite samples,
-dropped blocks (gaps), swapped blocks (out of order), topics left out.
+dropped blocks (gaps), swapped blocks (out of order), topics left out, and optionally with
+identification results written as the ``online_identifier`` node publishes them.
 """
 from __future__ import annotations
 
@@ -114,7 +115,33 @@ def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rat
     return w.data()
 
 
-def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(), conditions: bool = True) -> str:
+def aero_cdr(f: dict, stamp_ns: int) -> bytes:
+    """AeroCoefficients CDR from the fields of :func:`store_rig.ident.replay.offline_message_fields`."""
+    w = _W()
+    w.prim("i", 4, int(stamp_ns // 10 ** 9))
+    w.prim("I", 4, int(stamp_ns % 10 ** 9))
+    w.string(f["frame_id"])
+    w.string(f["coefficient"])
+    w.string(f["method"])
+    w.prim("?", 1, bool(f["valid"]))
+    w.string(f["reason"])
+    w.prim("I", 4, int(f["cycles"]))
+    for k in ("airspeed", "theta0", "frequency"):
+        w.prim("d", 8, float(f[k]))
+    w.prim("I", 4, len(f["names"]))
+    for n in f["names"]:
+        w.string(n)
+    for k in ("values", "stderr", "scatter"):
+        w.f64_seq(f[k])
+    w.prim("d", 8, float(f["condition_number"]))
+    w.prim("d", 8, float(f["snr"]))
+    for k in ("loop_alpha", "loop_measured", "loop_simulated"):
+        w.f64_seq(f[k])
+    return w.data()
+
+
+def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(), conditions: bool = True,
+              results: list | None = None, run_config: bool = True) -> str:
     """Bag folder at ``path`` with the sensor blocks (and conditions) of ``cfg``'s run.
 
     ``blks`` default to :func:`sensor_blocks`; pass a modified list to damage the record.
@@ -127,7 +154,7 @@ def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(
     fs = float(cfg["run"]["sample_rate"])
     dt = 1.0 / fs
     blks = sensor_blocks(cfg) if blks is None else blks
-    text = dump_yaml({k: v for k, v in cfg.items() if k != "source"})
+    text = dump_yaml({k: v for k, v in cfg.items() if k != "source"}) if run_config else None
     with BagWriter(path, run_config=text) as w:
         if conditions and "/store_plant/conditions" not in drop_topics:
             w.add_topic("/store_plant/conditions", "store_rig_msgs/msg/RunConditions")
@@ -141,4 +168,9 @@ def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(
                 w.add_topic(topic, "store_rig_msgs/msg/SensorSamples")
             stamp = _sample_ns(b.first_sample, fs)
             w.write(topic, sensor_cdr(b, dt, stamp), stamp)
+        # identification results as the node publishes them: (topic, stamp_ns, fields)
+        for topic, stamp, f in results or []:
+            if topic not in w.topics:
+                w.add_topic(topic, "store_rig_msgs/msg/AeroCoefficients")
+            w.write(topic, aero_cdr(f, stamp), stamp)
     return str(path)
