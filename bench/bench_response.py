@@ -32,12 +32,21 @@ def timed(fn):
     return time.perf_counter() - t, out
 
 
+def timed_cpu(fn):
+    """(wall s, CPU s of this process, result): CPU time is what the point costs even when
+    other processes share the cores."""
+    t, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - t, time.process_time() - c, out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
     ap.add_argument("--out", default=os.path.join(HERE, "results_response.md"))
     args = ap.parse_args()
     cfg = load_analysis_config(CONFIG)
+    load0 = " ".join(f"{v:.1f}" for v in os.getloadavg())
     rp = rig_for(cfg, "unsteady", 10.0)
     lines = []
     say = lambda s="": (print(s), lines.append(s))  # noqa: E731
@@ -47,21 +56,24 @@ def main() -> int:
 
     say("## Single point, one core (unsteady, theta0 = 10 deg, u = 25.4 m/s, 800 Hz, RK4 1 substep)")
     say()
-    say("| simulated s | wall s | x real time | note |")
-    say("|---:|---:|---:|---|")
+    say("| simulated s | wall s | CPU s | x real time (CPU) | classification |")
+    say("|---:|---:|---:|---:|---|")
     durations = [100.0, 650.0, 2600.0] if not args.quick else [100.0, 650.0]
     per_s = []
     for d in durations:
         s = response.ResponseSettings(duration=d, window=60.0, record_rate=10.0)
-        w, r = timed(lambda: response.simulate_point(rp, 25.4, s))
-        per_s.append((d, w))
-        say(f"| {d:.0f} | {w:.2f} | {d / w:.0f} | {r.classification} |")
+        w, c, r = timed_cpu(lambda: response.simulate_point(rp, 25.4, s))
+        per_s.append((d, c))
+        say(f"| {d:.0f} | {w:.2f} | {c:.2f} | {d / c:.0f} | {r.classification} |")
+    s_raw = response.ResponseSettings(duration=2600.0, window=60.0, record_rate=10.0, classify=False)
+    w, c, _ = timed_cpu(lambda: response.simulate_point(rp, 25.4, s_raw))
+    say(f"| 2600 (no classification) | {w:.2f} | {c:.2f} | {2600 / c:.0f} | - |")
     if len(per_s) >= 2:
         (d0, w0), (d1, w1) = per_s[0], per_s[-1]
         slope = (w1 - w0) / (d1 - d0)
         say()
-        say(f"Cost against simulated time: wall = {w0 - slope * d0:.2f} s + {slope * 1e3:.2f} ms per simulated s "
-            f"(linear: fixed part = PSD/classification of the 60 s window, then RK4 steps).")
+        say(f"Cost against simulated time (CPU): {w0 - slope * d0:.2f} s + {slope * 1e3:.2f} ms per simulated s "
+            f"(linear: the fixed part is the LCO detector and PSD on the 60 s window, the rest RK4 steps).")
     target = [w for d, w in per_s if d == 2600.0]
     if target:
         say(f"Seed transient 2600 s: {target[0]:.2f} s on one core (target < 20 s): "
@@ -98,7 +110,9 @@ def main() -> int:
     head = ["# Benchmark: nonlinear response and sweeps", "",
             f"Command: `python bench/bench_response.py{' --quick' if args.quick else ''}`  ",
             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-            f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M')}", ""]
+            f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M')}  ",
+            f"Load average at start / end: {load0} / {' '.join(f'{v:.1f}' for v in os.getloadavg())} "
+            "(other processes on the same 2 cores inflate the wall times; CPU times do not)", ""]
     with open(args.out, "w", encoding="utf-8") as fh:
         fh.write("\n".join(head + lines) + "\n")
     print(f"wrote {args.out}")

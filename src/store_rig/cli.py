@@ -18,6 +18,7 @@ from .errors import UserError
 COMMANDS = [
     "flutter",
     "sweep",
+    "report_stability",
     "launch",
     "demo",
     "record",

@@ -136,7 +136,9 @@ class Crossing:
     ``direction`` is "unstable" when Re(lambda) goes from negative to positive with
     increasing airspeed, else "stable"; ``mode`` is "plunge", "pitch" (from the eigenvector's
     ``plunge_fraction`` at the crossing) or "aero" (aerodynamic-state branch); ``kind`` is
-    "flutter" or "divergence"; ``dre_du`` is d Re(lambda)/du, 1/m.
+    "flutter" or "divergence"; ``dre_du`` is d Re(lambda)/du, 1/m; ``branch_origin`` the
+    name of the branch at low speed ("plunge", "pitch" or "aero"; the branch may have changed
+    character by the crossing, which ``mode`` reports).
     """
 
     u: float
@@ -151,6 +153,7 @@ class Crossing:
     alpha_bar_deg: float
     phi_bar_deg: float
     h_bar: float
+    branch_origin: str = ""
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -352,7 +355,8 @@ def find_crossings(rp: RigParams, sweep: EigenSweep, xtol: float = 1e-9) -> list
                 direction="unstable" if l1.real > l0.real else "stable", kind=kind, mode=mode,
                 plunge_fraction=float(fc), branch=int(b), dre_du=float(dre),
                 alpha_bar_deg=math.degrees(rp.theta0 + x_eq[plant.X_PHI]),
-                phi_bar_deg=math.degrees(x_eq[plant.X_PHI]), h_bar=float(x_eq[plant.X_H])))
+                phi_bar_deg=math.degrees(x_eq[plant.X_PHI]), h_bar=float(x_eq[plant.X_H]),
+                branch_origin=sweep.origin[b]))
     # a divergence root may be found by two real branches around a pair splitting: keep one
     out.sort(key=lambda c: c.u)
     uniq = []

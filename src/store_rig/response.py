@@ -367,6 +367,7 @@ def plot_psd_poincare(r: ResponsePoint, path: str, section: str = "h", title: st
         axes[1].set_ylabel("h, mm")
         axes[1].set_title("Poincare section phi' = 0 (maxima)", fontsize=9)
     axes[1].plot(pts[:, 0], pts[:, 1], ".", ms=3)
+    axes[1].ticklabel_format(useOffset=False)
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.suptitle(title or f"{r.aero_model}, theta0 = {r.theta0_deg:g} deg, u = {r.u:g} m/s")

@@ -157,14 +157,14 @@ def _theta0_sweep(cfg, models, th, speeds, workers):
 
 def _print_table(result: dict) -> None:
     print(f"{'model':<13}{'theta0':>7} {'u, m/s':>9} {'omega':>8} {'f, Hz':>7} "
-          f"{'kind':<11}{'direction':<10}{'mode':<7}{'plunge %':>8} {'alpha_bar':>9}")
+          f"{'kind':<11}{'direction':<10}{'mode':<7}{'plunge %':>8} {'alpha_bar':>9}  branch")
     for case in result["cases"]:
         if not case["crossings"]:
             print(f"{case['model']:<13}{case['theta0_deg']:>7g}   no crossing in the speed range")
         for c in case["crossings"]:
             print(f"{case['model']:<13}{case['theta0_deg']:>7g} {c['u']:9.3f} {c['omega']:8.3f} "
                   f"{c['frequency']:7.3f} {c['kind']:<11}{c['direction']:<10}{c['mode']:<7}"
-                  f"{100 * c['plunge_fraction']:8.1f} {c['alpha_bar_deg']:9.2f}")
+                  f"{100 * c['plunge_fraction']:8.1f} {c['alpha_bar_deg']:9.2f}  {c['branch_origin']}")
         if case.get("no_equilibrium_above") is not None:
             print(f"{'':<20} no static equilibrium from {case['no_equilibrium_above']:g} m/s on "
                   "(static divergence)")
