@@ -25,6 +25,8 @@ COMMANDS = [
     "play",
     "info",
     "analyze",
+    "diagnose",
+    "import_csv",
 ]
 
 

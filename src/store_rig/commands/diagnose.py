@@ -1,0 +1,53 @@
+"""``store-rig diagnose <bag> --model <config>``: find the physics a recording has and the model lacks.
+
+Reads only the bag's sensor streams and run conditions (not the configuration it may carry)
+and the nominal model configuration; runs the six steps of :mod:`store_rig.mismatch`:
+simulate with the measured gust, locate the residual, rank the library's candidate terms,
+fit the chosen ones, show held-out NRMSE / information criterion / whiteness, and print the
+ten-second summary.  ``--json`` writes the findings in the fixed schema, ``--report`` a folder
+with report.md, the figures and the same JSON.
+
+Exit status: 0 when the diagnosis ran (whatever it found), 2 for unusable input (bag,
+configuration, or recording and configuration describing different runs).
+"""
+from __future__ import annotations
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "diagnose", help="locate and name the physics missing from the model of a recording",
+        description="Compare a recording with the nominal model driven by the measured gust, locate the "
+                    "residual (equation, frequency, time, state), name the missing physics from a library "
+                    "of terms, estimate it with uncertainty and show the held-out fit improve.")
+    p.add_argument("bag", help="bag folder (or .mcap) with /sensors/* streams")
+    p.add_argument("--model", required=True, metavar="CONFIG",
+                   help="nominal model: a run configuration (e.g. config/runs/identification_moment.yaml)")
+    p.add_argument("--json", metavar="OUT.json", help="write the findings as JSON")
+    p.add_argument("--report", metavar="DIR", help="write report.md, figures and diagnosis.json to DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import os
+
+    from ..config import load_run
+    from ..errors import UserError
+    from ..mismatch import report
+    from ..mismatch.bagio import read_recording
+    from ..mismatch.diagnose import diagnose
+
+    if not os.path.exists(args.bag):
+        raise UserError(f"{args.bag}: no such bag")
+    cfg = load_run(args.model)
+    rec = read_recording(args.bag)
+    d = diagnose(rec, cfg, progress=not args.quiet)
+    print(d.summary)
+    print(f"verdict: {d.verdict}")
+    if args.json:
+        report.write_json(d, args.json)
+        print(f"JSON: {args.json}")
+    if args.report:
+        files = report.write_report(d, args.report)
+        print(f"report: {os.path.join(args.report, 'report.md')} ({len(files)} files)")
+    return 0

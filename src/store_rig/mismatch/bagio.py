@@ -1,0 +1,137 @@
+"""Recordings to and from bags (rosbag2 MCAP via :mod:`store_rig.bag`), without rclpy.
+
+Written: ``/sensors/<channel>`` (``store_rig_msgs/msg/SensorSamples``, blocks of samples
+with ``first_sample`` and ``sample_period``) and one ``/store_plant/conditions``
+(``store_rig_msgs/msg/RunConditions``) -- the topics the suite's recorder writes, so a CSV
+import or a suite case looks like a recorded run.  Messages are serialized with ``rosbags``
+from the installed ``.msg`` definitions.
+
+Read: only those topics.  The run configuration a bag carries (metadata record) is not read:
+the diagnosis must not see how a recording was made.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from ..bag import BagReader, BagWriter
+from ..errors import UserError
+from ..sensors import CHANNELS
+from .recording import Recording
+
+#: topic names as in store_rig.ros.topics (kept literal here: that module needs rclpy)
+SENSOR_PREFIX = "/sensors/"
+CONDITIONS = "/store_plant/conditions"
+SENSOR_TYPE = "store_rig_msgs/msg/SensorSamples"
+CONDITIONS_TYPE = "store_rig_msgs/msg/RunConditions"
+DOF_CODES = {"plunge_only": 0, "pitch_only": 1, "coupled": 2}
+DOF_NAMES = {v: k for k, v in DOF_CODES.items()}
+RELIABLE_QOS = [{"history": "keep_last", "depth": 1000, "reliability": "reliable", "durability": "volatile",
+                 "deadline": {"sec": 9223372036, "nsec": 854775807},
+                 "lifespan": {"sec": 9223372036, "nsec": 854775807}, "liveliness": "automatic",
+                 "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
+                 "avoid_ros_namespace_conventions": False}]
+
+
+@lru_cache(maxsize=1)
+def _typestore():
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from ..bag.schema import msg_text
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    add = {}
+    for name in ("SensorSamples", "RunConditions"):
+        add.update(get_types_from_msg(msg_text(f"store_rig_msgs/msg/{name}"), f"store_rig_msgs/msg/{name}"))
+    ts.register(add)
+    return ts
+
+
+def _header(ts, ns: int):
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    Header = ts.types["std_msgs/msg/Header"]
+    return Header(stamp=Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000)), frame_id="")
+
+
+def write_recording(path, rec: Recording, block: int = 40, run_name: str = "recording",
+                    aero_model: str = "", overwrite: bool = False) -> None:
+    """Write ``rec`` as a bag folder at ``path`` (sensor streams + run conditions only)."""
+    ts = _typestore()
+    Sensor = ts.types[SENSOR_TYPE]
+    Cond = ts.types[CONDITIONS_TYPE]
+    fs_ns = rec.dt * 1e9
+    with BagWriter(path, overwrite=overwrite) as w:
+        w.add_topic(CONDITIONS, CONDITIONS_TYPE, RELIABLE_QOS)
+        c = rec.conditions
+        u = float(c.get("airspeed", math.nan))
+        msg = Cond(header=_header(ts, 0), airspeed=u, airspeed_target=u, airspeed_rate=0.0,
+                   theta0=float(c.get("theta0", math.nan)), air_density=float(c.get("air_density", math.nan)),
+                   dof_mode=DOF_CODES.get(c.get("dof_mode"), 255), aero_model=str(aero_model),
+                   configuration=str(run_name))
+        w.write(CONDITIONS, bytes(ts.serialize_cdr(msg, CONDITIONS_TYPE)), 0)
+        for ch in rec.channels:
+            w.add_topic(SENSOR_PREFIX + ch, SENSOR_TYPE, RELIABLE_QOS)
+        n = rec.n
+        seq = 0
+        for k0 in range(0, n, block):
+            k1 = min(n, k0 + block)
+            t_ns = int(round((k1 - 1) * fs_ns))
+            for ch, y in rec.channels.items():
+                unit = CHANNELS[ch][1] if ch in CHANNELS else ""
+                m = Sensor(header=_header(ts, int(round(k0 * fs_ns))), first_sample=k0, sample_period=float(rec.dt),
+                           channel=ch, unit=unit, samples=np.asarray(y[k0:k1], dtype=np.float64),
+                           noise_std=float(rec.declared_noise.get(ch, 0.0) or 0.0), quantization_step=0.0)
+                w.write(SENSOR_PREFIX + ch, bytes(ts.serialize_cdr(m, SENSOR_TYPE)), t_ns, sequence=seq)
+            seq += 1
+
+
+def read_recording(path) -> Recording:
+    """The sensor streams and run conditions of a bag folder (or .mcap) as a Recording."""
+    reader = BagReader(path)
+    topics = reader.topics
+    sensor_topics = [t for t in topics if t.startswith(SENSOR_PREFIX)]
+    if not sensor_topics:
+        raise UserError(f"{path}: no {SENSOR_PREFIX}* topics in the bag (topics: {', '.join(sorted(topics)) or 'none'})")
+    blocks: dict[str, list] = {}
+    periods: dict[str, float] = {}
+    noise: dict[str, float] = {}
+    cond: dict = {}
+    wanted = sensor_topics + ([CONDITIONS] if CONDITIONS in topics else [])
+    for m in reader.messages(wanted, decode=True):
+        if m.topic == CONDITIONS:
+            c = m.msg
+            cond = {"airspeed": float(c.airspeed), "theta0": float(c.theta0),
+                    "dof_mode": DOF_NAMES.get(int(c.dof_mode)), "air_density": float(c.air_density)}
+            cond = {k: v for k, v in cond.items() if v is not None and not (isinstance(v, float) and math.isnan(v))}
+            continue
+        s = m.msg
+        ch = str(s.channel) or m.topic[len(SENSOR_PREFIX):]
+        blocks.setdefault(ch, []).append((int(s.first_sample), np.asarray(s.samples, dtype=float)))
+        periods.setdefault(ch, float(s.sample_period))
+        noise[ch] = float(s.noise_std)
+    channels = {}
+    n_common = None
+    for ch, bl in blocks.items():
+        bl.sort(key=lambda b: b[0])
+        end = max(k + len(v) for k, v in bl)
+        y = np.full(end, np.nan)
+        for k, v in bl:
+            y[k:k + len(v)] = v
+        missing = np.flatnonzero(np.isnan(y))
+        if missing.size:
+            if missing[0] == 0 or (missing.size and missing[-1] < end - 1 and reader.truncated is False):
+                raise UserError(f"{path}: channel {ch} misses samples {missing[0]}..{missing[-1]} "
+                                f"({missing.size} samples)")
+            y = y[:missing[0]]
+        channels[ch] = y
+        n_common = len(y) if n_common is None else min(n_common, len(y))
+    dts = set(round(v, 12) for v in periods.values())
+    if len(dts) != 1:
+        raise UserError(f"{path}: channels have different sample periods {periods}")
+    channels = {k: v[:n_common] for k, v in channels.items()}
+    src = str(path)
+    if reader.truncated:
+        src += f" (truncated at byte {reader.truncated_at}; {n_common} complete samples used)"
+    return Recording(dts.pop(), channels, cond, noise, src)

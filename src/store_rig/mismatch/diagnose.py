@@ -1,0 +1,355 @@
+"""``diagnose``: steps 1-6 in order for one recording and one nominal model.
+
+Selection of terms (forward, at most :data:`MAX_TERMS`): the ranked significant candidates
+(:mod:`.rank`) are tried best first; a candidate is *adequate* when, with it added, the
+residual shows no significant channel, band or time window any more (:mod:`.locate`).  The
+first adequate candidate is taken; if none is, the best one is taken when it explains at
+least :data:`MIN_SHARE` of the residual's excess chi^2 and the search continues for a second
+term on top of it.  A residual that no term explains that well is reported as *unexplained*,
+with where it lives, instead of being given a wrong name.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import effects as E
+from . import locate as L
+from . import rank as RK
+from .fit import FinalModel, FitResult, Problem, final_fit
+from .recording import Recording
+from .simulate import NominalRun, simulate_nominal
+
+MAX_TERMS = 3
+MIN_SHARE = 0.5
+TRY_ADEQUATE = 4         # significant candidates examined for adequacy at each step
+
+PRIMARY_CHANNEL = {"plunge": "rvdt_plunge", "pitch": "rvdt_pitch"}
+
+
+@dataclass
+class Finding:
+    effect: E.Effect
+    equation: str
+    candidate: RK.Candidate
+    parameters: dict = field(default_factory=dict)     # name -> (value, stderr, unit)
+    evidence: str = ""
+    channel: str = ""
+    nrmse_before: float = math.nan
+    nrmse_after: float = math.nan
+    heldout_nrmse_before: float = math.nan
+    heldout_nrmse_after: float = math.nan
+    phrase: str = ""
+
+
+@dataclass
+class Diagnosis:
+    recording: Recording
+    step1: NominalRun
+    location: L.Location                 # nominal residual
+    ranking: list                        # initial ranking (Candidate)
+    findings: list                       # Finding, most significant first
+    final: FinalModel | None
+    final_location: L.Location | None
+    verdict: str
+    status: str                          # "none", "found", "unexplained", "found+unexplained"
+    summary: str = ""
+    steps: list = field(default_factory=list)
+
+    @property
+    def problem(self) -> Problem:
+        return self.step1.problem
+
+    @property
+    def nominal(self) -> FitResult:
+        return self.step1.nominal
+
+
+def equation_of(effect: E.Effect, problem: Problem, cand: RK.Candidate | None = None) -> str:
+    if effect.equation != "aero":
+        return effect.equation
+    if problem.dof_mode == "plunge_only":
+        return "plunge"
+    if problem.dof_mode == "pitch_only":
+        return "pitch"
+    loc = None
+    return "pitch" if loc is None else loc
+
+
+def _excess(ev) -> float:
+    return ev.chi2 - ev.dof
+
+
+def _adequate(problem: Problem, cand: RK.Candidate, base_s_w: float) -> tuple[bool, L.Location]:
+    if cand.effect.stochastic:
+        problem.set_turbulence(float(cand.result.values[0]))
+        ev = problem.evaluate(cand.result.spec, "all")
+        loc = L.locate(problem, ev, detail=False)
+        problem.set_turbulence(base_s_w)
+    else:
+        ev = problem.evaluate(cand.result.spec, "all")
+        loc = L.locate(problem, ev, detail=False)
+    return (not loc.significant), loc
+
+
+def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int = MAX_TERMS) -> Diagnosis:
+    """Run steps 1-6 on ``rec`` against the validated nominal configuration ``cfg``."""
+    step1 = simulate_nominal(rec, cfg)
+    pb, nom = step1.problem, step1.nominal
+    loc0 = L.locate(pb, pb.evaluate(pb.spec0, "all"))
+    ranking = RK.rank(pb, nom, progress=progress)
+    steps = [ranking]
+    accepted: list[RK.Candidate] = []
+    base = nom
+    cur = ranking
+    status = "none"
+    excess0 = max(_excess(nom.fit) + _excess(nom.held), 1.0)
+    adequate_reached = not loc0.significant
+    last_loc = loc0
+    for step in range(max_terms):
+        sig = [c for c in cur if c.significant]
+        if not sig:
+            break
+        chosen, chosen_loc, ok = None, None, False
+        for c in sig[:TRY_ADEQUATE]:
+            good, loc = _adequate(pb, c, pb.s_w)
+            if good:
+                chosen, chosen_loc, ok = c, loc, True
+                break
+            # a variance term can always absorb part of any excess: it must be adequate
+            if chosen is None and not c.effect.stochastic:
+                chosen, chosen_loc = c, loc
+        if chosen is None:
+            break
+        share = (chosen.d_fit + chosen.d_held) / max(_excess(base.fit) + _excess(base.held), 1.0)
+        if not ok and share < MIN_SHARE:
+            break               # no library term explains this residual: leave it unexplained
+        accepted.append(chosen)
+        last_loc = chosen_loc
+        if chosen.effect.stochastic:
+            pb.set_turbulence(float(chosen.result.values[0]))
+            base = pb.nominal(chosen.result.spec) if not accepted[:-1] else _refit_base(pb, accepted[:-1], base)
+        else:
+            base = chosen.result
+        if ok:
+            adequate_reached = True
+            break
+        prior = tuple(a.effect for a in accepted if not a.effect.stochastic)
+        cur = RK.rank(pb, base, exclude={a.key for a in accepted}, progress=progress, prior_effects=prior)
+        steps.append(cur)
+
+    findings = []
+    final = None
+    final_loc = None
+    if accepted:
+        det = [a for a in accepted if not a.effect.stochastic]
+        values = np.concatenate([a.result.params_of(len(a.result.effects) - 1)[0] for a in det]) if det else []
+        final = final_fit(pb, [a.effect for a in det], values) if det else None
+        spec_f = final.result.spec if final else base.spec
+        final_loc = L.locate(pb, pb.evaluate(spec_f, "all"), spec=spec_f)
+        findings = _findings(pb, nom, accepted, final, ranking, loc0)
+        status = "found" if adequate_reached else "found+unexplained"
+    elif loc0.significant or any(c.significant for c in ranking):
+        status = "unexplained"
+    verdict = _verdict(status, findings, loc0 if not accepted else (final_loc or last_loc), pb, nom, ranking)
+    d = Diagnosis(rec, step1, loc0, ranking, findings, final, final_loc, verdict, status, steps=steps)
+    d.summary = summary(d)
+    return d
+
+
+def _refit_base(pb: Problem, prior, base: FitResult) -> FitResult:
+    effs = tuple(a.effect for a in prior if not a.effect.stochastic)
+    if not effs:
+        return pb.nominal()
+    return pb.fit(effs, starts=[base.values])
+
+
+# -- findings, verdict, summary -------------------------------------------------------------------
+
+PHRASES = {
+    "pitch_coulomb_friction": "Coulomb friction in the pitch bearing",
+    "plunge_coulomb_friction": "Coulomb friction in the plunge supports",
+    "pitch_freeplay": "freeplay in the pitch spring",
+    "pitch_cubic_stiffness": "cubic (non-linear) pitch spring",
+    "plunge_cubic_stiffness": "cubic (non-linear) plunge spring",
+    "pitch_quadratic_damping": "quadratic (velocity-squared) pitch damping",
+    "amplitude_stops": "mechanical pitch amplitude stops",
+    "sensor_delay": "extra transport delay of the channel",
+    "sensor_gain": "calibration gain error of the channel",
+    "gust_harmonic": "2-omega gust component at the model not seen by the probe",
+    "turbulence": "unmeasured broadband gust at the model (turbulent wake)",
+    "stiffness_error": "stiffness different from the nominal",
+    "damping_error": "structural damping different from the nominal",
+    "aero_added_mass": "apparent-mass term of the aerodynamics larger than modelled",
+    "aero_lag_state": "aerodynamic lag state missing from the quasi-steady model",
+}
+
+PATTERN_WORDS = {
+    "sign": "switches sign with {dof} rate",
+    "velocity": "in phase with {dof} rate",
+    "velocity*|velocity|": "grows with the square of {dof} rate",
+    "displacement": "in phase with {dof} displacement",
+    "displacement^3": "grows with the cube of {dof} displacement",
+    "sign(displacement)": "concentrated near zero {dof} displacement",
+    "large |displacement|": "at large {dof} amplitude only",
+    "acceleration": "in phase with {dof} acceleration",
+}
+
+
+def _pattern_phrase(loc: L.Location, eq: str) -> str:
+    pats = loc.patterns.get(eq)
+    if not pats:
+        return ""
+    name, t = max(pats.items(), key=lambda kv: abs(kv[1]))
+    if abs(t) < 4:
+        return ""
+    key = "sign" if name.startswith("sign(") and name.endswith("')") else name
+    word = PATTERN_WORDS.get(key, name)
+    return "residual " + word.format(dof=eq)
+
+
+def _location_phrase(f: Finding, loc: L.Location, pb: Problem) -> str:
+    e = f.effect
+    if f.equation.startswith("sensor:"):
+        return f"residual in channel {f.equation.split(':', 1)[1]} only"
+    if e.name == "gust_harmonic":
+        return "residual at twice the gust frequency"
+    if e.name == "turbulence":
+        return "broadband residual at the structural mode, not coherent with the measured gust"
+    p = _pattern_phrase(loc, f.equation)
+    return p or "residual in the " + f.equation + " equation"
+
+
+def _fmt_pm(v: float, e: float, unit: str) -> str:
+    if not math.isfinite(e) or e <= 0:
+        return f"{v:.3g} {unit}"
+    exp = int(math.floor(math.log10(abs(v)))) if v != 0 else int(math.floor(math.log10(e)))
+    if -2 <= exp <= 3:
+        dec = max(0, min(6, -int(math.floor(math.log10(e))) + 1))
+        return f"{v:.{dec}f} {unit} +- {e:.{dec}f}".replace(" 1 ", " ").rstrip()
+    m, me = v / 10 ** exp, e / 10 ** exp
+    dec = max(1, min(4, -int(math.floor(math.log10(me))) + 1)) if me > 0 else 2
+    return f"{m:.{dec}f}e{exp} {unit} +- {me:.{dec}f}e{exp}"
+
+
+def _primary_channel(pb: Problem, eq: str) -> str:
+    if eq.startswith("sensor:"):
+        return eq.split(":", 1)[1]
+    if eq in PRIMARY_CHANNEL and PRIMARY_CHANNEL[eq] in pb.channels:
+        return PRIMARY_CHANNEL[eq]
+    # gust or aero: the displacement channel that improved most is filled in by the caller
+    return next(c for c in pb.channels if c.startswith("rvdt"))
+
+
+def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, ranking, loc0) -> list:
+    out = []
+    det = [a for a in accepted if not a.effect.stochastic]
+    offsets = {}
+    o = 0
+    for a in det:
+        offsets[a.key] = o
+        o += len(a.effect.params)
+    before = nom
+    for i, a in enumerate(accepted):
+        e = a.effect
+        eq = equation_of(e, pb)
+        if e.stochastic:
+            sw, err = RK.turbulence_psd_all(pb, before.spec)
+            vals, cov = np.array([sw]), np.array([[err ** 2]])
+            after = before
+        else:
+            k0 = offsets[a.key]
+            k = len(e.params)
+            res = final.result
+            vals = res.values[k0:k0 + k]
+            cov = res.cov[k0:k0 + k, k0:k0 + k]
+            after = final.result if (i == len(accepted) - 1 or all(b.effect.stochastic for b in accepted[i + 1:])) else a.result
+        params = e.reported(vals, cov)
+        if eq in ("gust",) or e.equation == "aero":
+            ch = _best_channel(pb, before, after)
+        else:
+            ch = _primary_channel(pb, eq)
+        nb, na = pb.nrmse(before.fit, "fit")[ch], pb.nrmse(after.fit, "fit")[ch]
+        hb, ha = pb.nrmse(before.held, "held")[ch], pb.nrmse(after.held, "held")[ch]
+        runner = next((c for c in ranking if c.key != a.key), None)
+        ev = (f"chi2 drop {a.d_fit:.0f} on the fit part (BIC gain {a.bic:.0f}), {a.d_held:.0f} on the held-out part")
+        if a.held_power < RK.INACTIVE:
+            ev += " (the term does not act in the held-out part)"
+        if runner is not None and i == 0:
+            margin = a.score - runner.score
+            ev += f"; next best {runner.key} (drops {runner.d_fit:.0f} / {runner.d_held:.0f}, {margin:.0f} less)"
+            if margin < RK.AMBIGUITY:
+                ev += " -- ambiguous"
+        pat = _pattern_phrase(loc0, eq) if eq in ("pitch", "plunge") else ""
+        if pat:
+            ev += f"; {pat}"
+        if final is not None and not e.stochastic:
+            ev += f"; {final.note}"
+        f = Finding(e, eq, a, params, ev, ch, nb, na, hb, ha)
+        f.phrase = _location_phrase(f, loc0, pb)
+        out.append(f)
+        before = after
+    return out
+
+
+def _best_channel(pb: Problem, before: FitResult, after: FitResult) -> str:
+    gains = {}
+    for c in pb.channels:
+        b = pb.nrmse(before.held, "held")[c]
+        a = pb.nrmse(after.held, "held")[c]
+        gains[c] = (b - a) / max(b, 1e-300)
+    return max(gains, key=gains.get)
+
+
+def _where(loc: L.Location) -> str:
+    parts = []
+    if loc.equations:
+        parts.append(", ".join(e if e.startswith("sensor:") else f"{e} equation" for e in loc.equations))
+    bands = sorted(loc.significant_bands(), key=lambda b: -b.excess)
+    if bands:
+        parts.append("; ".join(f"{b.kind} band {b.label}" for b in bands[:3]))
+    sw = [w for w in loc.windows if w[5]]
+    if sw:
+        parts.append(f"{len(sw)} of {len(loc.windows)} one-second windows ({sw[0][0]:.0f}-{sw[-1][1]:.0f} s)")
+    return "; ".join(parts) if parts else "no single band or window"
+
+
+def _verdict(status, findings, loc, pb, nom, ranking) -> str:
+    if status == "none":
+        return (f"none: no significant missing physics (residual consistent with sensor noise; "
+                f"whitened chi2/dof {nom.fit.reduced:.3f} fit, {nom.held.reduced:.3f} held out)")
+    if status == "unexplained":
+        best = ranking[0] if ranking else None
+        extra = ""
+        if best is not None:
+            share = (best.d_fit + best.d_held) / max(_excess(nom.fit) + _excess(nom.held), 1.0)
+            extra = f"; no library term explains it (best: {best.key}, {100 * max(share, 0):.0f} % of the excess)"
+        return f"unexplained residual: {_where(loc)}{extra}"
+    names = ", ".join(f"{f.effect.name} ({f.equation})" for f in findings)
+    v = f"missing physics: {names}"
+    if status == "found+unexplained":
+        v += f"; unexplained residual remains: {_where(loc)}"
+    return v
+
+
+def summary(d: Diagnosis) -> str:
+    """The ten-second summary."""
+    if d.status == "none":
+        return "No significant missing physics: " + d.verdict.split(": ", 1)[1]
+    if d.status == "unexplained":
+        return "Unexplained residual (outside the library): " + d.verdict.split(": ", 1)[1]
+    lines = []
+    for f in d.findings:
+        eqw = {"pitch": "Pitch equation", "plunge": "Plunge equation", "gust": "Gust"}.get(
+            f.equation, f"Channel {f.equation.split(':', 1)[-1]}")
+        pname = next(iter(f.parameters))
+        v, e, u = f.parameters[pname]
+        chw = f.channel.replace("rvdt_", "").replace("accel_", "acceleration ")
+        lines.append(f"{eqw}: {f.phrase}; {PHRASES[f.effect.name]}, {pname} {_fmt_pm(v, e, u)}; "
+                     f"held-out {chw} NRMSE {100 * f.heldout_nrmse_before:.2f} % -> {100 * f.heldout_nrmse_after:.2f} % "
+                     f"(noise floor {100 * d.problem.noise_nrmse('held')[f.channel]:.2f} %)")
+    if d.status == "found+unexplained":
+        lines.append("Unexplained residual remains: " + d.verdict.split("remains: ", 1)[1])
+    return "\n".join(lines)

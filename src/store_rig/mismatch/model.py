@@ -1,0 +1,321 @@
+"""The model the tool compares with a recording: plant + sensor chain + gust at the model.
+
+A :class:`ModelSpec` is the nominal configuration (or the nominal one with candidate terms
+added by :mod:`.effects`): the plant parameters (:class:`~store_rig.params.RigParams`, so
+every equation is the one of :mod:`store_rig.plant`), the sensor conditioning of each
+channel (gain, analog low-pass, lag, delay; noise is not modelled here) and the part of the
+gust at the model that the probe does not see.
+
+:func:`predict` integrates the plant with the measured gust (:class:`Drive`) and passes the
+true quantities through the sensor model, returning noise-free channel predictions.
+:func:`linearisation` and :func:`gust_transfer` give the small-perturbation transfer
+functions used by the noise model and the locator.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy import interpolate, signal
+
+from .. import params as P
+from ..airspeed import AirspeedSchedule
+from ..params import RigParams, rig_params
+from ..plant import N_STATE, X_H, X_HD, X_PD, X_PHI, derivs, simulate, static_equilibrium
+from ..sensors import CHANNELS
+from . import signals
+from .recording import PROBE, Recording
+
+#: true quantity of each response channel -> column of plant.OUTPUT_FIELDS
+_QUANTITY_COL = {"h": 0, "h_ddot": 2, "phi": 3, "phi_ddot": 5}
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Conditioning of one channel: y = gain * F(x(t - delay)) (+ offset, a fit nuisance)."""
+
+    gain: float = 1.0
+    lowpass_hz: float = 0.0
+    lowpass_order: int = 4
+    lag: float = 0.0
+    delay: float = 0.0      # s, may be fractional of a sample
+
+    @classmethod
+    def from_cfg(cls, c: dict) -> "SensorModel":
+        return cls(gain=c["gain"], lowpass_hz=c["lowpass_hz"], lowpass_order=c["lowpass_order"],
+                   lag=c["lag"], delay=c["delay"])
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Everything the tool simulates.
+
+    Attributes
+    ----------
+    rp : RigParams
+        Plant parameters (stop centre at the nominal equilibrium).
+    sensors : dict
+        ``{channel: SensorModel}``.
+    substeps : int
+        RK4 steps per sample.
+    gust_h2 : complex
+        Unmeasured 2-omega gust at the model relative to the measured fundamental:
+        alpha_model = alpha_measured + Im(gust_h2 * A e^{2 i psi}), A e^{i psi} the analytic
+        fundamental of the measured gust.
+    cfg : dict
+        The validated nominal configuration (not changed by candidate terms).
+    """
+
+    rp: RigParams
+    sensors: dict
+    substeps: int
+    cfg: dict
+    gust_h2: complex = 0.0
+    notes: tuple = field(default_factory=tuple)
+
+    def with_(self, **kw) -> "ModelSpec":
+        return replace(self, **kw)
+
+    def with_sensor(self, channel: str, **kw) -> "ModelSpec":
+        s = dict(self.sensors)
+        s[channel] = replace(s[channel], **kw)
+        return replace(self, sensors=s)
+
+    @property
+    def dof_mode(self) -> str:
+        return self.rp.dof_mode
+
+
+def nominal_spec(cfg: dict) -> ModelSpec:
+    """The nominal model of a validated run configuration (what ``--model`` names)."""
+    rp = rig_params(cfg)
+    x_eq = static_equilibrium(rp, cfg["run"]["airspeed"])
+    rp = rp.with_(phi_stop_center=float(x_eq[X_PHI]))
+    sens = {n: SensorModel.from_cfg(cfg["sensors"][n]) for n in CHANNELS}
+    return ModelSpec(rp=rp, sensors=sens, substeps=cfg["plant"]["substeps"], cfg=cfg)
+
+
+@dataclass
+class Drive:
+    """Inputs of a simulation, from the recording: gust (measured), airspeed (from the model's
+    conditions), the analytic fundamental of the gust, sample period."""
+
+    dt: float
+    alpha_g: np.ndarray
+    alpha_g_dot: np.ndarray
+    u: np.ndarray
+    z1: np.ndarray           # analytic signal of the gust fundamental
+    f_gust: float            # Hz, gust fundamental
+
+    @property
+    def n(self) -> int:
+        return len(self.alpha_g)
+
+
+def airspeed_series(cfg: dict, n: int, dt: float) -> np.ndarray:
+    """Airspeed u (m/s) per sample from the configuration's initial value and schedule."""
+    return AirspeedSchedule(cfg["run"]["airspeed"], dt, cfg["run"]["airspeed_schedule"]).block(n)
+
+
+def make_drive(rec: Recording, spec: ModelSpec, cutoff: float = signals.GUST_CUTOFF,
+               probe_shift: float = 0.0) -> Drive:
+    """The measured gust (probe inverted through the nominal probe model) and airspeed.
+
+    ``probe_shift`` (s) moves the probe record later in time (an alignment correction)."""
+    rec.require([PROBE])
+    u = airspeed_series(spec.cfg, rec.n, rec.dt)
+    pm = spec.sensors[PROBE]
+    dp = rec.channels[PROBE] / pm.gain
+    if pm.delay > 0 or probe_shift:
+        dp = shift(dp, probe_shift - pm.delay, rec.dt)
+    ag, agd = signals.gust_from_probe(dp, rec.dt, u, spec.rp.probe_gain, spec.rp.rho, pm.lag, cutoff)
+    f0 = signals.dominant_frequency(ag, rec.dt, 0.3, 40.0)
+    if not math.isfinite(f0) or f0 <= 0:
+        f0 = spec.cfg["gust"]["frequency"]
+    z1 = signals.fundamental_analytic(ag, rec.dt, f0)
+    return Drive(rec.dt, ag, agd, u, z1, f0)
+
+
+def shift(x: np.ndarray, delay: float, dt: float) -> np.ndarray:
+    """x(t - delay) by cubic interpolation (delay in s, any sign); ends held."""
+    if delay == 0.0:
+        return np.asarray(x, dtype=float)
+    n = len(x)
+    k = np.arange(n)
+    s = delay / dt
+    spl = interpolate.CubicSpline(k, x, bc_type="natural", extrapolate=False)
+    y = spl(np.clip(k - s, 0, n - 1))
+    return y
+
+
+def gust_at_model(spec: ModelSpec, drive: Drive) -> tuple[np.ndarray, np.ndarray]:
+    """alpha_G and its rate at the model: measured + the unmeasured 2-omega part."""
+    if spec.gust_h2 == 0:
+        return drive.alpha_g, drive.alpha_g_dot
+    z = 1j * drive.z1            # A e^{i psi}: the fundamental is Im(z) = A sin(psi)
+    a = np.abs(z)
+    z2 = np.where(a > 1e-12, z * z / np.maximum(a, 1e-12), 0.0)
+    extra = np.imag(spec.gust_h2 * z2)
+    return drive.alpha_g + extra, drive.alpha_g_dot + signals.derivative(extra, drive.dt)
+
+
+def initial_state(spec: ModelSpec, u0: float, dx0=None) -> np.ndarray:
+    """Static equilibrium of the model at u0 plus a perturbation [dh, dh', dphi, dphi']."""
+    x = static_equilibrium(spec.rp, u0)
+    if dx0 is not None:
+        if spec.rp.dof_mode != "pitch_only":
+            x[X_H] += dx0[0]
+            x[X_HD] += dx0[1]
+        if spec.rp.dof_mode != "plunge_only":
+            x[X_PHI] += dx0[2]
+            x[X_PD] += dx0[3]
+    if spec.rp.dof_mode == "plunge_only":     # locked DOF stays at its equilibrium
+        x[X_PD] = 0.0
+    if spec.rp.dof_mode == "pitch_only":
+        x[X_HD] = 0.0
+    return x
+
+
+def sensor_output(sm: SensorModel, x: np.ndarray, dt: float) -> np.ndarray:
+    """Noise-free sensor model applied to the true quantity ``x`` (as store_rig.sensors does,
+    with a fractional delay and without noise, quantisation or offset)."""
+    y = shift(x, sm.delay, dt) if sm.delay else np.asarray(x, dtype=float)
+    fs = 1.0 / dt
+    if sm.lowpass_hz > 0:
+        sos = signal.butter(sm.lowpass_order, sm.lowpass_hz, fs=fs, output="sos")
+        y, _ = signal.sosfilt(sos, y, zi=signal.sosfilt_zi(sos) * y[0])
+    if sm.lag > 0:
+        b, a = signal.bilinear([1.0], [sm.lag, 1.0], fs=fs)
+        y, _ = signal.lfilter(b, a, y, zi=signal.lfilter_zi(b, a) * y[0])
+    return sm.gain * y
+
+
+def simulate_states(spec: ModelSpec, drive: Drive, x0: np.ndarray) -> np.ndarray:
+    """Plant output rows (:data:`store_rig.plant.OUTPUT_FIELDS`) for the whole drive."""
+    ag, agd = gust_at_model(spec, drive)
+    return simulate(spec.rp, ag, agd, drive.u, drive.dt, spec.substeps, x0)
+
+
+def predict(spec: ModelSpec, drive: Drive, x0: np.ndarray, channels) -> dict:
+    """Noise-free predictions ``{channel: samples}`` of the response channels."""
+    rows = simulate_states(spec, drive, x0)
+    return predict_from_rows(spec, rows, drive.dt, channels)
+
+
+def predict_from_rows(spec: ModelSpec, rows: np.ndarray, dt: float, channels) -> dict:
+    out = {}
+    for c in channels:
+        qty = CHANNELS[c][0]
+        out[c] = sensor_output(spec.sensors[c], rows[:, _QUANTITY_COL[qty]], dt)
+    return out
+
+
+# -- small-perturbation transfer functions ---------------------------------------------------
+
+@dataclass
+class Linear:
+    """x' = A x + B_ag alpha_G + B_agd alpha_G' + B_F [F_h, M_phi] about the equilibrium."""
+
+    A: np.ndarray
+    B_ag: np.ndarray
+    B_agd: np.ndarray
+    B_F: np.ndarray          # (N_STATE, 2): unit plunge force (N), unit pitch moment (N m)
+    x_eq: np.ndarray
+    u: float
+
+
+def linearisation(spec: ModelSpec, u: float) -> Linear:
+    """Central-difference linearisation of :func:`store_rig.plant.derivs` at the equilibrium.
+
+    The generalized-force columns are found by switching on a saturated Coulomb term of the
+    plant (a constant force of known size in Eq. 1 or moment in Eq. 2), so no equation is
+    written twice.
+    """
+    rp = spec.rp
+    x_eq = static_equilibrium(rp, u)
+    p = rp.vector()
+    f1 = np.empty(N_STATE)
+    f2 = np.empty(N_STATE)
+    aux = np.empty(6)
+
+    def f(x, ag, agd, pv=p):
+        out = np.empty(N_STATE)
+        derivs(x, ag, agd, u, pv, out, aux)
+        return out
+
+    A = np.zeros((N_STATE, N_STATE))
+    for k in range(N_STATE):
+        e = 1e-7 * max(1.0, abs(x_eq[k]))
+        xp, xm = x_eq.copy(), x_eq.copy()
+        xp[k] += e
+        xm[k] -= e
+        A[:, k] = (f(xp, 0.0, 0.0) - f(xm, 0.0, 0.0)) / (2 * e)
+    e = 1e-7
+    B_ag = (f(x_eq, e, 0.0) - f(x_eq, -e, 0.0)) / (2 * e)
+    B_agd = (f(x_eq, 0.0, e) - f(x_eq, 0.0, -e)) / (2 * e)
+    B_F = np.zeros((N_STATE, 2))
+    for j, (i_fric, i_vel) in enumerate(((P.P_FRIC_H, X_HD), (P.P_FRIC_PHI, X_PD))):
+        size = 1e-6
+        pv = p.copy()
+        pv[P.P_FRIC_H] = 0.0
+        pv[P.P_FRIC_PHI] = 0.0
+        pv[P.P_FRIC_V] = 1e-30
+        xs = x_eq.copy()
+        xs[i_vel] = -1e-15       # tanh(-1e15) = -1: a force +size
+        base = f(xs, 0.0, 0.0, pv)
+        pv[i_fric] = size
+        B_F[:, j] = (f(xs, 0.0, 0.0, pv) - base) / size
+    return Linear(A, B_ag, B_agd, B_F, x_eq, u)
+
+
+def _sensor_response(sm: SensorModel, f: np.ndarray, dt: float) -> np.ndarray:
+    h = np.full(f.shape, sm.gain, dtype=complex)
+    fs = 1.0 / dt
+    if sm.lowpass_hz > 0:
+        sos = signal.butter(sm.lowpass_order, sm.lowpass_hz, fs=fs, output="sos")
+        h *= signal.sosfreqz(sos, worN=f, fs=fs)[1]
+    if sm.lag > 0:
+        b, a = signal.bilinear([1.0], [sm.lag, 1.0], fs=fs)
+        h *= signal.freqz(b, a, worN=f, fs=fs)[1]
+    if sm.delay:
+        h *= np.exp(-2j * math.pi * f * sm.delay)
+    return h
+
+
+def _outputs(lin: Linear, f: np.ndarray, B: np.ndarray, D_extra=None) -> dict:
+    """Responses of h, h'', phi, phi'' per unit input with input vector B(f) (n_f, N_STATE)."""
+    s = 2j * math.pi * f
+    eye = np.eye(N_STATE)
+    Ms = s[:, None, None] * eye[None] - lin.A[None]
+    Ms[s == 0] += 1e-12 * eye
+    X = np.linalg.solve(Ms, B[:, :, None])[:, :, 0]
+    Xd = X @ lin.A.T + B
+    return {"h": X[:, X_H], "phi": X[:, X_PHI], "h_ddot": Xd[:, X_HD], "phi_ddot": Xd[:, X_PD]}
+
+
+def gust_transfer(spec: ModelSpec, lin: Linear, f: np.ndarray, dt: float, channels) -> dict:
+    """G_c(f): channel c per unit gust angle at the model (unit/rad), sensor model included."""
+    s = 2j * math.pi * f
+    B = lin.B_ag[None, :] + s[:, None] * lin.B_agd[None, :]
+    out = _outputs(lin, f, B)
+    return {c: out[CHANNELS[c][0]] * _sensor_response(spec.sensors[c], f, dt) for c in channels}
+
+
+def force_transfer(spec: ModelSpec, lin: Linear, f: np.ndarray, dt: float, channels, dof: int) -> dict:
+    """Channel c per unit generalized force in Eq. (1) (dof 0, N) or Eq. (2) (dof 1, N m)."""
+    B = np.repeat(lin.B_F[None, :, dof], len(f), axis=0).astype(complex)
+    out = _outputs(lin, f, B)
+    return {c: out[CHANNELS[c][0]] * _sensor_response(spec.sensors[c], f, dt) for c in channels}
+
+
+def modes(lin: Linear) -> list[tuple[float, float]]:
+    """Structural/aeroelastic modes of the linearisation: (frequency Hz, damping ratio),
+    oscillatory eigenvalues only, sorted by frequency."""
+    lam = np.linalg.eigvals(lin.A)
+    out = []
+    for l in lam:
+        if l.imag > 1e-6:
+            wn = abs(l)
+            out.append((l.imag / (2 * math.pi), -l.real / wn))
+    return sorted(out)

@@ -1,0 +1,216 @@
+"""Step 3: rank the candidate terms of :mod:`.effects` by how well each explains the residual.
+
+Every applicable term is added to the current model on its own and its parameters are
+estimated on the fit segment (:meth:`.fit.Problem.fit`); the stochastic ``turbulence`` term
+is estimated by maximum likelihood on the residual spectrum.  Each gets
+
+- ``d_fit``: drop of the whitened chi^2 (twice the log-likelihood gain) on the fit segment,
+- ``d_held``: the same on the held-out segment with the parameters (and nuisance) frozen,
+- ``bic``: d_fit - k ln N (Bayesian information criterion gain, k parameters, N data).
+
+A term is **significant** when its BIC gain is positive and its held-out gain exceeds
+:data:`HELD_THRESHOLD` (a chi^2 drop that a parameter fitted to noise reaches with
+probability below about 1e-4, from the calibration on noise-only recordings in
+``docs/mismatch.md``).  A term that does not act in the held-out part at all (amplitude
+stops the held-out motion never reaches: its predicted change there is below
+:data:`INACTIVE` in chi^2 units) cannot be judged there; it is significant when its BIC gain
+exceeds :data:`STRONG_BIC` and the held-out part does not get worse.  Significant terms are ranked by ``d_fit + d_held``.  When nothing is
+significant the answer is ``none``: no significant missing physics.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+from tqdm import tqdm
+
+from . import effects as E
+from .fit import FitResult, Problem
+
+HELD_THRESHOLD = 16.0     # chi^2 drop on the held-out segment
+INACTIVE = 4.0            # chi^2 size of a term's effect on the held-out prediction
+STRONG_BIC = 50.0
+#: a runner-up within this much of the leader (in d_fit + d_held) makes the naming ambiguous
+AMBIGUITY = 10.0
+
+
+@dataclass
+class Candidate:
+    effect: E.Effect
+    result: FitResult
+    d_fit: float
+    d_held: float
+    bic: float
+    significant: bool
+    held_power: float = math.inf
+
+    @property
+    def score(self) -> float:
+        return self.d_fit + self.d_held
+
+    @property
+    def key(self) -> str:
+        return self.effect.key
+
+
+def _turbulence_stats(problem: Problem, name: str, ev):
+    seg = problem.segments[name]
+    wh = seg.whitener
+    sel = structural_band(problem, wh.f)
+    R = wh.spectra(ev.resid)[sel]
+    Sinv = np.linalg.inv(wh.S[sel])
+    g = wh.g[sel]
+    a = np.einsum("kcd,kd->kc", Sinv, g)
+    beta = np.real(np.einsum("kc,kc->k", np.conj(g), a))
+    gamma = np.abs(np.einsum("kc,kc->k", np.conj(a), R)) ** 2
+    c = float(np.sum(seg.window ** 2)) / (2 * problem.dt)
+    return beta * c, gamma * c
+
+
+def _gain(sw, bc, gc):
+    d = 1.0 + sw * bc
+    return float(np.sum(sw * gc / d - np.log(d)))
+
+
+def _ml_psd(bc, gc) -> tuple[float, float, float]:
+    """(S_w, stderr from the Fisher information, log-likelihood gain)."""
+    scale = 1.0 / max(float(np.median(bc)), 1e-300)
+    res = optimize.minimize_scalar(lambda ls: -_gain(math.exp(ls) * scale, bc, gc),
+                                   bounds=(math.log(1e-8), math.log(1e8)), method="bounded",
+                                   options={"xatol": 1e-4})
+    sw = math.exp(res.x) * scale
+    g = _gain(sw, bc, gc)
+    if g <= 0:
+        return 0.0, math.inf, 0.0
+    info = float(np.sum((bc / (1 + sw * bc)) ** 2))
+    return sw, (1.0 / math.sqrt(info) if info > 0 else math.inf), g
+
+
+def turbulence_psd_all(problem: Problem, spec) -> tuple[float, float]:
+    """S_w and its stderr estimated on the whole record (the reported value: a variance
+    parameter gives no prediction to hold out, and the estimate needs every modal cycle)."""
+    keep = problem.s_w
+    problem.set_turbulence(0.0)
+    try:
+        ev = problem.evaluate(spec, "all")
+        sw, err, _ = _ml_psd(*_turbulence_stats(problem, "all", ev))
+    finally:
+        problem.set_turbulence(keep)
+    return sw, err
+
+
+def _turbulence(problem: Problem, base: FitResult) -> tuple[float, float, float, float, float]:
+    """ML estimate of the unmeasured-gust PSD S_w (rad^2/Hz) on the fit segment, over the
+    structural band (:func:`structural_band`), where it is taken as flat.
+
+    With S_k = S0_k + s c g_k g_k^H (c = sum(w^2) / (2 dt)), beta_k = g^H S0^-1 g and
+    gamma_k = |g^H S0^-1 R|^2, the log-likelihood gain is
+    sum_k [s c gamma_k / (1 + s c beta_k) - log(1 + s c beta_k)] (complex Gaussian bins).
+    Returns (S_w, stderr, 2 dlogL fit, 2 dlogL held, s_scale).
+    """
+    out = []
+    for name, ev in (("fit", base.fit), ("held", base.held)):
+        seg = problem.segments[name]
+        wh = seg.whitener
+        sel = structural_band(problem, wh.f)
+        R = wh.spectra(ev.resid)[sel]
+        Sinv = np.linalg.inv(wh.S[sel])
+        g = wh.g[sel]
+        a = np.einsum("kcd,kd->kc", Sinv, g)
+        beta = np.real(np.einsum("kc,kc->k", np.conj(g), a))
+        gamma = np.abs(np.einsum("kc,kc->k", np.conj(a), R)) ** 2
+        c = float(np.sum(seg.window ** 2)) / (2 * problem.dt)
+        out.append((beta * c, gamma * c))
+
+    def gain(sw, bc, gc):
+        d = 1.0 + sw * bc
+        return float(np.sum(sw * gc / d - np.log(d)))
+
+    bc, gc = out[0]
+    scale = 1.0 / max(float(np.median(bc)), 1e-300)
+    res = optimize.minimize_scalar(lambda ls: -gain(math.exp(ls) * scale, bc, gc),
+                                   bounds=(math.log(1e-8), math.log(1e8)), method="bounded",
+                                   options={"xatol": 1e-4})
+    sw = math.exp(res.x) * scale
+    g_fit = gain(sw, bc, gc)
+    if g_fit <= 0:
+        sw, g_fit = 0.0, 0.0
+    info = float(np.sum((bc / (1 + sw * bc)) ** 2))
+    err = 1.0 / math.sqrt(info) if info > 0 else math.inf
+    g_held = gain(sw, *out[1]) if sw > 0 else 0.0
+    return sw, err, 2 * g_fit, 2 * g_held, scale
+
+
+#: the turbulence PSD is estimated where the structure responds: f_mode (1 -+ these) per mode
+BAND_BELOW, BAND_ABOVE = 0.4, 0.6
+
+
+def structural_band(problem: Problem, f: np.ndarray) -> np.ndarray:
+    """Bins within [0.6, 1.6] x the frequency of each lightly damped mode (zeta < 0.3),
+    where the unmeasured-gust PSD is taken as flat."""
+    from .model import modes
+
+    sel = np.zeros(f.shape, dtype=bool)
+    for fm, zeta in modes(problem.lin):
+        if fm > 0.2 and zeta < 0.3:
+            sel |= (f >= (1 - BAND_BELOW) * fm) & (f <= (1 + BAND_ABOVE) * fm)
+    return sel if np.any(sel) else np.ones(f.shape, dtype=bool)
+
+
+def turbulence_candidate(problem: Problem, base: FitResult) -> Candidate:
+    eff = next(e for e in E.LIBRARY if e.name == "turbulence")
+    sw, err, d_fit, d_held, _ = _turbulence(problem, base)
+    res = FitResult((eff,), np.array([sw]), np.array([[err ** 2]]), base.spec, base.fit, base.held,
+                    1, True, "maximum likelihood on the residual spectrum", sw)
+    n = problem.segments["fit"].whitener.dof
+    bic = d_fit - math.log(n)
+    return Candidate(eff, res, d_fit, d_held, bic, bic > 0 and d_held > HELD_THRESHOLD)
+
+
+def rank(problem: Problem, base: FitResult, exclude=(), progress: bool = False,
+         prior_effects: tuple = ()) -> list[Candidate]:
+    """All applicable candidates added to ``base`` (already holding ``prior_effects``), best first."""
+    n = problem.segments["fit"].whitener.dof
+    cands = []
+    pool = [e for e in E.candidates(problem.spec0) if e.key not in exclude]
+    it = tqdm(pool, desc="candidate terms", leave=False, disable=not progress)
+    for e in it:
+        if e.stochastic:
+            if problem.s_w > 0:
+                continue
+            cands.append(turbulence_candidate(problem, base))
+            continue
+        effs = tuple(prior_effects) + (e,)
+        if prior_effects:
+            starts = [np.concatenate([base.values, s]) for s in
+                      (e.starts(problem.context) if e.starts else [np.zeros(len(e.params))])]
+            r = problem.fit(effs, starts=starts)
+        else:
+            r = problem.fit(effs)
+        cands.append(judge(problem, base, e, r, n))
+    cands.sort(key=lambda c: (not c.significant, -c.score))
+    return cands
+
+
+def held_power(problem: Problem, base: FitResult, r: FitResult) -> float:
+    """Whitened size (chi^2 units) of the change a fitted term makes to the held-out prediction."""
+    seg = problem.segments["held"]
+    d = {c: (r.held.pred[c] - base.held.pred[c])[seg.k0:seg.k1] for c in problem.channels}
+    z = seg.whitener(d)
+    return float(z @ z)
+
+
+def judge(problem: Problem, base: FitResult, e: E.Effect, r: FitResult, n: int | None = None) -> Candidate:
+    """Gains of a fitted term over ``base`` and whether they are significant."""
+    n = n or problem.segments["fit"].whitener.dof
+    d_fit = base.fit.chi2 - r.fit.chi2
+    d_held = base.held.chi2 - r.held.chi2
+    bic = d_fit - len(e.params) * math.log(n)
+    hp = held_power(problem, base, r)
+    if hp < INACTIVE:
+        sig = bic > STRONG_BIC and d_held > -INACTIVE
+    else:
+        sig = bic > 0 and d_held > HELD_THRESHOLD
+    return Candidate(e, r, d_fit, d_held, bic, bool(sig), hp)
