@@ -85,7 +85,10 @@ def _ls(Y: np.ndarray, Z: np.ndarray):
     norms = np.linalg.norm(Y, axis=0)
     Ys = Y / norms
     G = Ys.T @ Ys
-    Ginv = np.linalg.pinv(G)
+    try:
+        Ginv = np.linalg.inv(G)
+    except np.linalg.LinAlgError:
+        Ginv = np.linalg.pinv(G)
     Q = (Ginv @ (Ys.T @ Z)) / norms
     r = Z - Y @ Q
     dof = max(len(Z) - Y.shape[1], 1)

@@ -67,17 +67,54 @@ def bartlett_smooth(U: np.ndarray, lags: int) -> np.ndarray:
     return V2 / (L + 1.0)
 
 
+@njit(cache=True)
+def _hac_meat(U, lags):
+    """sum_t u_t v_t^T with v = Bartlett-weighted sum of u over |l| <= lags (one pass each way)."""
+    n, p = U.shape
+    L = lags
+    # V1[i] = sum_{j=0..L} U[i-j] over the zero-extended U, i < n + L
+    V1 = np.zeros((n + L, p))
+    run = np.zeros(p)
+    for i in range(n + L):
+        for k in range(p):
+            if i < n:
+                run[k] += U[i, k]
+            if i - L - 1 >= 0 and i - L - 1 < n:
+                run[k] -= U[i - L - 1, k]
+            V1[i, k] = run[k]
+    meat = np.zeros((p, p))
+    run2 = np.zeros(p)
+    for i in range(L + 1):
+        for k in range(p):
+            run2[k] += V1[i, k]
+    for t in range(n):
+        for a in range(p):
+            for b in range(p):
+                meat[a, b] += U[t, a] * run2[b]
+        for k in range(p):
+            run2[k] -= V1[t, k]
+            if t + L + 1 < n + L:
+                run2[k] += V1[t + L + 1, k]
+    return meat / (L + 1.0)
+
+
+def _inv(G):
+    try:
+        return np.linalg.inv(G)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(G)
+
+
 def hac_covariance(J: np.ndarray, r: np.ndarray, lags: int) -> np.ndarray:
     """Newey-West sandwich covariance of least-squares parameters (Bartlett weights)."""
     n, p = J.shape
     norms = np.linalg.norm(J, axis=0)
     norms[norms == 0] = 1.0
     Js = J / norms
-    bread = np.linalg.pinv(Js.T @ Js)
-    U = Js * r[:, None]
+    bread = _inv(Js.T @ Js)
+    U = np.ascontiguousarray(Js * r[:, None])
     lags = int(max(0, min(lags, n // 3)))
-    V = bartlett_smooth(U, lags) if lags > 0 else U
-    meat = U.T @ V
+    meat = _hac_meat(U, lags) if lags > 0 else U.T @ U
     meat = 0.5 * (meat + meat.T)
     cov = bread @ meat @ bread
     return cov / np.outer(norms, norms)

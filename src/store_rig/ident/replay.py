@@ -108,6 +108,29 @@ class SensorBlock:
 
 def decode_sensor_samples(data: bytes) -> SensorBlock:
     """store_rig_msgs/msg/SensorSamples from its CDR bytes."""
+    if len(data) < 4 or data[1] not in (0x01, 0x03):
+        raise ValueError("not a little-endian CDR payload")
+    # fast path for the layout every stream message has: empty frame_id
+    sec, nsec, flen = struct.unpack_from("<iII", data, 4)
+    if flen == 1:
+        k0, dt, clen = struct.unpack_from("<QdI", data, 20)
+        o = 40
+        channel = data[o:o + clen - 1].decode("utf-8")
+        o += clen
+        o += (-(o - 4)) % 4
+        (ulen,) = struct.unpack_from("<I", data, o)
+        unit = data[o + 4:o + 4 + ulen - 1].decode("utf-8")
+        o += 4 + ulen
+        o += (-(o - 4)) % 4
+        (n,) = struct.unpack_from("<I", data, o)
+        o += 4
+        if n:
+            o += (-(o - 4)) % 8
+        samples = np.frombuffer(data, dtype="<f8", count=n, offset=o)
+        o += 8 * n
+        o += (-(o - 4)) % 8
+        noise, q = struct.unpack_from("<dd", data, o)
+        return SensorBlock(sec * 10 ** 9 + nsec, k0, dt, channel, unit, samples, noise, q)
     r = CdrReader(data)
     sec, nsec = r.i32(), r.u32()
     r.string()                                   # frame_id
@@ -196,7 +219,7 @@ def config_from_bag(reader) -> dict:
         raise UserError(f"{reader.mcap_path}: the bag holds no run configuration (store_rig.run_config); "
                         "it was not recorded by the store_rig recorder with run_config set")
     try:
-        raw = yaml.safe_load(text)
+        raw = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError as exc:
         raise UserError(f"{reader.mcap_path}: stored run configuration is not valid YAML: {exc}") from None
     if not isinstance(raw, dict):
@@ -552,6 +575,27 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         lco_buf["parts"].append(blk.samples)
         lco_buf["n"] += blk.samples.size
 
+    # the identifier's results do not depend on the block split either (tests/test_ident_recovery):
+    # contiguous blocks of a channel are joined into batches of ~0.5 s
+    id_buf: dict = {}
+
+    def ident_flush(ch):
+        b = id_buf.pop(ch, None)
+        if b and b["parts"]:
+            take(ident.feed(ch, b["k0"], np.concatenate(b["parts"]), b["noise"], b["q"]))
+
+    def ident_feed(blk):
+        b = id_buf.get(blk.channel)
+        if b is not None and (blk.first_sample != b["k0"] + b["n"] or blk.noise_std != b["noise"]
+                              or blk.quantization != b["q"] or b["n"] >= int(fs / 2)):
+            ident_flush(blk.channel)
+            b = None
+        if b is None:
+            b = id_buf[blk.channel] = {"k0": blk.first_sample, "parts": [], "n": 0, "noise": blk.noise_std,
+                                       "q": blk.quantization}
+        b["parts"].append(blk.samples)
+        b["n"] += blk.samples.size
+
     sensor_topics = {t for t in wanted if t.startswith(SENSOR_PREFIX)}
     decode_topics = wanted - sensor_topics
     n_msgs = 0
@@ -571,7 +615,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                     apply_cond(m)
                 pending_cond.clear()
             if ident is not None and blk.channel in ident.channels:
-                take(ident.feed(blk.channel, blk.first_sample, blk.samples, blk.noise_std, blk.quantization))
+                ident_feed(blk)
             if det is not None and blk.channel == a.lco_channel:
                 lco_feed(blk)
             k_last = max(k_last, blk.first_sample + blk.samples.size)
@@ -591,6 +635,8 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     if det is not None:
         lco_flush()
     if ident is not None:
+        for ch in list(id_buf):
+            ident_flush(ch)
         take(ident.finalize())
         a.summaries = ident.summaries
         a.ck = ident.ck_points
