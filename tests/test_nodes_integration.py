@@ -132,7 +132,7 @@ def _to_msg(cls, vals):
 def test_cdr_writer_matches_the_typesupport(cls):
     """The nodes' own CDR: same data bytes as rclpy's serializer, padding always zero."""
     from rclpy.serialization import serialize_message
-    from store_rig.nodes.common import serialize
+    from store_rig.nodes.common import deserialize, serialize
 
     rng = np.random.default_rng(1)
     for n in (0, 1, 8, 39, 40):
@@ -146,6 +146,12 @@ def test_cdr_writer_matches_the_typesupport(cls):
         diff = [i for i in range(len(mine)) if mine[i] != ref[i]]
         assert all(mine[i] == 0 for i in diff), "differences must be padding only"
         assert serialize(cls, vals) == mine
+        back = deserialize(cls, mine)
+        for name, v in vals.items():
+            assert np.array_equal(back[name], v) if isinstance(v, np.ndarray) else back[name] == v, name
+        back_ref = deserialize(cls, ref)
+        assert all(np.array_equal(back_ref[k], back[k]) if isinstance(back[k], np.ndarray) else back_ref[k] == back[k]
+                   for k in back)
 
 
 def _launch(run_path, env, tmp_path, *extra, tag="run"):

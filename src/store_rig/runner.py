@@ -262,6 +262,7 @@ def format_table(rows) -> str:
 # -- progress --------------------------------------------------------------------------------
 def _make_monitor(plan: RunPlan, context=None):
     """A small node that follows the run: lockstep acks (sim time) or gust blocks (real time)."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from store_rig_msgs.msg import GustState, LockstepAck
 
@@ -272,10 +273,24 @@ def _make_monitor(plan: RunPlan, context=None):
             super().__init__("store_rig_runner", context=context, start_parameter_services=False)
             self.acks: dict[str, int] = {}
             self.gust_blocks = 0
+            self.master_status: dict[str, str] = {}
+            self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._diag, topics.RELIABLE)
             if plan.deterministic:
-                self.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._ack, topics.LATCHED)
+                from .nodes.common import ACK_QOS
+
+                self.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._ack, ACK_QOS)
             else:
                 self.create_subscription(GustState, topics.GUST, self._gust, topics.stream_qos(False))
+
+        def _diag(self, m):
+            for st in m.status:
+                if st.name == f"/{MASTER}":
+                    self.master_status = {kv.key: kv.value for kv in st.values}
+
+        def master_run_wall(self) -> float | None:
+            """Wall time from the first block to the end of the run, as the master measured it."""
+            v = self.master_status.get("run_wall_s")
+            return float(v) if v else None
 
         def _ack(self, m):
             self.acks[m.node] = max(self.acks.get(m.node, 0), int(m.blocks_done))
@@ -396,10 +411,9 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
                 break
             if master.proc.poll() == 0:
                 t_end = t_end or time.monotonic()
-                if not plan.deterministic:
-                    deadline = time.monotonic() + REALTIME_GRACE_S
-                    while time.monotonic() < deadline:
-                        ex.spin_once(timeout_sec=0.05)
+                deadline = time.monotonic() + (REALTIME_GRACE_S if not plan.deterministic else 0.2)
+                while time.monotonic() < deadline:
+                    ex.spin_once(timeout_sec=0.05)
                 prog.update(plan.n_blocks if plan.deterministic else monitor.blocks_done())
                 completed = True
                 break
@@ -421,9 +435,10 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
             signal.signal(signal.SIGTERM, old_term)
             if monitor is not None:
                 blocks = monitor.blocks_done()
+                master_wall = monitor.master_run_wall()
                 monitor.destroy_node()
             else:
-                blocks = 0
+                blocks, master_wall = 0, None
             if context is not None:
                 rclpy.try_shutdown(context=context)
     codes = {c.spec.name: c.proc.returncode for c in children}
@@ -444,7 +459,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
     else:
         code = 0
     wall = time.monotonic() - t_start
-    run_wall = (t_end - t_run0) if (t_end and t_run0) else None
+    run_wall = master_wall or ((t_end - t_run0) if (t_end and t_run0) else None)
     if completed and code == 0:
         msg = f"store-rig launch: run complete, {plan.duration:g} s of samples, {wall:.1f} s wall"
         if run_wall:
@@ -533,6 +548,8 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
     finally:
         prog.close()
         blocks = monitor.blocks_done() if monitor is not None else 0
+        if nodes and getattr(nodes[-1], "t_last", None) is not None:
+            t_run0, t_end = nodes[-1].t_first, nodes[-1].t_last
         # recorder last: destroy the others first
         for n in sorted(nodes, key=lambda n: n.get_name() == RECORDER):
             close = getattr(n, "close", None)

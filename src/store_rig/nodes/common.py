@@ -102,6 +102,14 @@ CONDITIONS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliabil
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+#: Reading /lockstep/ack: topics.LATCHED has depth 1, and on a keyless topic a reader's
+#: keep-last history is shared by all writers, so when two participants acknowledge at
+#: nearly the same time the earlier ack is overwritten before it is taken and the master
+#: waits for the periodic re-send (0.5 s).  A deep reader queue keeps every ack.
+ACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=topics.LOCKSTEP_DEPTH,
+                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def n_blocks(cfg: dict, n_samples: int) -> int:
     bs = cfg["run"]["block_size"]
     return (n_samples + bs - 1) // bs
@@ -260,6 +268,53 @@ def serialize(msg_type, values: dict) -> bytes:
     return w.data()
 
 
+def deserialize(msg_type, data: bytes) -> dict:
+    """Field values of a CDR (little-endian) ``msg_type`` message: the inverse of
+    :func:`serialize` for the same field types; sequences come back as float64 numpy
+    arrays, the header as ``(stamp_ns, frame_id)``."""
+    if data[:2] != b"\x00\x01":
+        raise ValueError(f"{msg_type.__name__}: not little-endian CDR (encapsulation {bytes(data[:2]).hex()})")
+    pos = 4
+    out = {}
+
+    def align(a: int) -> int:
+        return pos + (-(pos - 4)) % a
+
+    def string() -> str:
+        nonlocal pos
+        pos = align(4)
+        (n,) = struct.unpack_from("<I", data, pos)
+        pos += 4
+        text = bytes(data[pos:pos + n - 1]).decode("utf-8")
+        pos += n
+        return text
+
+    for name, typ in msg_type.get_fields_and_field_types().items():
+        if typ == "std_msgs/Header":
+            pos = align(4)
+            sec, nsec = struct.unpack_from("<iI", data, pos)
+            pos += 8
+            out[name] = (sec * 10 ** 9 + nsec, string())
+        elif typ == "string":
+            out[name] = string()
+        elif typ == "sequence<double>":
+            pos = align(4)
+            (n,) = struct.unpack_from("<I", data, pos)
+            pos += 4
+            if n:
+                pos = align(8)
+            out[name] = np.frombuffer(data, dtype="<f8", count=n, offset=pos).astype(np.float64)
+            pos += 8 * n
+        elif typ in _PRIM:
+            fmt, size = _PRIM[typ]
+            pos = align(size)
+            (out[name],) = struct.unpack_from("<" + fmt, data, pos)
+            pos += size
+        else:
+            raise TypeError(f"{msg_type.__name__}.{name}: field type {typ} not supported")
+    return out
+
+
 def gust_cdr(g: dict, k0: int, dt: float, stamp_ns: int, airspeed) -> bytes:
     """GustState for one block of :meth:`store_rig.gust.GustGenerator.block`.
 
@@ -272,20 +327,12 @@ def gust_cdr(g: dict, k0: int, dt: float, stamp_ns: int, airspeed) -> bytes:
         "frequency_cmd": float(g["frequency_cmd"]), "amplitude_cmd": float(g["amplitude_cmd"])})
 
 
-def gust_from_msg(m: GustState) -> dict:
-    return {"alpha_g": np.array(m.alpha_g, dtype=float), "alpha_g_dot": np.array(m.alpha_g_dot, dtype=float)}
-
-
 def state_cdr(st: dict, k0: int, dt: float, stamp_ns: int, theta0: float, h_bar: float, phi_bar: float) -> bytes:
     """PlantState from ``{field: array}`` of :func:`store_rig.pipeline.rows_to_dict`."""
     values = {name: st[name] for name in STATE_FIELDS}
     values.update(header=int(stamp_ns), first_sample=int(k0), sample_period=float(dt), theta0=float(theta0),
                   h_bar=float(h_bar), phi_bar=float(phi_bar))
     return serialize(PlantState, values)
-
-
-def state_from_msg(m: PlantState) -> dict:
-    return {name: np.array(getattr(m, name), dtype=float) for name in STATE_FIELDS}
 
 
 def sensor_cdr(channel: str, unit: str, samples, k0: int, dt: float, stamp_ns: int, noise_std: float,

@@ -32,7 +32,7 @@ import time
 
 from rcl_interfaces.msg import SetParametersResult
 from rosgraph_msgs.msg import Clock
-from store_rig_msgs.msg import AirspeedCommand, GustCommand, GustState
+from store_rig_msgs.msg import AirspeedCommand, GustCommand, GustState, LockstepAck
 
 from ..airspeed import AirspeedSchedule
 from ..ros import topics
@@ -79,6 +79,8 @@ class GustGeneratorNode(RigNode):
         self.create_subscription(GustCommand, topics.GUST_COMMAND, self._on_command, topics.RELIABLE)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         self.master = LockstepMaster(self, self.participants, self.window)
+        # every acknowledgement, not only the latest of all participants (see common.ACK_QOS)
+        self.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self.master._on_ack, common.ACK_QOS)
         self.diag = Diagnostics(self, self._status)
 
         self.block = 0          # next block to publish
@@ -256,6 +258,9 @@ class GustGeneratorNode(RigNode):
         values = {"blocks_published": self.block, "blocks_total": self.n_blocks,
                   "sim_time_s": self.k * self.dt, "frequency_hz": self.gen.frequency,
                   "amplitude_deg": math.degrees(self.gen.amplitude_target)}
+        if self.t_last is not None:
+            wall = self.t_last - self.t_first
+            values.update(run_wall_s=wall, real_time_factor=self.n_samples * self.dt / wall if wall > 0 else math.inf)
         if self.lateness:
             values.update(lateness_p99_ms=common.percentile(self.lateness, 99) * 1e3,
                           lateness_max_ms=max(self.lateness) * 1e3)

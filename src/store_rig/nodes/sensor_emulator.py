@@ -43,15 +43,16 @@ class SensorEmulatorNode(RigNode):
         self.k = 0
         self.blocks = 0
         self.gaps = 0
-        self.create_subscription(PlantState, topics.PLANT_STATE, self._on_state, self.stream_qos)
+        self.create_subscription(PlantState, topics.PLANT_STATE, self._on_state, self.stream_qos, raw=True)
         self.lockstep = LockstepParticipant(self)
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(f"channels: {', '.join(chosen)}")
 
-    def _on_state(self, msg: PlantState) -> None:
+    def _on_state(self, data: bytes) -> None:
         if self.finished:
             return
-        k0 = int(msg.first_sample)
+        msg = common.deserialize(PlantState, data)
+        k0 = int(msg["first_sample"])
         if k0 != self.k:
             if self.deterministic:
                 self.fail(f"state block at sample {k0}, expected {self.k} in lockstep mode")
@@ -59,12 +60,12 @@ class SensorEmulatorNode(RigNode):
             if k0 < self.k:
                 return
             self.gaps += 1   # real time: the filters continue across the gap
-        out = self.bank.process(common.state_from_msg(msg))
-        stamp_ns = common.from_time(msg.header.stamp)
+        out = self.bank.process(msg)
+        stamp_ns = msg["header"][0]
         for c, y in out.items():
             ch = self.bank.channels[c]
             self.pubs[c].publish(common.sensor_cdr(c, ch.unit, y, k0, self.dt, stamp_ns, ch.noise_std, ch.q))
-        self.k = k0 + len(msg.h)
+        self.k = k0 + msg["h"].size
         self.blocks += 1
         self.lockstep.done(self.blocks)
 

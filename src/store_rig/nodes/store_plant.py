@@ -50,7 +50,7 @@ class StorePlantNode(RigNode):
         self._last_input = None      # (alpha_g, alpha_g_dot) of the last sample, for gap hold
         self.state_pub = StreamPublisher(self, PlantState, topics.PLANT_STATE, self.stream_qos)
         self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, common.CONDITIONS_QOS)
-        self.create_subscription(GustState, topics.GUST, self._on_gust, self.stream_qos)
+        self.create_subscription(GustState, topics.GUST, self._on_gust, self.stream_qos, raw=True)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
         self._publish_conditions(start, self.air.u)
@@ -69,10 +69,11 @@ class StorePlantNode(RigNode):
             return
         self.get_logger().info(f"airspeed command: target {msg.target:g} m/s at {msg.rate:g} m/s^2")
 
-    def _on_gust(self, msg: GustState) -> None:
+    def _on_gust(self, data: bytes) -> None:
         if self.finished:
             return
-        k0 = int(msg.first_sample)
+        msg = common.deserialize(GustState, data)
+        k0 = int(msg["first_sample"])
         if k0 < self.k:
             self.get_logger().warn(f"gust block at sample {k0} is behind sample {self.k}: ignored")
             return
@@ -81,14 +82,14 @@ class StorePlantNode(RigNode):
                 self.fail(f"lost gust samples {self.k}..{k0 - 1} in lockstep mode")
                 return
             self._fill_gap(k0 - self.k, msg)
-        self._step(common.gust_from_msg(msg), common.from_time(msg.header.stamp), k0)
+        self._step({"alpha_g": msg["alpha_g"], "alpha_g_dot": msg["alpha_g_dot"]}, msg["header"][0], k0)
 
-    def _fill_gap(self, n: int, msg: GustState) -> None:
+    def _fill_gap(self, n: int, msg: dict) -> None:
         """Real time only: hold the last gust sample over ``n`` lost samples."""
         ag, agd = self._last_input if self._last_input else (0.0, 0.0)
         self.gaps += 1
         self.lost_samples += n
-        stamp_ns = common.from_time(msg.header.stamp) - common.sample_ns(int(msg.first_sample), self.fs) \
+        stamp_ns = msg["header"][0] - common.sample_ns(int(msg["first_sample"]), self.fs) \
             + common.sample_ns(self.k, self.fs)
         self._step({"alpha_g": np.full(n, ag), "alpha_g_dot": np.zeros(n)}, stamp_ns, self.k)
 
