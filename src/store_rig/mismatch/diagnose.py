@@ -303,13 +303,33 @@ def _best_channel(pb: Problem, before: FitResult, after: FitResult) -> str:
     return max(gains, key=gains.get)
 
 
-def _where(loc: L.Location) -> str:
+def _line_kind(fp: float, lines, modes) -> str:
+    for fl in lines:
+        for n in range(1, 6):
+            if abs(fp - n * fl) < 0.03 * fl:
+                return "the gust frequency" if n == 1 else f"{n} x the gust frequency {fl:.2f} Hz"
+    for fm, z in modes:
+        if z < 0.3 and abs(fp - fm) < max(3 * z * fm, 0.05):
+            return f"the structural mode {fm:.2f} Hz"
+    return "not a gust harmonic or structural mode"
+
+
+def _where(loc: L.Location, lines=None, modes=()) -> str:
     parts = []
-    if loc.equations:
-        parts.append(", ".join(e if e.startswith("sensor:") else f"{e} equation" for e in loc.equations))
+    hit = [c for c, sg in loc.channel_excess_sigma.items() if sg > 5]
+    if hit:
+        quiet = [c for c in loc.channel_excess_sigma if c not in hit]
+        parts.append("channel" + ("s " if len(hit) > 1 else " ") + ", ".join(hit)
+                     + (f" ({', '.join(quiet)} within noise)" if quiet else ""))
     bands = sorted(loc.significant_bands(), key=lambda b: -b.excess)
     if bands:
         parts.append("; ".join(f"{b.kind} band {b.label}" for b in bands[:3]))
+    if loc.peaks and lines is not None:
+        descr = []
+        for fp, _ in loc.peaks[:2]:
+            what = _line_kind(fp, lines, modes)
+            descr.append(f"a line at {fp:.2f} Hz ({what})")
+        parts.append(", ".join(descr))
     sw = [w for w in loc.windows if w[5]]
     if sw:
         parts.append(f"{len(sw)} of {len(loc.windows)} one-second windows ({sw[0][0]:.0f}-{sw[-1][1]:.0f} s)")
@@ -320,17 +340,19 @@ def _verdict(status, findings, loc, pb, nom, ranking) -> str:
     if status == "none":
         return (f"none: no significant missing physics (residual consistent with sensor noise; "
                 f"whitened chi2/dof {nom.fit.reduced:.3f} fit, {nom.held.reduced:.3f} held out)")
+    lines = L.excitation_lines(pb.drive.alpha_g, pb.dt)
+    modes = L.M.modes(pb.lin)
     if status == "unexplained":
-        best = ranking[0] if ranking else None
+        best = next((c for c in ranking if not c.effect.stochastic), None)
         extra = ""
         if best is not None:
             share = (best.d_fit + best.d_held) / max(_excess(nom.fit) + _excess(nom.held), 1.0)
             extra = f"; no library term explains it (best: {best.key}, {100 * max(share, 0):.0f} % of the excess)"
-        return f"unexplained residual: {_where(loc)}{extra}"
+        return f"unexplained residual: {_where(loc, lines, modes)}{extra}"
     names = ", ".join(f"{f.effect.name} ({f.equation})" for f in findings)
     v = f"missing physics: {names}"
     if status == "found+unexplained":
-        v += f"; unexplained residual remains: {_where(loc)}"
+        v += f"; unexplained residual remains: {_where(loc, lines, modes)}"
     return v
 
 

@@ -76,6 +76,7 @@ class Location:
     ee: dict                            # equation -> dict of equation-error statistics
     significant: bool = False
     notes: list = field(default_factory=list)
+    peaks: list = field(default_factory=list)      # (frequency Hz, whitened power) of narrow lines
 
     def significant_bands(self) -> list:
         return [b for b in self.bands if b.significant]
@@ -207,7 +208,16 @@ def locate(problem, ev, segment: str = "all", spec: M.ModelSpec | None = None,
         elif hit:
             eqs += [f"sensor:{c}" for c in hit]
     significant = bool(sig_ch) or any(b.significant for b in bands) or any(w[5] for w in windows)
-    return Location(ch_chi2, ch_sig, eqs, bands, windows, curves, surface, patterns, ee, significant)
+    # narrow lines: bins whose whitened power stands far above the chi^2 tail
+    tot = zf.sum(axis=1)
+    thr_line = stats.chi2.isf(ALPHA / len(f), 2 * n_ch)
+    peaks = []
+    for k in np.argsort(tot)[::-1][:5]:
+        if tot[k] > thr_line and not any(abs(f[k] - p) < 3 * df for p, _ in peaks):
+            peaks.append((float(f[k]), float(tot[k])))
+    loc = Location(ch_chi2, ch_sig, eqs, bands, windows, curves, surface, patterns, ee, significant)
+    loc.peaks = peaks
+    return loc
 
 
 def _windows(problem, seg, X, Sdiag, width: float = 1.0) -> list:
@@ -308,7 +318,7 @@ def _state_location(problem, ev, seg):
         ex = np.concatenate(([0.0], np.sqrt(np.diag(cov))[N_BINS:]))
         cv = np.array([np.median(v[iv == b]) if np.any(iv == b) else np.nan for b in range(N_BINS)])
         cx = np.array([np.median(x[ix == b]) if np.any(ix == b) else np.nan for b in range(N_BINS)])
-        curves.append(ForceCurve(eq, "velocity", ux + "/s", uf, cv, fv, ev_))
+        curves.append(ForceCurve(eq, "velocity", ux + "/s", uf, cv, fv - np.mean(fv), ev_))
         curves.append(ForceCurve(eq, "displacement", ux, uf, cx, fx - np.mean(fx), ex))
 
         # restoring-force surface on a coarse grid (x, v)

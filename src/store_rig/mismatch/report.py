@@ -243,8 +243,8 @@ def fig_spectrum(d, path: str) -> None:
         ax.axhline(1.0, color="k", lw=0.6, ls=":")
         for fl in lines:
             ax.axvline(fl, color="0.7", lw=0.5)
-        for fm, _ in L.M.modes(pb.lin):
-            if fm > 0.2:
+        for fm, zeta in L.M.modes(pb.lin):
+            if fm > 0.2 and zeta < 0.3:
                 ax.axvline(fm, color="C2", lw=0.6, ls="--")
         ax.set_xscale("log")
         ax.set_xlim(0.2, 0.45 / pb.dt)

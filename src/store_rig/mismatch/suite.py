@@ -221,6 +221,17 @@ def smooth_noise_psd(std: float, tau: float, dt: float, f: float) -> float:
     return float(2 * dt * abs(h) ** 2)
 
 
+def realized_psd(x: np.ndarray, dt: float, f_lo: float, f_hi: float) -> float:
+    """Mean one-sided periodogram (Hann window) of ``x`` over [f_lo, f_hi] Hz, unit^2/Hz."""
+    n = len(x)
+    w = np.hanning(n)
+    X = np.fft.rfft((x - np.mean(x)) * w)
+    f = np.fft.rfftfreq(n, dt)
+    p = np.abs(X) ** 2 * 2 * dt / np.sum(w ** 2)
+    sel = (f >= f_lo) & (f <= f_hi)
+    return float(np.mean(p[sel]))
+
+
 def wake_std(psd: float, tau: float, dt: float, f_ref: float) -> float:
     """SmoothNoise std whose PSD at ``f_ref`` is ``psd``."""
     return math.sqrt(psd / smooth_noise_psd(1.0, tau, dt, f_ref))
@@ -334,7 +345,13 @@ def generate(case: Case, workdir: str) -> Generated:
     tr = {"effect": case.effect or "none", "equation": case.equation, "parameter": case.primary,
           "value": case.value, "integrator": case.integrator}
     if case.effect == "turbulence":
-        tr["f_ref"] = case.opts.get("f_ref", 5.0)
+        # a variance: what one finite record holds is the realized PSD of the wake, which
+        # scatters about the ensemble value (tens of % near a lightly damped mode); the
+        # truth is that realized value over the structural band, the ensemble one is kept
+        f_ref = case.opts.get("f_ref", 5.0)
+        tr["f_ref"] = f_ref
+        tr["value_ensemble"] = case.value
+        tr["value"] = realized_psd(ag_m - ag_p, dt, 0.6 * f_ref, 1.6 * f_ref)
     return Generated(case, rec, nominal, nominal_doc, tr, conceal)
 
 
@@ -353,7 +370,7 @@ FULL = [
     _c("plunge_stiffness", "plunge", "stiffness_error", "plunge", 1.7e-4, "dop853", 25),
     _c("plunge_added_mass", "plunge", "aero_added_mass", "plunge", 0.05, "rk4", 26),
     _c("plunge_gust_harmonic", "plunge", "gust_harmonic", "gust", 0.03, "dop853", 27),
-    _c("plunge_turbulence", "plunge", "turbulence", "gust", 1.0e-8, "rk4", 28, f_ref=4.34),
+    _c("plunge_turbulence", "plunge", "turbulence", "gust", 1.0e-8, "rk4", 28, f_ref=4.34, duration=48.0),
     _c("plunge_accel_gain", "plunge", "sensor_gain", "sensor:accel_plunge", 0.015, "rk4", 29),
     _c("plunge_aero_lag", "plunge", "aero_lag_state", "plunge", 2.0e-4, "dop853", 30),
     _c("plunge_vibration", "plunge", "out_of_library", "plunge", 3.0e-3, "rk4", 31, frequency=2.9),
@@ -370,7 +387,7 @@ FULL = [
     _c("pitch_stiffness", "pitch", "stiffness_error", "pitch", 2.0e-3, "rk4", 50),
     _c("pitch_damping", "pitch", "damping_error", "pitch", 0.04, "dop853", 51),
     _c("pitch_gust_harmonic", "pitch", "gust_harmonic", "gust", 0.04, "rk4", 52),
-    _c("pitch_turbulence", "pitch", "turbulence", "gust", 1.5e-7, "dop853", 53, f_ref=6.13),
+    _c("pitch_turbulence", "pitch", "turbulence", "gust", 1.5e-7, "dop853", 53, f_ref=6.13, duration=48.0),
     # coupled (flutter configuration, 20 m/s, theta0 = 0)
     _c("coupled_control", "coupled", None, None, 0.0, "dop853", 61),
     _c("coupled_pitch_friction", "coupled", "pitch_coulomb_friction", "pitch", 6.0e-5, "rk4", 62),
