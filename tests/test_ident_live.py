@@ -1,9 +1,10 @@
 """Live ``online_identifier`` and offline ``store-rig analyze`` agree on a recorded bag.
 
 Real processes: the node suite and recorder started by ``store-rig launch`` (sim-time
-lockstep), the ``online_identifier`` node started separately as an extra lockstep
-participant; the recorder's bag is then analysed offline and every AeroCoefficients message
-published live must be reproduced to 1e-9 relative (here: exactly).
+lockstep) and the ``online_identifier`` node -- started here as an extra lockstep participant
+while the runner's suite does not include it, else by the runner itself; the recorder's bag
+is then analysed offline and every AeroCoefficients message published live must be
+reproduced to 1e-9 relative (here: exactly).
 """
 from __future__ import annotations
 
@@ -76,22 +77,30 @@ def test_live_identification_equals_analyze_of_the_recorded_bag(tmp_path, ident_
         f"    run_config: {run_file}\n    overrides: 'run: {{duration: {duration}}}'\n    use_sim_time: true\n")
     log = tmp_path / "ident.log"
     bag = tmp_path / "bag"
-    with open(log, "wb") as out:
-        node = subprocess.Popen([sys.executable, "-m", "store_rig.nodes.online_identifier", "--ros-args",
-                                 "--params-file", str(params)], env=ident_env, stdout=out, stderr=subprocess.STDOUT)
+    from store_rig import runner
+
+    own_node = "online_identifier" not in runner.SUITE
+    node = None
+    extra = ["--participant", "/online_identifier"] if own_node else []
     try:
-        _wait_for(log, "identifying lift", node, 60)
+        if own_node:
+            with open(log, "wb") as out:
+                node = subprocess.Popen([sys.executable, "-m", "store_rig.nodes.online_identifier", "--ros-args",
+                                         "--params-file", str(params)], env=ident_env, stdout=out,
+                                        stderr=subprocess.STDOUT)
+            _wait_for(log, "identifying lift", node, 60)
         r = subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), "--duration", str(duration),
-                            "--participant", "/online_identifier", "--bag", str(bag), "--run-dir", str(tmp_path / "run"),
-                            "--no-progress"], env=ident_env, capture_output=True, text=True, timeout=400)
+                            *extra, "--bag", str(bag), "--run-dir", str(tmp_path / "run"), "--no-progress"],
+                           env=ident_env, capture_output=True, text=True, timeout=400)
         assert r.returncode == 0, r.stdout + r.stderr
     finally:
-        node.send_signal(signal.SIGINT)
-        try:
-            node.wait(30)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            node.wait(10)
+        if node is not None:
+            node.send_signal(signal.SIGINT)
+            try:
+                node.wait(30)
+            except subprocess.TimeoutExpired:
+                node.kill()
+                node.wait(10)
     a = analyze_bag(bag)
     c = a.comparison
     assert c is not None, "the recorder did not record /identification/lift"

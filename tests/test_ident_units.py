@@ -109,7 +109,7 @@ def test_lsp_and_output_error_recover_model_data(truth):
     assert q1 * (1 + DT * lam_b / t_tau) == pytest.approx(f.values[1], rel=1e-12) and q3 == f.values[2]
     fo, aux = oe.fit_linear(c[200:], alpha[200:], alpha_dot[200:], a, t_tau, DT, lags=20)
     assert fo.valid
-    np.testing.assert_allclose(fo.values, [lam, delta, s], rtol=1e-6)
+    np.testing.assert_allclose(fo.values, [lam, delta, s], rtol=1e-5)   # search tolerance 1e-6 in log lambda
 
 
 def test_output_error_is_not_biased_by_output_noise_and_its_stderr_covers_the_error():

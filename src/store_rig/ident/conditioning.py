@@ -289,28 +289,37 @@ class Fusion:
     """
 
     def __init__(self, inertia: float, stiffness: float, sigma_y: float, sigma_a: float, fs: float,
-                 half_length: int | None = None):
+                 half_length: int | None = None, max_half_length: float = 0.5):
         self.m = float(inertia)
         self.K = float(stiffness)
         self.fs = float(fs)
         sy = max(float(sigma_y), 0.0)
         sa = max(float(sigma_a), 0.0)
+        # degenerate declarations: a noise-free transducer is used alone
+        if sa == 0.0:
+            self.mode = "accelerometer"          # also when both are noise-free (the seed's choice)
+        elif sy == 0.0:
+            self.mode = "displacement"
+        else:
+            self.mode = "wiener"
+        self.M = 0
+        self.taps = np.ones(1)
+        self.sigma_y, self.sigma_a = sy, sa
+        self.wc = math.sqrt(sa / sy) if self.mode == "wiener" else math.nan
+        if self.mode != "wiener":
+            return
         wmin, wmax = 2 * math.pi * 0.2, 2 * math.pi * 0.4 * fs
-        if sy <= 0 and sa <= 0:
-            sy, sa = 1.0, 1.0
-        if sy <= 0:
-            sy = sa / wmax ** 2
-        if sa <= 0:
-            sa = sy * wmin ** 2
-        wc = math.sqrt(sa / sy)
-        wc = min(max(wc, wmin), wmax)
-        sa = sy * wc * wc
-        self.sigma_y, self.sigma_a, self.wc = sy, sa, wc
+        wc = min(max(self.wc, wmin), wmax)
+        self.sigma_a = sy * wc * wc
+        self.wc = wc
         ln = math.log(1.0 / SETTLE_FRACTION)
         if half_length is None:
             # poles of the factor 1 / (s_y s^2 + sqrt(2 s_y s_a) s + s_a): w_c, damping 0.707
             half_length = int(math.ceil(ln / (0.7071 * wc) * fs))
-        self.M = int(half_length)
+        # a longer filter buys little: truncated (tapered) beyond max_half_length; the signal
+        # stays exact whatever the taps (complementary form), only the noise weighting changes
+        self.M = int(min(half_length, max(1, int(max_half_length * fs))))
+        self.truncated = half_length > self.M
         self.taps = self._design()
 
     def weight(self, w):
@@ -333,10 +342,16 @@ class Fusion:
         both = signal.lfilter(b, a, fwd[::-1])[::-1]
         taps = both[self.M:3 * self.M + 1].copy()
         taps = 0.5 * (taps + taps[::-1])        # exactly symmetric
+        if getattr(self, "truncated", False):
+            taps *= signal.windows.tukey(taps.size, 0.5)
         return taps
 
     def acceleration(self, y: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
         """Fused acceleration on samples [M + 2, n - M - 2) of the inputs (NaN elsewhere)."""
+        if self.mode == "accelerometer":
+            return np.array(a, dtype=float, copy=True)
+        if self.mode == "displacement":
+            return d2_5(y, dt)
         diff = a - d2_5(y, dt)
         out = np.full(y.shape, np.nan)
         n = y.size

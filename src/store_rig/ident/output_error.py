@@ -312,13 +312,14 @@ def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, lags: int
         return math.log(_GRID[max(i - 1, 0)]), math.log(_GRID[min(i + 1, _GRID.size - 1)])
 
     if lam0 is not None and LAMBDA_RANGE[0] < lam0 < LAMBDA_RANGE[1]:
-        b_lo, b_hi = max(math.log(lam0 / 2.0), lo), min(math.log(lam0 * 2.0), hi)
+        b_lo, b_hi = max(math.log(lam0 / 1.5), lo), min(math.log(lam0 * 1.5), hi)
     else:
         b_lo, b_hi = grid_bracket()
-    x = _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, b_lo, b_hi, 1e-8)
+    # log-lambda tolerance 1e-6: far below the statistical uncertainty of lambda (>= 1e-4)
+    x = _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, b_lo, b_hi, 1e-6)
     if lam0 is not None and (x - b_lo < 1e-3 or b_hi - x < 1e-3) and (b_lo > lo or b_hi < hi):
         b_lo, b_hi = grid_bracket()             # minimum at the edge of the bracket: search all
-        x = _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, b_lo, b_hi, 1e-8)
+        x = _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, b_lo, b_hi, 1e-6)
     lam = math.exp(x)
     X, dX = lag_response_and_slope(alpha, lam, t_tau, dt)
     eps = lam * dt / (2 * t_tau)

@@ -32,6 +32,20 @@ stream messages):
 
 When no gust cycle is found for ``no_cycle_timeout`` s, one report without coefficients says
 why (gust off / at the noise floor).
+
+Choices the seed leaves open
+----------------------------
+* Step 2 (stall, theta0 != 0) needs the linear coefficients of step 1: ``linear_reference``
+  if given, else the last linear output-error estimate of this identifier (a theta0 = 0 run
+  earlier in the same session), else the rig file's published values (seed 000 Sec. III.D).
+* The static curves C_z0(alpha) (Eq. 10, seed Sec. III.B: measured in a static test before
+  the gust runs) and the slopes a_z are the rig file's; so are m, C, K of the structure and
+  the probe calibration.
+* C(k): the apparent-mass term subtracted from C_z uses ``added_mass_s`` if given, else the
+  rig file's s_z (seed 001 takes this term from theory, not from the same measurement).
+* Timing: samples are processed as they arrive; a cycle is processed once the fusion margin
+  (about 0.3 s) after its end is in on every channel, so a RunConditions message arriving
+  within that margin is applied exactly at its sample.
 """
 from __future__ import annotations
 
@@ -440,9 +454,10 @@ class OnlineIdentifier:
         if self._setup_done:
             return
         for ch in self.channels.values():
-            declared = ex.effective_noise(ch.noise_std or 0.0, ch.quantization)
-            if declared > 0:
-                ch.sigma = declared
+            # the stream declares its noise (SensorSamples.noise_std, quantization_step; 0 means
+            # none); only a stream that never declared it gets an estimate from its samples
+            if ch.noise_std is not None:
+                ch.sigma = ex.effective_noise(ch.noise_std, ch.quantization)
             else:
                 raw = ch.raw.data[:ch.raw.n]
                 est = ex.noise_from_data(raw[:int(2 * self.fs)])
@@ -628,6 +643,10 @@ class OnlineIdentifier:
             self.segment_start = k0
             self.history = []
             self.lam_prev = None
+        if k0 - self.pad < self._held_from() - self.pad or k0 - self.pad < 0:
+            self._break_segment_runs()
+            return self._invalid_report(k0, k1, f, cond, math.nan,
+                                        "missing data: the cycle starts too close to the first sample held")
         reason = self._hard_reason(k0, k1)
         if reason:
             self._break_segment_runs()
