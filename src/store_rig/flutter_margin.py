@@ -362,3 +362,88 @@ class FlutterMarginTracker:
                     setattr(out, f"u_{name}_p05", float(np.percentile(ok, 5)))
                     setattr(out, f"u_{name}_p95", float(np.percentile(ok, 95)))
         return out
+
+
+# -- steps from a stream ----------------------------------------------------------------------
+class MarginMonitor:
+    """Cuts a streamed response into constant-airspeed steps and predicts the flutter speed.
+
+    Samples arrive block by block with the airspeed of every sample (m/s).  A step is a run
+    of samples whose airspeed stays within ``u_tol`` of its first value; the first
+    ``settle`` s of a step (the transient after the airspeed change) are skipped, at most
+    ``max_duration`` s are kept, and a step with at least ``min_duration`` s kept is
+    identified (:func:`identify_step`) when the airspeed leaves it or when ``max_duration``
+    is reached.  Steps below ``u_min`` (tunnel off) are ignored.  Identification failures
+    are kept with their reason in ``tracker.rejected``.
+
+    The same object serves the live ``lco_detector`` node and offline analysis, so both
+    predict the same flutter speed from the same samples.
+    """
+
+    def __init__(self, dt: float, rho: float = 1.225, settle: float = 30.0, min_duration: float = 120.0,
+                 max_duration: float = 600.0, u_tol: float = 1e-6, u_min: float = 1.0,
+                 tracker: FlutterMarginTracker | None = None):
+        self.dt = float(dt)
+        self.settle = float(settle)
+        self.min_n = int(round(min_duration / dt))
+        self.max_n = int(round(max_duration / dt))
+        self.settle_n = int(round(settle / dt))
+        self.u_tol = float(u_tol)
+        self.u_min = float(u_min)
+        self.tracker = tracker or FlutterMarginTracker(rho=rho)
+        self._u = None
+        self._seen = 0
+        self._buf: list = []
+        self._kept = 0
+        self._done = False
+        self.prediction = FlutterPrediction()
+
+    def update(self, channels: np.ndarray, airspeed) -> StepModes | None:
+        """Feed samples (n x channels) and their airspeeds (m/s; NaN while the airspeed is
+        changing or unknown); returns a step when one is identified."""
+        y = np.asarray(channels, dtype=float)
+        if y.ndim == 1:
+            y = y[:, None]
+        u = np.broadcast_to(np.asarray(airspeed, dtype=float), (y.shape[0],))
+        out = None
+        i = 0
+        n = y.shape[0]
+        while i < n:
+            if not math.isfinite(u[i]):
+                # airspeed unknown or changing: no step here
+                out = self._finish() or out
+                self._u = None
+                bad = ~np.isfinite(u[i:])
+                i += int(np.argmin(bad)) if not bad.all() else n - i
+                continue
+            if self._u is None or not abs(u[i] - self._u) <= self.u_tol:
+                out = self._finish() or out
+                self._u = float(u[i])
+                self._seen = 0
+            # run of samples at this airspeed
+            same = np.abs(u[i:] - self._u) <= self.u_tol
+            j = i + (int(np.argmin(same)) if not same.all() else n - i)
+            seg = y[i:j]
+            lo = max(0, self.settle_n - self._seen)
+            self._seen += seg.shape[0]
+            if not self._done and self._u >= self.u_min and lo < seg.shape[0]:
+                take = seg[lo:][: self.max_n - self._kept]
+                if take.size and np.all(np.isfinite(take)):
+                    self._buf.append(take.copy())
+                    self._kept += take.shape[0]
+                elif take.size:
+                    self._buf, self._kept = [], 0       # a non-finite sample spoils the step
+                if self._kept >= self.max_n:
+                    out = self._finish(keep_u=True) or out
+            i = j
+        return out
+
+    def _finish(self, keep_u: bool = False) -> StepModes | None:
+        st = None
+        if self._kept >= self.min_n and not self._done:
+            y = np.concatenate(self._buf)
+            st = self.tracker.add_step(y, self.dt, self._u)
+            self.prediction = self.tracker.predict()
+        self._buf, self._kept = [], 0
+        self._done = keep_u
+        return st

@@ -38,20 +38,27 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    (turbulence response), which would make the plain s_g optimistic: s_g is inflated by
    sqrt((1 + r1)/(1 - r1)) and dof = n_eff - 2 with n_eff = N (1 - r1)/(1 + r1), r1 the
    lag-1 autocorrelation of the residuals (:func:`envelope_growth`); the growth must also
-   persist for ``confirm_cycles``.  "growing" when the interval lies above zero,
+   persist for ``confirm_cycles`` consecutive cycles, ``confirm_cycles_cold`` while no
+   background is known (a stable model in turbulence has phases of envelope growth at
+   about its modal decay rate; without a learnt background level only persistence tells
+   them from flutter).  "growing" when the interval lies above zero,
    g >= growth_rate_min and the last amplitude is above the floor; "decaying" when the
    interval lies below zero and g <= -growth_rate_min.
 5. Limit cycle.  With no significant trend, the amplitudes are tested for periodicity:
    for p = 1 .. max_period_multiple, the cycles of each residue class modulo p over the
    last p * steady_cycles cycles must all lie within +-tol of their mean
-   (tol = max(steady_tolerance, 2 sigma_n / A)), and so must the periods.  p = 1 is the
+   (tol = steady_tolerance widened to 2 sigma_n / A for small A, at most doubled), and so
+   must the periods.  p = 1 is the
    single-harmonic LCO, p > 1 the LCO whose Poincare section has p clusters (seed Fig. 13).
    Not rejecting growth is not enough: an equivalence test (two one-sided tests) must show
    the trend small, i.e. the ``steady_confidence`` interval of the slope of the log
    p-cycle mean amplitudes lies within +-min(tol / D, steady_rate_max) (D the duration of
-   those cycles).  This check precedes the growth test of step 4, so that an LCO reached by
-   growth is called as soon as its last cycles are steady.
-   The amplitude must be above the floor.
+   those cycles); when step 4's regression over N cycles has a significant slope, that
+   slope must lie outside the interval (the growth has stopped rather than slowed).  This
+   check precedes the growth test of step 4, so that an LCO reached by growth is called as
+   soon as its last cycles are steady.
+   The amplitude must be above the floor and above ``lco_snr_min`` sigma_n (the +-tol
+   amplitude tests need that signal-to-noise ratio).
 6. Sustained but not periodic (amplitude above the floor, no trend): spectrum and dynamics.
    Welch PSD (Hann, ``spectrum_segment`` s segments, 50 % overlap, over the last
    ``spectrum_window`` s), peaks above ``peak_rel_power`` of the strongest between
@@ -65,6 +72,8 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    peaks exist; otherwise "unknown".  A stable model shaken by turbulence is not
    self-sustained: its amplitude stays at the background level, below the floor, so it
    never reaches 5 or 6.
+   An established limit_cycle, quasi_periodic or chaotic class is held over up to
+   ``release_cycles`` cycles that confirm nothing else (turbulence jitter of an LCO).
 7. Quiet: when no cycle completes within max(``quiet_seconds``, 3 T) a report is still
    issued: "decaying" if the response had decayed into the noise (stable), else "unknown".
 
@@ -110,21 +119,24 @@ class LcoThresholds:
     noise_seconds: float = 4.0          # [s] window of the noise estimate
     amplitude_floor: float = 0.0        # [unit] absolute floor of an oscillation
     snr_min: float = 10.0               # [1] floor in noise standard deviations
+    lco_snr_min: float = 20.0           # [1] a limit cycle needs this many (its amplitude tests need it)
     background_factor: float = 4.0      # [1] floor in background amplitudes (turbulence response)
     background_seconds: float = 300.0   # [s] memory of the background
-    background_min_seconds: float = 60.0  # [s] learnt cycles needed before it counts
+    background_min_seconds: float = 30.0  # [s] learnt cycles needed before it counts
     min_cycles: int = 4                 # cycles before any classification
     growth_cycles: int = 10             # N, cycles of the envelope regression
     confidence: float = 0.99            # level of the growth-rate interval
     growth_rate_min: float = 0.004      # [1/s] smallest rate called growing/decaying
     confirm_cycles: int = 2             # consecutive significant cycles before "growing"
+    confirm_cycles_cold: int = 20       # the same while no background has been learnt
     steady_cycles: int = 4              # K, cycles per residue class of the periodicity test
     sustain_cycles: int = 16            # cycles a non-periodic oscillation must persist
     sustain_window: float = 40.0        # [s] the rms of its 4 quarters must agree ...
     sustain_tolerance: float = 0.25     # [1] ... within max/min <= 1 + this
     steady_tolerance: float = 0.05      # [1] +- relative band of a steady amplitude/period
     steady_confidence: float = 0.90     # level of the interval of the equivalence test
-    steady_rate_max: float = 0.01       # [1/s] largest trend bound of the equivalence test
+    steady_rate_max: float = 0.05       # [1/s] largest trend bound of the equivalence test
+    release_cycles: int = 3             # cycles an LCO/QP/chaotic class is held while unconfirmed
     max_period_multiple: int = 4        # largest p of a period-p limit cycle
     stop_amplitude: float = math.radians(10.0)  # [unit] amplitude stops about the equilibrium
     stop_fraction: float = 0.95         # [1] |y| >= this * stop_amplitude is diverged
@@ -139,7 +151,7 @@ class LcoThresholds:
     max_ratio_denominator: int = 4      # q of the commensurability test
     lyapunov_window: float = 60.0       # [s] data for the Lyapunov-like estimate
     lyapunov_horizon: float = 6.0       # [cycles] divergence followed over
-    lyapunov_min: float = 0.02          # [1/cycle] lambda / f1 at or above this is chaotic
+    lyapunov_min: float = 0.1           # [1/cycle] lambda / f1 at or above this is chaotic
     embed_dim: int = 4                  # delay-embedding dimension
     poincare_cycles: int = 64           # cycles kept for the Poincare section
     quiet_seconds: float = 2.0          # [s] report interval without cycles
@@ -372,12 +384,13 @@ def commensurate(f1: float, f2: float, tol: float, qmax: int) -> tuple[int, int]
 
 
 def lyapunov_rosenstein(y: np.ndarray, dt: float, f0: float, dim: int = 4, horizon: float = 6.0,
-                        points_per_cycle: int = 24) -> float:
+                        points_per_cycle: int = 24, max_refs: int = 400) -> float:
     """Largest-Lyapunov-like exponent (1/s) of ``y`` by Rosenstein et al. (1993).
 
     y is block-averaged to about ``points_per_cycle`` samples per period 1/f0, embedded with
     delay = a quarter period in ``dim`` dimensions and scaled by its rms.  Each point's
-    nearest neighbour more than one period away in time is followed for ``horizon`` periods;
+    nearest neighbour more than one period away in time (for up to ``max_refs`` reference
+    points spread evenly over the record) is followed for ``horizon`` periods;
     lambda is the least-squares slope of the mean log distance between 0.5 and ``horizon``
     periods.  About 0 for periodic and quasi-periodic motion, > 0 for chaotic motion
     (and for noise-driven motion, which the floor excludes before this is asked).
@@ -406,8 +419,8 @@ def lyapunov_rosenstein(y: np.ndarray, dt: float, f0: float, dim: int = 4, horiz
     nref = n - kmax
     tree = cKDTree(emb[:nref])
     kq = min(nref, 2 * theiler + 3)
-    dist, nb = tree.query(emb[:nref], k=kq)
-    idx = np.arange(nref)
+    idx = np.arange(0, nref, max(1, nref // max_refs))      # reference points (a subsample)
+    dist, nb = tree.query(emb[idx], k=kq)
     far = np.abs(nb - idx[:, None]) > theiler
     has = far.any(axis=1)
     first = np.argmax(far, axis=1)
@@ -491,6 +504,22 @@ class _Ring:
             return self.buf[start:self.pos].copy()
         return np.concatenate((self.buf[start:], self.buf[:self.pos]))
 
+    def window(self, end: int, m: int) -> np.ndarray:
+        """Samples [end - m, end) counted since the last clear (clipped to what is kept)."""
+        end = min(end, self.count)
+        lag = self.count - end
+        m = min(m, self.n - lag, end)
+        if m <= 0:
+            return np.zeros(0)
+        stop = (self.pos - lag) % self.n
+        start = stop - m
+        if stop == 0:
+            stop = self.n
+            start = self.n - m
+        if start >= 0:
+            return self.buf[start:stop].copy()
+        return np.concatenate((self.buf[start:], self.buf[:stop]))
+
     def clear(self) -> None:
         self.count = 0
         self.pos = 0
@@ -542,12 +571,18 @@ class LcoDetector:
         self._reset_trigger()
         self._ring.clear()
         self._ring_y = _Ring(self._ring.n)
+        self._ring_base = 0          # global index of the first sample in the rings
+        self._upto = 0               # global index (exclusive) of the sample being classified
+        self._h = None
         self._last_class = "unknown"
         self._onset = math.nan
         self._grow_streak = 0
+        self._decay_streak = 0
         self._sustain = 0
+        self._held = 0
         self._last_report_t = -math.inf
-        self._bg = []                # (t, rms) of stationary background cycles
+        self._bg = []                # (t, rms, T) of stationary background cycles
+        self._bg_pending = []        # cycles waiting for the rms test
         self._diverged_reason = ""
         self._settled = False
         self.reports = 0
@@ -614,6 +649,7 @@ class LcoDetector:
         self._reset_trigger()
         self._ring.clear()
         self._ring_y.clear()
+        self._ring_base = self.k
 
     def _flush_init(self) -> None:
         if self._zi is None and self._init_x:
@@ -657,38 +693,62 @@ class LcoDetector:
         return h
 
     def _chunk(self, x: np.ndarray, u: np.ndarray) -> list[CycleReport]:
+        """Process samples up to (at most) the next noise-update instant.
+
+        Everything that depends on the history (hysteresis, the windows of the spectrum and
+        of the other tests, the order of divergence and cycle events) is taken at sample
+        instants, not at chunk ends, so that the block split does not change a report.
+        """
         th = self.th
+        if self._h is None or self.k % self._noise_every == 0:
+            self._h = self._hysteresis()
         y, self._zi = signal.sosfilt(self._sos, x, zi=self._zi)
         self._ring.extend(x)
         self._ring_y.extend(y)
         k0 = self.k
         rows = np.empty((x.size // 2 + 2, 6))
-        n = _scan(y, k0, self._hysteresis(), self._max_len, self._ist, self._fst, rows)
+        n = _scan(y, k0, self._h, self._max_len, self._ist, self._fst, rows)
         self.k += x.size
         reports: list[CycleReport] = []
-        for r in range(n):
-            i_end = min(x.size - 1, max(0, int(math.ceil(rows[r, 1])) - k0))
-            reports.append(self._on_cycle(rows[r], float(u[i_end])))
-        # divergence within this chunk: stops reached, static divergence
         lim = th.stop_fraction * th.stop_amplitude
         ay = np.abs(y)
-        hit = (ay >= lim) | (np.abs(x - self._x0) > th.divergence_bound)
-        if hit.any() and self._last_class != "diverged":
-            i = int(np.argmax(hit))
-            why = (f"|y| = {ay[i]:.4g} reached {th.stop_fraction:g} x stop {th.stop_amplitude:.4g}" if ay[i] >= lim
-                   else f"|x - x0| = {abs(x[i] - self._x0):.4g} > divergence_bound {th.divergence_bound:.4g}")
-            t_hit = self.t_first + (k0 + i) * self.dt
-            # cycles that ended before the hit come first
-            before = [rp for rp in reports if rp.t <= t_hit]
-            after = [rp for rp in reports if rp.t > t_hit]
-            rep = self._diverged_report(t_hit, float(u[i]), why)
-            reports = before + ([rep] if rep is not None else []) + after
-        elif not n:
+        hits = np.flatnonzero((ay >= lim) | (np.abs(x - self._x0) > th.divergence_bound))
+        ci = 0
+        p = 0
+        while True:
+            k_cyc = rows[ci, 1] if ci < n else math.inf
+            nh = None
+            if hits.size and self._last_class != "diverged":
+                j = int(np.searchsorted(hits, p))
+                nh = int(hits[j]) if j < hits.size else None
+            if nh is not None and k0 + nh < k_cyc:
+                self._upto = k0 + nh + 1
+                why = (f"|y| = {ay[nh]:.4g} reached {th.stop_fraction:g} x stop {th.stop_amplitude:.4g}"
+                       if ay[nh] >= lim else
+                       f"|x - x0| = {abs(x[nh] - self._x0):.4g} > divergence_bound {th.divergence_bound:.4g}")
+                rep = self._diverged_report(self.t_first + (k0 + nh) * self.dt, float(u[nh]), why)
+                if rep is not None:
+                    reports.append(rep)
+                p = nh + 1
+            elif ci < n:
+                i_end = min(x.size - 1, max(0, int(math.ceil(k_cyc)) - k0))
+                self._upto = k0 + i_end + 1
+                reports.append(self._on_cycle(rows[ci], float(u[i_end])))
+                p = max(p, i_end + 1)
+                ci += 1
+            else:
+                break
+        self._upto = self.k
+        if self.k % self._noise_every == 0:
             t_now = self.t_first + (self.k - 1) * self.dt
             quiet = max(th.quiet_seconds, 3 * self._cycles[-1]["T"] if self._cycles else 0.0)
             if t_now - self._last_report_t >= quiet and t_now - self.t_first >= quiet:
                 reports.append(self._quiet_report(t_now, float(u[-1])))
         return reports
+
+    def _win(self, ring: "_Ring", seconds: float) -> np.ndarray:
+        """The last ``seconds`` of ``ring`` up to the sample being classified."""
+        return ring.window(self._upto - self._ring_base, int(round(seconds / self.dt)))
 
     # -- classification ------------------------------------------------------------------
     def _floor(self) -> float:
@@ -751,25 +811,31 @@ class LcoDetector:
             sig_up = math.isfinite(lo) and lo > 0 and g >= th.growth_rate_min
             sig_dn = math.isfinite(hi) and hi < 0 and g <= -th.growth_rate_min
             self._grow_streak = self._grow_streak + 1 if (sig_up and amp_last >= floor) else 0
+            self._decay_streak = self._decay_streak + 1 if sig_dn else 0
+            if self._last_class in ("limit_cycle", "quasi_periodic", "chaotic") and \
+                    self._decay_streak < th.confirm_cycles:
+                sig_dn = False      # an established oscillation: one dip is not a decay
             # limit cycle first: the last cycles are steady even if the longer window still
             # holds the growth that led to it
             amps = np.array([c["amp"] for c in cy])
             pers = np.array([c["T"] for c in cy])
-            tol = max(th.steady_tolerance, 2.0 * self._sigma / max(amp_last, 1e-300))
+            tol = th.steady_tolerance * min(2.0, max(1.0, 2.0 * self._sigma / max(amp_last * th.steady_tolerance, 1e-300)))
             pmult = periodic_multiple(amps, pers, th.steady_cycles, th.max_period_multiple, tol)
             steady_why = ""
             if pmult:
                 a_steady = float(np.mean(amps[-pmult * th.steady_cycles:]))
-                eq_ok, steady_why = self._steady_trend(pmult, tol)
-                if not eq_ok or a_steady < floor:
+                lco_floor = max(floor, th.lco_snr_min * self._sigma)
+                eq_ok, steady_why = self._steady_trend(pmult, tol, g if (sig_up or sig_dn) else None)
+                if not eq_ok or a_steady < lco_floor:
                     if eq_ok:
-                        steady_why = f"steady amplitude {a_steady:.3g} below floor {floor:.3g}"
+                        steady_why = f"steady amplitude {a_steady:.3g} below the LCO floor {lco_floor:.3g}"
                     pmult = 0
+            confirm = th.confirm_cycles if math.isfinite(self.background) else th.confirm_cycles_cold
             if pmult:
                 cls = "limit_cycle"
                 reason = (f"amplitude steady within +-{100 * tol:.3g}% over {pmult * th.steady_cycles} cycles"
                           + (f", period {pmult} cycles" if pmult > 1 else ""))
-            elif sig_up and amp_last >= floor and self._grow_streak >= th.confirm_cycles:
+            elif sig_up and amp_last >= floor and self._grow_streak >= confirm:
                 cls = "growing"
                 reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] > 0"
             elif sig_dn:
@@ -779,7 +845,7 @@ class LcoDetector:
                 cls = self._last_class if self._last_class == "growing" else "unknown"
                 reason = (f"growth g = {g:.4g} 1/s significant but amplitude {amp_last:.3g} below floor "
                           f"{floor:.3g}" if amp_last < floor else
-                          f"growth g = {g:.4g} 1/s significant, confirming ({self._grow_streak}/{th.confirm_cycles})")
+                          f"growth g = {g:.4g} 1/s significant, confirming ({self._grow_streak}/{confirm})")
             elif amp_ref < floor:
                 cls = "unknown"
                 reason = f"no significant trend; mean amplitude {amp_ref:.3g} below floor {floor:.3g}"
@@ -794,10 +860,30 @@ class LcoDetector:
                               f"sustained {self._sustain}/{th.sustain_cycles} cycles; {steady_rms[1]}")
                 else:
                     cls, reason, freqs, lyap = self._sustained(freqs)
-                if cls == "unknown":
+                # the background learns the random-looking (rms varies) oscillation: the
+                # turbulence response; until the rms test can be made, cycles wait
+                if steady_rms[0] is None and cls == "unknown":
+                    self._bg_pending.append(last)
+                    while self._bg_pending[0]["te"] < last["te"] - th.background_seconds:
+                        self._bg_pending.pop(0)
+                elif steady_rms[0] is False and cls == "unknown":
+                    for c in self._bg_pending:
+                        self._add_background(c)
+                    self._bg_pending = []
                     self._add_background(last)
+                else:
+                    self._bg_pending = []
         if not sustained_branch:
             self._sustain = 0
+        # hold an established oscillation class over a few unconfirmed cycles
+        held = ("limit_cycle", "quasi_periodic", "chaotic")
+        if cls == "unknown" and self._last_class in held and ncyc >= th.min_cycles and \
+                last["amp"] >= floor and self._held < th.release_cycles:
+            self._held += 1
+            cls = self._last_class
+            reason = f"held ({self._held}/{th.release_cycles}): {reason}"
+        elif cls != "unknown":
+            self._held = 0
         if cls in ("limit_cycle", "growing", "decaying") or (cls == "unknown" and ncyc >= th.min_cycles):
             f, _, _ = self._spectrum()
             if f.size:
@@ -806,18 +892,26 @@ class LcoDetector:
 
     def _spectrum(self):
         th = self.th
-        y = self._ring_y.last(int(round(th.spectrum_window / self.dt)))
-        if y.size < 4 * max(1, int(round(1.0 / (self.th.f_min * self.dt)))) // 4:
+        y = self._win(self._ring_y, th.spectrum_window)
+        if y.size * self.dt < 2.0 / th.f_min:
             return np.zeros(0), np.zeros(0), math.nan
-        return spectral_peaks(y, self.dt, th.spectrum_segment, th.f_min, th.f_max, th.peak_rel_power, th.max_peaks)
+        # block means over r samples (r dt <= 1 / (4 f_max)): same peaks, a tenth of the work
+        r = max(1, int(1.0 / (4.0 * th.f_max * self.dt)))
+        m = (y.size // r) * r
+        z = y[y.size - m:].reshape(-1, r).mean(axis=1)
+        return spectral_peaks(z, r * self.dt, th.spectrum_segment, th.f_min, th.f_max, th.peak_rel_power,
+                              th.max_peaks)
 
-    def _steady_trend(self, p: int, tol: float):
+    def _steady_trend(self, p: int, tol: float, g_long: float | None = None):
         """Equivalence test of step 5: the envelope trend is shown to be small.
 
         Means of groups of p consecutive cycles over the last p * steady_cycles cycles are
         regressed in log against time; steady when the ``steady_confidence`` interval of the
         slope lies within +-min(tol / D, steady_rate_max), D the duration of those cycles
-        (the drift over the window is then within the tolerance band).
+        (the drift over the window is then within the tolerance band).  When the longer
+        envelope regression (step 4) shows a significant trend g_long that would move the
+        amplitude by more than tol / 2 over D, the interval must also exclude g_long: the
+        growth (or decay) has stopped, it is not merely slow.
         """
         th = self.th
         n = p * th.steady_cycles
@@ -828,19 +922,31 @@ class LcoDetector:
         g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence)
         lim = min(tol / dur, th.steady_rate_max)
         ok = bool(math.isfinite(lo) and -lim <= lo and hi <= lim)
-        return ok, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s not within +-{lim:.3g} 1/s"
+        if not ok:
+            return False, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s not within +-{lim:.3g} 1/s"
+        if g_long is not None and abs(g_long) * dur > 0.5 * tol and lo <= g_long <= hi:
+            return False, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s holds the {th.growth_cycles}-cycle rate {g_long:.3g} 1/s"
+        return True, ""
 
     def _rms_steady(self):
-        """Whether the rms of y in the four quarters of ``sustain_window`` agree (step 6)."""
+        """Whether the rms of y in the four quarters of ``sustain_window`` agree (step 6).
+
+        Returns ``(ok, why)``; ok is None while less than ``sustain_window`` of data exists
+        and when the quarter rms values rise or fall monotonically (a transient, neither a
+        steady attractor nor the stationary turbulence response).
+        """
         th = self.th
         n = int(round(th.sustain_window / self.dt))
-        y = self._ring_y.last(n)
+        y = self._win(self._ring_y, th.sustain_window)
         if y.size < n:
-            return False, f"{y.size * self.dt:.0f} of {th.sustain_window:g} s of data for the rms test"
+            return None, f"{y.size * self.dt:.0f} of {th.sustain_window:g} s of data for the rms test"
         q = np.sqrt(np.mean(y[: 4 * (n // 4)].reshape(4, -1) ** 2, axis=1))
         ratio = q.max() / max(q.min(), 1e-300)
-        ok = ratio <= 1 + th.sustain_tolerance
-        return ok, f"quarter-window rms max/min = {ratio:.3g} ({'<=' if ok else '>'} {1 + th.sustain_tolerance:g})"
+        ok = bool(ratio <= 1 + th.sustain_tolerance)
+        why = f"quarter-window rms max/min = {ratio:.3g} ({'<=' if ok else '>'} {1 + th.sustain_tolerance:g})"
+        if not ok and (np.all(np.diff(q) > 0) or np.all(np.diff(q) < 0)):
+            return None, why + ", monotonic (a transient)"
+        return ok, why
 
     def _sustained(self, freqs):
         """Step 6: sustained, not periodic: chaotic, quasi-periodic or unknown."""
@@ -848,7 +954,7 @@ class LcoDetector:
         f, pw, df = self._spectrum()
         if f.size == 0:
             return "unknown", "no spectral peak", freqs, math.nan
-        y = self._ring_y.last(int(round(th.lyapunov_window / self.dt)))
+        y = self._win(self._ring_y, th.lyapunov_window)
         lyap = lyapunov_rosenstein(y, self.dt, f[0], th.embed_dim, th.lyapunov_horizon)
         per_cycle = lyap / f[0] if math.isfinite(lyap) else math.nan
         incomm = []
@@ -895,7 +1001,7 @@ class LcoDetector:
         cls = "decaying" if self._last_class == "decaying" else "unknown"
         reason = ("decayed into the noise: no cycle above the hysteresis" if cls == "decaying"
                   else "no cycle above the hysteresis")
-        y = self._ring_y.last(int(round(self.th.quiet_seconds / self.dt)))
+        y = self._win(self._ring_y, self.th.quiet_seconds)
         rms = float(np.sqrt(np.mean(y * y))) if y.size else math.nan
         peak = float(np.max(np.abs(y))) if y.size else math.nan
         if cls != self._last_class:
@@ -919,7 +1025,7 @@ class LcoDetector:
         self._last_report_t = t
         self.reports += 1
         last = self._cycles[-1] if self._cycles else None
-        y = self._ring_y.last(int(round(2.0 / self.dt)))
+        y = self._win(self._ring_y, 2.0)
         peak = float(np.max(np.abs(y))) if y.size else math.nan
         return CycleReport(t=float(t), classification="diverged", amplitude_peak=peak,
                            amplitude_rms=float(np.sqrt(np.mean(y * y))) if y.size else math.nan,
