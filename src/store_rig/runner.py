@@ -104,7 +104,8 @@ def _default_run_dir(name: str, stamp: str) -> Path:
 
 def plan_run(run_file: str, *, duration: float | None = None, mode: str | None = None,
              record: bool | None = None, bag: str | None = None, composed: bool = False,
-             extra_participants=(), timing_log: str | None = None, run_dir: str | None = None) -> RunPlan:
+             extra_participants=(), timing_log: str | None = None, run_dir: str | None = None,
+             realtime_priority: int = 0) -> RunPlan:
     """Validate ``run_file`` (with the command-line overrides) and lay out the run.
 
     Raises :class:`ConfigError` (a key of the file is wrong) or :class:`UserError` (a
@@ -148,6 +149,10 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     master = dict(common, lockstep_participants=participants, exit_on_complete=True)
     if timing_log:
         master["timing_log"] = os.path.abspath(timing_log)
+    if realtime_priority:
+        if not 0 < realtime_priority < 100:
+            raise UserError(f"--realtime-priority must be within 1..99, got {realtime_priority}")
+        master["realtime_priority"] = int(realtime_priority)
     nodes.append(NodeSpec(MASTER, f"store_rig.nodes.{MASTER}", master, "master"))
     return RunPlan(os.path.abspath(run_file), cfg, overrides, bool(record), bag_dir, composed, nodes,
                    participants, rd, n_blocks(cfg, rig.n_samples))
@@ -167,14 +172,18 @@ def write_params(plan: RunPlan) -> Path:
 
 
 # -- child processes -----------------------------------------------------------------------
+try:    # resolved before any fork: the child only makes the call
+    _prctl = ctypes.CDLL("libc.so.6", use_errno=True).prctl
+except OSError:
+    _prctl = None
+
+
 def _child_setup() -> None:
-    """In the child before exec: own session (a terminal Ctrl-C reaches only the runner,
-    which stops the suite in order) and SIGINT when the runner dies."""
-    os.setsid()
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGINT)   # PR_SET_PDEATHSIG
-    except OSError:
-        pass
+    """In the child before exec: SIGINT when the runner dies (PR_SET_PDEATHSIG), so no node
+    outlives a killed runner.  The child also runs in a session of its own (a terminal
+    Ctrl-C reaches only the runner, which stops the suite in order)."""
+    if _prctl is not None:
+        _prctl(1, signal.SIGINT)
 
 
 def child_env() -> dict:
@@ -191,7 +200,7 @@ class Child:
         self._log = open(self.log_path, "wb")
         cmd = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(params_file)]
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=child_env(), preexec_fn=_child_setup)
+                                     env=child_env(), start_new_session=True, preexec_fn=_child_setup)
         self.state = "starting"
         self.signalled = False
 

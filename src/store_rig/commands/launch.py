@@ -17,6 +17,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--participant", action="append", default=[], metavar="NODE",
                    help="extra lockstep participant started elsewhere (fully qualified node name); repeatable")
     p.add_argument("--timing-log", metavar="CSV", help="real_time: write per-block deadline/publish times here")
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                   help="real_time: SCHED_FIFO priority N (1-99) for the gust generator's pacing, if permitted")
     p.add_argument("--run-dir", metavar="DIR", help="folder for the parameters file and node logs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -27,5 +29,6 @@ def run(args) -> int:
 
     plan = runner.plan_run(args.run_file, duration=args.duration, mode=args.mode,
                            record=False if args.no_record else None, bag=args.bag, composed=args.composed,
-                           extra_participants=args.participant, timing_log=args.timing_log, run_dir=args.run_dir)
+                           extra_participants=args.participant, timing_log=args.timing_log, run_dir=args.run_dir,
+                           realtime_priority=args.realtime_priority)
     return runner.launch(plan, progress=not args.no_progress).exit_code

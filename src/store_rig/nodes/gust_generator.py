@@ -23,11 +23,13 @@ Time modes (``run.mode``):
 Set-points change at run time through the parameters ``frequency`` (Hz), ``amplitude_deg``
 (deg) and ``enabled``, or a :class:`store_rig_msgs.msg.GustCommand` on
 ``/gust_generator/command`` (amplitude in rad, NaN = unchanged); they take effect at the
-next block.
+next block computed (sim time: the next block; real time, where a block is computed ahead of
+its deadline: the one after).
 """
 from __future__ import annotations
 
 import math
+import os
 import time
 
 from rcl_interfaces.msg import SetParametersResult
@@ -66,6 +68,10 @@ class GustGeneratorNode(RigNode):
                                      low=1, high=topics.LOCKSTEP_DEPTH // 2, integer=True, read_only=True)
         self.timing_log = common.declare(self, "timing_log", "",
                                          "real_time: CSV file of per-block deadline and publish time", read_only=True)
+        self.rt_priority = common.declare(
+            self, "realtime_priority", 0, "real_time: SCHED_FIFO priority of the pacing thread (1-99) if the "
+            "system allows it (root or an rtprio limit); 0 = normal scheduling", low=0, high=99, integer=True,
+            read_only=True)
         self.exit_on_complete = common.declare(self, "exit_on_complete", True,
                                                "exit when the run's duration has been published", read_only=True)
         self._apply_parameters({p.name: p.value for p in self.get_parameters(["frequency", "amplitude_deg", "enabled"])},
@@ -85,6 +91,8 @@ class GustGeneratorNode(RigNode):
 
         self.block = 0          # next block to publish
         self.k = 0              # its first sample
+        self._made_k = 0        # first sample of the next block to compute
+        self._next = None       # real time: the next block, computed ahead of its deadline
         self.started = False
         self._ready_since = None
         self._last_wait_log = time.monotonic()
@@ -143,14 +151,22 @@ class GustGeneratorNode(RigNode):
             self.get_logger().warn(f"airspeed command ignored for u_y: {exc}")
 
     # -- publishing ---------------------------------------------------------------------
-    def _publish_block(self) -> None:
-        n = min(self.block_size, self.n_samples - self.k)
+    def _make_block(self) -> tuple[int, int, dict, object]:
+        """The next block: (first sample, length, gust block, airspeed); advances the stages."""
+        k0 = self._made_k
+        n = min(self.block_size, self.n_samples - k0)
         g = self.gen.block(n)
         u = self.air.block(n)
-        stamp = self.base_ns + common.sample_ns(self.k, self.fs)
+        self._made_k = k0 + n
+        return k0, n, g, u
+
+    def _publish_block(self, made=None) -> None:
+        k0, n, g, u = made or self._make_block()
+        assert k0 == self.k
+        stamp = self.base_ns + common.sample_ns(k0, self.fs)
         if self.clock_pub is not None:
             self.clock_pub.publish(Clock(clock=common.to_time(stamp)))
-        self.pub.publish(common.gust_cdr(g, self.k, self.dt, stamp, u))
+        self.pub.publish(common.gust_cdr(g, k0, self.dt, stamp, u))
         self.k += n
         self.block += 1
 
@@ -203,10 +219,12 @@ class GustGeneratorNode(RigNode):
                 return 0.05
             self.started = True
             self.pub.open = True
+            if not self.deterministic:
+                self._pacing_setup()
+                self._next = self._make_block()      # first-call costs before the clock starts
+                self.base_ns = self.get_clock().now().nanoseconds
             self.t0 = time.perf_counter()
             self.t_first = time.monotonic()
-            if not self.deterministic:
-                self.base_ns = self.get_clock().now().nanoseconds
         if self.block >= self.n_blocks:
             if self.deterministic and self.participants and not self.master.all_done(self.n_blocks):
                 return 0.1
@@ -218,20 +236,40 @@ class GustGeneratorNode(RigNode):
                 self._publish_block()
                 sent += 1
             return 0.0 if sent else 0.1
-        # real time: publish every block whose deadline has passed (catch-up after a stall)
+        # real time: publish every block whose deadline has passed (catch-up after a stall);
+        # the next block is computed ahead, so at its deadline it only has to be sent
         while self.block < self.n_blocks:
-            n = min(self.block_size, self.n_samples - self.k)
-            deadline = self.t0 + (self.k + n - 1) * self.dt
+            if self._next is None:
+                self._next = self._make_block()
+            k0, n = self._next[:2]
+            deadline = self.t0 + (k0 + n - 1) * self.dt
             now = time.perf_counter()
             if now < deadline:
                 return deadline - now
-            b, k0 = self.block, self.k
-            self._publish_block()
-            late = time.perf_counter() - deadline
+            b = self.block
+            self._publish_block(self._next)     # lateness: from the deadline to the publish call
+            done = time.perf_counter()
+            late = now - deadline
+            self._next = None
             self.lateness.append(late)
             if self.timing_log:
-                self.timing.append((b, k0, deadline - self.t0, deadline - self.t0 + late, late))
+                self.timing.append((b, k0, deadline - self.t0, now - self.t0, late, done - now))
         return 0.0
+
+    def _pacing_setup(self) -> None:
+        """Real time: optional SCHED_FIFO for this (the pacing) thread; no garbage-collector
+        pauses from the objects built so far."""
+        import gc
+
+        gc.collect()
+        gc.freeze()
+        if self.rt_priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(self.rt_priority)))
+                self.get_logger().info(f"pacing with SCHED_FIFO priority {self.rt_priority}")
+            except (PermissionError, OSError, AttributeError) as exc:
+                self.get_logger().warn(f"realtime_priority {self.rt_priority} not granted ({exc}); "
+                                       "pacing with normal scheduling")
 
     def _complete(self) -> None:
         self.t_last = time.monotonic()
@@ -250,9 +288,9 @@ class GustGeneratorNode(RigNode):
 
     def _write_timing(self) -> None:
         with open(self.timing_log, "w", encoding="utf-8") as fh:
-            fh.write("block,first_sample,deadline_s,publish_s,lateness_s\n")
+            fh.write("block,first_sample,deadline_s,publish_s,lateness_s,publish_call_s\n")
             for row in self.timing:
-                fh.write("%d,%d,%.9f,%.9f,%.9f\n" % row)
+                fh.write("%d,%d,%.9f,%.9f,%.9f,%.9f\n" % row)
 
     def _status(self):
         values = {"blocks_published": self.block, "blocks_total": self.n_blocks,

@@ -43,8 +43,8 @@ class SensorEmulatorNode(RigNode):
         self.k = 0
         self.blocks = 0
         self.gaps = 0
-        self.create_subscription(PlantState, topics.PLANT_STATE, self._on_state, self.stream_qos, raw=True)
-        self.lockstep = LockstepParticipant(self)
+        self.state_sub = self.create_subscription(PlantState, topics.PLANT_STATE, self._on_state, self.stream_qos, raw=True)
+        self.lockstep = None       # acknowledges once the input stream is connected (poll)
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(f"channels: {', '.join(chosen)}")
 
@@ -67,11 +67,20 @@ class SensorEmulatorNode(RigNode):
             self.pubs[c].publish(common.sensor_cdr(c, ch.unit, y, k0, self.dt, stamp_ns, ch.noise_std, ch.q))
         self.k = k0 + msg["h"].size
         self.blocks += 1
+        self._participate()
         self.lockstep.done(self.blocks)
 
+    def _participate(self) -> bool:
+        """Become a lockstep participant (ack 0: ready) once the input stream has a matched
+        publisher, so the master does not start before this node can hear it."""
+        if self.lockstep is None and (self.state_sub.get_publisher_count() > 0 or self.blocks):
+            self.lockstep = LockstepParticipant(self)
+        return self.lockstep is not None
+
     def poll(self) -> float | None:
+        ready = self._participate()
         held = [p for p in self.pubs.values() if not p.flush()]
-        return 0.05 if held else None
+        return 0.05 if held or not ready else None
 
     def _status(self):
         values = {"blocks": self.blocks, "sample": self.k, "gaps": self.gaps}

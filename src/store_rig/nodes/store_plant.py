@@ -50,11 +50,11 @@ class StorePlantNode(RigNode):
         self._last_input = None      # (alpha_g, alpha_g_dot) of the last sample, for gap hold
         self.state_pub = StreamPublisher(self, PlantState, topics.PLANT_STATE, self.stream_qos)
         self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, common.CONDITIONS_QOS)
-        self.create_subscription(GustState, topics.GUST, self._on_gust, self.stream_qos, raw=True)
+        self.gust_sub = self.create_subscription(GustState, topics.GUST, self._on_gust, self.stream_qos, raw=True)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
         self._publish_conditions(start, self.air.u)
-        self.lockstep = LockstepParticipant(self)
+        self.lockstep = None       # acknowledges once the input stream is connected (poll)
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(
             f"{self.cfg['run']['name']}: {self.rp.dof_mode}, {self.rp.aero_model} aerodynamics, "
@@ -105,6 +105,7 @@ class StorePlantNode(RigNode):
         self._last_input = (float(g["alpha_g"][-1]), float(g["alpha_g_dot"][-1]))
         self.k = k0 + n
         self.blocks += 1
+        self._participate()
         self.lockstep.done(self.blocks)
 
     def _equilibrium(self, u: float) -> tuple[float, float]:
@@ -129,8 +130,16 @@ class StorePlantNode(RigNode):
             "air_density": float(self.rp.rho), "dof_mode": DOF_CODES[self.rp.dof_mode],
             "aero_model": self.rp.aero_model, "configuration": self.cfg["run"]["name"]}))
 
+    def _participate(self) -> bool:
+        """Become a lockstep participant (ack 0: ready) once the input stream has a matched
+        publisher, so the master does not start before this node can hear it."""
+        if self.lockstep is None and (self.gust_sub.get_publisher_count() > 0 or self.blocks):
+            self.lockstep = LockstepParticipant(self)
+        return self.lockstep is not None
+
     def poll(self) -> float | None:
-        return None if self.state_pub.flush() else 0.05
+        ready = self._participate()
+        return None if self.state_pub.flush() and ready else 0.05
 
     def _status(self):
         values = {"blocks": self.blocks, "sample": self.k, "airspeed_m_s": self.air.u,
