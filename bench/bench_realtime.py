@@ -39,7 +39,7 @@ from store_rig_msgs.msg import GustState, PlantState, SensorSamples
 
 REPO = Path(__file__).resolve().parents[1]
 
-from store_rig.nodes.common import deserialize, sample_ns, stream_qos  # noqa: E402
+from store_rig.nodes.common import deserialize, reader_qos, sample_ns  # noqa: E402
 from store_rig.ros import topics  # noqa: E402
 from store_rig.ros.lockstep import LockstepParticipant  # noqa: E402
 
@@ -74,7 +74,7 @@ def main() -> int:
                 rx_wall.append(time.perf_counter())
         return cb
 
-    subs = [node.create_subscription(cls, t, cb_for(t, cls), stream_qos(False), raw=True)
+    subs = [node.create_subscription(cls, t, cb_for(t, cls), reader_qos(False), raw=True)
             for t, cls in STREAMS.items()]
     participant = None             # the master waits for this listener before block 0
     ex = SingleThreadedExecutor()

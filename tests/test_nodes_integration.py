@@ -35,7 +35,7 @@ from store_rig_msgs.msg import (AirspeedCommand, GustCommand, GustState, PlantSt
                                 RunConditions, SensorSamples)
 
 from store_rig.config import load_run  # noqa: E402
-from store_rig.nodes.common import CONDITIONS_QOS, STATE_FIELDS, from_time, sample_ns, stream_qos  # noqa: E402
+from store_rig.nodes.common import CONDITIONS_QOS, STATE_FIELDS, from_time, reader_qos, sample_ns  # noqa: E402
 from store_rig.pipeline import simulate_run  # noqa: E402
 from store_rig.ros import topics  # noqa: E402
 from store_rig.ros.lockstep import LockstepParticipant  # noqa: E402
@@ -55,7 +55,7 @@ class Collector:
         self.raw: dict[str, list[bytes]] = {t: [] for t in STREAMS}
         self.raw[topics.CLOCK] = []
         self.raw[topics.CONDITIONS] = []
-        q = stream_qos(deterministic)
+        q = reader_qos(deterministic)
         for t, cls in STREAMS.items():
             self.node.create_subscription(cls, t, self._cb(t), q, raw=True)
         self.node.create_subscription(Clock, topics.CLOCK, self._cb(topics.CLOCK), clock_qos or q, raw=True)
@@ -413,3 +413,51 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(run_file, ros_env, tmp_path):
         # the stream is gap-free in the bag
         firsts = [deserialize_message(m.data, GustState).first_sample for m in r.messages([topics.GUST])]
         assert firsts == [i * 40 for i in range(len(firsts))]
+
+
+def test_real_time_catches_up_after_a_stall(run_file, ros_env, tmp_path):
+    """SIGSTOP the time master for 0.6 s: the late blocks go out at once, none is skipped."""
+    import csv
+    import threading
+
+    seconds, fs, bs = 4.0, 800.0, 40
+    nb = int(seconds * fs) // bs
+    path = run_file(name="it_stall", run={"duration": seconds, "mode": "real_time", "dof_mode": "plunge_only"})
+    timing = tmp_path / "timing.csv"
+    col = Collector("test_collector", deterministic=False)
+    lines: list[str] = []
+    stalled = {}
+    try:
+        proc = _launch(path, ros_env, tmp_path, "--participant", "/test_collector", "--no-record",
+                       "--timing-log", str(timing), tag="stall")
+        reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+        reader.start()
+
+        def tick():
+            if "pid" not in stalled:
+                for ln in list(lines):
+                    m = re.match(r"\s+gust_generator\s+(\d+)\s+running", ln)
+                    if m:
+                        stalled["pid"] = int(m.group(1))
+            elif "done" not in stalled and len(col.raw[topics.GUST]) >= 20:
+                stalled["done"] = True
+                os.kill(stalled["pid"], signal.SIGSTOP)
+                time.sleep(0.6)
+                os.kill(stalled["pid"], signal.SIGCONT)
+
+        col.spin_while(proc, timeout=240, tick=tick)
+        reader.join(5)
+        assert proc.returncode == 0, "".join(lines)
+        assert stalled.get("done"), "".join(lines)
+        for topic in STREAMS:
+            firsts = [m.first_sample for m in col.decoded(topic)]
+            assert firsts == [i * bs for i in range(nb)], f"{topic}: samples skipped or lost after the stall"
+    finally:
+        col.close()
+    with open(timing, newline="") as fh:
+        late = np.array([float(r["lateness_s"]) for r in csv.DictReader(fh)])
+    assert late.size == nb
+    worst = int(np.argmax(late))
+    assert late[worst] > 0.5, "the stall did not delay the master"
+    # caught up: within a few blocks after the worst one the lateness is back to normal
+    assert np.all(late[worst + 13:] < 0.02), late[worst:worst + 20]

@@ -289,7 +289,9 @@ def _make_monitor(plan: RunPlan, context=None):
 
                 self.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._ack, ACK_QOS)
             else:
-                self.create_subscription(GustState, topics.GUST, self._gust, topics.stream_qos(False))
+                from .nodes.common import reader_qos
+
+                self.create_subscription(GustState, topics.GUST, self._gust, reader_qos(False))
 
         def _diag(self, m):
             for st in m.status:

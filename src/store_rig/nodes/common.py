@@ -95,6 +95,16 @@ def stream_qos(deterministic: bool) -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def reader_qos(deterministic: bool) -> QoSProfile:
+    """QoS for reading a block stream: :func:`stream_qos`, except that in real time the
+    (best-effort) reader keeps 100 blocks, not the sensor-data profile's 5, so the burst of
+    blocks the master sends to catch up after a stall is not overwritten before it is taken."""
+    if deterministic:
+        return stream_qos(True)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 #: RunConditions: reliable, transient local like topics.LATCHED, but keeping the last 100
 #: changes, so that a reader discovered late (e.g. the recorder) still gets every change of
 #: the run in order, the current one last
@@ -146,7 +156,7 @@ class RigNode(Node):
 
     Attributes: ``cfg`` (validated tree), ``rig`` (:class:`store_rig.pipeline.Rig`),
     ``deterministic`` (sim-time lockstep mode), ``dt`` (s), ``fs`` (Hz), ``n_samples`` and
-    ``n_blocks`` of the run, ``stream_qos``.  ``finished`` / ``exit_code`` end :func:`spin`.
+    ``n_blocks`` of the run, ``stream_qos`` (offer) and ``reader_qos`` (read) of the streams.  ``finished`` / ``exit_code`` end :func:`spin`.
     """
 
     def __init__(self, name: str, **kwargs):
@@ -164,6 +174,7 @@ class RigNode(Node):
         self.n_samples = self.rig.n_samples
         self.n_blocks = n_blocks(self.cfg, self.n_samples)
         self.stream_qos = stream_qos(self.deterministic)
+        self.reader_qos = reader_qos(self.deterministic)
         self.finished = False
         self.exit_code = EXIT_OK
 

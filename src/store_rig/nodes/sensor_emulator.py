@@ -43,7 +43,7 @@ class SensorEmulatorNode(RigNode):
         self.k = 0
         self.blocks = 0
         self.gaps = 0
-        self.state_sub = self.create_subscription(PlantState, topics.PLANT_STATE, self._on_state, self.stream_qos, raw=True)
+        self.state_sub = self.create_subscription(PlantState, topics.PLANT_STATE, self._on_state, self.reader_qos, raw=True)
         self.lockstep = None       # acknowledges once the input stream is connected (poll)
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(f"channels: {', '.join(chosen)}")

@@ -50,7 +50,7 @@ class StorePlantNode(RigNode):
         self._last_input = None      # (alpha_g, alpha_g_dot) of the last sample, for gap hold
         self.state_pub = StreamPublisher(self, PlantState, topics.PLANT_STATE, self.stream_qos)
         self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, common.CONDITIONS_QOS)
-        self.gust_sub = self.create_subscription(GustState, topics.GUST, self._on_gust, self.stream_qos, raw=True)
+        self.gust_sub = self.create_subscription(GustState, topics.GUST, self._on_gust, self.reader_qos, raw=True)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
         self._publish_conditions(start, self.air.u)
