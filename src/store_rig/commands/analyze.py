@@ -140,7 +140,13 @@ def format_text(doc: dict) -> str:
                          f"f = {_fmt(e['frequency_hz'])} Hz, u = {_fmt(e['airspeed'])} m/s")
     fl = doc["flutter_speed"]
     if fl and fl.get("value") is not None:
-        lines.append(f"predicted flutter speed: {fl['value']:.4g} +- {_fmt(fl['stderr'], '.2g')} m/s ({fl['source']})")
+        off = fl.get("offline") or {}
+        steps = f", {off['steps']} sub-critical steps" if fl["source"] == "offline" else ""
+        lines.append(f"predicted flutter speed (Zimmerman-Weissenburger): {fl['value']:.4g} +- "
+                     f"{_fmt(fl['stderr'], '.2g')} m/s ({fl['source']}{steps})")
+    elif fl and fl.get("offline"):
+        lines.append(f"predicted flutter speed: none ({fl['offline']['steps']} sub-critical steps identified, "
+                     "two are needed)")
     cmp = doc["live_comparison"]["identification"]
     if cmp:
         lines.append(f"live vs offline identification: {cmp['matched']}/{cmp['messages_live']} messages matched, "

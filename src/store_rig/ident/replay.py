@@ -325,6 +325,7 @@ class Analysis:
     lco_channel: str | None = None
     live_lco: list = field(default_factory=list)
     flutter_live: dict | None = None
+    flutter_offline: dict | None = None
     problems: list = field(default_factory=list)
     comparison: dict | None = None
     lco_comparison: dict | None = None
@@ -418,7 +419,7 @@ def analysis_json(a: Analysis, per_cycle: bool = False) -> dict:
         "runs": runs,
         "ck": ck,
         "lco": lco,
-        "flutter_speed": a.flutter_live,
+        "flutter_speed": _flutter_json(a),
         "live_comparison": {"identification": a.comparison, "lco": a.lco_comparison},
         "timing": {"data_seconds": a.data_seconds, "cpu_seconds": a.cpu_seconds,
                    "speed_x_real_time": (a.data_seconds / a.cpu_seconds) if a.cpu_seconds > 0 else None},
@@ -426,6 +427,18 @@ def analysis_json(a: Analysis, per_cycle: bool = False) -> dict:
     if per_cycle and a.coefficient is not None:
         doc["identification"]["per_cycle"] = [_cycle_json(r) for r in a.reports]
     return doc
+
+
+def _flutter_json(a: Analysis) -> dict:
+    """Predicted flutter speed: offline (same monitor as the lco_detector node) and live."""
+    off = a.flutter_offline or {}
+    live = a.flutter_live or {}
+    value = off.get("value")
+    source = "offline" if value is not None else None
+    if value is None and live.get("value") is not None:
+        value, source = live["value"], "live"
+    return {"value": value, "stderr": off.get("stderr") if source == "offline" else live.get("stderr"),
+            "source": source, "offline": a.flutter_offline, "live": a.flutter_live}
 
 
 def _reason_key(reason: str) -> str:
@@ -523,6 +536,22 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                 a.problems.append(f"LCO detection skipped: the bag has no messages on {SENSOR_PREFIX + ch}")
         if LCO_STATUS in have:
             wanted.add(LCO_STATUS)
+    margin = None
+    if det is not None:
+        try:
+            from ..flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
+        except ImportError:
+            MarginMonitor = None
+        if MarginMonitor is not None:
+            # as the lco_detector node with its default parameters: the classified channel plus
+            # the plunge RVDT, airspeed only while the tunnel is steady
+            rho = float(cfg["rig"]["chosen"]["air_density"])
+            margin = MarginMonitor(1.0 / fs, rho=rho, settle=30.0, min_duration=120.0, max_duration=600.0,
+                                   tracker=FlutterMarginTracker(rho=rho, settings=IdentSettings(f_band=(0.9, 3.0))))
+            margin_plunge = (cfg["sensors"]["rvdt_plunge"]["enabled"] and a.lco_channel != "rvdt_plunge"
+                             and SENSOR_PREFIX + "rvdt_plunge" in have)
+            if margin_plunge:
+                wanted.add(SENSOR_PREFIX + "rvdt_plunge")
     if CONDITIONS in have:
         wanted.add(CONDITIONS)
     elif ident is not None:
@@ -536,10 +565,12 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     live_ident: list[tuple] = []
     offline: list[tuple] = []
     airspeed = float(cfg["run"]["airspeed"])
+    steady = not cfg["run"]["airspeed_schedule"]
     k_last = 0
 
     def apply_cond(m):
-        nonlocal airspeed
+        nonlocal airspeed, steady
+        steady = float(m.airspeed_rate) == 0.0
         k = int(round((_stamp_ns(m) - base_ns) * fs / 1e9))
         ident_set = DOF_NAMES.get(int(m.dof_mode), "coupled")
         if ident is not None:
@@ -596,6 +627,25 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         b["parts"].append(blk.samples)
         b["n"] += blk.samples.size
 
+    # flutter margin: blocks of the classified channel and the plunge RVDT, aligned by sample
+    m_pending: dict = {}
+    m_next = [0]
+
+    def margin_feed(blk):
+        need = {a.lco_channel} | ({"rvdt_plunge"} if margin_plunge else set())
+        if blk.channel not in need or blk.first_sample < m_next[0]:
+            return
+        m_pending.setdefault(blk.first_sample, {})[blk.channel] = blk.samples
+        for k0 in sorted(m_pending):
+            got = m_pending[k0]
+            if not need <= set(got):
+                break
+            del m_pending[k0]
+            cols = [got[a.lco_channel]] + ([got["rvdt_plunge"]] if margin_plunge else [])
+            if len({c.size for c in cols}) == 1:
+                margin.update(np.column_stack(cols), airspeed if steady else math.nan)
+            m_next[0] = k0 + cols[0].size
+
     sensor_topics = {t for t in wanted if t.startswith(SENSOR_PREFIX)}
     decode_topics = wanted - sensor_topics
     n_msgs = 0
@@ -618,6 +668,8 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                 ident_feed(blk)
             if det is not None and blk.channel == a.lco_channel:
                 lco_feed(blk)
+            if margin is not None:
+                margin_feed(blk)
             k_last = max(k_last, blk.first_sample + blk.samples.size)
             continue
         msg = reader_decode(reader, bm)
@@ -651,6 +703,14 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             a.flutter_live = {"value": m.flutter_speed_predicted, "stderr": _num(m.flutter_speed_stderr),
                               "source": "last finite prediction published live on /lco/status",
                               "t": _stamp_ns(m) / 1e9}
+    if margin is not None:
+        p = margin.prediction
+        a.flutter_offline = {"value": _num(p.u_zw), "stderr": _num(p.u_zw_std), "p05": _num(p.u_zw_p05),
+                             "p95": _num(p.u_zw_p95), "damping_extrapolation": _num(p.u_damping),
+                             "damping_extrapolation_stderr": _num(p.u_damping_std), "steps": int(p.n_steps),
+                             "rejected_steps": len(margin.tracker.rejected),
+                             "method": "Zimmerman-Weissenburger flutter margin over the sub-critical airspeed steps "
+                                       "(store_rig.flutter_margin.MarginMonitor, lco_detector defaults)"}
     if a.flutter_live is None:
         a.flutter_live = {"value": None, "stderr": None, "source": "no flutter-speed prediction in the bag"}
     a.data_seconds = k_last / fs

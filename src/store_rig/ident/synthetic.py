@@ -32,15 +32,29 @@ class Block:
     unit: str
 
 
-def sensor_blocks(cfg: dict, n_samples: int | None = None) -> list[Block]:
-    """All sensor blocks of a run, in publication order (block by block, channels in turn)."""
+def recording(cfg: dict, n_samples: int | None = None) -> tuple[list[Block], list[tuple]]:
+    """Sensor blocks in publication order and the run-condition changes as the store_plant
+    node publishes them: ``(k0 of the block, airspeed at its end, target, rate)`` whenever
+    the set-point, its target or the ramp rate changes (rate 0 when steady)."""
     rig = build_rig(cfg)
-    out = []
+    out, conds, key = [], [], None
     for b in blocks(rig, n_samples):
         for ch, y in b.sensors.items():
             c = rig.sensors.channels[ch]
             out.append(Block(ch, b.k0, np.asarray(y, float), c.noise_std, c.q, c.unit))
-    return out
+        air = rig.airspeed
+        u = float(b.state["airspeed"][-1])
+        steady = air.steady
+        k = (u if steady else None, air.target, 0.0 if steady else air.rate)
+        if k != key:
+            key = k
+            conds.append((b.k0, u, float(air.target), 0.0 if steady else float(air.rate)))
+    return out, conds
+
+
+def sensor_blocks(cfg: dict, n_samples: int | None = None) -> list[Block]:
+    """All sensor blocks of a run, in publication order (block by block, channels in turn)."""
+    return recording(cfg, n_samples)[0]
 
 
 def feed(identifier, blks) -> list:
@@ -104,10 +118,11 @@ def sensor_cdr(b: Block, dt: float, stamp_ns: int) -> bytes:
     return w.data()
 
 
-def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rate: float = 0.0) -> bytes:
+def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rate: float = 0.0,
+                   target: float | None = None) -> bytes:
     w = _W()
     w.header(stamp_ns)
-    for v in (airspeed, airspeed, rate, theta0, cfg["rig"]["chosen"]["air_density"]):
+    for v in (airspeed, airspeed if target is None else target, rate, theta0, cfg["rig"]["chosen"]["air_density"]):
         w.prim("d", 8, float(v))
     w.prim("B", 1, DOF_CODES[cfg["run"]["dof_mode"]])
     w.string(cfg["run"]["aero_model"])
@@ -153,13 +168,18 @@ def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(
 
     fs = float(cfg["run"]["sample_rate"])
     dt = 1.0 / fs
-    blks = sensor_blocks(cfg) if blks is None else blks
+    if blks is None:
+        blks, conds = recording(cfg)
+    else:
+        conds = [(0, float(cfg["run"]["airspeed"]), float(cfg["run"]["airspeed"]), 0.0)]
     text = dump_yaml({k: v for k, v in cfg.items() if k != "source"}) if run_config else None
     with BagWriter(path, run_config=text) as w:
         if conditions and "/store_plant/conditions" not in drop_topics:
             w.add_topic("/store_plant/conditions", "store_rig_msgs/msg/RunConditions")
-            w.write("/store_plant/conditions",
-                    conditions_cdr(cfg, 0, cfg["run"]["airspeed"], math.radians(cfg["run"]["theta0_deg"])), 0)
+            th0 = math.radians(cfg["run"]["theta0_deg"])
+            for k0, u, target, rate in conds:
+                st = _sample_ns(k0, fs)
+                w.write("/store_plant/conditions", conditions_cdr(cfg, st, u, th0, rate, target), st)
         for b in blks:
             topic = "/sensors/" + b.channel
             if topic in drop_topics:
