@@ -461,3 +461,70 @@ def test_real_time_catches_up_after_a_stall(run_file, ros_env, tmp_path):
     assert late[worst] > 0.5, "the stall did not delay the master"
     # caught up: within a few blocks after the worst one the lateness is back to normal
     assert np.all(late[worst + 13:] < 0.02), late[worst:worst + 20]
+
+
+def test_one_sensor_instance_per_transducer(run_file, ros_env, tmp_path):
+    """Two sensor_emulator instances, channels split between them: the same numbers."""
+    import yaml
+
+    path = _sim_run_file(run_file)
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"run_config": str(path), "use_sim_time": True}}}))
+    base = ["--ros-args", "--params-file", str(params)]
+    cmds = {
+        "plant": ["store_plant"],
+        "rvdt": ["sensor_emulator", "-r", "__node:=sensors_rvdt", "-p", "channels:=[rvdt_plunge, rvdt_pitch]"],
+        "other": ["sensor_emulator", "-r", "__node:=sensors_other",
+                  "-p", "channels:=[accel_plunge, accel_pitch, gust_probe]"],
+        "gust": ["gust_generator", "-p",
+                 "lockstep_participants:=[/store_plant, /sensors_rvdt, /sensors_other, /test_collector]"],
+    }
+    col = Collector("test_collector", deterministic=True)
+    procs = {}
+    try:
+        for k, (mod, *extra) in cmds.items():
+            procs[k] = subprocess.Popen([sys.executable, "-m", f"store_rig.nodes.{mod}", *base[:3], *extra],
+                                        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        col.spin_while(procs["gust"], timeout=240)
+        assert procs["gust"].returncode == 0, procs["gust"].stdout.read()
+        _check_against_offline(col.raw, path)
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs.values():
+            p.wait(30)
+        col.close()
+    assert all(p.returncode == 0 for p in procs.values()), {k: p.returncode for k, p in procs.items()}
+
+
+def test_node_stops_cleanly_on_sigterm(run_file, ros_env):
+    path = run_file(name="it_term", run={"duration": 1.0})
+    p = subprocess.Popen([sys.executable, "-m", "store_rig.nodes.store_plant", "--ros-args", "-p", f"run_config:={path}"],
+                         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    line = p.stdout.readline()         # the node logs one line once it is up
+    assert "store_plant" in line, line
+    t = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(10) == 0
+    assert time.monotonic() - t < 5
+
+
+def test_demo_one_screen(ros_env, tmp_path):
+    """``store-rig demo`` (shortened): records, then prints topics, counts, RMS, gust amplitude, bag."""
+    from store_rig.runner import recorder_available
+
+    if not recorder_available():
+        pytest.skip("recorder node not installed")
+    bag = tmp_path / "demo_bag"
+    p = subprocess.run([sys.executable, "-m", "store_rig.cli", "demo", "--duration", "3", "--bag", str(bag),
+                        "--no-progress"], env=ros_env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    out = p.stdout
+    for topic in STREAMS:
+        assert re.search(rf"{re.escape(topic)}\s+\S+\s+60\s+20\.00", out), f"{topic} count/rate missing:\n{out}"
+    assert re.search(r"plunge h:\s+rms\s+\d+\.\d+ mm", out)
+    assert re.search(r"pitch phi:\s+rms\s+0\.0000 deg", out)         # plunge-only: pitch locked
+    m = re.search(r"fundamental (\d+\.\d+) deg, 2-omega (\d+\.\d+) deg", out)
+    assert m and abs(float(m.group(1)) - 1.0) < 0.1 and abs(float(m.group(2)) - 0.08) < 0.03, out
+    assert f"bag: {bag}" in out and "[ok:" in out

@@ -14,6 +14,7 @@ chooses the base; the other nodes copy the stamp of the block they process.
 from __future__ import annotations
 
 import math
+import signal
 import struct
 import sys
 import time
@@ -28,6 +29,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from store_rig_msgs.msg import GustState, PlantState, SensorSamples
 
 from ..config import ConfigError, load_run
@@ -426,6 +428,21 @@ def _fmt(v) -> str:
 _SLEEP_BELOW = 0.002
 
 
+_stop_requested: list[str] = []
+
+
+def _request_stop(signum, frame) -> None:
+    _stop_requested.append(signal.Signals(signum).name)
+
+
+def install_stop_handlers() -> None:
+    """SIGINT and SIGTERM ask :func:`spin` to return (within one 0.1 s wait), so the nodes
+    are destroyed and files closed.  (rclpy's own handlers, left out by :func:`run_node`,
+    end the process on SIGTERM right after shutting the context down.)"""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _request_stop)
+
+
 def spin(nodes, executor=None) -> int:
     """Run ``nodes`` until Ctrl-C / SIGTERM or until one of them is ``finished``.
 
@@ -437,7 +454,7 @@ def spin(nodes, executor=None) -> int:
     for n in nodes:
         executor.add_node(n)
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not _stop_requested:
             if any(getattr(n, "finished", False) for n in nodes):
                 break
             waits = [w for w in (n.poll() if hasattr(n, "poll") else None for n in nodes) if w is not None]
@@ -459,7 +476,8 @@ def spin(nodes, executor=None) -> int:
 
 def run_node(cls, name: str, args=None) -> int:
     """``main()`` of a node executable: init, build (refusing a bad config), spin, shut down."""
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    install_stop_handlers()
     try:
         try:
             node = cls()
