@@ -18,3 +18,6 @@ gust:
   wander_amplitude: 0.03
   wander_phase_deg: 3.0
   turbulence_deg: 0.02
+sensors:          # chosen: the accuracy benchmark's "realistic" levels (RVDT 0.5 %, accelerometer 1 % of signal RMS)
+  rvdt_plunge: {noise_std: 2.4e-6}
+  accel_plunge: {noise_std: 0.0035}

@@ -17,3 +17,6 @@ gust:
   wander_amplitude: 0.03
   wander_phase_deg: 3.0
   turbulence_deg: 0.02
+sensors:          # chosen: the accuracy benchmark's "realistic" levels (RVDT 0.5 %, accelerometer 1 % of signal RMS)
+  rvdt_pitch: {noise_std: 3.1e-5}
+  accel_pitch: {noise_std: 0.095}
