@@ -20,7 +20,9 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    h = max(hysteresis_abs, hysteresis_noise * sigma_n, hysteresis_rel * A_median),
    sigma_n the measurement-noise estimate and A_median the median amplitude of the last
    five cycles.  Crossing times are interpolated linearly between samples.  Per cycle:
-   amplitude A = (max y - min y) / 2, peak = max |y|, rms of y, period T.
+   amplitude A = (max y - min y) / 2, peak = max |y|, rms of y, period T.  (The extremes of
+   noisy samples bias A up by about 2 sigma_n, so envelope rates flatten as A approaches
+   the noise floor.)
 2. Noise floor.  sigma_n = 1.4826 MAD(second difference of x) / sqrt(6) over the last
    ``noise_seconds`` (the second difference of white noise has variance 6 sigma^2; that of
    a smooth oscillation A (2 pi f dt)^2 is negligible at 800 Hz), updated once per second of
@@ -28,9 +30,11 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    floor = max(amplitude_floor, snr_min * sigma_n, background_factor * background), where
    background is the rms of y over the cycles the detector last judged stationary and not
    oscillating on its own (turbulence response of a stable model; see 6).
-3. Divergence (checked on every sample block, not only per cycle): a non-finite sample, a
-   deviation |y| >= stop_fraction * stop_amplitude (the model reaches its amplitude stops),
-   or |x - x_0| > divergence_bound (a static divergence; x_0 the first sample).
+3. Divergence (checked on every sample, not only per cycle): a non-finite sample, a
+   deviation max(|y|, |x - x_ref|) >= stop_fraction * stop_amplitude (the model reaches its
+   amplitude stops; x_ref a first-order low-pass of x at ``stop_reference_hz``, the slowly
+   moving equilibrium), or |x - x_0| > divergence_bound (a static divergence; x_0 the first
+   sample).
 4. Envelope growth.  Ordinary least squares of ln A_k on the cycle mid-times t_k over the
    last ``growth_cycles`` cycles: slope g (1/s), standard error s_g from the residuals,
    two-sided confidence interval g +- t_{1-a/2, dof} s_g at level ``confidence``.  The
@@ -46,7 +50,10 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    interval lies below zero and g <= -growth_rate_min.
 5. Limit cycle.  With no significant trend, the amplitudes are tested for periodicity:
    for p = 1 .. max_period_multiple, the cycles of each residue class modulo p over the
-   last p * steady_cycles cycles must all lie within +-tol of their mean
+   last p K cycles must all lie within +-tol of their mean (K = ``steady_cycles`` when the
+   detector saw significant growth within the last 3 N cycles or holds a limit cycle, else
+   ``steady_cycles_entry``: a slowly decaying lightly damped mode is steady over a few
+   cycles too)
    (tol = steady_tolerance widened to 2 sigma_n / A for small A, at most doubled), and so
    must the periods.  p = 1 is the
    single-harmonic LCO, p > 1 the LCO whose Poincare section has p clusters (seed Fig. 13).
@@ -62,20 +69,24 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
 6. Sustained but not periodic (amplitude above the floor, no trend): spectrum and dynamics.
    Welch PSD (Hann, ``spectrum_segment`` s segments, 50 % overlap, over the last
    ``spectrum_window`` s), peaks above ``peak_rel_power`` of the strongest between
-   ``f_min`` and ``f_max``, refined by parabolic interpolation of log PSD, strongest first.
-   Two peaks are commensurate when f2/f1 is within the resolution of a ratio p/q with
-   q <= ``max_ratio_denominator``.  The largest-Lyapunov-like exponent lambda is
+   ``f_min`` and ``f_max`` (on block means of r samples, r dt <= 1/(4 f_max)), refined by
+   parabolic interpolation of log PSD, strongest first.
+   Two peaks are commensurate when f2/f1 is within ``ratio_tolerance_bins`` bins of a ratio
+   p/q with q <= ``max_ratio_denominator``; a peak is a line when its half-power width is at
+   most ``line_width_bins`` bins (a Hann line is 1.44 bins wide; the resonance of a
+   well-damped mode driven by turbulence is broader).  The largest-Lyapunov-like exponent lambda is
    estimated by Rosenstein's method (delay embedding of y, dimension ``embed_dim``, delay a
    quarter period, nearest neighbours outside one period, slope of the mean log distance
    from 0.5 to ``lyapunov_horizon`` cycles).  "chaotic" when lambda / f1 >=
    ``lyapunov_min`` per cycle; otherwise "quasi_periodic" when two strong incommensurate
-   peaks exist; otherwise "unknown".  A stable model shaken by turbulence is not
+   lines exist; otherwise "unknown".  A stable model shaken by turbulence is not
    self-sustained: its amplitude stays at the background level, below the floor, so it
    never reaches 5 or 6.
    An established limit_cycle, quasi_periodic or chaotic class is held over up to
    ``release_cycles`` cycles that confirm nothing else (turbulence jitter of an LCO).
 7. Quiet: when no cycle completes within max(``quiet_seconds``, 3 T) a report is still
-   issued: "decaying" if the response had decayed into the noise (stable), else "unknown".
+   issued: "decaying" if the response had decayed into the noise (a decay was reported and
+   nothing but "unknown" since), else "unknown".
 
 Poincare section: the return map of successive cycle maxima (y_max,n, y_max,n+1) of the last
 ``poincare_cycles`` cycles, a section of the flow at y' = 0, y > 0 (seed Fig. 15b uses
@@ -129,7 +140,8 @@ class LcoThresholds:
     growth_rate_min: float = 0.004      # [1/s] smallest rate called growing/decaying
     confirm_cycles: int = 2             # consecutive significant cycles before "growing"
     confirm_cycles_cold: int = 20       # the same while no background has been learnt
-    steady_cycles: int = 4              # K, cycles per residue class of the periodicity test
+    steady_cycles: int = 4              # K, cycles per residue class of the periodicity test, after growth
+    steady_cycles_entry: int = 8        # the same when the oscillation was not seen growing
     sustain_cycles: int = 16            # cycles a non-periodic oscillation must persist
     sustain_window: float = 40.0        # [s] the rms of its 4 quarters must agree ...
     sustain_tolerance: float = 0.25     # [1] ... within max/min <= 1 + this
@@ -139,11 +151,13 @@ class LcoThresholds:
     release_cycles: int = 3             # cycles an LCO/QP/chaotic class is held while unconfirmed
     max_period_multiple: int = 4        # largest p of a period-p limit cycle
     stop_amplitude: float = math.radians(10.0)  # [unit] amplitude stops about the equilibrium
-    stop_fraction: float = 0.95         # [1] |y| >= this * stop_amplitude is diverged
+    stop_fraction: float = 0.95         # [1] a deviation >= this * stop_amplitude is diverged
+    stop_reference_hz: float = 0.02     # [Hz] low-pass giving the equilibrium the stops are about
     divergence_bound: float = math.radians(30.0)  # [unit] |x - x_0| beyond this is diverged
     spectrum_window: float = 60.0       # [s] Welch input
     spectrum_segment: float = 40.0      # [s] Welch segment (bin width 1/segment)
     ratio_tolerance_bins: float = 0.25  # [bins] peak-frequency uncertainty in the ratio test
+    line_width_bins: float = 3.0        # [bins] half-power width of a spectral line (QP needs two)
     f_min: float = 0.3                  # [Hz] peak search band
     f_max: float = 20.0                 # [Hz]
     peak_rel_power: float = 0.02        # [1] peaks above this fraction of the strongest
@@ -151,7 +165,7 @@ class LcoThresholds:
     max_ratio_denominator: int = 4      # q of the commensurability test
     lyapunov_window: float = 60.0       # [s] data for the Lyapunov-like estimate
     lyapunov_horizon: float = 6.0       # [cycles] divergence followed over
-    lyapunov_min: float = 0.1           # [1/cycle] lambda / f1 at or above this is chaotic
+    lyapunov_min: float = 0.05          # [1/cycle] lambda / f1 at or above this is chaotic
     embed_dim: int = 4                  # delay-embedding dimension
     poincare_cycles: int = 64           # cycles kept for the Poincare section
     quiet_seconds: float = 2.0          # [s] report interval without cycles
@@ -337,8 +351,9 @@ def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99):
 
 
 def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max: float,
-                   rel_power: float, max_peaks: int):
-    """Welch PSD peaks of ``y``: ``(freqs Hz, powers, resolution Hz)``, strongest first.
+                   rel_power: float, max_peaks: int, with_widths: bool = False):
+    """Welch PSD peaks of ``y``: ``(freqs Hz, powers, bin width Hz[, half-power widths Hz])``,
+    strongest first.
 
     Hann segments of ``segment`` s (at most the record), 50 % overlap, mean removed;
     local maxima above ``rel_power`` times the strongest one in [f_min, f_max], refined by
@@ -347,25 +362,42 @@ def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max
     y = np.asarray(y, dtype=float)
     nper = int(min(y.size, round(segment / dt)))
     if nper < 16:
-        return np.zeros(0), np.zeros(0), math.nan
+        return (np.zeros(0), np.zeros(0), math.nan) + ((np.zeros(0),) if with_widths else ())
     f, p = signal.welch(y, fs=1.0 / dt, window="hann", nperseg=nper, noverlap=nper // 2,
                         detrend="constant")
     df = f[1] - f[0]
     band = (f >= f_min) & (f <= f_max)
     if not band.any() or p[band].max() <= 0:
-        return np.zeros(0), np.zeros(0), df
+        return (np.zeros(0), np.zeros(0), df) + ((np.zeros(0),) if with_widths else ())
     pmax = p[band].max()
     idx = [i for i in np.nonzero(band)[0]
            if 0 < i < f.size - 1 and p[i] >= p[i - 1] and p[i] > p[i + 1] and p[i] >= rel_power * pmax]
     idx.sort(key=lambda i: -p[i])
-    fr, pw = [], []
+    fr, pw, wd = [], [], []
     for i in idx[:max_peaks]:
         a, b, c = np.log(p[i - 1:i + 2] + 1e-300)
         den = a - 2 * b + c
         s = 0.5 * (a - c) / den if den < 0 else 0.0
         fr.append(f[i] + s * df)
         pw.append(p[i])
+        wd.append(_half_power_width(p, i) * df)
+    if with_widths:
+        return np.array(fr), np.array(pw), df, np.array(wd)
     return np.array(fr), np.array(pw), df
+
+
+def _half_power_width(p: np.ndarray, i: int) -> float:
+    """Width (bins) of the PSD peak at bin ``i`` where it has fallen to half, interpolated."""
+    half = 0.5 * p[i]
+    lo = i
+    while lo > 0 and p[lo - 1] > half:
+        lo -= 1
+    hi = i
+    while hi < p.size - 1 and p[hi + 1] > half:
+        hi += 1
+    left = 0.0 if lo == 0 else (lo - 1) + (half - p[lo - 1]) / (p[lo] - p[lo - 1])
+    right = hi + 1 if hi == p.size - 1 else hi + (p[hi] - half) / (p[hi] - p[hi + 1])
+    return float(right - left)
 
 
 def commensurate(f1: float, f2: float, tol: float, qmax: int) -> tuple[int, int] | None:
@@ -548,7 +580,12 @@ class LcoDetector:
         if th.highpass_hz >= 0.5 / self.dt:
             raise ValueError(f"highpass_hz {th.highpass_hz} must be below the Nyquist frequency {0.5 / self.dt}")
         self._sos = signal.butter(2, th.highpass_hz, btype="highpass", fs=1.0 / self.dt, output="sos")
-        n_buf = int(round(max(th.spectrum_window, th.lyapunov_window, th.noise_seconds) / self.dt)) + 1
+        # slow equilibrium reference for the stops (first-order low-pass)
+        self._ref_b, self._ref_a = signal.butter(1, th.stop_reference_hz, fs=1.0 / self.dt)
+        # the longest window plus one chunk (chunks end at the 1-s noise updates), so that a
+        # window ending inside a chunk is never clipped
+        n_buf = int(round(max(th.spectrum_window, th.lyapunov_window, th.noise_seconds, th.sustain_window)
+                          / self.dt)) + int(round(1.0 / self.dt)) + 2
         self._ring = _Ring(n_buf)
         self._n_init = max(1, int(round(th.init_seconds / self.dt)))
         self._n_noise = max(16, int(round(th.noise_seconds / self.dt)))
@@ -580,9 +617,9 @@ class LcoDetector:
         self._decay_streak = 0
         self._sustain = 0
         self._held = 0
+        self._grew_at = -10 ** 9      # cycle index of the last significant growth
         self._last_report_t = -math.inf
         self._bg = []                # (t, rms, T) of stationary background cycles
-        self._bg_pending = []        # cycles waiting for the rms test
         self._diverged_reason = ""
         self._settled = False
         self.reports = 0
@@ -672,6 +709,7 @@ class LcoDetector:
             if self._x0 is None:
                 self._x0 = float(x[0])
             self._zi = signal.sosfilt_zi(self._sos) * float(x[: self._n_init].mean())
+            self._ref_zi = signal.lfilter_zi(self._ref_b, self._ref_a) * float(x[: self._n_init].mean())
             self._sigma = noise_std(x[: self._n_init])
         # process in chunks that end at the noise-update instants (block-split invariant)
         pos = 0
@@ -711,7 +749,8 @@ class LcoDetector:
         self.k += x.size
         reports: list[CycleReport] = []
         lim = th.stop_fraction * th.stop_amplitude
-        ay = np.abs(y)
+        ref, self._ref_zi = signal.lfilter(self._ref_b, self._ref_a, x, zi=self._ref_zi)
+        ay = np.maximum(np.abs(y), np.abs(x - ref))
         hits = np.flatnonzero((ay >= lim) | (np.abs(x - self._x0) > th.divergence_bound))
         ci = 0
         p = 0
@@ -723,7 +762,8 @@ class LcoDetector:
                 nh = int(hits[j]) if j < hits.size else None
             if nh is not None and k0 + nh < k_cyc:
                 self._upto = k0 + nh + 1
-                why = (f"|y| = {ay[nh]:.4g} reached {th.stop_fraction:g} x stop {th.stop_amplitude:.4g}"
+                why = (f"deviation {ay[nh]:.4g} from the equilibrium reached {th.stop_fraction:g} x stop "
+                       f"{th.stop_amplitude:.4g}"
                        if ay[nh] >= lim else
                        f"|x - x0| = {abs(x[nh] - self._x0):.4g} > divergence_bound {th.divergence_bound:.4g}")
                 rep = self._diverged_report(self.t_first + (k0 + nh) * self.dt, float(u[nh]), why)
@@ -775,7 +815,8 @@ class LcoDetector:
                    peak=max(row[2], -row[3]), ymax=row[2], rms=row[4], u=u)
         self._cycles.append(cyc)
         self._n_cycles += 1
-        keep = max(th.growth_cycles, th.steady_cycles * th.max_period_multiple, th.poincare_cycles + 1) + 2
+        keep = max(th.growth_cycles, max(th.steady_cycles, th.steady_cycles_entry) * th.max_period_multiple,
+                   th.poincare_cycles + 1) + 2
         if len(self._cycles) > keep:
             del self._cycles[: len(self._cycles) - keep]
         th = self.th
@@ -801,6 +842,7 @@ class LcoDetector:
         reason = ""
         cls = "unknown"
         sustained_branch = False
+        sig_up_seen = False
         if ncyc < th.min_cycles:
             reason = f"{ncyc} cycle(s), {th.min_cycles} needed"
         else:
@@ -811,6 +853,7 @@ class LcoDetector:
             sig_up = math.isfinite(lo) and lo > 0 and g >= th.growth_rate_min
             sig_dn = math.isfinite(hi) and hi < 0 and g <= -th.growth_rate_min
             self._grow_streak = self._grow_streak + 1 if (sig_up and amp_last >= floor) else 0
+            sig_up_seen = sig_up and amp_last >= floor
             self._decay_streak = self._decay_streak + 1 if sig_dn else 0
             if self._last_class in ("limit_cycle", "quasi_periodic", "chaotic") and \
                     self._decay_streak < th.confirm_cycles:
@@ -820,12 +863,14 @@ class LcoDetector:
             amps = np.array([c["amp"] for c in cy])
             pers = np.array([c["T"] for c in cy])
             tol = th.steady_tolerance * min(2.0, max(1.0, 2.0 * self._sigma / max(amp_last * th.steady_tolerance, 1e-300)))
-            pmult = periodic_multiple(amps, pers, th.steady_cycles, th.max_period_multiple, tol)
+            grew = self._n_cycles - self._grew_at <= 3 * th.growth_cycles
+            K = th.steady_cycles if (grew or self._last_class == "limit_cycle") else th.steady_cycles_entry
+            pmult = periodic_multiple(amps, pers, K, th.max_period_multiple, tol)
             steady_why = ""
             if pmult:
-                a_steady = float(np.mean(amps[-pmult * th.steady_cycles:]))
+                a_steady = float(np.mean(amps[-pmult * K:]))
                 lco_floor = max(floor, th.lco_snr_min * self._sigma)
-                eq_ok, steady_why = self._steady_trend(pmult, tol, g if (sig_up or sig_dn) else None)
+                eq_ok, steady_why = self._steady_trend(pmult, K, tol, g if (sig_up or sig_dn) else None)
                 if not eq_ok or a_steady < lco_floor:
                     if eq_ok:
                         steady_why = f"steady amplitude {a_steady:.3g} below the LCO floor {lco_floor:.3g}"
@@ -833,7 +878,7 @@ class LcoDetector:
             confirm = th.confirm_cycles if math.isfinite(self.background) else th.confirm_cycles_cold
             if pmult:
                 cls = "limit_cycle"
-                reason = (f"amplitude steady within +-{100 * tol:.3g}% over {pmult * th.steady_cycles} cycles"
+                reason = (f"amplitude steady within +-{100 * tol:.3g}% over {pmult * K} cycles"
                           + (f", period {pmult} cycles" if pmult > 1 else ""))
             elif sig_up and amp_last >= floor and self._grow_streak >= confirm:
                 cls = "growing"
@@ -854,27 +899,24 @@ class LcoDetector:
                 sustained_branch = True
                 self._sustain += 1
                 steady_rms = self._rms_steady()
-                if self._sustain < th.sustain_cycles or not steady_rms[0]:
+                tent = self._sustained(freqs)
+                if self._sustain >= th.sustain_cycles and steady_rms[0]:
+                    cls, reason, freqs, lyap = tent
+                else:
                     cls = "unknown"
+                    lyap = tent[3]
                     reason = (f"oscillation above the floor, not periodic ({steady_why or 'amplitudes vary'}), "
-                              f"sustained {self._sustain}/{th.sustain_cycles} cycles; {steady_rms[1]}")
-                else:
-                    cls, reason, freqs, lyap = self._sustained(freqs)
-                # the background learns the random-looking (rms varies) oscillation: the
-                # turbulence response; until the rms test can be made, cycles wait
-                if steady_rms[0] is None and cls == "unknown":
-                    self._bg_pending.append(last)
-                    while self._bg_pending[0]["te"] < last["te"] - th.background_seconds:
-                        self._bg_pending.pop(0)
-                elif steady_rms[0] is False and cls == "unknown":
-                    for c in self._bg_pending:
-                        self._add_background(c)
-                    self._bg_pending = []
+                              f"sustained {self._sustain}/{th.sustain_cycles} cycles; {steady_rms[1]}; "
+                              f"tests so far: {tent[0]}")
+                # the background learns the oscillation whose rms varies (not a steady
+                # attractor): the turbulence response of a stable model (not while the rms test
+                # cannot be made yet or sees a monotonic transient)
+                if steady_rms[0] is False and cls == "unknown":
                     self._add_background(last)
-                else:
-                    self._bg_pending = []
         if not sustained_branch:
             self._sustain = 0
+        if cls == "growing" or sig_up_seen:
+            self._grew_at = self._n_cycles
         # hold an established oscillation class over a few unconfirmed cycles
         held = ("limit_cycle", "quasi_periodic", "chaotic")
         if cls == "unknown" and self._last_class in held and ncyc >= th.min_cycles and \
@@ -885,7 +927,7 @@ class LcoDetector:
         elif cls != "unknown":
             self._held = 0
         if cls in ("limit_cycle", "growing", "decaying") or (cls == "unknown" and ncyc >= th.min_cycles):
-            f, _, _ = self._spectrum()
+            f = self._spectrum()[0]
             if f.size:
                 freqs = f
         return self._report(t, cls, u, g, (lo, hi), freqs, pmult, lyap, reason, floor)
@@ -894,18 +936,18 @@ class LcoDetector:
         th = self.th
         y = self._win(self._ring_y, th.spectrum_window)
         if y.size * self.dt < 2.0 / th.f_min:
-            return np.zeros(0), np.zeros(0), math.nan
+            return np.zeros(0), np.zeros(0), math.nan, np.zeros(0)
         # block means over r samples (r dt <= 1 / (4 f_max)): same peaks, a tenth of the work
         r = max(1, int(1.0 / (4.0 * th.f_max * self.dt)))
         m = (y.size // r) * r
         z = y[y.size - m:].reshape(-1, r).mean(axis=1)
         return spectral_peaks(z, r * self.dt, th.spectrum_segment, th.f_min, th.f_max, th.peak_rel_power,
-                              th.max_peaks)
+                              th.max_peaks, with_widths=True)
 
-    def _steady_trend(self, p: int, tol: float, g_long: float | None = None):
+    def _steady_trend(self, p: int, K: int, tol: float, g_long: float | None = None):
         """Equivalence test of step 5: the envelope trend is shown to be small.
 
-        Means of groups of p consecutive cycles over the last p * steady_cycles cycles are
+        Means of groups of p consecutive cycles over the last p * K cycles are
         regressed in log against time; steady when the ``steady_confidence`` interval of the
         slope lies within +-min(tol / D, steady_rate_max), D the duration of those cycles
         (the drift over the window is then within the tolerance band).  When the longer
@@ -914,10 +956,10 @@ class LcoDetector:
         growth (or decay) has stopped, it is not merely slow.
         """
         th = self.th
-        n = p * th.steady_cycles
+        n = p * K
         cy = self._cycles[-n:]
-        a = np.array([c["amp"] for c in cy]).reshape(th.steady_cycles, p).mean(axis=1)
-        tm = np.array([c["tm"] for c in cy]).reshape(th.steady_cycles, p).mean(axis=1)
+        a = np.array([c["amp"] for c in cy]).reshape(K, p).mean(axis=1)
+        tm = np.array([c["tm"] for c in cy]).reshape(K, p).mean(axis=1)
         dur = cy[-1]["te"] - cy[0]["ts"]
         g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence)
         lim = min(tol / dur, th.steady_rate_max)
@@ -951,15 +993,17 @@ class LcoDetector:
     def _sustained(self, freqs):
         """Step 6: sustained, not periodic: chaotic, quasi-periodic or unknown."""
         th = self.th
-        f, pw, df = self._spectrum()
+        f, pw, df, wd = self._spectrum()
         if f.size == 0:
             return "unknown", "no spectral peak", freqs, math.nan
         y = self._win(self._ring_y, th.lyapunov_window)
         lyap = lyapunov_rosenstein(y, self.dt, f[0], th.embed_dim, th.lyapunov_horizon)
         per_cycle = lyap / f[0] if math.isfinite(lyap) else math.nan
         incomm = []
+        sharp = wd <= th.line_width_bins * df
         for j in range(1, f.size):
-            if commensurate(f[0], f[j], th.ratio_tolerance_bins * df, th.max_ratio_denominator) is None:
+            if sharp[0] and sharp[j] and \
+                    commensurate(f[0], f[j], th.ratio_tolerance_bins * df, th.max_ratio_denominator) is None:
                 incomm.append(f[j])
         if math.isfinite(per_cycle) and per_cycle >= th.lyapunov_min:
             return "chaotic", (f"largest Lyapunov-like exponent {lyap:.3g} 1/s = {per_cycle:.3g} per cycle "
@@ -967,7 +1011,9 @@ class LcoDetector:
         if incomm:
             return "quasi_periodic", (f"incommensurate peaks {f[0]:.4g} Hz and {incomm[0]:.4g} Hz "
                                       f"(ratio {incomm[0] / f[0]:.4g}); Lyapunov-like {per_cycle:.3g} per cycle"), f, lyap
-        return "unknown", (f"sustained, modulated, commensurate peaks; Lyapunov-like {per_cycle:.3g} per cycle"), f, lyap
+        why = ("commensurate peaks" if sharp[: min(2, f.size)].all() else
+               f"peaks broader than {th.line_width_bins:g} bins (a resonance, not a line)")
+        return "unknown", (f"sustained, modulated, {why}; Lyapunov-like {per_cycle:.3g} per cycle"), f, lyap
 
     def _add_background(self, cyc) -> None:
         self._bg.append((cyc["te"], cyc["rms"], cyc["T"]))
@@ -985,7 +1031,10 @@ class LcoDetector:
         if cls != self._last_class:
             self._onset = t if cls != "unknown" else math.nan
         self._last_class = cls
-        self._settled = cls == "decaying"
+        if cls == "decaying":
+            self._settled = True
+        elif cls != "unknown":
+            self._settled = False
         self._last_report_t = t
         self.reports += 1
         last = self._cycles[-1]
@@ -998,7 +1047,7 @@ class LcoDetector:
             lyapunov=float(lyap), reason=reason)
 
     def _quiet_report(self, t: float, u: float) -> CycleReport:
-        cls = "decaying" if self._last_class == "decaying" else "unknown"
+        cls = "decaying" if self._settled else "unknown"
         reason = ("decayed into the noise: no cycle above the hysteresis" if cls == "decaying"
                   else "no cycle above the hysteresis")
         y = self._win(self._ring_y, self.th.quiet_seconds)
