@@ -494,7 +494,7 @@ def _node_classes():
 
 
 def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
-    """All nodes in this process, one SingleThreadedExecutor, the loop of common.spin."""
+    """All nodes in this process on one executor (common.make_executor), the loop of common.spin."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
@@ -521,7 +521,9 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
             ov = [Parameter(k, value=v) for k, v in spec.params.items()]
             nodes.append(classes[spec.name](parameter_overrides=ov))
         monitor = _make_monitor(plan)
-        ex = SingleThreadedExecutor()
+        from .nodes.common import make_executor
+
+        ex = make_executor()
         for n in nodes + [monitor]:
             ex.add_node(n)
         print(format_table((s.name, os.getpid(), "running") for s in plan.nodes), file=out)
