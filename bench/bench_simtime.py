@@ -55,6 +55,8 @@ def main() -> int:
             factors, walls = [], []
             for i in range(a.repeats):
                 r = one(a.run_file, a.duration, record, composed, tmp, f"{len(rows)}_{i}")
+                if not r.run_wall_s:
+                    raise SystemExit(f"{name}: the run's wall time was not reported; logs in {r.run_dir}")
                 factors.append(a.duration / r.run_wall_s)
                 walls.append(r.wall_s)
                 print(f"{name}: {factors[-1]:.1f}x (total {walls[-1]:.1f} s)", flush=True)

@@ -470,7 +470,8 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
     else:
         code = 0
     wall = time.monotonic() - t_start
-    run_wall = master_wall or ((t_end - t_run0) if (t_end and t_run0) else None)
+    # the master's own measurement; the monitor's view (acks seen) only as a fallback
+    run_wall = master_wall or ((t_end - t_run0) if (t_end and t_run0 and t_end - t_run0 > 0.05) else None)
     if completed and code == 0:
         msg = f"store-rig launch: run complete, {plan.duration:g} s of samples, {wall:.1f} s wall"
         if run_wall:

@@ -284,6 +284,10 @@ class GustGeneratorNode(RigNode):
             self._write_timing()
         self.diag.publish()
         if self.exit_on_complete:
+            # the final report (run wall time, lateness) must reach the runner before we exit
+            from rclpy.duration import Duration
+
+            self.diag.pub.wait_for_all_acked(Duration(seconds=1.0))
             self.finished = True
 
     def _write_timing(self) -> None:
