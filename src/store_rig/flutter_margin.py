@@ -391,6 +391,12 @@ class MarginMonitor:
         self.u_tol = float(u_tol)
         self.u_min = float(u_min)
         self.tracker = tracker or FlutterMarginTracker(rho=rho)
+        seg = self.tracker.settings.segment
+        if min_duration < 2 * seg:
+            raise ValueError(f"min_duration {min_duration:g} s is shorter than two correlation segments "
+                             f"(2 x {seg:g} s)")
+        if max_duration < min_duration:
+            raise ValueError(f"max_duration {max_duration:g} s is below min_duration {min_duration:g} s")
         self._u = None
         self._seen = 0
         self._buf: list = []
@@ -437,6 +443,10 @@ class MarginMonitor:
                     out = self._finish(keep_u=True) or out
             i = j
         return out
+
+    def flush(self) -> StepModes | None:
+        """End of the run: identify the step in progress (if long enough)."""
+        return self._finish()
 
     def _finish(self, keep_u: bool = False) -> StepModes | None:
         st = None

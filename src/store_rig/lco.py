@@ -72,14 +72,18 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    ``f_min`` and ``f_max`` (on block means of r samples, r dt <= 1/(4 f_max)), refined by
    parabolic interpolation of log PSD, strongest first.
    Two peaks are commensurate when f2/f1 is within ``ratio_tolerance_bins`` bins of a ratio
-   p/q with q <= ``max_ratio_denominator``; a peak is a line when its half-power width is at
-   most ``line_width_bins`` bins (a Hann line is 1.44 bins wide; the resonance of a
-   well-damped mode driven by turbulence is broader).  The largest-Lyapunov-like exponent lambda is
+   p/q with q <= ``max_ratio_denominator``; a peak is a line when its half-power width in
+   a Welch PSD of ``width_segment`` s segments (averaged, so random periodogram spikes do
+   not count) is at most ``line_width_bins`` bins (:func:`line_widths`; a Hann line is 1.44
+   bins wide, the turbulence-driven resonance of a damped mode broader); the two lines of a
+   quasi-periodic motion must also lie ``qp_separation_bins`` bins apart (a randomly
+   modulated resonance shows close pairs).  The largest-Lyapunov-like exponent lambda is
    estimated by Rosenstein's method (delay embedding of y, dimension ``embed_dim``, delay a
    quarter period, nearest neighbours outside one period, slope of the mean log distance
    from 0.5 to ``lyapunov_horizon`` cycles).  "chaotic" when lambda / f1 >=
    ``lyapunov_min`` per cycle; otherwise "quasi_periodic" when two strong incommensurate
-   lines exist; otherwise "unknown".  A stable model shaken by turbulence is not
+   lines exist; otherwise "unknown".  These classes also need the amplitude above
+   ``lco_snr_min`` sigma_n.  A stable model shaken by turbulence is not
    self-sustained: its amplitude stays at the background level, below the floor, so it
    never reaches 5 or 6.
    An established limit_cycle, quasi_periodic or chaotic class is held over up to
@@ -157,7 +161,9 @@ class LcoThresholds:
     spectrum_window: float = 60.0       # [s] Welch input
     spectrum_segment: float = 40.0      # [s] Welch segment (bin width 1/segment)
     ratio_tolerance_bins: float = 0.25  # [bins] peak-frequency uncertainty in the ratio test
-    line_width_bins: float = 3.0        # [bins] half-power width of a spectral line (QP needs two)
+    line_width_bins: float = 2.5        # [bins] half-power width of a spectral line (QP needs two) ...
+    width_segment: float = 15.0         # [s] ... in a Welch PSD of this segment length
+    qp_separation_bins: float = 4.0     # [bins of that PSD] least spacing of the two QP lines
     f_min: float = 0.3                  # [Hz] peak search band
     f_max: float = 20.0                 # [Hz]
     peak_rel_power: float = 0.02        # [1] peaks above this fraction of the strongest
@@ -165,7 +171,7 @@ class LcoThresholds:
     max_ratio_denominator: int = 4      # q of the commensurability test
     lyapunov_window: float = 60.0       # [s] data for the Lyapunov-like estimate
     lyapunov_horizon: float = 6.0       # [cycles] divergence followed over
-    lyapunov_min: float = 0.05          # [1/cycle] lambda / f1 at or above this is chaotic
+    lyapunov_min: float = 0.07          # [1/cycle] lambda / f1 at or above this is chaotic
     embed_dim: int = 4                  # delay-embedding dimension
     poincare_cycles: int = 64           # cycles kept for the Poincare section
     quiet_seconds: float = 2.0          # [s] report interval without cycles
@@ -384,6 +390,28 @@ def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max
     if with_widths:
         return np.array(fr), np.array(pw), df, np.array(wd)
     return np.array(fr), np.array(pw), df
+
+
+def line_widths(y: np.ndarray, dt: float, segment: float, freqs) -> np.ndarray:
+    """Half-power widths (in bins of a Welch PSD with ``segment`` s Hann segments, 50 %
+    overlap) of the peaks nearest ``freqs``: about 1.44 for a spectral line, more for the
+    resonance of a damped mode excited by broadband turbulence.  Averaging several
+    segments keeps the random spikes of a single periodogram from looking like lines."""
+    y = np.asarray(y, dtype=float)
+    nper = int(min(y.size, round(segment / dt)))
+    out = np.full(len(freqs), np.inf)
+    if nper < 16:
+        return out
+    f, p = signal.welch(y, fs=1.0 / dt, window="hann", nperseg=nper, noverlap=nper // 2, detrend="constant")
+    df = f[1] - f[0]
+    for j, fr in enumerate(freqs):
+        i = int(round(fr / df))
+        if not 1 <= i < f.size - 1:
+            continue
+        lo, hi = max(1, i - 1), min(f.size - 2, i + 1)
+        i = lo + int(np.argmax(p[lo:hi + 1]))
+        out[j] = _half_power_width(p, i)
+    return out
 
 
 def _half_power_width(p: np.ndarray, i: int) -> float:
@@ -900,7 +928,8 @@ class LcoDetector:
                 self._sustain += 1
                 steady_rms = self._rms_steady()
                 tent = self._sustained(freqs)
-                if self._sustain >= th.sustain_cycles and steady_rms[0]:
+                lco_floor = max(floor, th.lco_snr_min * self._sigma)
+                if self._sustain >= th.sustain_cycles and steady_rms[0] and amp_ref >= lco_floor:
                     cls, reason, freqs, lyap = tent
                 else:
                     cls = "unknown"
@@ -941,8 +970,9 @@ class LcoDetector:
         r = max(1, int(1.0 / (4.0 * th.f_max * self.dt)))
         m = (y.size // r) * r
         z = y[y.size - m:].reshape(-1, r).mean(axis=1)
-        return spectral_peaks(z, r * self.dt, th.spectrum_segment, th.f_min, th.f_max, th.peak_rel_power,
-                              th.max_peaks, with_widths=True)
+        f, pw, df = spectral_peaks(z, r * self.dt, th.spectrum_segment, th.f_min, th.f_max, th.peak_rel_power,
+                                   th.max_peaks)
+        return f, pw, df, line_widths(z, r * self.dt, th.width_segment, f)
 
     def _steady_trend(self, p: int, K: int, tol: float, g_long: float | None = None):
         """Equivalence test of step 5: the envelope trend is shown to be small.
@@ -1000,9 +1030,10 @@ class LcoDetector:
         lyap = lyapunov_rosenstein(y, self.dt, f[0], th.embed_dim, th.lyapunov_horizon)
         per_cycle = lyap / f[0] if math.isfinite(lyap) else math.nan
         incomm = []
-        sharp = wd <= th.line_width_bins * df
+        sharp = wd <= th.line_width_bins
+        sep = th.qp_separation_bins / th.width_segment
         for j in range(1, f.size):
-            if sharp[0] and sharp[j] and \
+            if sharp[0] and sharp[j] and abs(f[j] - f[0]) >= sep and \
                     commensurate(f[0], f[j], th.ratio_tolerance_bins * df, th.max_ratio_denominator) is None:
                 incomm.append(f[j])
         if math.isfinite(per_cycle) and per_cycle >= th.lyapunov_min:
