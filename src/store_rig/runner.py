@@ -524,7 +524,7 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
         monitor = _make_monitor(plan)
         from .nodes.common import make_executor
 
-        ex = make_executor()
+        ex = make_executor(plan.deterministic)
         for n in nodes + [monitor]:
             ex.add_node(n)
         print(format_table((s.name, os.getpid(), "running") for s in plan.nodes), file=out)

@@ -428,16 +428,21 @@ def _fmt(v) -> str:
 _SLEEP_BELOW = 0.002
 
 
-def make_executor(context=None):
-    """The executor of a node process: rclpy's EventsExecutor (it hands callbacks over
-    without rebuilding a wait set each turn: about 0.8 ms of CPU per block for the three
-    nodes against 2 ms with the SingleThreadedExecutor), or the SingleThreadedExecutor if
-    STORE_RIG_EXECUTOR=single or the EventsExecutor is not available.  Both are driven by
-    :func:`spin`'s ``spin_once`` loop, which also makes SIGINT/SIGTERM work for either."""
+def make_executor(deterministic: bool = True, context=None):
+    """The executor of a node process.
+
+    Sim time (throughput): rclpy's EventsExecutor, which hands callbacks over without
+    rebuilding a wait set each turn (about 0.8 ms of CPU per block for the three nodes,
+    against 2 ms with the SingleThreadedExecutor).  Real time (timing): the
+    SingleThreadedExecutor — the EventsExecutor's own thread competes for the GIL, which
+    delayed the paced publish calls by milliseconds.  STORE_RIG_EXECUTOR=single or =events
+    forces one.  Both are driven by :func:`spin`'s ``spin_once`` loop, which also makes
+    SIGINT/SIGTERM work for either."""
     import os
 
     kw = {} if context is None else {"context": context}
-    if os.environ.get("STORE_RIG_EXECUTOR", "events") != "single":
+    choice = os.environ.get("STORE_RIG_EXECUTOR") or ("events" if deterministic else "single")
+    if choice == "events":
         try:
             from rclpy.experimental import EventsExecutor
 
@@ -469,7 +474,7 @@ def spin(nodes, executor=None) -> int:
     :meth:`RigNode.poll` (a deadline-driven node is woken on time; callbacks run between).
     Returns the largest ``exit_code`` of the nodes.
     """
-    executor = executor or make_executor()
+    executor = executor or make_executor(all(getattr(n, "deterministic", True) for n in nodes))
     for n in nodes:
         executor.add_node(n)
     try:

@@ -265,8 +265,13 @@ class GustGeneratorNode(RigNode):
         gc.freeze()
         if self.rt_priority > 0:
             try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(self.rt_priority)))
-                self.get_logger().info(f"pacing with SCHED_FIFO priority {self.rt_priority}")
+                # every thread of the process (the middleware's too: a publish may wait on a
+                # lock one of them holds, and at normal priority that thread can be preempted)
+                param = os.sched_param(int(self.rt_priority))
+                tids = [int(t) for t in os.listdir("/proc/self/task")] if os.path.isdir("/proc/self/task") else [0]
+                for tid in tids:
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+                self.get_logger().info(f"pacing with SCHED_FIFO priority {self.rt_priority} ({len(tids)} threads)")
             except (PermissionError, OSError, AttributeError) as exc:
                 self.get_logger().warn(f"realtime_priority {self.rt_priority} not granted ({exc}); "
                                        "pacing with normal scheduling")
