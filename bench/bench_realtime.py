@@ -25,6 +25,7 @@ import argparse
 import csv
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -163,6 +164,10 @@ def main() -> int:
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
+    if ok:
+        shutil.rmtree(tmp, ignore_errors=True)
+    else:
+        print(f"per-block timing and node logs kept in {tmp}")
     return 0 if ok else 1
 
 
