@@ -518,7 +518,7 @@ def test_demo_one_screen(ros_env, tmp_path):
         pytest.skip("recorder node not installed")
     bag = tmp_path / "demo_bag"
     p = subprocess.run([sys.executable, "-m", "store_rig.cli", "demo", "--duration", "3", "--bag", str(bag),
-                        "--no-progress"], env=ros_env, capture_output=True, text=True, timeout=300)
+                        "--no-progress", "--lift-only"], env=ros_env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     out = p.stdout
     for topic in STREAMS:

@@ -24,6 +24,8 @@ from typing import Callable
 
 import numpy as np
 
+from .. import demo_steps
+
 DEFAULT_RUN = "config/runs/identification_lift.yaml"
 
 
@@ -42,6 +44,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--bag", metavar="DIR", help="bag folder (default: bags/<name>_<time>)")
     p.add_argument("--composed", action="store_true", help="run the nodes in one process")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--lift-only", action="store_true",
+                   help="stop after the lift run's screen (skip the moment, sweep and flutter runs, the analyses, "
+                        "the diagnosis and the HTML report)")
+    p.add_argument("--report-dir", metavar="DIR", help="HTML report folder (default: reports/demo_<time>)")
     p.set_defaults(func=run)
 
 
@@ -167,11 +173,24 @@ STEPS: list[Step] = [
     Step("run", "record a sim-time run of the identification case", step_run),
     Step("read", "read the bag back", step_read),
     Step("report", "one screen: topics, counts, rates, RMS, gust amplitude, bag", step_report),
+    Step("runs", "record the moment run, the C(k) sweep and the flutter run", demo_steps.step_runs),
+    Step("analyze", "identification and LCO detection over every bag (the nodes' code)", demo_steps.step_analyze),
+    Step("identification", "identified coefficients beside the configured truth and the seed", demo_steps.step_identification_table),
+    Step("lco", "LCO onset, amplitude, frequency; flutter speed predicted and found", demo_steps.step_lco_summary),
+    Step("diagnose", "diagnosis of a recording with a concealed effect", demo_steps.step_diagnose),
+    Step("html", "HTML report with figures", demo_steps.step_html),
 ]
+LIFT_ONLY = ("run", "read", "report")
 
 
 def run(args) -> int:
+    from datetime import datetime
+
     ctx: dict = {"args": args}
+    root = Path(_repo_file(DEFAULT_RUN)).resolve().parents[2]
+    ctx["report_dir"] = args.report_dir or str(root / "reports" / f"demo_{datetime.now().strftime('%Y%m%d-%H%M%S')}")
     for step in STEPS:
+        if args.lift_only and step.name not in LIFT_ONLY:
+            continue
         step.fn(ctx)
     return 0
