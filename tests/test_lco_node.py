@@ -1,0 +1,200 @@
+"""The ``lco_detector`` and ``campaign`` nodes as real processes in a sim-time lockstep run.
+
+``store-rig launch`` starts the suite and the recorder; the nodes under test are started
+here as extra processes (the lco_detector as a lockstep participant).  The recorded bag is
+read back by the project's independent replay (``store_rig.ident.replay.analyze_bag``,
+which reads the MCAP and runs the detector over the recorded sensor stream): every
+/lco/status published live must be reproduced exactly, and equal the detector run over
+the offline chain (``store_rig.pipeline.simulate_run``) of the same configuration.
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import CONFIG
+
+DOMAIN_IDS = range(120, 140)
+_LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
+
+
+@pytest.fixture
+def lco_env(tmp_path):
+    end = time.monotonic() + 600
+    fh = None
+    while fh is None:
+        for did in DOMAIN_IDS:
+            f = open(_LOCK_DIR / f"store_rig_lco_domain_{did}.lock", "w")
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.close()
+                continue
+            fh = f
+            break
+        else:
+            if time.monotonic() > end:
+                pytest.fail("no free ROS_DOMAIN_ID in 120-139")
+            time.sleep(0.5)
+    log_dir = tmp_path / "ros_log"
+    log_dir.mkdir()
+    env = dict(os.environ)
+    env.update({"ROS_DOMAIN_ID": str(did), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "ROS_LOG_DIR": str(log_dir), "PYTHONUNBUFFERED": "1", "OPENBLAS_NUM_THREADS": "1"})
+    try:
+        yield env
+    finally:
+        fcntl.flock(fh, fcntl.LOCK_UN)
+        fh.close()
+
+
+def _start(module: str, params: Path, log: Path, env: dict, ready: str) -> subprocess.Popen:
+    out = open(log, "wb")
+    p = subprocess.Popen([sys.executable, "-m", module, "--ros-args", "--params-file", str(params)], env=env,
+                         stdout=out, stderr=subprocess.STDOUT)
+    end = time.monotonic() + 90
+    while time.monotonic() < end:
+        if ready in log.read_text(errors="replace"):
+            return p
+        if p.poll() is not None:
+            pytest.fail(f"{module} exited with {p.returncode}:\n{log.read_text(errors='replace')}")
+        time.sleep(0.2)
+    p.kill()
+    pytest.fail(f"{module} did not start:\n{log.read_text(errors='replace')}")
+
+
+def _stop(p: subprocess.Popen | None) -> None:
+    if p is None or p.poll() is not None:
+        return
+    p.send_signal(signal.SIGINT)
+    try:
+        p.wait(30)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait(10)
+
+
+def _run_file(tmp_path: Path, duration: float, stops: float = 0.0, schedule=True) -> Path:
+    base = yaml.safe_load((CONFIG / "runs/flutter_ramp_theta10.yaml").read_text())
+    base["rig"] = str(CONFIG / "rig_flutter.yaml")
+    base["run"]["duration"] = duration
+    base["run"]["name"] = "lco_node_test"
+    if not schedule:
+        base["run"]["airspeed_schedule"] = []
+    base["overrides"] = {"rig": {"extra_physics": {"amplitude_stops_deg": stops}}}
+    path = tmp_path / "run.yaml"
+    path.write_text(yaml.safe_dump(base, sort_keys=False))
+    return path
+
+
+def _launch(run_file, bag, tmp_path, env, participants):
+    extra = sum((["--participant", p] for p in participants), [])
+    return subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), *extra, "--bag", str(bag),
+                           "--run-dir", str(tmp_path / "rundir"), "--no-progress"],
+                          env=env, capture_output=True, text=True, timeout=900)
+
+
+def test_live_status_equals_replay_and_offline_chain(tmp_path, lco_env):
+    from store_rig import runner
+    from store_rig.config import load_run
+    from store_rig.ident.replay import analyze_bag
+    from store_rig.lco import detect_record
+    from store_rig.pipeline import simulate_run
+
+    # a 40 s stretch of the theta0 = 10 deg configuration above its flutter speed: growth
+    run_file = _run_file(tmp_path, 40.0, schedule=False)
+    doc = yaml.safe_load(run_file.read_text())
+    doc["run"]["airspeed"] = 28.5
+    run_file.write_text(yaml.safe_dump(doc, sort_keys=False))
+    params = tmp_path / "lco.yaml"
+    params.write_text(yaml.safe_dump({"/lco_detector": {"ros__parameters": {
+        "run_config": str(run_file), "use_sim_time": True}}}))
+    own = "lco_detector" not in runner.SUITE
+    node = None
+    bag = tmp_path / "bag"
+    try:
+        if own:
+            node = _start("store_rig.nodes.lco_detector", params, tmp_path / "lco.log", lco_env, "classifying rvdt_pitch")
+        r = _launch(run_file, bag, tmp_path, lco_env, ["/lco_detector"] if own else [])
+        assert r.returncode == 0, r.stdout + r.stderr
+    finally:
+        _stop(node)
+    a = analyze_bag(bag)
+    c = a.lco_comparison
+    assert c is not None and c["messages_live"] >= 40, c
+    assert c["equal"] and c["max_rel_diff"] == 0.0, json.dumps(c["mismatches"][:3], default=str)
+    live = a.live_lco
+    assert {m.label for m in live} >= {"growing"}
+    # the offline chain of the same configuration gives the same reports
+    sim = simulate_run(load_run(str(run_file)))
+    off = detect_record(sim["sensors"]["rvdt_pitch"], sim["rig"].dt, airspeed=28.5)
+    assert len(off) == len(live)
+    for m, rep in zip(live, off):
+        assert m.label == rep.classification
+        assert m.amplitude_peak == rep.amplitude_peak or (math.isnan(m.amplitude_peak) and math.isnan(rep.amplitude_peak))
+        assert list(m.frequencies) == list(rep.frequencies)
+        assert (m.header[0] if isinstance(m.header, tuple) else 0) >= 0
+    # the status carries the channel and a Poincare section of the cycle maxima
+    assert all(m.channel == "rvdt_pitch" for m in live)
+    assert len(live[-1].poincare_x) == len(live[-1].poincare_y) >= 20
+
+
+def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
+    from store_rig import runner
+    from store_rig.ident.replay import analyze_bag
+
+    run_file = _run_file(tmp_path, 260.0, stops=10.0, schedule=False)
+    doc = yaml.safe_load(run_file.read_text())
+    doc["run"]["airspeed"] = 26.0
+    run_file.write_text(yaml.safe_dump(doc, sort_keys=False))
+    summary = tmp_path / "campaign.json"
+    settings = {"mode": "ramp", "u_start": 26.0, "u_max": 31.0, "rate": 0.05, "start_hold": 10.0,
+                "backoff_to": 20.0, "backoff_rate": 2.0, "recover_hold": 20.0}
+    params = tmp_path / "nodes.yaml"
+    params.write_text(yaml.safe_dump({
+        "/lco_detector": {"ros__parameters": {"run_config": str(run_file), "use_sim_time": True}},
+        "/campaign": {"ros__parameters": {"run_config": str(run_file), "use_sim_time": True,
+                                          "settings": yaml.safe_dump(settings), "summary_file": str(summary)}}}))
+    det = camp = None
+    bag = tmp_path / "bag"
+    try:
+        if "lco_detector" not in runner.SUITE:
+            det = _start("store_rig.nodes.lco_detector", params, tmp_path / "lco.log", lco_env, "classifying")
+        camp = _start("store_rig.nodes.campaign", params, tmp_path / "camp.log", lco_env, "campaign ramp")
+        r = _launch(run_file, bag, tmp_path, lco_env, ["/lco_detector"] if det is not None else [])
+        assert r.returncode == 0, r.stdout + r.stderr
+        end = time.monotonic() + 30
+        while camp.poll() is None and time.monotonic() < end:
+            time.sleep(0.2)
+    finally:
+        _stop(det)
+        _stop(camp)
+    log = (tmp_path / "camp.log").read_text(errors="replace")
+    doc = json.loads(summary.read_text())
+    states = [e["state"] for e in doc["events"]]
+    assert states == ["start_hold", "climb", "backoff", "recover", "done"], log
+    assert doc["alarm"]["classification"] in ("growing", "limit_cycle", "diverged")
+    u_alarm = doc["u_alarm"]
+    assert 26.0 <= u_alarm < 31.0
+    # the bag holds the commands and the tunnel's response to them (read with mcap_ros2)
+    from store_rig.bag.reader import BagReader
+
+    rd = BagReader(bag)
+    cmds = [(m.msg.target, m.msg.rate) for m in rd.messages(["/store_plant/airspeed_command"], decode=True)]
+    assert cmds == [(26.0, 0.05), (31.0, 0.05), (20.0, 2.0)]
+    cond = [m.msg for m in rd.messages(["/store_plant/conditions"], decode=True)]
+    assert any(c.airspeed_target == 20.0 and c.airspeed_rate == 2.0 for c in cond)
+    assert cond[-1].airspeed == pytest.approx(20.0)
+    a = analyze_bag(bag)
+    assert a.lco_comparison["equal"]
