@@ -110,6 +110,22 @@ def _lco_events(a) -> list:
     return (doc.get("lco") or {}).get("events") or []
 
 
+def schedule_airspeed(cfg: dict, t) -> np.ndarray:
+    """Tunnel airspeed (m/s) at times ``t`` (s) from the run's configured schedule.
+
+    The recorded run conditions mark where a ramp starts and ends, not every sample of it,
+    so ramp speeds are read off the same :class:`~store_rig.airspeed.AirspeedSchedule` the
+    plant ran (the bag carries the run configuration).
+    """
+    from .airspeed import AirspeedSchedule
+
+    dt = 1.0 / cfg["run"]["sample_rate"]
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    n = int(np.ceil(max(float(t.max()), 0.0) / dt)) + 2
+    u = AirspeedSchedule(cfg["run"]["airspeed"], dt, cfg["run"]["airspeed_schedule"]).block(n)
+    return u[np.clip(np.round(t / dt).astype(int), 0, n - 1)]
+
+
 def step_lco_summary(ctx: dict, out=print) -> None:
     from . import flutter
     from .params import rig_params
@@ -119,6 +135,9 @@ def step_lco_summary(ctx: dict, out=print) -> None:
     events = _lco_events(a)
     onset = next((e for e in events if e["class"] in ("growing", "limit_cycle", "diverged")), None)
     lco = next((e for e in events if e["class"] == "limit_cycle"), None)
+    for e in (onset, lco):
+        if e is not None:
+            e["airspeed"] = float(schedule_airspeed(a.cfg, e["t"])[0])
     rp = rig_params(a.cfg)
     try:
         sweep = flutter.eigen_sweep(rp, np.arange(15.0, 45.0, 0.25))
@@ -231,12 +250,12 @@ def _lco_figure(a, summary: dict):
     classes = ["unknown", "decaying", "growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged"]
     t = np.array([r.t for r in a.lco_reports])
     c = np.array([classes.index(r.classification) for r in a.lco_reports])
-    u = np.array([r.airspeed for r in a.lco_reports], dtype=float)
+    u = schedule_airspeed(a.cfg, t) if len(t) else np.zeros(0)
     fig, ax = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     ax[0].scatter(t, c, s=6, c=c, cmap="viridis")
     ax[0].set_yticks(range(len(classes)), classes)
     ax[0].grid(alpha=0.3)
-    ax[1].plot(t, u, "k-", lw=1, label="airspeed")
+    ax[1].plot(t, u, "k-", lw=1, label="airspeed (run schedule)")
     onset = summary.get("onset")
     if onset:
         ax[1].axhline(onset["airspeed"], color="r", ls="--", label=f"found: {onset['class']} at {onset['airspeed']:.2f} m/s")
