@@ -107,8 +107,12 @@ class Generated:
 
 # -- configurations ------------------------------------------------------------------------------
 
-def model_yaml(run: str, duration: float | None = None, aero_model: str = "unsteady", seed: int = 11) -> dict:
-    """The nominal run configuration of a run type, as a YAML-ready mapping (rig by path)."""
+def model_yaml(run: str, duration: float | None = None, aero_model: str = "unsteady", seed: int = 11,
+               gust_program: str = "diagnostic") -> dict:
+    """The nominal run configuration of a run type, as a YAML-ready mapping (rig by path).
+
+    ``gust_program``: "diagnostic" (stepped frequencies, 50 % amplitude wander) or
+    "identification" (the run file's own single-frequency gust, 20 s)."""
     b = BASE_RUNS[run]
     path = os.path.join(CONFIG_DIR, b["file"])
     if run == "coupled":
@@ -126,10 +130,15 @@ def model_yaml(run: str, duration: float | None = None, aero_model: str = "unste
         key = "f_h" if run == "plunge" else "f_phi"
         fn = yaml.safe_load(open(rig))["published"]["structure"][key]
         gust = dict(raw["gust"])
-    gust.update({"wander_amplitude": 0.5, "wander_time": 1.0,
-                 "sweep": [{"frequency": round(fn * r, 4), "duration": b["step"]} for r in b["ratios"]]})
-    gust["frequency"] = round(fn, 4)
-    runsec["duration"] = float(duration or b["step"] * len(b["ratios"]))
+    if gust_program == "identification":
+        if run == "coupled":
+            gust["frequency"] = round(fn, 4)
+        runsec["duration"] = float(duration or 20.0)
+    else:
+        gust.update({"wander_amplitude": 0.5, "wander_time": 1.0,
+                     "sweep": [{"frequency": round(fn * r, 4), "duration": b["step"]} for r in b["ratios"]]})
+        gust["frequency"] = round(fn, 4)
+        runsec["duration"] = float(duration or b["step"] * len(b["ratios"]))
     runsec["seed"] = int(seed)
     runsec["aero_model"] = aero_model
     return {"rig": rig, "run": runsec, "gust": gust}
@@ -308,7 +317,8 @@ def _sensors(cfg: dict, rows: np.ndarray, ag_probe: np.ndarray, u: np.ndarray, d
 def generate(case: Case, workdir: str) -> Generated:
     """Make the recording of ``case``; the nominal model YAML goes to ``workdir``."""
     nominal_doc = model_yaml(case.run, case.opts.get("duration"),
-                             "quasi_steady" if case.effect == "aero_lag_state" else "unsteady", case.seed)
+                             "quasi_steady" if case.effect == "aero_lag_state" else "unsteady", case.seed,
+                             case.opts.get("gust", "diagnostic"))
     model_path = os.path.join(workdir, f"{case.name}.model.yaml")
     nominal = load_yaml_config(nominal_doc, model_path)
     dt = 1.0 / nominal["run"]["sample_rate"]
@@ -394,7 +404,7 @@ FULL = [
     _c("coupled_plunge_friction", "coupled", "plunge_coulomb_friction", "plunge", 1.5e-5, "dop853", 63),
     _c("coupled_pitch_cubic", "coupled", "pitch_cubic_stiffness", "pitch", 34.0, "dop853", 64),
     _c("coupled_rvdt_gain", "coupled", "sensor_gain", "sensor:rvdt_pitch", 0.02, "rk4", 65),
-    _c("coupled_damping", "coupled", "damping_error", "plunge", 0.006, "rk4", 66),
+    _c("coupled_damping", "coupled", "damping_error", "pitch", 0.08, "rk4", 66),
 ]
 
 REDUCED = ["pitch_friction", "pitch_control", "plunge_gust_harmonic", "plunge_vibration", "pitch_accel_delay"]
@@ -462,3 +472,13 @@ def write_case(c: Case, folder: str) -> tuple[str, str, Generated]:
     bag = os.path.join(folder, c.name)
     write_recording(bag, gen.recording, run_name=f"suite:{c.run}", overwrite=True)
     return bag, os.path.join(folder, f"{c.name}.model.yaml"), gen
+
+
+def variant(c: Case, seed: int | None = None, **opts) -> Case:
+    """The same case with another seed and/or generation options (e.g. gust="identification")."""
+    o = dict(c.options)
+    o.update(opts)
+    suffix = "" if seed is None else f"_s{seed}"
+    suffix += "".join(f"_{k}-{v}" for k, v in sorted(opts.items()))
+    return Case(c.name + suffix, c.run, c.effect, c.equation, c.value, c.integrator,
+                c.seed if seed is None else seed, tuple(sorted(o.items())))
