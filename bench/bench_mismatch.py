@@ -69,7 +69,7 @@ def sindy_key(named: str) -> str:
 def one(c: SU.Case, wd: str, baseline: bool = True) -> dict:
     t0 = time.time()
     gen = SU.generate(c, wd)
-    cfg = load_run(os.path.join(wd, f"{c.name}.model.yaml"))
+    cfg = load_run(gen.model_path)
     d = diagnose(gen.recording, cfg)
     s = SU.score(gen, d)
     s["time_s"] = time.time() - t0

@@ -128,7 +128,7 @@ def test_imported_csv_is_diagnosed(tmp_path):
     path = _write(tmp_path / "daq.csv", ["t", "phi", "phi_ddot", "alpha_g", "temperature"],
                   ([f"{a:.9f}", f"{b:.17g}", f"{c:.17g}", f"{d:.17g}", "21.5"] for a, b, c, d in rows))
     import_csv(path, str(tmp_path / "bag"), RIG, 25.7, 0.0, "pitch")
-    d = diagnose(read_recording(str(tmp_path / "bag")), load_run(str(tmp_path / "pitch_friction.model.yaml")))
+    d = diagnose(read_recording(str(tmp_path / "bag")), load_run(gen.model_path))
     assert d.findings and d.findings[0].effect.name == "pitch_coulomb_friction", d.verdict
     v, e, _ = d.findings[0].parameters["friction_torque"]
     assert abs(v - gen.truth["value"]) < 0.25 * gen.truth["value"]

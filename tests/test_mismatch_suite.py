@@ -37,6 +37,9 @@ def _check_blind(bag: str, model: str, gen) -> None:
     assert all(v in (0.0, 2.0e-3, 50.0) for v in cfg["rig"]["extra_physics"].values())
     assert all(cfg["sensors"][c]["gain"] == 1.0 and cfg["sensors"][c]["delay"] == 0.0 for c in cfg["sensors"])
     assert gen.case.effect in (None, "out_of_library") or gen.truth["value"] != 0.0
+    # not even the file names say which case it is
+    for path in (bag, model):
+        assert gen.case.name not in path and (gen.case.effect or "none") not in path
 
 
 @pytest.mark.parametrize("name", REDUCED)

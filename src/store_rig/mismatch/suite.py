@@ -103,6 +103,14 @@ class Generated:
     model_yaml: dict             # the same as the YAML text the tool is given
     truth: dict                  # {"effect", "equation", "parameter", "value", ...}
     concealment: dict            # channel -> {"contribution_rms", "noise_std", "signal_rms", "ratio"}
+    model_path: str = ""         # the nominal model file written for the tool
+
+
+def blind_name(c: "Case") -> str:
+    """A file name for a case's recording and model that says nothing about the effect."""
+    import hashlib
+
+    return "rec_" + hashlib.sha1(f"{c.name}/{c.seed}".encode()).hexdigest()[:10]
 
 
 # -- configurations ------------------------------------------------------------------------------
@@ -319,7 +327,7 @@ def generate(case: Case, workdir: str) -> Generated:
     nominal_doc = model_yaml(case.run, case.opts.get("duration"),
                              "quasi_steady" if case.effect == "aero_lag_state" else "unsteady", case.seed,
                              case.opts.get("gust", "diagnostic"))
-    model_path = os.path.join(workdir, f"{case.name}.model.yaml")
+    model_path = os.path.join(workdir, f"{blind_name(case)}.model.yaml")
     nominal = load_yaml_config(nominal_doc, model_path)
     dt = 1.0 / nominal["run"]["sample_rate"]
     n = int(round(nominal["run"]["duration"] / dt))
@@ -351,7 +359,7 @@ def generate(case: Case, workdir: str) -> Generated:
     cond = {"airspeed": float(truth["run"]["airspeed"]), "theta0": math.radians(truth["run"]["theta0_deg"]),
             "dof_mode": truth["run"]["dof_mode"]}
     noise = {c: truth["sensors"][c]["noise_std"] for c in CHANNELS}
-    rec = Recording(dt, meas, cond, noise, source=f"suite case {case.name}")
+    rec = Recording(dt, meas, cond, noise, source=f"suite recording {blind_name(case)}")
     tr = {"effect": case.effect or "none", "equation": case.equation, "parameter": case.primary,
           "value": case.value, "integrator": case.integrator}
     if case.effect == "turbulence":
@@ -362,7 +370,7 @@ def generate(case: Case, workdir: str) -> Generated:
         tr["f_ref"] = f_ref
         tr["value_ensemble"] = case.value
         tr["value"] = realized_psd(ag_m - ag_p, dt, 0.6 * f_ref, 1.6 * f_ref)
-    return Generated(case, rec, nominal, nominal_doc, tr, conceal)
+    return Generated(case, rec, nominal, nominal_doc, tr, conceal, model_path)
 
 
 # -- the suites ------------------------------------------------------------------------------------
@@ -456,7 +464,7 @@ def run_case(c: Case, workdir: str, progress: bool = False) -> tuple[Generated, 
     from .diagnose import diagnose
 
     gen = generate(c, workdir)
-    cfg = load_run(os.path.join(workdir, f"{c.name}.model.yaml"))
+    cfg = load_run(gen.model_path)
     d = diagnose(gen.recording, cfg, progress=progress)
     return gen, d, score(gen, d)
 
@@ -469,9 +477,9 @@ def write_case(c: Case, folder: str) -> tuple[str, str, Generated]:
 
     os.makedirs(folder, exist_ok=True)
     gen = generate(c, folder)
-    bag = os.path.join(folder, c.name)
+    bag = os.path.join(folder, blind_name(c))
     write_recording(bag, gen.recording, run_name=f"suite:{c.run}", overwrite=True)
-    return bag, os.path.join(folder, f"{c.name}.model.yaml"), gen
+    return bag, gen.model_path, gen
 
 
 def variant(c: Case, seed: int | None = None, **opts) -> Case:
