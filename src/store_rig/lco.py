@@ -27,9 +27,13 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    ``noise_seconds`` (the second difference of white noise has variance 6 sigma^2; that of
    a smooth oscillation A (2 pi f dt)^2 is negligible at 800 Hz), updated once per second of
    data.  An oscillation is "above the noise floor" when A >= floor with
-   floor = max(amplitude_floor, snr_min * sigma_n, background_factor * background), where
-   background is the rms of y over the cycles the detector last judged stationary and not
-   oscillating on its own (turbulence response of a stable model; see 6).
+   floor = max(amplitude_floor, snr_min * sigma_n, background_factor * sqrt(2) * background),
+   where background is the median rms of y over the cycles learnt, within the last
+   ``background_seconds``, as the turbulence response of the stable model: cycles with no
+   significant trend that are below the floor, or that are above it while the rms of y in
+   the quarters of ``sustain_window`` varies (no steady attractor, see 6).  It counts once
+   ``background_min_seconds`` of such cycles exist.  (A Rayleigh-distributed random
+   envelope exceeds 4 sqrt(2) times the median cycle rms with probability ~1e-5.)
 3. Divergence (checked on every sample, not only per cycle): a non-finite sample, a
    deviation max(|y|, |x - x_ref|) >= stop_fraction * stop_amplitude (the model reaches its
    amplitude stops; x_ref a first-order low-pass of x at ``stop_reference_hz``, the slowly
@@ -50,13 +54,12 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    interval lies below zero and g <= -growth_rate_min.
 5. Limit cycle.  With no significant trend, the amplitudes are tested for periodicity:
    for p = 1 .. max_period_multiple, the cycles of each residue class modulo p over the
-   last p K cycles must all lie within +-tol of their mean (K = ``steady_cycles`` when the
-   detector saw significant growth within the last 3 N cycles or holds a limit cycle, else
-   ``steady_cycles_entry``: a slowly decaying lightly damped mode is steady over a few
-   cycles too)
-   (tol = steady_tolerance widened to 2 sigma_n / A for small A, at most doubled), and so
-   must the periods.  p = 1 is the
-   single-harmonic LCO, p > 1 the LCO whose Poincare section has p clusters (seed Fig. 13).
+   last p K cycles must all lie within +-tol of their mean, and so must the periods
+   (tol = steady_tolerance, widened to 2 sigma_n / A for small A but at most doubled;
+   K = ``steady_cycles`` when the detector saw significant growth within the last 3 N
+   cycles or holds a limit cycle, else ``steady_cycles_entry``: a slowly decaying, lightly
+   damped mode is steady over a few cycles too).  p = 1 is the single-harmonic LCO, p > 1
+   the LCO whose Poincare section has p clusters (seed Fig. 13).
    Not rejecting growth is not enough: an equivalence test (two one-sided tests) must show
    the trend small, i.e. the ``steady_confidence`` interval of the slope of the log
    p-cycle mean amplitudes lies within +-min(tol / D, steady_rate_max) (D the duration of
@@ -83,9 +86,12 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    from 0.5 to ``lyapunov_horizon`` cycles).  "chaotic" when lambda / f1 >=
    ``lyapunov_min`` per cycle; otherwise "quasi_periodic" when two strong incommensurate
    lines exist; otherwise "unknown".  These classes also need the amplitude above
-   ``lco_snr_min`` sigma_n.  A stable model shaken by turbulence is not
-   self-sustained: its amplitude stays at the background level, below the floor, so it
-   never reaches 5 or 6.
+   ``lco_snr_min`` sigma_n, ``sustain_cycles`` consecutive cycles in this step and a steady
+   rms over the four quarters of ``sustain_window`` (within 1 + ``sustain_tolerance``).
+   The turbulence response of a stable model is rejected by the learnt background (2),
+   the rms test, the line-width test and the Lyapunov threshold; close to the flutter speed,
+   where its envelope correlation time (1 / modal decay rate) exceeds the windows, these
+   tests lose their power (see bench/results/lco.md).
    An established limit_cycle, quasi_periodic or chaotic class is held over up to
    ``release_cycles`` cycles that confirm nothing else (turbulence jitter of an LCO).
 7. Quiet: when no cycle completes within max(``quiet_seconds``, 3 T) a report is still
@@ -154,7 +160,7 @@ class LcoThresholds:
     steady_rate_max: float = 0.05       # [1/s] largest trend bound of the equivalence test
     release_cycles: int = 3             # cycles an LCO/QP/chaotic class is held while unconfirmed
     max_period_multiple: int = 4        # largest p of a period-p limit cycle
-    stop_amplitude: float = math.radians(10.0)  # [unit] amplitude stops about the equilibrium
+    stop_amplitude: float = math.radians(10.0)  # [unit] amplitude stops about the equilibrium (inf: none)
     stop_fraction: float = 0.95         # [1] a deviation >= this * stop_amplitude is diverged
     stop_reference_hz: float = 0.02     # [Hz] low-pass giving the equilibrium the stops are about
     divergence_bound: float = math.radians(30.0)  # [unit] |x - x_0| beyond this is diverged
@@ -190,16 +196,19 @@ class LcoThresholds:
     def validate(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or \
+                    (math.isinf(v) and f.name != "stop_amplitude"):
                 raise ValueError(f"LCO threshold {f.name} must be a finite number, got {v!r}")
         for name in ("highpass_hz", "init_seconds", "max_period", "noise_seconds", "spectrum_window",
                      "spectrum_segment", "stop_amplitude", "divergence_bound", "lyapunov_window",
-                     "lyapunov_horizon", "quiet_seconds", "background_seconds"):
+                     "lyapunov_horizon", "quiet_seconds", "background_seconds", "stop_reference_hz",
+                     "width_segment", "sustain_window", "line_width_bins", "steady_tolerance"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"LCO threshold {name} must be > 0, got {getattr(self, name)!r}")
         if not 0.5 < self.confidence < 1:
             raise ValueError(f"LCO threshold confidence must be in (0.5, 1), got {self.confidence!r}")
-        for name, lo in (("min_cycles", 3), ("growth_cycles", 4), ("steady_cycles", 2),
+        for name, lo in (("min_cycles", 3), ("growth_cycles", 4), ("steady_cycles", 2), ("steady_cycles_entry", 2),
+                         ("sustain_cycles", 1), ("release_cycles", 0), ("confirm_cycles_cold", 1),
                          ("max_period_multiple", 1), ("confirm_cycles", 1), ("embed_dim", 2),
                          ("poincare_cycles", 2), ("max_peaks", 1), ("max_ratio_denominator", 1)):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < lo:
@@ -1113,6 +1122,20 @@ class LcoDetector:
                            growth_rate=math.nan, onset_time=float(self._onset), poincare=self._poincare(),
                            airspeed=float(u), amplitude=float(last["amp"]) if last else math.nan,
                            noise_std=float(self._sigma), floor=float(self._floor()), reason=why)
+
+
+def thresholds_for_config(cfg: dict, channel: str = "rvdt_pitch") -> dict:
+    """Detector thresholds that follow a run configuration: the stops the rig has.
+
+    For the pitch channel, ``stop_amplitude`` is ``rig.extra_physics.amplitude_stops_deg``
+    (rad) when stops are fitted and infinite when none are (then only ``divergence_bound``
+    and non-finite samples mean divergence).  Other channels keep the defaults.  The live
+    ``lco_detector`` node uses this; an offline replay of its bag must too.
+    """
+    if channel != "rvdt_pitch":
+        return {}
+    stops = float(cfg["rig"]["extra_physics"]["amplitude_stops_deg"])
+    return {"stop_amplitude": math.radians(stops) if stops > 0 else math.inf}
 
 
 def detect_record(x: np.ndarray, dt: float, t0: float = 0.0, airspeed=None, block: int = 4000,

@@ -14,6 +14,9 @@ points (return map of successive cycle maxima, rad) and the latest predicted flu
 with its standard deviation (NaN until two sub-critical steps are identified); and
 ``/diagnostics`` (class, reason, noise and floor, background, cycles, margin steps).
 
+Thresholds: :func:`store_rig.lco.thresholds_for_config` of the run (the stop check at the
+rig's amplitude stops, none when the run fits none), then the ``thresholds`` parameter.
+
 Airspeed: the detector gets, per block, the airspeed of the latest RunConditions received
 (as ``store-rig analyze`` does when it replays a bag); the margin monitor gets it only while
 the tunnel is steady (ramp rate 0), so that a step begins when a ramp ends.
@@ -34,7 +37,7 @@ from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
 
 from ..config import ConfigError
 from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
-from ..lco import CLASS_CODES, LcoDetector, LcoThresholds
+from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, thresholds_for_config
 from ..ros import topics
 from ..ros.lockstep import LockstepParticipant
 from ..sensors import CHANNELS
@@ -95,7 +98,8 @@ class LcoDetectorNode(RigNode):
             raise ConfigError("channel", f"unknown channel {self.channel!r} (known: {', '.join(CHANNELS)})")
         th = thresholds_from_text(d(self, "thresholds", "",
                                     "YAML mapping of LcoThresholds fields to change, e.g. '{snr_min: 20}' "
-                                    "(store-rig analyze replays with the defaults)", read_only=True))
+                                    "(over store_rig.lco.thresholds_for_config of the run; a replay must "
+                                    "use the same)", read_only=True))
         self.margin_on = d(self, "flutter_margin", True, "predict the flutter speed from sub-critical steps",
                            read_only=True)
         settle = d(self, "margin_settle", 30.0, "s skipped after each airspeed change", low=0.0, high=3600.0,
@@ -112,7 +116,9 @@ class LcoDetectorNode(RigNode):
             raise ConfigError("margin_f_low", f"must be below margin_f_high ({f_lo} >= {f_hi})")
         if min_dur > max_dur:
             raise ConfigError("margin_min_duration", f"{min_dur} s exceeds margin_max_duration {max_dur} s")
-        self.det = LcoDetector(self.dt, channel=self.channel, **th)
+        base = thresholds_for_config(self.cfg, self.channel)
+        base.update(th)
+        self.det = LcoDetector(self.dt, channel=self.channel, **base)
         rho = float(self.rig.rp.rho)
         self.monitor = MarginMonitor(self.dt, rho=rho, settle=settle, min_duration=min_dur, max_duration=max_dur,
                                      tracker=FlutterMarginTracker(rho=rho, settings=IdentSettings(f_band=(f_lo, f_hi))))
