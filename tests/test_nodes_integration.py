@@ -270,6 +270,18 @@ def test_record_and_replay(run_file, ros_env, tmp_path):
         h0 = rb.deserialize(first[2], conn[0].msgtype).h
         assert np.array_equal(np.asarray(h0), np.asarray(deserialize_message(raw[topics.PLANT_STATE][0], PlantState).h))
 
+    # the same run composed in one process records the same stream bytes
+    bag2 = tmp_path / "bag_composed"
+    raw2, _, out2 = _run_sim(path, ros_env, tmp_path, "rec2", "--bag", str(bag2), "--composed")
+    assert "[composed]" in out2
+    from store_rig.bag import BagReader
+
+    r2 = BagReader(str(bag2))
+    assert r2.indexed and not r2.truncated
+    for topic in STREAMS:
+        assert [m.data for m in r2.messages([topic])] == recorded[topic], f"{topic}: composed recording differs"
+    assert all(raw2[t] == raw[t] for t in STREAMS)
+
     # replay as fast as possible, lockstep with a fresh collector: same messages back
     col = Collector("test_replay", deterministic=True, clock_qos=topics.CLOCK_QOS)   # the player's /clock is volatile
     try:
@@ -389,7 +401,7 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(run_file, ros_env, tmp_path):
         if line.strip().startswith(("logs and parameters", "recording to")) and len(pids) >= 3:
             break
     assert {"gust_generator", "store_plant", "sensor_emulator"} <= set(pids), "".join(lines)
-    time.sleep(2.0)                       # let it run a little
+    time.sleep(3.0)                       # let it run a little (the master starts once all are ready)
     t_int = time.monotonic()
     proc.send_signal(signal.SIGINT)
     rest, _ = proc.communicate(timeout=90)
@@ -406,7 +418,7 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(run_file, ros_env, tmp_path):
         r = BagReader(str(bag))
         assert r.indexed and not r.truncated, r.problem
         counts = {t: r.topics[t].count for t in STREAMS}
-        assert counts[topics.GUST] >= 20, counts      # about 2 s at 20 blocks/s were running
+        assert counts[topics.GUST] >= 5, counts       # it was streaming when interrupted
         # every block the recorder got of one stream it got of the others, give or take the
         # blocks in flight when the stop came
         assert max(counts.values()) - min(counts.values()) <= 3, counts

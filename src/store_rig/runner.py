@@ -522,9 +522,9 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
             ov = [Parameter(k, value=v) for k, v in spec.params.items()]
             nodes.append(classes[spec.name](parameter_overrides=ov))
         monitor = _make_monitor(plan)
-        from .nodes.common import make_executor
+        from .nodes.common import events_executor_ok, make_executor
 
-        ex = make_executor(plan.deterministic)
+        ex = make_executor(events_executor_ok(nodes))
         for n in nodes + [monitor]:
             ex.add_node(n)
         print(format_table((s.name, os.getpid(), "running") for s in plan.nodes), file=out)

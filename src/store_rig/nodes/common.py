@@ -161,6 +161,9 @@ class RigNode(Node):
     ``n_blocks`` of the run, ``stream_qos`` (offer) and ``reader_qos`` (read) of the streams.  ``finished`` / ``exit_code`` end :func:`spin`.
     """
 
+    #: the node runs correctly on rclpy's EventsExecutor (see :func:`make_executor`)
+    EVENTS_EXECUTOR_OK = False
+
     def __init__(self, name: str, **kwargs):
         super().__init__(name, **kwargs)
         path = declare(self, "run_config", "", "run file (YAML), e.g. config/runs/identification_lift.yaml",
@@ -452,6 +455,13 @@ def make_executor(deterministic: bool = True, context=None):
     return SingleThreadedExecutor(**kw)
 
 
+def events_executor_ok(nodes) -> bool:
+    """Whether ``nodes`` may share an EventsExecutor: all in sim time and all declaring
+    ``EVENTS_EXECUTOR_OK`` (checked with it: the suite's three stream nodes; a callback with
+    message info, as the recorder's, is not supported by it)."""
+    return all(getattr(n, "deterministic", False) and getattr(n, "EVENTS_EXECUTOR_OK", False) for n in nodes)
+
+
 _stop_requested: list[str] = []
 
 
@@ -474,7 +484,7 @@ def spin(nodes, executor=None) -> int:
     :meth:`RigNode.poll` (a deadline-driven node is woken on time; callbacks run between).
     Returns the largest ``exit_code`` of the nodes.
     """
-    executor = executor or make_executor(all(getattr(n, "deterministic", True) for n in nodes))
+    executor = executor or make_executor(events_executor_ok(nodes))
     for n in nodes:
         executor.add_node(n)
     try:

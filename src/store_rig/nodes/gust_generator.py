@@ -50,6 +50,8 @@ MAX_AMPLITUDE_DEG = 10.0
 
 
 class GustGeneratorNode(RigNode):
+    EVENTS_EXECUTOR_OK = True
+
     def __init__(self, **kwargs):
         super().__init__("gust_generator", **kwargs)
         g = self.cfg["gust"]

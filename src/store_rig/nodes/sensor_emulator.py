@@ -25,6 +25,8 @@ from .common import Diagnostics, RigNode, StreamPublisher
 
 
 class SensorEmulatorNode(RigNode):
+    EVENTS_EXECUTOR_OK = True
+
     def __init__(self, name: str = "sensor_emulator", **kwargs):
         super().__init__(name, **kwargs)
         sc = self.cfg["sensors"]

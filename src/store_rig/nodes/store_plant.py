@@ -36,6 +36,8 @@ DOF_CODES = {"plunge_only": RunConditions.PLUNGE_ONLY, "pitch_only": RunConditio
 
 
 class StorePlantNode(RigNode):
+    EVENTS_EXECUTOR_OK = True
+
     def __init__(self, **kwargs):
         super().__init__("store_plant", **kwargs)
         self.plant = self.rig.plant
