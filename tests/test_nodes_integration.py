@@ -334,6 +334,8 @@ def test_real_time_paced_and_setpoints(run_file, ros_env, tmp_path):
             futures["cmd"] = True
             gust_cmd.publish(GustCommand(enabled=True, frequency=float("nan"), amplitude=math.radians(0.5)))
             air_cmd.publish(AirspeedCommand(target=20.0, rate=20.0))
+        if n >= 60 and "cmd" in futures and "get" not in futures:
+            futures["get"] = pc.get_parameters(["frequency", "amplitude_deg"])
 
     try:
         t0 = time.monotonic()
@@ -350,6 +352,8 @@ def test_real_time_paced_and_setpoints(run_file, ros_env, tmp_path):
     assert results["freq"].results[0].successful
     assert not results["bad"].results[0].successful
     assert not results["neg"].results[0].successful
+    # the parameters show the set-point of the command topic too
+    assert [v.double_value for v in results["get"].values] == [5.5, pytest.approx(0.5)]
     fs, bs = 800.0, 40
     nb = int(seconds * fs) // bs
     for topic in STREAMS:

@@ -57,8 +57,9 @@ class GustGeneratorNode(RigNode):
         g = self.cfg["gust"]
         self.gen = self.rig.gust
         self.air = AirspeedSchedule(self.cfg["run"]["airspeed"], self.dt, self.cfg["run"]["airspeed_schedule"])
+        self.max_frequency = max(MAX_FREQUENCY, float(g["frequency"]))
         common.declare(self, "frequency", float(g["frequency"]), "vane (gust) frequency, Hz",
-                       low=0.01, high=MAX_FREQUENCY)
+                       low=0.01, high=self.max_frequency)
         common.declare(self, "amplitude_deg", float(g["amplitude_deg"]), "gust-angle amplitude, deg",
                        low=0.0, high=MAX_AMPLITUDE_DEG)
         common.declare(self, "enabled", bool(g["enabled"]), "vanes running")
@@ -76,6 +77,7 @@ class GustGeneratorNode(RigNode):
             read_only=True)
         self.exit_on_complete = common.declare(self, "exit_on_complete", True,
                                                "exit when the run's duration has been published", read_only=True)
+        self._mirroring = False
         self._apply_parameters({p.name: p.value for p in self.get_parameters(["frequency", "amplitude_deg", "enabled"])},
                                initial=True)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -112,15 +114,17 @@ class GustGeneratorNode(RigNode):
     # -- set-points ---------------------------------------------------------------------
     def _validate_parameters(self, params) -> SetParametersResult:
         for p in params:
-            if p.name == "frequency" and not (0 < p.value <= MAX_FREQUENCY):
-                return SetParametersResult(successful=False, reason=f"frequency must be within (0, {MAX_FREQUENCY}] Hz")
+            if p.name == "frequency" and not (0 < p.value <= self.max_frequency):
+                return SetParametersResult(successful=False,
+                                           reason=f"frequency must be within (0, {self.max_frequency:g}] Hz")
             if p.name == "amplitude_deg" and not (0 <= p.value <= MAX_AMPLITUDE_DEG):
                 return SetParametersResult(successful=False,
                                            reason=f"amplitude_deg must be within 0..{MAX_AMPLITUDE_DEG} deg")
         return SetParametersResult(successful=True)
 
     def _parameters_set(self, params) -> None:
-        self._apply_parameters({p.name: p.value for p in params})
+        if not self._mirroring:
+            self._apply_parameters({p.name: p.value for p in params})
 
     def _apply_parameters(self, values: dict, initial: bool = False) -> None:
         g = self.cfg["gust"]
@@ -145,6 +149,19 @@ class GustGeneratorNode(RigNode):
             return
         self.get_logger().info(f"gust command: enabled={msg.enabled} f={msg.frequency} Hz "
                                f"A={math.degrees(msg.amplitude) if math.isfinite(msg.amplitude) else 'unchanged'} deg")
+        # the parameters show the set-point in force (re-applying it is a no-op)
+        from rclpy.parameter import Parameter
+
+        mirror = [Parameter("enabled", value=bool(msg.enabled))]
+        if math.isfinite(msg.frequency):
+            mirror.append(Parameter("frequency", value=float(msg.frequency)))
+        if math.isfinite(msg.amplitude):
+            mirror.append(Parameter("amplitude_deg", value=math.degrees(msg.amplitude)))
+        self._mirroring = True
+        try:
+            self.set_parameters(mirror)
+        finally:
+            self._mirroring = False
 
     def _on_airspeed(self, msg: AirspeedCommand) -> None:
         try:
