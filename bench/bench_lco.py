@@ -13,6 +13,11 @@
    limit_cycle, quasi_periodic, chaotic or diverged.  At 0.88 u_f (the target) and at
    0.95 u_f (plunge-mode damping ratio about 0.1 %, to show where the method's limit is).
 
+3. Flutter speed predicted during a stepped campaign (store_rig.campaign.run_offline, seed
+   003's procedure): theta0 = 10 deg, 1.5 m/s steps held 240 s from 16 m/s in 0.3 deg
+   turbulence, ZW margin and damping extrapolation after every sub-critical step, against
+   the linearised flutter speed.
+
 Results go to bench/results/lco.md with the command that produced them.
 
     python bench/bench_lco.py [--quick]      (--quick: 10 minutes instead of an hour)
@@ -120,6 +125,34 @@ def false_alarm_case(u, duration, seed, label):
             "noise_deg": math.degrees(det.noise)}
 
 
+def campaign_section(uf: float) -> list[str]:
+    from store_rig.campaign import CampaignSettings, campaign_overrides, run_offline
+
+    s = CampaignSettings(mode="steps", theta0_deg=10.0, u_start=16.0, u_max=34.0, step=1.5, hold=240.0, rate=0.05,
+                         start_hold=60.0, backoff_to=15.0, backoff_rate=2.0, recover_hold=60.0, stops_deg=10.0)
+    ov = campaign_overrides(s)
+    ov["run"].update(duration=4000.0, seed=3, initial_perturbation={"h": 0.0})
+    ov["gust"] = {"enabled": False, "turbulence_deg": 0.3}
+    t0 = time.perf_counter()
+    res = run_offline(load_run(RUN, ov), s)
+    wall = time.perf_counter() - t0
+    out = ["## 3. Flutter speed predicted from the sub-critical steps of a campaign", "",
+           f"Steps of {s.step:g} m/s held {s.hold:g} s from {s.u_start:g} m/s, turbulence 0.3 deg, +-10 deg stops; "
+           f"linearised flutter speed {uf:.2f} m/s.  Alarm ({res.alarm.classification if res.alarm else 'none'}) "
+           f"at {res.u_alarm:.2f} m/s, backed off to {s.backoff_to:g} m/s; {res.simulated:.0f} s simulated in "
+           f"{wall:.0f} s.", "",
+           "| after step at, m/s | steps used | ZW u_f, m/s | ZW std | ZW 5-95 %, m/s | damping extrapolation, m/s | "
+           "its std |", "|---|---|---|---|---|---|---|"]
+    for (tp, p), st in zip(res.predictions, res.steps):
+        out.append(f"| {st.airspeed:.2f} | {p.n_steps} | {p.u_zw:.2f} | {p.u_zw_std:.2f} | "
+                   f"{p.u_zw_p05:.2f} - {p.u_zw_p95:.2f} | {p.u_damping:.2f} | {p.u_damping_std:.2f} |")
+    out += ["", "NaN: no root beyond the last step (too few steps, or the fitted trend does not reach zero).  The "
+            "spread comes from the bootstrap over the 60-s correlation segments of each step (five per 300-s "
+            "step), so it is itself uncertain; the damping of the heavily damped pitch-like mode is the "
+            "least certain input.", ""]
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="10 minutes of stable data instead of an hour")
@@ -196,6 +229,7 @@ def main(argv=None) -> int:
                 f"t = {t:.1f} s {k}: {why[:120]}" for t, k, why in c["alarms"][:5]))
     ok_fa = not fa[0]["alarms"]
     lines += ["", f"Target (no alarm at 0.88 u_f) {'MET' if ok_fa else 'NOT MET'}.", ""]
+    lines += campaign_section(uf10)
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     with open(a.out, "w", encoding="utf-8") as fh:
         fh.write("\n".join(lines) + "\n")

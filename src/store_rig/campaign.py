@@ -312,8 +312,9 @@ def plot_campaign(res: CampaignResult, path: str, title: str = "") -> None:
     ax[0].plot(res.t, res.airspeed, lw=1.0, label="airspeed")
     for tp, p in res.predictions:
         if math.isfinite(p.u_zw):
-            ax[0].errorbar([tp], [p.u_zw], yerr=[[p.u_zw - p.u_zw_p05 if math.isfinite(p.u_zw_p05) else 0],
-                                                 [p.u_zw_p95 - p.u_zw if math.isfinite(p.u_zw_p95) else 0]],
+            lo = max(0.0, p.u_zw - p.u_zw_p05) if math.isfinite(p.u_zw_p05) else 0.0
+            hi = max(0.0, p.u_zw_p95 - p.u_zw) if math.isfinite(p.u_zw_p95) else 0.0
+            ax[0].errorbar([tp], [p.u_zw], yerr=[[lo], [hi]],
                            fmt="o", color="C3", ms=4, label="ZW prediction (5-95 %)" if tp == res.predictions[0][0] else None)
     if math.isfinite(res.u_alarm):
         ax[0].axhline(res.u_alarm, color="k", ls="--", lw=0.7, label=f"alarm at {res.u_alarm:.2f} m/s")

@@ -398,6 +398,7 @@ class MarginMonitor:
         if max_duration < min_duration:
             raise ValueError(f"max_duration {max_duration:g} s is below min_duration {min_duration:g} s")
         self._u = None
+        self._u_last = math.nan
         self._seen = 0
         self._buf: list = []
         self._kept = 0
@@ -429,6 +430,7 @@ class MarginMonitor:
             # run of samples at this airspeed
             same = np.abs(u[i:] - self._u) <= self.u_tol
             j = i + (int(np.argmin(same)) if not same.all() else n - i)
+            self._u_last = float(u[j - 1])
             seg = y[i:j]
             lo = max(0, self.settle_n - self._seen)
             self._seen += seg.shape[0]
@@ -452,7 +454,7 @@ class MarginMonitor:
         st = None
         if self._kept >= self.min_n and not self._done:
             y = np.concatenate(self._buf)
-            st = self.tracker.add_step(y, self.dt, self._u)
+            st = self.tracker.add_step(y, self.dt, self._u_last)
             self.prediction = self.tracker.predict()
         self._buf, self._kept = [], 0
         self._done = keep_u
