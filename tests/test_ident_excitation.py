@@ -92,6 +92,13 @@ def _corrupt(channel, k_from, fn):
     return apply
 
 
+def _refused_beyond_reference(reps, ref):
+    """Cycles refused for missing data that the undamaged run does not refuse as well (the
+    start-up cycles, refused while the conditioning filters settle, are in both)."""
+    start_up = {(r.k0, r.k1, r.reason) for r in ref if r.reason.startswith("missing data")}
+    return [r for r in reps if r.reason.startswith("missing data") and (r.k0, r.k1, r.reason) not in start_up]
+
+
 def _nan(b):
     b.samples = b.samples.copy()
     b.samples[5:9] = np.nan
@@ -106,7 +113,7 @@ def test_missing_data_skips_only_the_affected_cycles(case, fn, words):
     ref_ident, ref = run({}, duration=10.0)
     ident, reps = run({}, _corrupt("accel_plunge", 4000, fn), duration=10.0)
     t_bad = 4000 / 800.0
-    bad = [r for r in reps if r.reason.startswith("missing data")]
+    bad = _refused_beyond_reference(reps, ref)
     assert bad and all(words in r.reason for r in bad[:1]), [r.reason for r in bad]
     for r in bad:
         assert_no_values(r)
@@ -129,10 +136,11 @@ def test_out_of_order_blocks_are_dropped_and_reported():
         blks[i], blks[j] = blks[j], blks[i]
         return blks
 
+    ref_ident, ref = run({}, duration=10.0)
     ident, reps = run({}, swap, duration=10.0)
     causes = {e.cause for e in ident.events if e.channel == "rvdt_plunge"}
     assert {"gap", "out_of_order"} <= causes
-    bad = [r for r in reps if r.reason.startswith("missing data")]
+    bad = _refused_beyond_reference(reps, ref)
     assert bad and any("rvdt_plunge" in r.reason for r in bad)
     assert all(5.0 - 0.6 < r.t_end and r.t_start < 5.0 + 1.0 for r in bad)
     assert [r for r in reps if r.t_start > 6.5 and not r.reason]
