@@ -147,8 +147,9 @@ def campaign_section(uf: float) -> list[str]:
         out.append(f"| {st.airspeed:.2f} | {p.n_steps} | {p.u_zw:.2f} | {p.u_zw_std:.2f} | "
                    f"{p.u_zw_p05:.2f} - {p.u_zw_p95:.2f} | {p.u_damping:.2f} | {p.u_damping_std:.2f} |")
     out += ["", "NaN: no root beyond the last step (too few steps, or the fitted trend does not reach zero).  The "
-            "spread comes from the bootstrap over the 60-s correlation segments of each step (five per 300-s "
-            "step), so it is itself uncertain; the damping of the heavily damped pitch-like mode is the "
+            "spread comes from the bootstrap over the 60-s correlation segments of each step (three per 210 s "
+            "kept after the 30-s settling), so it is itself uncertain; the damping of the heavily damped "
+            "pitch-like mode is the "
             "least certain input.", ""]
     return out
 
