@@ -70,6 +70,9 @@ _sr_prepend PATH "$_sr_root/ros_ws/install/store_rig/lib/store_rig"
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$_sr_root/log/ros}"
+# Small dense problems (the flutter-margin ERA fits, the 10x10 eigenproblems) run far slower
+# with a multithreaded BLAS on a shared 2-core machine; one thread unless the user says otherwise.
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 mkdir -p "$ROS_LOG_DIR" 2>/dev/null || true
 export STORE_RIG_ROOT="$_sr_root"
 

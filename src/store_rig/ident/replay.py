@@ -516,7 +516,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     det = None
     if lco:
         try:
-            from ..lco import LcoDetector
+            from ..lco import LcoDetector, thresholds_for_config
         except ImportError:
             LcoDetector = None
             a.problems.append("LCO detection skipped: store_rig.lco is not available")
@@ -529,7 +529,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                         ch = m.channel
                         break
             if SENSOR_PREFIX + ch in have:
-                det = LcoDetector(1.0 / fs, channel=ch)
+                det = LcoDetector(1.0 / fs, channel=ch, **thresholds_for_config(cfg, ch))   # as the node does
                 a.lco_channel = ch
                 wanted.add(SENSOR_PREFIX + ch)
             else:
