@@ -381,54 +381,82 @@ def test_real_time_paced_and_setpoints(run_file, ros_env, tmp_path):
     assert state[-1].airspeed[-1] == 20.0
 
 
-def test_ctrl_c_stops_everything_and_bag_is_valid(run_file, ros_env, tmp_path):
+@pytest.mark.parametrize("mode", ["sim_time", "real_time"])
+def test_ctrl_c_stops_everything_and_bag_is_valid(mode, run_file, ros_env, tmp_path):
+    """Ctrl-C on the runner: every process stops, the bag is indexed and holds every message
+    the recorder received.  In sim time (lockstep, reliable) the streams in the bag are also
+    gap-free and within the lockstep window of one another; in real time (best effort) a
+    starved recorder may miss blocks, so only what it received is checked."""
     from store_rig.runner import recorder_available
 
     record = recorder_available()
-    path = run_file(name="it_ctrlc", run={"duration": 120.0, "mode": "real_time", "dof_mode": "plunge_only"})
+    path = run_file(name="it_ctrlc", run={"duration": 120.0 if mode == "real_time" else 3600.0, "mode": mode,
+                                          "dof_mode": "plunge_only"})
     bag = tmp_path / "bag_ctrlc"
     extra = ["--bag", str(bag)] if record else ["--no-record"]
     proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "launch", str(path), "--no-progress",
                              "--run-dir", str(tmp_path / "rd"), *extra], env=ros_env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = []
-    pids = {}
-    end = time.monotonic() + 120
-    while time.monotonic() < end:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        lines.append(line)
-        m = re.match(r"\s+(\w+)\s+(\d+)\s+running", line)
-        if m:
-            pids[m.group(1)] = int(m.group(2))
-        if line.strip().startswith(("logs and parameters", "recording to")) and len(pids) >= 3:
-            break
-    assert {"gust_generator", "store_plant", "sensor_emulator"} <= set(pids), "".join(lines)
-    time.sleep(3.0)                       # let it run a little (the master starts once all are ready)
-    t_int = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    rest, _ = proc.communicate(timeout=90)
-    stop_s = time.monotonic() - t_int
-    assert proc.returncode == 130, "".join(lines) + rest
-    assert "interrupted" in rest
-    for name, pid in pids.items():
-        with pytest.raises(ProcessLookupError):
-            os.kill(pid, 0)
-    assert stop_s < 30
-    if record:
-        from store_rig.bag import BagReader
+    try:
+        import threading
 
-        r = BagReader(str(bag))
-        assert r.indexed and not r.truncated, r.problem
-        counts = {t: r.topics[t].count for t in STREAMS}
-        assert counts[topics.GUST] >= 5, counts       # it was streaming when interrupted
-        # every block the recorder got of one stream it got of the others, give or take the
-        # blocks in flight when the stop came
-        assert max(counts.values()) - min(counts.values()) <= 3, counts
-        # the stream is gap-free in the bag
-        firsts = [deserialize_message(m.data, GustState).first_sample for m in r.messages([topics.GUST])]
-        assert firsts == [i * 40 for i in range(len(firsts))]
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+        reader.start()
+        listener = Collector("test_listener", deterministic=(mode == "sim_time"), participant=False)
+
+        def table() -> dict:
+            rows = (re.match(r"\s+(\w+)\s+(\d+)\s+running", ln) for ln in list(lines))
+            return {m.group(1): int(m.group(2)) for m in rows if m}
+
+        try:              # interrupt once the runner shows its table and the run streams (20 blocks)
+            end = time.monotonic() + 180
+            while (len(listener.raw[topics.GUST]) < 20 or len(table()) < 3) and proc.poll() is None \
+                    and time.monotonic() < end:
+                listener.ex.spin_once(timeout_sec=0.05)
+        finally:
+            listener.close()
+        pids = table()
+        assert {"gust_generator", "store_plant", "sensor_emulator"} <= set(pids), "".join(lines)
+        assert proc.poll() is None, "".join(lines)
+        t_int = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(90)
+        stop_s = time.monotonic() - t_int
+        reader.join(10)
+        rest = "".join(lines)
+        assert proc.returncode == 130, rest
+        assert "interrupted" in rest
+        for name, pid in pids.items():
+            with pytest.raises(ProcessLookupError):
+                os.kill(pid, 0)
+        assert stop_s < 30
+    finally:                              # never leave a run behind on this domain
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    if not record:
+        return
+    from store_rig.bag import BagReader
+
+    r = BagReader(str(bag))
+    assert r.indexed and not r.truncated, r.problem
+    log = (tmp_path / "rd" / "recorder.log").read_text()
+    m = re.search(r"recorder: closed .*?: (\d+) messages received and written", log)
+    assert m, log[-2000:]
+    assert r.message_count == int(m.group(1)), "the bag lacks messages the recorder received"
+    counts = {t: r.topics[t].count for t in STREAMS}
+    assert counts[topics.GUST] >= 5, counts       # it was streaming when interrupted
+    for t, cls in STREAMS.items():
+        firsts = [int(deserialize_message(msg.data, cls).first_sample) for msg in r.messages([t])]
+        assert firsts == sorted(set(firsts)), f"{t}: out of order or repeated"
+        if mode == "sim_time":
+            assert firsts == [i * 40 for i in range(len(firsts))], f"{t}: gap in a lockstep recording"
+    if mode == "sim_time":
+        assert max(counts.values()) - min(counts.values()) <= 8, counts     # lockstep window
 
 
 def test_real_time_catches_up_after_a_stall(run_file, ros_env, tmp_path):
