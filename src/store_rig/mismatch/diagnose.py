@@ -67,15 +67,22 @@ class Diagnosis:
         return self.step1.nominal
 
 
-def equation_of(effect: E.Effect, problem: Problem, cand: RK.Candidate | None = None) -> str:
+def equation_of(effect: E.Effect, problem: Problem, before: FitResult | None = None,
+                after: FitResult | None = None) -> str:
+    """The equation a term is reported in; the aerodynamic lag enters both equations and is
+    reported in the one whose channels it improves most."""
     if effect.equation != "aero":
         return effect.equation
     if problem.dof_mode == "plunge_only":
         return "plunge"
-    if problem.dof_mode == "pitch_only":
+    if problem.dof_mode == "pitch_only" or before is None or after is None:
         return "pitch"
-    loc = None
-    return "pitch" if loc is None else loc
+    gain = {}
+    for eq, chans in (("plunge", ("rvdt_plunge", "accel_plunge")), ("pitch", ("rvdt_pitch", "accel_pitch"))):
+        b = problem.nrmse(before.held, "held")
+        a = problem.nrmse(after.held, "held")
+        gain[eq] = sum((b[c] - a[c]) / max(b[c], 1e-300) for c in chans if c in b)
+    return max(gain, key=gain.get)
 
 
 def _excess(ev) -> float:
@@ -198,11 +205,30 @@ PATTERN_WORDS = {
 }
 
 
-def _pattern_phrase(loc: L.Location, eq: str) -> str:
+#: the state pattern each term's missing force is expected to follow
+EXPECTED_PATTERN = {
+    "pitch_coulomb_friction": "sign(", "plunge_coulomb_friction": "sign(",
+    "pitch_quadratic_damping": "velocity*|velocity|", "damping_error": "velocity",
+    "stiffness_error": "displacement", "pitch_cubic_stiffness": "displacement^3",
+    "plunge_cubic_stiffness": "displacement^3", "pitch_freeplay": "sign(displacement)",
+    "amplitude_stops": "large |displacement|",
+}
+
+
+def _pattern_phrase(loc: L.Location, eq: str, effect: str | None = None) -> str:
+    """What the located missing force looks like: the term's own pattern when it is among
+    the three strongest (|t| >= 3), else the strongest pattern."""
     pats = loc.patterns.get(eq)
     if not pats:
         return ""
-    name, t = max(pats.items(), key=lambda kv: abs(kv[1]))
+    ranked = sorted(pats.items(), key=lambda kv: -abs(kv[1]))
+    name, t = ranked[0]
+    want = EXPECTED_PATTERN.get(effect or "")
+    if want:
+        for nm, tv in ranked[:3]:
+            if (nm.startswith(want) if want == "sign(" else nm == want) and abs(tv) >= 3:
+                name, t = nm, tv
+                break
     if abs(t) < 4:
         return ""
     key = "sign" if name.startswith("sign(") and name.endswith("')") else name
@@ -218,7 +244,7 @@ def _location_phrase(f: Finding, loc: L.Location, pb: Problem) -> str:
         return "residual at twice the gust frequency"
     if e.name == "turbulence":
         return "broadband residual at the structural mode, not coherent with the measured gust"
-    p = _pattern_phrase(loc, f.equation)
+    p = _pattern_phrase(loc, f.equation, e.name)
     return p or "residual in the " + f.equation + " equation"
 
 
@@ -254,7 +280,7 @@ def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, r
     before = nom
     for i, a in enumerate(accepted):
         e = a.effect
-        eq = equation_of(e, pb)
+        eq = equation_of(e, pb, before, a.result)
         if e.stochastic:
             sw, err = RK.turbulence_psd_all(pb, before.spec)
             vals, cov = np.array([sw]), np.array([[err ** 2]])
@@ -282,7 +308,7 @@ def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, r
             ev += f"; next best {runner.key} (drops {runner.d_fit:.0f} / {runner.d_held:.0f}, {margin:.0f} less)"
             if margin < RK.AMBIGUITY:
                 ev += " -- ambiguous"
-        pat = _pattern_phrase(loc0, eq) if eq in ("pitch", "plunge") else ""
+        pat = _pattern_phrase(loc0, eq, e.name) if eq in ("pitch", "plunge") else ""
         if pat:
             ev += f"; {pat}"
         if final is not None and not e.stochastic:

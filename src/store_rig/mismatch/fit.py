@@ -9,7 +9,9 @@ segment is the whitened frequency-domain chi^2 of :mod:`.spectra`::
 
 Nuisance terms -- a constant offset per channel and the initial state (the model is started
 from the measured state; the small correction is estimated) -- enter linearly and are
-projected out (variable projection); on ``held`` they keep the values fitted on ``fit``.
+projected out (variable projection); on ``held`` the offsets keep the values fitted on
+``fit`` and the state at the start of ``held`` is the segment's own nuisance (free responses
+projected out), so the held-out part judges the dynamics and not an initial-state estimate.
 Parameters are estimated by Levenberg-Marquardt / trust-region least squares on the
 whitened residual (scipy.optimize.least_squares), their covariance is (J^T J)^-1 scaled by
 max(1, chi2/dof).
@@ -32,6 +34,9 @@ from .spectra import NoiseLevels, NoiseModel, estimate_levels
 FIT_SHARE = 0.6
 TAPER_S = 0.25       # s, half-cosine ramps of the segment window
 
+#: synthetic probe-noise draws for the errors-in-variables bias of a term
+NOISE_DRAWS = 2
+
 #: perturbation sizes for the initial-state sensitivities (dh, dh', dphi, dphi')
 _X0_STEPS = (1e-5, 1e-4, 1e-4, 1e-3)
 
@@ -45,6 +50,9 @@ class Segment:
     whitener: object = None
     Q: np.ndarray = None         # orthonormal whitened nuisance basis
     R: np.ndarray = None         # N_w = Q R
+    state_series: list = None    # free responses from the state at the segment start
+    Qs: np.ndarray = None
+    Rs: np.ndarray = None
 
 
 @dataclass
@@ -112,6 +120,8 @@ class Problem:
         self.s_w = 0.0
         self._prepare(0.0)
         self.context = self._context()
+        self._noise_drives = None
+        self._noise_cache = {}
 
     # -- set-up --------------------------------------------------------------------------------
     def _nuisance(self) -> list[dict]:
@@ -137,6 +147,22 @@ class Problem:
             Nw = np.stack([seg.whitener({c: col[c][seg.k0:seg.k1] for c in self.channels})
                            for col in self._nuisance_series], axis=1)
             seg.Q, seg.R = np.linalg.qr(Nw)
+            # the state at the start of a judged segment is a nuisance of that segment: the
+            # free responses from it (the initial-state columns, shifted) are projected out
+            # there, so the held-out part judges the dynamics, not the fit part's estimate of
+            # the initial state (with a 12 s plunge decay that estimate reaches far)
+            C = len(self.channels)
+            shifted = []
+            for col in self._nuisance_series[C:]:
+                shifted.append({c: np.concatenate((np.zeros(seg.k0), col[c][:self.n - seg.k0]))
+                                for c in self.channels})
+            seg.state_series = shifted
+            if shifted:
+                Sw = np.stack([seg.whitener({c: col[c][seg.k0:seg.k1] for c in self.channels})
+                               for col in shifted], axis=1)
+                seg.Qs, seg.Rs = np.linalg.qr(Sw)
+            else:
+                seg.Qs, seg.Rs = None, None
 
     def set_turbulence(self, s_w: float) -> None:
         """Use an unmeasured-gust PSD (rad^2/Hz) in the residual covariance from now on."""
@@ -178,10 +204,26 @@ class Problem:
             z = z - seg.Q @ qz
             dof = seg.whitener.dof - seg.Q.shape[1]
         else:
-            nus = {c: sum(b * col[c][seg.k0:seg.k1] for b, col in zip(beta, self._nuisance_series))
+            # offsets frozen from the fit part; the initial state is replaced by the state at
+            # the segment's start, projected out on the segment
+            C = len(self.channels)
+            off = {c: sum(b * col[c][seg.k0:seg.k1] for b, col in zip(beta[:C], self._nuisance_series[:C]))
                    for c in self.channels}
-            z = z - seg.whitener(nus)
+            z = z - seg.whitener(off)
+            raw = {c: raw[c] - off[c] for c in self.channels}
             dof = seg.whitener.dof
+            gamma = np.zeros(0)
+            if seg.Qs is not None:
+                qz = seg.Qs.T @ z
+                gamma = np.linalg.solve(seg.Rs, qz)
+                z = z - seg.Qs @ qz
+                dof -= seg.Qs.shape[1]
+            resid = {c: raw[c] - sum(g * col[c][seg.k0:seg.k1] for g, col in zip(gamma, seg.state_series))
+                     for c in self.channels}
+            full = {c: pred[c] + sum(b * col[c][:len(pred[c])] for b, col in zip(beta[:C], self._nuisance_series[:C]))
+                    + sum(g * col[c][:len(pred[c])] for g, col in zip(gamma, seg.state_series)) * 0.0
+                    for c in self.channels}
+            return Evaluation(float(z @ z), dof, z, beta, full, resid)
         resid = {c: raw[c] - sum(b * col[c][seg.k0:seg.k1] for b, col in zip(beta, self._nuisance_series))
                  for c in self.channels}
         full = {c: pred[c] + sum(b * col[c][:len(pred[c])] for b, col in zip(beta, self._nuisance_series))
@@ -260,6 +302,47 @@ class Problem:
         ef, eh = self.evaluate_pair(spec)
         cov = _covariance(J, ef, scale)
         return FitResult(effects, values, cov, spec, ef, eh, len(params), ok, msg, self.s_w)
+
+    # -- the errors-in-variables bias of a term ------------------------------------------------
+    def _synthetic_noise_drives(self, draws: int = NOISE_DRAWS) -> list:
+        """Gust drives with an extra synthetic probe noise of the recording's level, passed
+        through the same gust reconstruction (zero-phase low-pass, lag inversion)."""
+        from ..noise import rng_for
+
+        out = []
+        lv = self.levels
+        for i in range(draws):
+            w = lv.sigma_alpha * rng_for(i, "mismatch.synthetic_probe_noise").standard_normal(self.n)
+            y = signals.lowpass_zero_phase(w, self.dt, lv.cutoff)
+            a = y + lv.probe_lag * signals.derivative(y, self.dt)
+            d = self.drive
+            out.append(M.Drive(d.dt, d.alpha_g + a, d.alpha_g_dot + signals.derivative(a, self.dt), d.u, d.z1, d.f_gust))
+        return out
+
+    def noise_propagation(self, spec: M.ModelSpec) -> dict:
+        """Whitened size (chi^2 units, per segment) of the probe noise a model passes to its
+        outputs, averaged over synthetic noise draws.  The residual of every model holds the
+        probe noise seen through that model; a term that makes the model respond less to its
+        gust input (more damping, less gain) lowers that part of chi^2 without explaining
+        anything -- the difference to the nominal model is this bias (measured below 0.3 in
+        chi^2 for the suite's terms, against drops of hundreds; see rank.py)."""
+        if self._noise_drives is None:
+            self._noise_drives = self._synthetic_noise_drives()
+        key = id(spec)
+        if key in self._noise_cache:
+            return self._noise_cache[key][1]
+        base = M.predict(spec, self.drive, self.x0, self.channels)
+        acc = {name: 0.0 for name in ("fit", "held")}
+        for drv in self._noise_drives:
+            p = M.predict(spec, drv, self.x0, self.channels)
+            for name in acc:
+                seg = self.segments[name]
+                z = seg.whitener({c: (p[c] - base[c])[seg.k0:seg.k1] for c in self.channels})
+                qz = seg.Q.T @ z if name == "fit" else 0.0
+                acc[name] += float(z @ z - (qz @ qz if name == "fit" else 0.0))
+        out = {k: v / len(self._noise_drives) for k, v in acc.items()}
+        self._noise_cache[key] = (spec, out)
+        return out
 
     def nominal(self, base: M.ModelSpec | None = None) -> FitResult:
         spec = base or self.spec0

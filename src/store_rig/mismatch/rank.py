@@ -6,6 +6,12 @@ is estimated by maximum likelihood on the residual spectrum.  Each gets
 
 - ``d_fit``: drop of the whitened chi^2 (twice the log-likelihood gain) on the fit segment,
 - ``d_held``: the same on the held-out segment with the parameters (and nuisance) frozen,
+
+(The residual of every model also holds the probe noise seen through that model, so a term
+that makes the model respond less to its gust input lowers chi^2 a little without explaining
+anything; :meth:`.fit.Problem.noise_propagation` measures that errors-in-variables bias: the
+probe noise as a whole is worth 10-30 in chi^2 on these records, a term's change of it below
+0.3, so it is not corrected for.)
 - ``bic``: d_fit - k ln N (Bayesian information criterion gain, k parameters, N data).
 
 A term is **significant** when its BIC gain is positive and its held-out gain exceeds

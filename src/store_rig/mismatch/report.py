@@ -116,13 +116,14 @@ def ljung_box(x: np.ndarray, lags: int = LJUNG_BOX_LAGS) -> tuple[float, float]:
 def whiteness(d) -> dict:
     pb = d.problem
     out = {}
+    s_w = pb.s_w
     for name, spec in (("before", d.nominal.spec), ("after", final_result(d).spec)):
-        if name == "after" and d.final is None and not any(f.effect.stochastic for f in d.findings):
-            spec = d.nominal.spec
+        pb.set_turbulence(0.0 if name == "before" else s_w)     # nominal: no turbulence term
         ev = pb.evaluate(spec, "all")
         ws = whitened_series(pb, ev)
         out[name] = {"chi2_per_dof": ev.reduced,
                      "ljung_box": {c: ljung_box(ws[c][pb.segments['all'].window > 0.99]) for c in pb.channels}}
+    pb.set_turbulence(s_w)
     return out
 
 

@@ -383,7 +383,7 @@ FULL = [
     # plunge only (identification-lift conditions)
     _c("plunge_control", "plunge", None, None, 0.0, "dop853", 21),
     _c("plunge_friction", "plunge", "plunge_coulomb_friction", "plunge", 0.8e-4, "dop853", 22),
-    _c("plunge_cubic", "plunge", "plunge_cubic_stiffness", "plunge", 1.0e6, "rk4", 23),
+    _c("plunge_cubic", "plunge", "plunge_cubic_stiffness", "plunge", 0.85e6, "rk4", 23),
     _c("plunge_damping", "plunge", "damping_error", "plunge", 0.008, "rk4", 24),
     _c("plunge_stiffness", "plunge", "stiffness_error", "plunge", 1.7e-4, "dop853", 25),
     _c("plunge_added_mass", "plunge", "aero_added_mass", "plunge", 0.05, "rk4", 26),
@@ -410,7 +410,7 @@ FULL = [
     _c("coupled_control", "coupled", None, None, 0.0, "dop853", 61),
     _c("coupled_pitch_friction", "coupled", "pitch_coulomb_friction", "pitch", 6.0e-5, "rk4", 62),
     _c("coupled_plunge_friction", "coupled", "plunge_coulomb_friction", "plunge", 1.5e-5, "dop853", 63),
-    _c("coupled_pitch_cubic", "coupled", "pitch_cubic_stiffness", "pitch", 34.0, "dop853", 64),
+    _c("coupled_pitch_cubic", "coupled", "pitch_cubic_stiffness", "pitch", 30.0, "dop853", 64),
     _c("coupled_rvdt_gain", "coupled", "sensor_gain", "sensor:rvdt_pitch", 0.02, "rk4", 65),
     _c("coupled_damping", "coupled", "damping_error", "pitch", 0.08, "rk4", 66),
 ]
