@@ -7,6 +7,7 @@ and returned as the environment for child processes.
 """
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import sys
@@ -22,10 +23,11 @@ DOMAIN_IDS = range(80, 100)
 _LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
 
 
-def _claim_domain(timeout: float = 600.0):
+def claim_domain(ids: range = DOMAIN_IDS, timeout: float = 600.0):
+    """A free ROS_DOMAIN_ID in ``ids``, held by an exclusive file lock: ``(id, lock file)``."""
     end = time.monotonic() + timeout
     while True:
-        for did in DOMAIN_IDS:
+        for did in ids:
             fh = open(_LOCK_DIR / f"store_rig_ros_domain_{did}.lock", "w")
             try:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -34,25 +36,33 @@ def _claim_domain(timeout: float = 600.0):
                 continue
             return did, fh
         if time.monotonic() > end:
-            raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_IDS.start}-{DOMAIN_IDS.stop - 1}")
+            raise RuntimeError(f"no free ROS_DOMAIN_ID in {ids.start}-{ids.stop - 1}")
         time.sleep(0.5)
 
 
-@pytest.fixture
-def ros_env(monkeypatch, tmp_path):
-    did, lock = _claim_domain()
+@contextlib.contextmanager
+def domain_env(tmp_path: Path, ids: range = DOMAIN_IDS, **extra: str):
+    """Environment for child processes with a domain id of its own (held while in the
+    block), DDS on loopback, rcl logs under ``tmp_path``, unbuffered output, plus ``extra``."""
+    did, lock = claim_domain(ids)
     log_dir = tmp_path / "ros_log"
-    log_dir.mkdir()
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(did))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(log_dir))
+    log_dir.mkdir(exist_ok=True)
     env = dict(os.environ)
-    env["PYTHONUNBUFFERED"] = "1"
+    env.update({"ROS_DOMAIN_ID": str(did), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "ROS_LOG_DIR": str(log_dir), "PYTHONUNBUFFERED": "1", **extra})
     try:
         yield env
     finally:
         fcntl.flock(lock, fcntl.LOCK_UN)
         lock.close()
+
+
+@pytest.fixture
+def ros_env(monkeypatch, tmp_path):
+    with domain_env(tmp_path) as env:
+        for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR"):
+            monkeypatch.setenv(key, env[key])
+        yield env
 
 
 @pytest.fixture

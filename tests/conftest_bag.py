@@ -9,8 +9,6 @@
 """
 from __future__ import annotations
 
-import fcntl
-import os
 import re
 import subprocess
 import sys
@@ -20,41 +18,17 @@ from pathlib import Path
 
 import pytest
 
+from conftest import domain_env
+
 REPO = Path(__file__).resolve().parents[1]
 DOMAIN_IDS = range(60, 80)
-_LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
-
-
-def _claim_domain(timeout: float = 600.0):
-    end = time.monotonic() + timeout
-    while True:
-        for did in DOMAIN_IDS:
-            fh = open(_LOCK_DIR / f"store_rig_bag_domain_{did}.lock", "w")
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                fh.close()
-                continue
-            return did, fh
-        if time.monotonic() > end:
-            raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_IDS.start}-{DOMAIN_IDS.stop - 1}")
-        time.sleep(0.5)
 
 
 @pytest.fixture
 def bag_env(tmp_path):
     """Environment for child processes: own domain id, loopback discovery, logs in tmp."""
-    did, lock = _claim_domain()
-    log_dir = tmp_path / "ros_log"
-    log_dir.mkdir(exist_ok=True)
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(did), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                "ROS_LOG_DIR": str(log_dir), "PYTHONUNBUFFERED": "1"})
-    try:
+    with domain_env(tmp_path, DOMAIN_IDS) as env:
         yield env
-    finally:
-        fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
 
 
 def spawn(script: str, env: dict, tmp_path: Path, name: str, *args, stdout=subprocess.PIPE) -> subprocess.Popen:

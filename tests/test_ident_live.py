@@ -8,9 +8,7 @@ reproduced to 1e-9 relative (here: exactly).
 """
 from __future__ import annotations
 
-import fcntl
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -21,40 +19,15 @@ import pytest
 
 from store_rig.ident.replay import analyze_bag
 
-from conftest import CONFIG
+from conftest import CONFIG, domain_env
 
 DOMAIN_IDS = range(100, 120)          # this module's ids (other suites use 60-99)
-_LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
 
 
 @pytest.fixture
 def ident_env(tmp_path):
-    end = time.monotonic() + 600
-    fh = None
-    while fh is None:
-        for did in DOMAIN_IDS:
-            f = open(_LOCK_DIR / f"store_rig_ident_domain_{did}.lock", "w")
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                f.close()
-                continue
-            fh = f
-            break
-        else:
-            if time.monotonic() > end:
-                pytest.fail("no free ROS_DOMAIN_ID in 100-119")
-            time.sleep(0.5)
-    log_dir = tmp_path / "ros_log"
-    log_dir.mkdir()
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(did), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                "ROS_LOG_DIR": str(log_dir), "PYTHONUNBUFFERED": "1"})
-    try:
+    with domain_env(tmp_path, DOMAIN_IDS) as env:
         yield env
-    finally:
-        fcntl.flock(fh, fcntl.LOCK_UN)
-        fh.close()
 
 
 def _wait_for(path: Path, text: str, proc, timeout: float) -> None:

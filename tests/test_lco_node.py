@@ -9,54 +9,26 @@ the offline chain (``store_rig.pipeline.simulate_run``) of the same configuratio
 """
 from __future__ import annotations
 
-import fcntl
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
 
-from conftest import CONFIG
+from conftest import CONFIG, domain_env
 
 DOMAIN_IDS = range(120, 140)
-_LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
 
 
 @pytest.fixture
 def lco_env(tmp_path):
-    end = time.monotonic() + 600
-    fh = None
-    while fh is None:
-        for did in DOMAIN_IDS:
-            f = open(_LOCK_DIR / f"store_rig_lco_domain_{did}.lock", "w")
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                f.close()
-                continue
-            fh = f
-            break
-        else:
-            if time.monotonic() > end:
-                pytest.fail("no free ROS_DOMAIN_ID in 120-139")
-            time.sleep(0.5)
-    log_dir = tmp_path / "ros_log"
-    log_dir.mkdir()
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(did), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                "ROS_LOG_DIR": str(log_dir), "PYTHONUNBUFFERED": "1", "OPENBLAS_NUM_THREADS": "1"})
-    try:
+    with domain_env(tmp_path, DOMAIN_IDS, OPENBLAS_NUM_THREADS="1") as env:
         yield env
-    finally:
-        fcntl.flock(fh, fcntl.LOCK_UN)
-        fh.close()
 
 
 def _start(module: str, params: Path, log: Path, env: dict, ready: str) -> subprocess.Popen:
