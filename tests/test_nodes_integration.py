@@ -448,6 +448,7 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(mode, run_file, ros_env, tmp_p
     m = re.search(r"recorder: closed .*?: (\d+) messages received and written", log)
     assert m, log[-2000:]
     assert r.message_count == int(m.group(1)), "the bag lacks messages the recorder received"
+    assert set(STREAMS) <= set(r.topics), f"streams missing from the bag: {set(STREAMS) - set(r.topics)}"
     counts = {t: r.topics[t].count for t in STREAMS}
     assert counts[topics.GUST] >= 5, counts       # it was streaming when interrupted
     for t, cls in STREAMS.items():

@@ -192,21 +192,23 @@ class GustGeneratorNode(RigNode):
     def _may_publish(self) -> bool:
         return not self.participants or self.master.may_publish(self.block)
 
-    def _reads_gust(self, fq_name: str) -> bool:
-        """The ROS graph shows node ``fq_name`` subscribed to the gust stream."""
+    def _reads_streams(self, fq_name: str) -> bool:
+        """The ROS graph shows node ``fq_name`` subscribed to the gust stream and to every
+        other stream that has a publisher now (a recorder that is to miss nothing)."""
         ns, _, name = fq_name.rpartition("/")
         try:
-            subs = self.get_subscriber_names_and_types_by_node(name, ns or "/")
+            subs = {t for t, _ in self.get_subscriber_names_and_types_by_node(name, ns or "/")}
         except Exception:       # node not (yet) in the graph
             return False
-        return any(t == topics.GUST for t, _ in subs)
+        published = {t for t in topics.STREAM_TOPICS if self.count_publishers(t) > 0}
+        return topics.GUST in subs and published <= subs
 
     def _waiting_for(self) -> list[str]:
         missing = self.master.missing()
         if not self.deterministic:
             # real time: the participants only gate the start; a node that does not
-            # acknowledge (a recorder outside lockstep) is ready once it reads the gust stream
-            missing = [p for p in missing if not self._reads_gust(p)]
+            # acknowledge (a recorder outside lockstep) is ready once it reads the streams
+            missing = [p for p in missing if not self._reads_streams(p)]
         why = [f"participant {p}" for p in missing]
         if not self.pub.matched():
             why.append(f"{topics.GUST} readers ({self.pub.pub.get_subscription_count()} matched of "
