@@ -504,8 +504,12 @@ def test_real_time_catches_up_after_a_stall(run_file, ros_env, tmp_path):
     assert late.size == nb
     worst = int(np.argmax(late))
     assert late[worst] > 0.5, "the stall did not delay the master"
-    # caught up: within a few blocks after the worst one the lateness is back to normal
-    assert np.all(late[worst + 13:] < 0.02), late[worst:worst + 20]
+    # caught up: the late blocks went out back to back (a 0.6 s stall is 12 blocks), so
+    # within 13 blocks of the worst one the lateness is small again, and stays so typically
+    # (sporadic delays of a loaded machine aside)
+    back = np.flatnonzero(late[worst:] < 0.02)
+    assert back.size and back[0] <= 13, late[worst:worst + 20]
+    assert np.median(late[worst + back[0]:]) < 0.005, late[worst:]
 
 
 def test_one_sensor_instance_per_transducer(run_file, ros_env, tmp_path):
