@@ -25,7 +25,7 @@ import platform
 import sys
 import tempfile
 import time
-from collections import Counter, defaultdict
+from collections import Counter
 
 import numpy as np
 from tqdm import tqdm

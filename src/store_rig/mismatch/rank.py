@@ -15,9 +15,8 @@ probe noise as a whole is worth 10-30 in chi^2 on these records, a term's change
 - ``bic``: d_fit - k ln N (Bayesian information criterion gain, k parameters, N data).
 
 A term is **significant** when its BIC gain is positive and its held-out gain exceeds
-:data:`HELD_THRESHOLD` (a chi^2 drop that a parameter fitted to noise reaches with
-probability below about 1e-4, from the calibration on noise-only recordings in
-``docs/mismatch.md``).  A term that does not act in the held-out part at all (amplitude
+:data:`HELD_THRESHOLD` (on the benchmark's noise-only recordings no term passed both; the
+largest values are in ``docs/mismatch.md``).  A term that does not act in the held-out part at all (amplitude
 stops the held-out motion never reaches: its predicted change there is below
 :data:`INACTIVE` in chi^2 units) cannot be judged there; it is significant when its BIC gain
 exceeds :data:`STRONG_BIC` and the held-out part does not get worse.  Significant terms are ranked by ``d_fit + d_held``.  When nothing is
