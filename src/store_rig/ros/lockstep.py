@@ -45,8 +45,9 @@ class LockstepMaster:
         self.node = node
         self.participants = {_fq(p): None for p in participants}
         self.window = int(window)
-        # transient-local subscription so acks sent before we joined arrive too
-        node.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._on_ack, topics.LATCHED)
+        # transient-local, so acks sent before we joined arrive too; a deep queue, because all
+        # participants share this one reader and simultaneous acks must not displace each other
+        node.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._on_ack, topics.ACK_READER)
 
     def _on_ack(self, msg: LockstepAck) -> None:
         if msg.node in self.participants:
@@ -62,6 +63,8 @@ class LockstepMaster:
         return [p for p, v in self.participants.items() if v is None]
 
     def min_done(self) -> int:
+        if not self.participants:
+            return 2 ** 63          # nobody to wait for
         vals = [v for v in self.participants.values() if v is not None]
         return min(vals) if len(vals) == len(self.participants) else 0
 
