@@ -56,12 +56,15 @@ class Collector:
         self.raw[topics.CLOCK] = []
         self.raw[topics.CONDITIONS] = []
         q = reader_qos(deterministic)
-        for t, cls in STREAMS.items():
-            self.node.create_subscription(cls, t, self._cb(t), q, raw=True)
+        self.stream_subs = [self.node.create_subscription(cls, t, self._cb(t), q, raw=True)
+                            for t, cls in STREAMS.items()]
         self.node.create_subscription(Clock, topics.CLOCK, self._cb(topics.CLOCK), clock_qos or q, raw=True)
         self.node.create_subscription(RunConditions, topics.CONDITIONS, self._cb(topics.CONDITIONS),
                                       CONDITIONS_QOS, raw=True)
-        self.lockstep = LockstepParticipant(self.node) if participant else None
+        # ready (ack 0) only once this reader has discovered every stream's writer, as the
+        # suite's own participants do: before that a best-effort stream would be lost to it
+        self.participant = participant
+        self.lockstep = None
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
@@ -84,6 +87,9 @@ class Collector:
                 proc.wait(30)
                 pytest.fail(f"{proc.args} did not finish within {timeout} s")
             self.ex.spin_once(timeout_sec=0.02)
+            if (self.participant and self.lockstep is None
+                    and all(sub.get_publisher_count() > 0 for sub in self.stream_subs)):
+                self.lockstep = LockstepParticipant(self.node)
             if tick:
                 tick()
         drain = time.monotonic() + 0.3
