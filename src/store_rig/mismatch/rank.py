@@ -117,17 +117,7 @@ def _turbulence(problem: Problem, base: FitResult) -> tuple[float, float, float,
     """
     out = []
     for name, ev in (("fit", base.fit), ("held", base.held)):
-        seg = problem.segments[name]
-        wh = seg.whitener
-        sel = structural_band(problem, wh.f)
-        R = wh.spectra(ev.resid)[sel]
-        Sinv = np.linalg.inv(wh.S[sel])
-        g = wh.g[sel]
-        a = np.einsum("kcd,kd->kc", Sinv, g)
-        beta = np.real(np.einsum("kc,kc->k", np.conj(g), a))
-        gamma = np.abs(np.einsum("kc,kc->k", np.conj(a), R)) ** 2
-        c = float(np.sum(seg.window ** 2)) / (2 * problem.dt)
-        out.append((beta * c, gamma * c))
+        out.append(_turbulence_stats(problem, name, ev))
 
     def gain(sw, bc, gc):
         d = 1.0 + sw * bc

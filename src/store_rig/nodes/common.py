@@ -46,19 +46,24 @@ STATE_FIELDS = OUTPUT_FIELDS + ("alpha_g",)
 
 
 # -- configuration -------------------------------------------------------------------------
-def parse_overrides(text: str) -> dict:
-    """The ``overrides`` parameter: YAML text of a mapping laid out like a run file."""
+def yaml_mapping(text: str, key: str) -> dict:
+    """A string parameter holding YAML text of a mapping; errors name the parameter ``key``."""
     if not text or not text.strip():
         return {}
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError("overrides", f"not valid YAML: {exc}") from None
+        raise ConfigError(key, f"not valid YAML: {exc}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError("overrides", f"must be a mapping, got {data!r}")
+        raise ConfigError(key, f"must be a mapping, got {data!r}")
     return data
+
+
+def parse_overrides(text: str) -> dict:
+    """The ``overrides`` parameter: YAML text of a mapping laid out like a run file."""
+    return yaml_mapping(text, "overrides")
 
 
 def load_rig(path: str, overrides: dict | None = None):

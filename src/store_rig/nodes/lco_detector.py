@@ -32,7 +32,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import yaml
 from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
 
 from ..config import ConfigError
@@ -49,16 +48,7 @@ PLUNGE = "rvdt_plunge"
 
 def thresholds_from_text(text: str) -> dict:
     """The ``thresholds`` parameter: a YAML mapping of :class:`store_rig.lco.LcoThresholds` fields."""
-    if not text or not text.strip():
-        return {}
-    try:
-        d = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError("thresholds", f"not valid YAML: {exc}") from None
-    if d is None:
-        return {}
-    if not isinstance(d, dict):
-        raise ConfigError("thresholds", f"must be a mapping, got {d!r}")
+    d = common.yaml_mapping(text, "thresholds")
     try:
         LcoThresholds.from_kw(**d)
     except (TypeError, ValueError) as exc:
