@@ -64,7 +64,9 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    the trend small, i.e. the ``steady_confidence`` interval of the slope of the log
    p-cycle mean amplitudes lies within +-min(tol / D, steady_rate_max) (D the duration of
    those cycles); when step 4's regression over N cycles has a significant slope, that
-   slope must lie outside the interval (the growth has stopped rather than slowed).  This
+   slope, or the last significant one within the last N cycles, must lie outside the
+   interval (the growth or decay has stopped rather than slowed: a lightly damped mode
+   close to its flutter speed decays at ~0.01 1/s, steady within the band over K cycles).  This
    check precedes the growth test of step 4, so that an LCO reached by growth is called as
    soon as its last cycles are steady.
    The amplitude must be above the floor and above ``lco_snr_min`` sigma_n (the +-tol
@@ -655,6 +657,7 @@ class LcoDetector:
         self._sustain = 0
         self._held = 0
         self._grew_at = -10 ** 9      # cycle index of the last significant growth
+        self._trend = (-10 ** 9, math.nan)  # (cycle index, rate 1/s) of the last significant trend
         self._last_report_t = -math.inf
         self._bg = []                # (t, rms, T) of stationary background cycles
         self._diverged_reason = ""
@@ -889,6 +892,8 @@ class LcoDetector:
             amp_ref = float(np.mean([c["amp"] for c in w]))
             sig_up = math.isfinite(lo) and lo > 0 and g >= th.growth_rate_min
             sig_dn = math.isfinite(hi) and hi < 0 and g <= -th.growth_rate_min
+            if sig_up or sig_dn:
+                self._trend = (self._n_cycles, g)
             self._grow_streak = self._grow_streak + 1 if (sig_up and amp_last >= floor) else 0
             sig_up_seen = sig_up and amp_last >= floor
             self._decay_streak = self._decay_streak + 1 if sig_dn else 0
@@ -907,7 +912,8 @@ class LcoDetector:
             if pmult:
                 a_steady = float(np.mean(amps[-pmult * K:]))
                 lco_floor = max(floor, th.lco_snr_min * self._sigma)
-                eq_ok, steady_why = self._steady_trend(pmult, K, tol, g if (sig_up or sig_dn) else None)
+                recent = self._n_cycles - self._trend[0] <= th.growth_cycles
+                eq_ok, steady_why = self._steady_trend(pmult, K, tol, self._trend[1] if recent else None)
                 if not eq_ok or a_steady < lco_floor:
                     if eq_ok:
                         steady_why = f"steady amplitude {a_steady:.3g} below the LCO floor {lco_floor:.3g}"
