@@ -13,8 +13,10 @@ Reported per noise level and method (``lsp_seed000`` = seed 000's procedure, ``o
 in percent of the true value, for the run estimate (LSP: mean of all valid per-cycle fits;
 output error: one fit over the longest contiguous valid stretch) and, in a second table, for
 the last published window (4 lift / 6 moment cycles).  Extra rows: the realistic level
-(RVDT 0.5 %, accelerometer 1 %) with longer records, and with the filter mismatch of the
-printed procedure (matched filtering off).
+(RVDT 0.5 %, accelerometer 1 %) with longer records, with a gust carrying 30 % 2-omega
+instead of the seed's 8 % (``RICH_GUST``: the excitation of
+config/runs/identification_lift_2omega.yaml), and with the filter mismatch of the printed
+procedure (matched filtering off).
 
 Usage: python bench/bench_ident_accuracy.py [--seeds N] [--quick] [--out FILE]
 """
@@ -44,6 +46,11 @@ LEVELS = [(0.0, 0.0), (0.001, 0.002), (0.0025, 0.005), (0.005, 0.01), (0.01, 0.0
 REALISTIC = (0.005, 0.01)
 NAMES = ("lambda", "delta", "s")
 TARGET = 3.0   # percent, improved estimator, every linear coefficient
+#: a richer gust (chosen, not the seed's): 30 % 2-omega content instead of the seed's 8 %.  One
+#: harmonic gives two numbers (gain and phase of C_z/alpha) for three coefficients; the third
+#: comes from the 2-omega part, so its amplitude sets how well lambda, delta, s separate.
+RICH_GUST = {"harmonic2_ratio": 0.3}
+RICH_NOTE = "gust with 30 % 2-omega"
 
 
 def signal_rms(coef: str, duration: float) -> tuple[float, float]:
@@ -54,10 +61,12 @@ def signal_rms(coef: str, duration: float) -> tuple[float, float]:
     return float(np.std(st[z])), float(np.std(st[zdd]))
 
 
-def one_run(coef: str, seed: int, level: tuple, duration: float, rms: tuple, options=None) -> dict:
+def one_run(coef: str, seed: int, level: tuple, duration: float, rms: tuple, options=None, gust=None) -> dict:
     rv, ac, _, _ = CHANNELS[coef]
     over = {"run": {"seed": int(seed), "duration": float(duration)},
             "sensors": {rv: {"noise_std": level[0] * rms[0]}, ac: {"noise_std": level[1] * rms[1]}}}
+    if gust:
+        over["gust"] = dict(gust)
     cfg = load_run(str(RUNS[coef]), over)
     ident = OnlineIdentifier(cfg, coef, options)
     reps = feed(ident, sensor_blocks(cfg))
@@ -112,19 +121,20 @@ def main(argv=None) -> int:
 
     seeds = list(range(1, (3 if args.quick else args.seeds) + 1))
     levels = [LEVELS[0], REALISTIC, LEVELS[-2]] if args.quick else LEVELS
-    longs = [] if args.quick else [60.0, 120.0]
+    longs = [] if args.quick else [60.0, 120.0, 300.0]
     t0 = time.time()
     rms = {c: signal_rms(c, 20.0) for c in RUNS}
-    jobs = [(c, lvl, 20.0, None, "") for c in RUNS for lvl in levels]
-    jobs += [(c, REALISTIC, d, None, "") for c in RUNS for d in longs]
-    jobs += [(c, REALISTIC, 20.0, IdentOptions(matched_filter=False), "filters not matched")
+    jobs = [(c, lvl, 20.0, None, "", None) for c in RUNS for lvl in levels]
+    jobs += [(c, REALISTIC, d, None, "", None) for c in RUNS for d in longs]
+    jobs += [(c, REALISTIC, d, None, RICH_NOTE, RICH_GUST) for c in RUNS for d in [20.0] + longs[:1]]
+    jobs += [(c, REALISTIC, 20.0, IdentOptions(matched_filter=False), "filters not matched", None)
              for c in RUNS] if not args.quick else []
     results = {}
     with tqdm(total=len(jobs) * len(seeds), desc="identification runs", unit="run") as bar:
-        for c, lvl, dur, opt, note in jobs:
+        for c, lvl, dur, opt, note, gust in jobs:
             rows = []
             for sd in seeds:
-                rows.append(one_run(c, sd, lvl, dur, rms[c], opt))
+                rows.append(one_run(c, sd, lvl, dur, rms[c], opt, gust))
                 bar.update(1)
             results[(c, lvl, dur, note)] = rows
     wall = time.time() - t0
@@ -163,8 +173,8 @@ def main(argv=None) -> int:
     # verdict for the improved estimator at the realistic level
     lines += ["## Target: improved estimator within 3 % on every linear coefficient (realistic noise)", ""]
     for c in RUNS:
-        for dur in [20.0] + longs:
-            rows = results.get((c, REALISTIC, dur, ""))
+        for dur, note in [(d, "") for d in [20.0] + longs] + [(d, RICH_NOTE) for d in [20.0] + longs[:1]]:
+            rows = results.get((c, REALISTIC, dur, note))
             if not rows:
                 continue
             st = stats(rows, "run", "output_error")
@@ -172,9 +182,13 @@ def main(argv=None) -> int:
                 continue
             worst = float(np.max(st["max"]))
             rmsw = float(np.max(st["rms"]))
-            lines.append(f"- C_{c}, {dur:g} s: largest |error| over {st['n']} seeds {worst:.2f} %, largest rms error "
+            lines.append(f"- C_{c}, {dur:g} s{', ' + note if note else ''}: largest |error| over {st['n']} seeds {worst:.2f} %, largest rms error "
                          f"{rmsw:.2f} % -> " + ("met" if worst <= TARGET else "NOT met") + " (every seed within 3 %)")
-    lines.append("")
+    lines += ["", "The output-error standard errors scale as 1 / sqrt(record length) and cover the actual errors "
+              "(column 'share of runs with error <= 2 stderr'): the per-run scatter at 20 s is what the data "
+              "hold, not a bias (the mean errors stay within 3 %).  With the seed's gust (one harmonic and 8 % "
+              "2-omega) the lift coefficients are weakly separable (lambda and s trade off); the rows "
+              f"'{RICH_NOTE}' show the same estimator with {100 * RICH_GUST['harmonic2_ratio']:.0f} % 2-omega content.", ""]
     text = "\n".join(lines)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(text + "\n", encoding="utf-8")

@@ -99,6 +99,21 @@ def test_lift_realistic_noise_seed_procedure_is_biased_output_error_is_not():
     assert np.all(np.abs(oe - tr) < 3 * se), (oe - tr, se)
 
 
+def test_lift_with_a_two_omega_rich_gust_is_within_3_percent():
+    """config/runs/identification_lift_2omega.yaml (60 s, 30 % 2-omega, realistic noise) at its
+    committed seed: the output error within 3 % on lambda_L, delta_L and s_L (bench: largest
+    |error| 2.1 % over 8 seeds), and its standard errors below 1.5 % -- the 2-omega content, not
+    luck, separates the coefficients (the seed's 8 % gust: ~4.6 % at 20 s, 2.6 % at 60 s)."""
+    cfg = load_run(str(CONFIG / "runs/identification_lift_2omega.yaml"))
+    ident = OnlineIdentifier(cfg, None)
+    feed(ident, sensor_blocks(cfg))
+    tr = truth(ident.rp, "L")
+    oe = ident.summaries[-1].methods[METHOD_OE]
+    err = np.abs(np.array(oe["values"]) / tr - 1)
+    assert np.all(err < 0.03), err
+    assert np.all(np.array(oe["stderr"]) / np.abs(tr) < 0.015), oe["stderr"]
+
+
 def test_results_do_not_depend_on_the_block_size():
     cfg = load_run(str(RUN["L"]), {"run": {"duration": 8.0}})
     small = sensor_blocks(cfg)
