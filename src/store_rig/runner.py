@@ -497,7 +497,6 @@ def _node_classes():
 def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
     """All nodes in this process on one executor (common.make_executor), the loop of common.spin."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
@@ -529,19 +528,11 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
             ex.add_node(n)
         print(format_table((s.name, os.getpid(), "running") for s in plan.nodes), file=out)
         master = nodes[-1]
-        from .nodes.common import _SLEEP_BELOW
+        from .nodes.common import poll_and_spin
 
         while rclpy.ok():
-            waits = [w for w in (n.poll() for n in nodes if hasattr(n, "poll")) if w is not None]
-            if any(getattr(n, "finished", False) for n in nodes):
+            if poll_and_spin(ex, nodes):
                 break
-            wait = min(min(waits, default=0.1), 0.1)
-            if wait <= 0:
-                ex.spin_once(timeout_sec=0)
-            elif wait < _SLEEP_BELOW:
-                time.sleep(wait)
-            else:
-                ex.spin_once(timeout_sec=wait - _SLEEP_BELOW / 2)
             blocks = monitor.blocks_done()
             if blocks and t_run0 is None:
                 t_run0 = time.monotonic()

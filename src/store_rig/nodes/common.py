@@ -482,6 +482,23 @@ def install_stop_handlers() -> None:
         signal.signal(sig, _request_stop)
 
 
+def poll_and_spin(executor, nodes) -> bool:
+    """One step of a composed run: poll the nodes (``poll()`` returns the seconds until a node
+    next needs the CPU, or None), then spin the executor, or sleep when the wait is shorter than
+    an executor wake-up (``_SLEEP_BELOW`` s).  True when a node has finished."""
+    waits = [w for w in (n.poll() if hasattr(n, "poll") else None for n in nodes) if w is not None]
+    if any(getattr(n, "finished", False) for n in nodes):
+        return True
+    wait = min(min(waits, default=0.1), 0.1)
+    if wait <= 0:
+        executor.spin_once(timeout_sec=0)
+    elif wait < _SLEEP_BELOW:
+        time.sleep(wait)
+    else:
+        executor.spin_once(timeout_sec=wait - _SLEEP_BELOW / 2)
+    return False
+
+
 def spin(nodes, executor=None) -> int:
     """Run ``nodes`` until Ctrl-C / SIGTERM or until one of them is ``finished``.
 
@@ -494,18 +511,8 @@ def spin(nodes, executor=None) -> int:
         executor.add_node(n)
     try:
         while rclpy.ok() and not _stop_requested:
-            if any(getattr(n, "finished", False) for n in nodes):
+            if any(getattr(n, "finished", False) for n in nodes) or poll_and_spin(executor, nodes):
                 break
-            waits = [w for w in (n.poll() if hasattr(n, "poll") else None for n in nodes) if w is not None]
-            if any(getattr(n, "finished", False) for n in nodes):
-                break
-            wait = min(min(waits, default=0.1), 0.1)
-            if wait <= 0:
-                executor.spin_once(timeout_sec=0)
-            elif wait < _SLEEP_BELOW:
-                time.sleep(wait)
-            else:
-                executor.spin_once(timeout_sec=wait - _SLEEP_BELOW / 2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     for n in nodes:
