@@ -63,6 +63,55 @@ def test_noise_model_is_right_on_a_control(control):
         assert abs(ev.reduced - 1.0) < 4 * math.sqrt(2.0 / ev.dof) + 0.01
 
 
+def _probe_noise_variance_along(pb, keys, values, draws: int) -> dict:
+    """Mean square, over synthetic probe-noise draws passed through the nominal model, of the
+    whitened (nuisance-projected) residual along the unit direction in which each term moves
+    the prediction; at most 1 when the noise model is right (the sensors' share is absent)."""
+    from store_rig.mismatch import signals
+    from store_rig.noise import rng_for
+
+    p0 = M.predict(pb.spec0, pb.drive, pb.x0, pb.channels)
+
+    def white(seg, series):
+        S = pb.segments[seg]
+        z = S.whitener({c: series[c][S.k0:S.k1] for c in pb.channels})
+        Q = S.Q if seg == "fit" else S.Qs
+        return z - Q @ (Q.T @ z)
+
+    dirs = {}
+    for key, v in zip(keys, values):
+        p1 = M.predict(pb.build((E.by_key(key),), [v]), pb.drive, pb.x0, pb.channels)
+        for seg in ("fit", "held"):
+            u = white(seg, {c: p1[c] - p0[c] for c in pb.channels})
+            dirs[(seg, key)] = u / np.linalg.norm(u)
+    acc = {k: 0.0 for k in dirs}
+    lv, d = pb.levels, pb.drive
+    for i in range(draws):
+        w = lv.sigma_alpha * rng_for(i, "test.synthetic_probe_noise").standard_normal(pb.n)
+        y = signals.lowpass_zero_phase(w, pb.dt, lv.cutoff)
+        a = y + lv.probe_lag * signals.derivative(y, pb.dt)
+        drv = M.Drive(d.dt, d.alpha_g + a, d.alpha_g_dot + signals.derivative(a, pb.dt), d.u, d.z1, d.f_gust)
+        pn = M.predict(pb.spec0, drv, pb.x0, pb.channels)
+        z = {seg: white(seg, {c: pn[c] - p0[c] for c in pb.channels}) for seg in ("fit", "held")}
+        for (seg, key), u in dirs.items():
+            acc[(seg, key)] += float(u @ z[seg]) ** 2 / draws
+    return acc
+
+
+def test_noise_model_holds_at_a_mode_narrower_than_the_bins(tmp_path):
+    """The flutter configuration's 1.5 Hz plunge mode (zeta = 0.009: a 0.013 Hz half-power
+    band against DFT bins 0.05-0.08 Hz apart) leaks the probe noise it amplifies into
+    neighbouring bins and correlates them.  Along the directions of a plunge damping error
+    and of plunge friction the whitened probe noise must not exceed unit variance (bound 1.5:
+    the scatter of 32 draws; a per-bin noise model gives 3.7-4.3 on the fit part and 6.7-6.8
+    on the held-out part of this record, the joint one 0.7-1.0)."""
+    gen = SU.generate(SU.case("coupled_control"), str(tmp_path))
+    pb = Problem(gen.recording, M.nominal_spec(gen.model_cfg))
+    var = _probe_noise_variance_along(pb, ["damping_error@plunge", "plunge_coulomb_friction@plunge"],
+                                      [0.006, 1.5e-5], draws=32)
+    assert all(v < 1.5 for v in var.values()), var
+
+
 def test_a_stiffness_error_is_a_term_not_in_the_noise(control):
     """The same control with the model's plunge stiffness off by 0.5 %: chi2 rises far
     beyond the noise, and the stiffness term brings it back."""

@@ -10,8 +10,8 @@ is estimated by maximum likelihood on the residual spectrum.  Each gets
 (The residual of every model also holds the probe noise seen through that model, so a term
 that makes the model respond less to its gust input lowers chi^2 a little without explaining
 anything; :meth:`.fit.Problem.noise_propagation` measures that errors-in-variables bias: the
-probe noise as a whole is worth 10-30 in chi^2 on these records, a term's change of it below
-0.3, so it is not corrected for.)
+probe noise as a whole is worth 10-30 in chi^2 on the plunge and pitch records and about 100
+on the coupled ones, a term's change of it below 0.3, so it is not corrected for.)
 - ``bic``: d_fit - k ln N (Bayesian information criterion gain, k parameters, N data).
 
 A term is **significant** when its BIC gain is positive and its held-out gain exceeds
@@ -64,14 +64,8 @@ def _turbulence_stats(problem: Problem, name: str, ev):
     seg = problem.segments[name]
     wh = seg.whitener
     sel = structural_band(problem, wh.f)
-    R = wh.spectra(ev.resid)[sel]
-    Sinv = np.linalg.inv(wh.S[sel])
-    g = wh.g[sel]
-    a = np.einsum("kcd,kd->kc", Sinv, g)
-    beta = np.real(np.einsum("kc,kc->k", np.conj(g), a))
-    gamma = np.abs(np.einsum("kc,kc->k", np.conj(a), R)) ** 2
     c = float(np.sum(seg.window ** 2)) / (2 * problem.dt)
-    return beta * c, gamma * c
+    return wh.turbulence_terms(wh.spectra(ev.resid), sel, c)
 
 
 def _gain(sw, bc, gc):
@@ -112,7 +106,9 @@ def _turbulence(problem: Problem, base: FitResult) -> tuple[float, float, float,
 
     With S_k = S0_k + s c g_k g_k^H (c = sum(w^2) / (2 dt)), beta_k = g^H S0^-1 g and
     gamma_k = |g^H S0^-1 R|^2, the log-likelihood gain is
-    sum_k [s c gamma_k / (1 + s c beta_k) - log(1 + s c beta_k)] (complex Gaussian bins).
+    sum_k [s c gamma_k / (1 + s c beta_k) - log(1 + s c beta_k)] (complex Gaussian bins; over
+    the bins whitened jointly near a narrow mode the same form holds per eigenvector of the
+    whitened turbulence covariance, :meth:`.spectra.Whitener.turbulence_terms`).
     Returns (S_w, stderr, 2 dlogL fit, 2 dlogL held, s_scale).
     """
     out = []

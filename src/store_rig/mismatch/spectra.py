@@ -14,6 +14,26 @@ g_k = G_c(f_k) is the gust-to-channel transfer function of the nominal model
 P_a(f) the power response of the probe conditioning (:func:`.signals.gust_from_probe`).
 The whitened residual z_k = L_k^-1 R_k (S_k = L_k L_k^H) has unit variance per real
 component, so sum |z|^2 is chi^2 distributed with 2 dof per bin for a correct model.
+
+The per-bin form holds where the common (gust-borne) part of the spectrum is smooth over a
+few bins.  Near a lightly damped mode whose half-power band zeta f is narrower than the bin
+spacing 1/T (the flutter configuration's 1.5 Hz plunge mode, zeta = 0.009, decays in 12 s
+against a 13-19 s segment) the windowed DFT of the probe noise seen through the structure
+leaks the resonance peak into the neighbouring bins and correlates them (adjacent-bin
+correlation 0.2-0.6, variance off by 0.5-2.5 x on the suite's coupled records).  In the bins
+where the probe noise carries more than :data:`BLOCK_SHARE` of a channel's variance the
+residual is therefore whitened jointly, with the exact covariance of the windowed DFT of a
+stationary process::
+
+    C[(k,c),(l,d)] = sum_q W(f_k - f_q) W*(f_l - f_q) Phi_cd(f_q) / N_f
+                     + delta_cd sigma_c^2 sum_t w_t^2 exp(-2 pi i (k - l) t / n)
+
+(W: DFT of the window zero-padded R-fold, Phi_cd = (sigma_a^2 P_a + S_w fs/2) g_c g_d^*),
+factored C = L L^H.  A process that starts at rest at the segment start (the model's
+response to the probe noise on the fit part) differs from the stationary one by a free
+response from the initial state, which (but for the fast aerodynamic and sensor-filter
+states) lies in the span of the initial-state nuisance the fit projects out, so the
+stationary form serves both segments.
 """
 from __future__ import annotations
 
@@ -21,6 +41,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import linalg
 
 from . import model as M
 from . import signals
@@ -34,6 +55,14 @@ class NoiseLevels:
     sigma_alpha: float
     probe_lag: float
     cutoff: float
+
+
+#: bins where the probe noise exceeds this share of a channel's variance are whitened jointly
+BLOCK_SHARE = 0.01
+#: Hz beyond the highest jointly whitened bin over which the window's leakage is summed
+BLOCK_MARGIN = 10.0
+#: refinement of the frequency grid of that sum (grid step = bin spacing / R)
+BLOCK_REFINE_MIN, BLOCK_REFINE_MAX = 4, 64
 
 
 class NoiseModel:
@@ -71,11 +100,67 @@ class NoiseModel:
         common = self.probe_noise_power(fk) + s_w / (2 * self.dt)
         S = w2 * (np.einsum("kc,kd->kcd", g, np.conj(g)) * common[:, None, None]
                   + np.diag(sig ** 2)[None, :, :])
+        block = self._joint_block(n, window, k, g, sig, s_w)
+        if block is not None:                      # per-bin marginals of the joint covariance
+            nc = len(self.channels)
+            for j, p in enumerate(block.pos):
+                S[p] = block.C[j * nc:(j + 1) * nc, j * nc:(j + 1) * nc]
         L = np.linalg.cholesky(S)
         Linv = np.linalg.inv(L)
-        wh = Whitener(n, window, k, fk, Linv, self.channels, g, S)
+        wh = Whitener(n, window, k, fk, Linv, self.channels, g, S, block)
         self._cache[key] = wh
         return wh
+
+    def _joint_block(self, n: int, window: np.ndarray, k: np.ndarray, g: np.ndarray, sig: np.ndarray,
+                     s_w: float) -> "Block | None":
+        """The bins whitened jointly: where the probe noise carries more than
+        :data:`BLOCK_SHARE` of some channel's variance (chosen without the unmeasured-gust PSD,
+        which would spread the block over the whole structural band)."""
+        gp = np.abs(g) ** 2 * self.probe_noise_power(k / (n * self.dt))[:, None]
+        share = np.max(gp / (gp + sig[None, :] ** 2), axis=1)
+        pos = np.flatnonzero(share > BLOCK_SHARE)
+        if not pos.size:
+            return None
+        C, G = self.block_covariance(n, window, k[pos], s_w)
+        return Block(pos, linalg.cholesky(C, lower=True), C, G)
+
+    def block_covariance(self, n: int, window: np.ndarray, bins: np.ndarray,
+                         s_w: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Joint covariance of the windowed DFT (bins ``bins`` of an ``n``-sample segment, all
+        channels, bin-major) of the residual of a correct model, and its derivative with
+        respect to the unmeasured-gust PSD S_w (rad^2/Hz).
+
+        Gust-borne part: Phi_cd(f) = (sigma_a^2 P_a(f) + S_w fs/2) g_c(f) g_d(f)^* through the
+        window's spectrum W, summed on a grid R times finer than the bins (R puts 2 grid steps
+        in the narrowest mode's half-power band; the sum of a Lorentzian on a grid of step h
+        errs by ~exp(-2 pi zeta f / h)) over |f| <= f_max + :data:`BLOCK_MARGIN`.  Sensors:
+        sigma_c^2 sum_t w_t^2 e^{-2 pi i (k - l) t / n}, exactly."""
+        dt = self.dt
+        df = 1.0 / (n * dt)
+        bw = [z * fm for fm, z in M.modes(self.lin) if fm > 0 and 0 < z < 0.3]
+        R = BLOCK_REFINE_MIN if not bw else int(np.clip(math.ceil(2.0 * df / min(bw)), BLOCK_REFINE_MIN, BLOCK_REFINE_MAX))
+        nf = n * R
+        w = np.asarray(window, dtype=float)
+        W = np.fft.fft(w, nf)
+        q_max = int(math.ceil((bins.max() * df + BLOCK_MARGIN) * R / df))
+        q = np.arange(-q_max, q_max + 1)
+        fa = np.abs(q) * df / R
+        g = self.gust_gain(np.where(fa > 0, fa, df / R))
+        g = np.where((q < 0)[:, None], np.conj(g), g)
+        nc = len(self.channels)
+        B = np.empty((bins.size * nc, q.size), dtype=complex)
+        for j, kb in enumerate(bins):
+            Wk = W[(kb * R - q) % nf]                  # W(f_k - f_q)
+            B[j * nc:(j + 1) * nc] = (Wk[:, None] * g).T / math.sqrt(nf)
+        probe = self.probe_noise_power(fa)
+        C = (B * probe[None, :]) @ B.conj().T
+        G = (B @ B.conj().T) / (2 * dt)
+        C += s_w * G
+        Ew = np.fft.fft(w ** 2)
+        Wd = Ew[(bins[:, None] - bins[None, :]) % n]
+        for ci, c in enumerate(self.channels):
+            C[ci::nc, ci::nc] += self.levels.sigma[c] ** 2 * Wd
+        return 0.5 * (C + C.conj().T), 0.5 * (G + G.conj().T)
 
 
 @dataclass
@@ -89,7 +174,8 @@ class Whitener:
     Linv: np.ndarray          # (n_f, C, C)
     channels: tuple
     g: np.ndarray             # (n_f, C) gust transfer
-    S: np.ndarray             # (n_f, C, C) covariance
+    S: np.ndarray             # (n_f, C, C) covariance (per bin; the joint block's marginals there)
+    block: "Block" = None     # the jointly whitened bins near narrow modes
 
     def spectra(self, series: dict) -> np.ndarray:
         """(n_f, C) DFT of the tapered series at the used bins."""
@@ -97,7 +183,13 @@ class Whitener:
         return X
 
     def whiten_spectra(self, X: np.ndarray) -> np.ndarray:
-        return np.einsum("kcd,kd->kc", self.Linv, X)
+        """L^-1 X: per bin, and jointly over the block of bins near narrow modes."""
+        z = np.einsum("kcd,kd->kc", self.Linv, X)
+        if self.block is not None:
+            pos, Lb = self.block.pos, self.block.L
+            zb = linalg.solve_triangular(Lb, X[pos].ravel(), lower=True, check_finite=False)
+            z[pos] = zb.reshape(pos.size, X.shape[1])
+        return z
 
     def __call__(self, series: dict) -> np.ndarray:
         z = self.whiten_spectra(self.spectra(series))
@@ -106,6 +198,55 @@ class Whitener:
     @property
     def dof(self) -> int:
         return 2 * len(self.bins) * len(self.channels)
+
+    def turbulence_terms(self, X: np.ndarray, sel: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
+        """(b_i, r_i) with which the log-likelihood gain of an unmeasured-gust PSD s over the
+        bins ``sel`` (boolean over the bins) of residual spectra X is
+        sum_i [s r_i / (1 + s b_i) - log(1 + s b_i)].
+
+        Per bin (S_k = S0_k + s c g g^H, c = sum(w^2) / (2 dt)): b = c g^H S0^-1 g,
+        r = c |g^H S0^-1 X_k|^2.  Jointly whitened bins (S = C0 + s G): with z = L0^-1 X and
+        L0^-1 G L0^-H = U diag(lambda) U^H, b = lambda and r = lambda |U^H z|^2."""
+        per = sel.copy()
+        bs, rs = [], []
+        if self.block is not None:
+            inb = sel[self.block.pos]
+            per[self.block.pos] = False
+            if np.any(inb):
+                b, r = self.block.turbulence_terms(X, inb)
+                bs.append(b)
+                rs.append(r)
+        Sinv = np.linalg.inv(self.S[per])
+        g = self.g[per]
+        a = np.einsum("kcd,kd->kc", Sinv, g)
+        bs.append(c * np.real(np.einsum("kc,kc->k", np.conj(g), a)))
+        rs.append(c * np.abs(np.einsum("kc,kc->k", np.conj(a), X[per])) ** 2)
+        return np.concatenate(bs), np.concatenate(rs)
+
+
+@dataclass
+class Block:
+    """Bins whitened jointly: positions (into the used bins), the lower Cholesky factor L of
+    their covariance C (bin-major, channels inner) and dC/dS_w = G."""
+
+    pos: np.ndarray
+    L: np.ndarray
+    C: np.ndarray
+    G: np.ndarray
+
+    def turbulence_terms(self, X: np.ndarray, inb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lambda_i, lambda_i |u_i^H z|^2) over the block's bins ``inb`` (boolean over the
+        block): their marginal covariance C0 = L0 L0^H, z = L0^-1 X, and the eigenpairs of
+        L0^-1 G L0^-H (a turbulence PSD s adds s G to C0)."""
+        nc = X.shape[1]
+        idx = (np.flatnonzero(inb)[:, None] * nc + np.arange(nc)[None, :]).ravel()
+        L0 = linalg.cholesky(self.C[np.ix_(idx, idx)], lower=True)
+        half = linalg.solve_triangular(L0, self.G[np.ix_(idx, idx)], lower=True)       # L0^-1 G
+        Gt = linalg.solve_triangular(L0, half.conj().T, lower=True)                     # L0^-1 G L0^-H
+        lam, U = np.linalg.eigh(0.5 * (Gt + Gt.conj().T))
+        z = linalg.solve_triangular(L0, X[self.pos[inb]].ravel(), lower=True)
+        keep = lam > 1e-12 * max(float(lam.max()), 1e-300)
+        return lam[keep], lam[keep] * np.abs(U[:, keep].conj().T @ z) ** 2
 
 
 def estimate_levels(rec, spec: M.ModelSpec, channels, cutoff: float = signals.GUST_CUTOFF) -> NoiseLevels:
