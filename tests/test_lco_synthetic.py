@@ -246,3 +246,155 @@ def test_helpers():
     assert abs(lam / 1.6) < 0.02
     th = LcoThresholds.from_kw(snr_min=12.0)
     assert th.snr_min == 12.0 and th.stop_amplitude == pytest.approx(math.radians(10))
+
+
+# -- the fast numerics are the numpy/scipy computations they replace, to the last bit ------
+def _rosenstein_reference(y, dt, f0, dim=4, horizon=6.0, points_per_cycle=24, max_refs=400):
+    """Rosenstein's estimate with a scipy k-d tree query of the 2 theiler + 3 nearest points."""
+    from scipy.spatial import cKDTree
+
+    r = max(1, int(round(1.0 / (f0 * dt * points_per_cycle))))
+    m = y.size // r
+    z = y[: m * r].reshape(m, r).mean(axis=1)
+    h = r * dt
+    ppc = 1.0 / (f0 * h)
+    tau = max(1, int(round(ppc / 4)))
+    theiler = int(math.ceil(ppc))
+    kmax = int(math.ceil(horizon * ppc))
+    n = m - (dim - 1) * tau
+    if n - kmax < 4 * theiler + 8:
+        return math.nan
+    z = (z - z.mean()) / np.std(z)
+    emb = np.column_stack([z[i * tau: i * tau + n] for i in range(dim)])
+    nref = n - kmax
+    tree = cKDTree(emb[:nref])
+    idx = np.arange(0, nref, max(1, nref // max_refs))
+    dist, nb = tree.query(emb[idx], k=min(nref, 2 * theiler + 3))
+    far = np.abs(nb - idx[:, None]) > theiler
+    has = far.any(axis=1)
+    first = np.argmax(far, axis=1)
+    i_ref, j_ref, d0 = idx[has], nb[has, first[has]], dist[has, first[has]]
+    i_ref, j_ref = i_ref[d0 > 0], j_ref[d0 > 0]
+    if i_ref.size < 8:
+        return math.nan
+    ks = np.arange(kmax + 1)
+    dd = np.linalg.norm(emb[i_ref[:, None] + ks[None, :]] - emb[j_ref[:, None] + ks[None, :]], axis=2)
+    curve = np.mean(np.log(np.maximum(dd, 1e-300)), axis=0)
+    sel = ks >= 0.5 * ppc
+    return float(np.polyfit(ks[sel] * h, curve[sel], 1)[0])
+
+
+def test_lyapunov_neighbour_search_is_the_k_d_tree_one():
+    rng = np.random.default_rng(8)
+    t = _t(60)
+    signals = [0.05 * np.sin(2 * math.pi * 1.6 * t) + _noise(t.size, 9),                    # a line
+               0.03 * np.sin(2 * math.pi * 1.63 * t) + 0.02 * np.sin(2 * math.pi * 2.2 * t),  # two tones
+               roessler(60.0) + _noise(t.size, 10),                                          # chaotic
+               np.cumsum(rng.standard_normal(t.size)) * 1e-4]                                # a random walk
+    for y in signals:
+        for f0, dim in ((1.6, 4), (2.9, 4), (1.1, 3), (1.6, 6), (0.7, 9)):
+            seg = y[: int(rng.integers(20000, y.size))]
+            assert lyapunov_rosenstein(seg, DT, f0, dim) == _rosenstein_reference(seg, DT, f0, dim), (f0, dim)
+
+
+def test_welch_filters_block_means_and_periodicity_match_numpy_scipy():
+    from scipy import signal
+
+    from store_rig.lco import block_means, periodic_multiple, welch_psd
+
+    rng = np.random.default_rng(12)
+    for _ in range(200):
+        n = int(rng.integers(16, 5000))
+        y = np.cumsum(rng.standard_normal(n)) * 1e-3 + rng.uniform(0, 1) * np.sin(0.3 * np.arange(n))
+        nper = int(min(n, rng.choice([n, 1200, 3200, int(rng.integers(16, 4000))])))
+        fs = float(rng.choice([80.0, 800.0, 123.4]))
+        f0, p0 = signal.welch(y, fs=fs, window="hann", nperseg=nper, noverlap=nper // 2, detrend="constant")
+        f1, p1 = welch_psd(y, fs, nper)
+        assert np.array_equal(f0, f1) and np.array_equal(p0, p1), (n, nper, fs)
+        r = int(rng.integers(1, 140))
+        for end in (False, True):
+            m = (n // r) * r
+            ref = (y[n - m:] if end else y[:m]).reshape(-1, r).mean(axis=1)
+            assert np.array_equal(block_means(y, r, align_end=end), ref), (n, r, end)
+
+    def periodic_reference(amp, per, k, pmax, tol):
+        for p in range(1, pmax + 1):
+            if amp.size < p * k:
+                break
+            a, T = amp[-p * k:], per[-p * k:]
+            if all(a[c::p].mean() > 0 and np.max(np.abs(a[c::p] - a[c::p].mean())) <= tol * a[c::p].mean()
+                   and np.max(np.abs(T[c::p] - T[c::p].mean())) <= tol * T[c::p].mean() for c in range(p)):
+                return p
+        return 0
+
+    # the high-pass and the stop reference, chunk by chunk with their states carried over
+    from store_rig.lco import lfilter_1d, sosfilt_1d
+
+    sos = signal.butter(2, 0.3, btype="highpass", fs=800.0, output="sos")
+    b, a = signal.butter(1, 0.02, fs=800.0)
+    x = np.cumsum(rng.standard_normal(20000)) * 1e-4
+    z_ref = z = signal.sosfilt_zi(sos) * x[0]
+    r_ref = r = signal.lfilter_zi(b, a) * x[0]
+    pos = 0
+    while pos < x.size:
+        c = x[pos:pos + int(rng.integers(1, 900))]
+        pos += c.size
+        (y_ref, z_ref), (y, z) = signal.sosfilt(sos, c, zi=z_ref), sosfilt_1d(sos, c, z)
+        (q_ref, r_ref), (q, r) = signal.lfilter(b, a, c, zi=r_ref), lfilter_1d(b, a, c, r)
+        assert np.array_equal(y, y_ref) and np.array_equal(z, z_ref)
+        assert np.array_equal(q, q_ref) and np.array_equal(r, r_ref)
+
+    hits = set()
+    for _ in range(3000):
+        n, k = int(rng.integers(1, 70)), int(rng.integers(2, 12))
+        amp = 0.05 * (1 + rng.normal(0, rng.choice([1e-3, 0.02, 0.05]), n))
+        amp[::2] *= 1.0 if rng.random() < 0.7 else 1.5
+        per = 0.6 * (1 + rng.normal(0, rng.choice([1e-4, 0.02]), n))
+        tol = float(np.max(np.abs(amp[-k:] - amp[-k:].mean())) / amp[-k:].mean()) if n >= k else 0.05
+        p = periodic_multiple(amp, per, k, 4, tol)       # the tolerance at a class's exact deviation
+        assert p == periodic_reference(amp, per, k, 4, tol)
+        hits.add(p)
+    assert {0, 1, 2} <= hits
+
+
+def test_spectrum_is_updated_once_per_spectrum_update():
+    from store_rig.lco import block_means, spectral_peaks
+
+    t = _t(90)
+    x = 0.03 * np.sin(2 * math.pi * 1.63 * t) + 0.025 * np.sin(2 * math.pi * 2.2 * t + 1.0) + _noise(t.size)
+    calls = []
+
+    class Counting(LcoDetector):
+        def _spectrum_at(self, end):
+            calls.append(end)
+            return super()._spectrum_at(end)
+
+    th = LcoThresholds()
+    r = 10                                              # block means: r dt <= 1 / (4 f_max)
+    det = Counting(DT)
+    reps, checked = [], 0
+    for i in range(0, x.size, 800):
+        new = det.update(x[i:i + 800], t0=0.0 if i == 0 else None)
+        reps += new
+        # a report's frequencies: the peaks over the 60 s up to the latest update (a multiple
+        # of 1 s of samples) at or before its end, of the high-passed signal the detector keeps
+        for rep in new:
+            upto = math.ceil(rep.t / DT - 1e-9) + 1      # the samples up to the cycle's end
+            end = upto // 800 * 800
+            y = det._ring_y.window(end, 48000)
+            if y.size == 48000:
+                f = spectral_peaks(block_means(y, r, align_end=True), r * DT, th.spectrum_segment, th.f_min,
+                                   th.f_max, th.peak_rel_power, th.max_peaks)[0]
+                assert np.array_equal(rep.frequencies, f), rep.t
+                checked += 1
+    assert checked > 30
+    # one spectrum per update instant, not one per cycle
+    assert len(reps) > 120
+    assert len(calls) == len(set(calls)) <= 90 and all(e % 800 == 0 for e in calls)
+    # spectrum_update <= dt: a spectrum at every cycle end (the method without the updates)
+    calls.clear()
+    reps_every = Counting(DT, spectrum_update=DT).update(x, t0=0.0)
+    assert len(set(calls)) >= len([q for q in reps_every if q.t > 7.0]) - 1
+    assert _classes(reps_every, after=50.0) == _classes(reps, after=50.0)
+    with pytest.raises(ValueError, match="spectrum_update"):
+        LcoDetector(DT, spectrum_update=120.0)

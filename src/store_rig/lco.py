@@ -94,6 +94,13 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    the rms test, the line-width test and the Lyapunov threshold; close to the flutter speed,
    where its envelope correlation time (1 / modal decay rate) exceeds the windows, these
    tests lose their power (see bench/results/lco.md).
+   The spectrum (peaks, line widths) and lambda are not recomputed at every cycle but once
+   per ``spectrum_update`` s of data: over the windows ending at the latest update instant
+   at or before the cycle's end (the sample indices k that are multiples of
+   spectrum_update / dt, counted from the first sample), held until the next; the
+   frequencies reported for the other classes come from the same spectrum.  A 60-s window
+   moves little in a second, and the per-cycle recomputation dominated the cost
+   (spectrum_update <= dt restores it).
    An established limit_cycle, quasi_periodic or chaotic class is held over up to
    ``release_cycles`` cycles that confirm nothing else (turbulence jitter of an LCO).
 7. Quiet: when no cycle completes within max(``quiet_seconds``, 3 T) a report is still
@@ -106,17 +113,34 @@ theta' = 0): one point for a single-harmonic LCO, p clusters for a period-p LCO,
 curve for quasi-periodic motion, a scattered set for chaotic motion.
 
 The classification at a cycle depends only on the samples up to its end, and the block
-boundaries do not matter (the same samples in other blocks give the same reports); the
-offline sweep (:func:`classify_record`) and the live node therefore agree exactly.
+boundaries do not matter (the same samples in other blocks give the same reports; the
+spectrum updates are at sample indices, not at block ends); the offline sweep
+(:func:`classify_record`) and the live node therefore agree exactly.
+
+Cost: apart from the spectrum updates of step 6, the numerics are written to give the same
+numbers, to the last bit, as the numpy/scipy expressions they replace, without their
+per-call overhead: the Welch PSDs (:func:`welch_psd` = scipy.signal.welch), block means
+(:func:`block_means` = ``reshape(-1, r).mean(axis=1)``), the filters (:func:`sosfilt_1d`,
+:func:`lfilter_1d`: scipy's own compiled routines), the noise medians, the periodicity test
+and the Rosenstein neighbour search (:func:`_nearest_far`: the neighbours of a cKDTree
+query).  With ``spectrum_update`` <= dt the reports are those of the per-cycle method.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
+import scipy.fft
 from numba import njit
-from scipy import signal, stats
+from scipy import signal, special
+
+try:    # the routines scipy.signal.sosfilt and lfilter end in, without their per-call checks
+    from scipy.signal._sigtools import _linear_filter
+    from scipy.signal._sosfilt import _sosfilt
+except ImportError:                          # pragma: no cover - another scipy layout
+    _linear_filter = _sosfilt = None
 
 CLASSES = ("unknown", "decaying", "growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged")
 #: codes of store_rig_msgs/LcoStatus
@@ -168,6 +192,7 @@ class LcoThresholds:
     divergence_bound: float = math.radians(30.0)  # [unit] |x - x_0| beyond this is diverged
     spectrum_window: float = 60.0       # [s] Welch input
     spectrum_segment: float = 40.0      # [s] Welch segment (bin width 1/segment)
+    spectrum_update: float = 1.0        # [s] step 6's spectrum and Lyapunov estimate renewed this often (<= dt: per cycle)
     ratio_tolerance_bins: float = 0.25  # [bins] peak-frequency uncertainty in the ratio test
     line_width_bins: float = 2.5        # [bins] half-power width of a spectral line (QP needs two) ...
     width_segment: float = 15.0         # [s] ... in a Welch PSD of this segment length
@@ -204,9 +229,12 @@ class LcoThresholds:
         for name in ("highpass_hz", "init_seconds", "max_period", "noise_seconds", "spectrum_window",
                      "spectrum_segment", "stop_amplitude", "divergence_bound", "lyapunov_window",
                      "lyapunov_horizon", "quiet_seconds", "background_seconds", "stop_reference_hz",
-                     "width_segment", "sustain_window", "line_width_bins", "steady_tolerance"):
+                     "width_segment", "sustain_window", "line_width_bins", "steady_tolerance", "spectrum_update"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"LCO threshold {name} must be > 0, got {getattr(self, name)!r}")
+        if self.spectrum_update > self.spectrum_window:
+            raise ValueError(f"LCO threshold spectrum_update ({self.spectrum_update!r}) must not exceed "
+                             f"spectrum_window ({self.spectrum_window!r})")
         if not 0.5 < self.confidence < 1:
             raise ValueError(f"LCO threshold confidence must be in (0.5, 1), got {self.confidence!r}")
         for name, lo in (("min_cycles", 3), ("growth_cycles", 4), ("steady_cycles", 2), ("steady_cycles_entry", 2),
@@ -324,14 +352,95 @@ def _scan(y, k0, h, max_len, ist, fst, out):
     return n_out
 
 
+@njit(cache=True)
+def _pairwise_sum(a, s, n, step=1):
+    """numpy's pairwise sum of a[s], a[s + step], ... (n terms, n <= 128: one leaf,
+    sequential below 8 terms, else eight running sums combined as
+    ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), then the remainder), so that the
+    result is identical to ``a[s:s + n * step:step].sum()``."""
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[s + i * step]
+        return res
+    r0, r1, r2, r3 = a[s], a[s + step], a[s + 2 * step], a[s + 3 * step]
+    r4, r5, r6, r7 = a[s + 4 * step], a[s + 5 * step], a[s + 6 * step], a[s + 7 * step]
+    i = 8
+    while i < n - (n % 8):
+        b = s + i * step
+        r0 += a[b]
+        r1 += a[b + step]
+        r2 += a[b + 2 * step]
+        r3 += a[b + 3 * step]
+        r4 += a[b + 4 * step]
+        r5 += a[b + 5 * step]
+        r6 += a[b + 6 * step]
+        r7 += a[b + 7 * step]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[s + i * step]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _block_means_kernel(y, start, m, r):
+    out = np.empty(m)
+    for k in range(m):
+        out[k] = _pairwise_sum(y, start + k * r, r, 1) / r
+    return out
+
+
+def block_means(y: np.ndarray, r: int, align_end: bool = False) -> np.ndarray:
+    """Means of consecutive blocks of r samples of y (the incomplete block dropped at the
+    end, or at the start with ``align_end``): ``y[...].reshape(-1, r).mean(axis=1)``, to
+    the last bit, without its per-row overhead."""
+    m = y.size // r
+    start = y.size - m * r if align_end else 0
+    if r > 128 or m == 0:
+        return y[start:start + m * r].reshape(m, r).mean(axis=1)
+    return _block_means_kernel(y, start, m, r)
+
+
+def sosfilt_1d(sos: np.ndarray, x: np.ndarray, zi: np.ndarray):
+    """``scipy.signal.sosfilt(sos, x, zi=zi)`` for a 1-D float64 x: ``(y, zf)``, computed by
+    the same compiled routine (so identically), without the wrapper's validation."""
+    if _sosfilt is None:
+        return signal.sosfilt(sos, x, zi=zi)
+    y = np.array(x, dtype=float, order="C").reshape(1, -1)
+    z = np.array(zi, dtype=float, order="C").reshape(1, -1, 2)
+    _sosfilt(sos, y, z)
+    return y.reshape(-1), z.reshape(-1, 2)
+
+
+def lfilter_1d(b: np.ndarray, a: np.ndarray, x: np.ndarray, zi: np.ndarray):
+    """``scipy.signal.lfilter(b, a, x, zi=zi)`` for 1-D float64 b, a (len(a) > 1), x:
+    ``(y, zf)`` by the same compiled routine."""
+    if _linear_filter is None or len(a) < 2:
+        return signal.lfilter(b, a, x, zi=zi)
+    return _linear_filter(b, a, np.asarray(x, dtype=float), -1, zi)
+
+
 # -- statistics -----------------------------------------------------------------------------
+@njit(cache=True)
+def _noise_std_kernel(x):
+    d1 = x[1:] - x[:-1]
+    d2 = d1[1:] - d1[:-1]                   # np.diff(x, 2)
+    return 1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)
+
+
 def noise_std(x: np.ndarray) -> float:
-    """Measurement-noise standard deviation from the second difference (robust, MAD)."""
+    """Measurement-noise standard deviation from the second difference (robust, MAD):
+    1.4826 median|d2 - median d2| / sqrt(6), d2 = np.diff(x, 2) (compiled for finite x;
+    the medians are order statistics, so the value is numpy's)."""
     x = np.asarray(x, dtype=float)
     if x.size < 8:
         return 0.0
-    d2 = np.diff(x, 2)
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+    if not np.isfinite(x).all():
+        d2 = np.diff(x, 2)
+        return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+    return float(_noise_std_kernel(x))
 
 
 def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99):
@@ -347,15 +456,16 @@ def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99):
     t = np.asarray(t, dtype=float)
     a = np.asarray(amp, dtype=float)
     n = t.size
-    if n < 3 or np.any(a <= 0):
+    if n < 3 or (a <= 0).any():
         return math.nan, math.nan, math.nan, math.nan
     la = np.log(a)
-    tm = t - t.mean()
+    tm = t - np.add.reduce(t) / n          # = t.mean() (numpy's sum, divided by n)
     sxx = float(np.dot(tm, tm))
     if sxx <= 0:
         return math.nan, math.nan, math.nan, math.nan
-    g = float(np.dot(tm, la - la.mean()) / sxx)
-    res = la - la.mean() - g * tm
+    dla = la - np.add.reduce(la) / n
+    g = float(np.dot(tm, dla) / sxx)
+    res = dla - g * tm
     ss = float(np.dot(res, res))
     s2 = ss / (n - 2)
     r1 = float(np.dot(res[1:], res[:-1]) / ss) if ss > 0 else 0.0
@@ -363,8 +473,59 @@ def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99):
     infl = (1 + r1) / (1 - r1)
     se = math.sqrt(s2 / sxx * infl)
     dof = max(1.0, n / infl - 2)
-    q = float(stats.t.ppf(0.5 + 0.5 * confidence, dof))
+    q = float(special.stdtrit(dof, 0.5 + 0.5 * confidence))   # Student t quantile (= stats.t.ppf)
     return g, se, g - q * se, g + q * se
+
+
+def _hann_periodic(n: int) -> np.ndarray:
+    """The periodic (DFT-even) Hann window of n samples, 0.5 + 0.5 cos(phi) with phi from
+    -pi to pi over n + 1 points, computed as scipy.signal.windows.hann(n, sym=False)
+    computes it (the same values to the last bit) without its array-API overhead."""
+    if n <= 1:
+        return np.ones(n)
+    w = 0.5 * np.cos(np.linspace(-np.pi, np.pi, n + 1))
+    w += 0.5
+    return w[:-1]
+
+
+@functools.lru_cache(maxsize=64)
+def _welch_plan(nper: int, fs: float):
+    """Scaled Hann window and frequencies (Hz) of :func:`welch_psd` for ``nper``-sample segments.
+
+    The window is scaled to a density as scipy.signal.welch scales it (ShortTimeFFT
+    ``scale_to='psd'``): w / sqrt(sum(w^2) fs), the sum taken in sample order.
+    """
+    w = _hann_periodic(nper)
+    T = 1 / fs
+    s = np.cumsum(w * w)[-1]                 # sequential sum, as the builtin sum scipy uses
+    win = w * (1 / np.sqrt(s / T))
+    win.setflags(write=False)
+    f = scipy.fft.rfftfreq(nper, T)
+    f.setflags(write=False)
+    return win, f
+
+
+def welch_psd(y: np.ndarray, fs: float, nper: int):
+    """One-sided Welch PSD ``(f Hz, P unit^2/Hz)`` of ``y``: Hann segments of ``nper``
+    samples, 50 % overlap, each segment's mean removed, periodograms averaged.
+
+    The same operations in the same order as ``scipy.signal.welch(y, fs, "hann", nper,
+    nper // 2, detrend="constant")``, so the result is identical to the last bit, without
+    its per-call set-up (window construction, per-segment loop), which dominates for the
+    short records here.
+    """
+    win, f = _welch_plan(int(nper), float(fs))
+    y = np.ascontiguousarray(y, dtype=float)
+    nover = nper // 2
+    hop = nper - nover
+    nseg = (y.size - nover) // hop
+    seg = np.ndarray((nseg, nper), dtype=float, buffer=y, strides=(hop * 8, 8))   # overlapping views
+    seg = seg - seg.mean(axis=-1, keepdims=True)
+    S = scipy.fft.rfft(seg * win, n=nper, axis=-1)
+    # (frequency, segment) layout as scipy's spectrogram: the mean below sums in its order
+    P = np.ascontiguousarray((S.real ** 2 + S.imag ** 2).T)
+    P[1:-1 if nper % 2 == 0 else None] *= 2
+    return f, (P.mean(axis=-1) if nseg > 1 else P.reshape(P.shape[0]))
 
 
 def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max: float,
@@ -380,16 +541,16 @@ def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max
     nper = int(min(y.size, round(segment / dt)))
     if nper < 16:
         return (np.zeros(0), np.zeros(0), math.nan) + ((np.zeros(0),) if with_widths else ())
-    f, p = signal.welch(y, fs=1.0 / dt, window="hann", nperseg=nper, noverlap=nper // 2,
-                        detrend="constant")
+    f, p = welch_psd(y, 1.0 / dt, nper)
     df = f[1] - f[0]
     band = (f >= f_min) & (f <= f_max)
     if not band.any() or p[band].max() <= 0:
         return (np.zeros(0), np.zeros(0), df) + ((np.zeros(0),) if with_widths else ())
     pmax = p[band].max()
-    idx = [i for i in np.nonzero(band)[0]
-           if 0 < i < f.size - 1 and p[i] >= p[i - 1] and p[i] > p[i + 1] and p[i] >= rel_power * pmax]
-    idx.sort(key=lambda i: -p[i])
+    i = np.flatnonzero(band)
+    i = i[(i > 0) & (i < f.size - 1)]
+    i = i[(p[i] >= p[i - 1]) & (p[i] > p[i + 1]) & (p[i] >= rel_power * pmax)]
+    idx = sorted(i.tolist(), key=lambda k: -p[k])
     fr, pw, wd = [], [], []
     for i in idx[:max_peaks]:
         a, b, c = np.log(p[i - 1:i + 2] + 1e-300)
@@ -413,7 +574,7 @@ def line_widths(y: np.ndarray, dt: float, segment: float, freqs) -> np.ndarray:
     out = np.full(len(freqs), np.inf)
     if nper < 16:
         return out
-    f, p = signal.welch(y, fs=1.0 / dt, window="hann", nperseg=nper, noverlap=nper // 2, detrend="constant")
+    f, p = welch_psd(y, 1.0 / dt, nper)
     df = f[1] - f[0]
     for j, fr in enumerate(freqs):
         i = int(round(fr / df))
@@ -454,6 +615,140 @@ def commensurate(f1: float, f2: float, tol: float, qmax: int) -> tuple[int, int]
     return None
 
 
+@njit(cache=True, inline="always")
+def _sq_dist(u, v, t, dim):
+    """Squared Euclidean distance of the vectors u and v[t] (length dim), summed as scipy's
+    cKDTree sums it (four running sums over blocks of four coordinates, added in order,
+    then the remaining coordinates one by one), so the same neighbour is the nearest."""
+    if dim == 4:                            # the default embedding, unrolled
+        e0 = u[0] - v[t, 0]
+        e1 = u[1] - v[t, 1]
+        e2 = u[2] - v[t, 2]
+        e3 = u[3] - v[t, 3]
+        return e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+    acc0 = acc1 = acc2 = acc3 = 0.0
+    d = 0
+    while d + 4 <= dim:
+        e0 = u[d] - v[t, d]
+        e1 = u[d + 1] - v[t, d + 1]
+        e2 = u[d + 2] - v[t, d + 2]
+        e3 = u[d + 3] - v[t, d + 3]
+        acc0 += e0 * e0
+        acc1 += e1 * e1
+        acc2 += e2 * e2
+        acc3 += e3 * e3
+        d += 4
+    s = acc0 + acc1 + acc2 + acc3
+    while d < dim:
+        e = u[d] - v[t, d]
+        s += e * e
+        d += 1
+    return s
+
+
+@njit(cache=True)
+def _nearest_far(z, dim, tau, nref, step, theiler):
+    """For the reference points i = 0, step, 2 step, ... < nref of the delay embedding
+    e(j) = (z[j + d tau])_{d < dim}: the nearest e(j), j < nref (Euclidean, :func:`_sq_dist`),
+    with |j - i| > theiler.
+
+    Exact nearest-neighbour search on a square grid over the first two coordinates (about
+    2 nref cells): the cells are searched in square rings around the reference's cell until
+    a ring lies farther than the best distance found (with a margin of one cell for the
+    rounding of the cell assignment); ties go to the smaller j.  The same neighbours as a
+    k-d tree query of the 2 theiler + 3 nearest points (at most 2 theiler + 1 of them are
+    within theiler).  Returns ``(i_ref, j_ref)`` of the references that have such a
+    neighbour at a distance > 0.
+    """
+    x = z[:nref]
+    yv = z[tau:tau + nref]
+    x_lo, x_hi = x.min(), x.max()
+    y_lo, y_hi = yv.min(), yv.max()
+    g = max(1, int(math.sqrt(2.0 * nref)))
+    span = max(x_hi - x_lo, y_hi - y_lo)
+    cell = span / g if span > 0 else 1.0
+    gx = min(g, int((x_hi - x_lo) / cell) + 1)
+    gy = min(g, int((y_hi - y_lo) / cell) + 1)
+    cx = np.empty(nref, dtype=np.int64)
+    cy = np.empty(nref, dtype=np.int64)
+    start = np.zeros(gx * gy + 1, dtype=np.int64)
+    for j in range(nref):
+        cx[j] = min(gx - 1, int((x[j] - x_lo) / cell))
+        cy[j] = min(gy - 1, int((yv[j] - y_lo) / cell))
+        start[cx[j] * gy + cy[j] + 1] += 1
+    for c in range(gx * gy):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    pts = np.empty(nref, dtype=np.int64)     # point indices by cell, increasing within a cell
+    emb = np.empty((nref, dim))              # their delay vectors, in the same order
+    for j in range(nref):
+        c = cx[j] * gy + cy[j]
+        t = fill[c]
+        pts[t] = j
+        for d in range(dim):
+            emb[t, d] = z[j + d * tau]
+        fill[c] += 1
+    nq = (nref + step - 1) // step
+    i_ref = np.empty(nq, dtype=np.int64)
+    j_ref = np.empty(nq, dtype=np.int64)
+    qv = np.empty(dim)
+    m = 0
+    rmax = max(gx, gy)
+    for q in range(nq):
+        i = q * step
+        for d in range(dim):
+            qv[d] = z[i + d * tau]
+        qx, qy = cx[i], cy[i]
+        best = np.inf
+        bj = -1
+        for rr in range(rmax + 1):
+            if rr >= 2:
+                bound = (rr - 1) * cell
+                if bound * bound * (1.0 - 1e-9) > best:
+                    break
+            for ix in range(max(0, qx - rr), min(gx - 1, qx + rr) + 1):
+                # the ring: whole columns at its left and right edges, else the two ends
+                iy_step = 1 if (ix == qx - rr or ix == qx + rr) else 2 * rr
+                iy = qy - rr
+                while iy <= qy + rr:
+                    if 0 <= iy < gy:
+                        c = ix * gy + iy
+                        for t in range(start[c], start[c + 1]):
+                            j = pts[t]
+                            if abs(j - i) > theiler:
+                                s = _sq_dist(qv, emb, t, dim)
+                                if s < best or (s == best and j < bj):
+                                    best = s
+                                    bj = j
+                    if rr == 0:
+                        break
+                    iy += iy_step
+        if bj >= 0 and math.sqrt(best) > 0:
+            i_ref[m] = i
+            j_ref[m] = bj
+            m += 1
+    return i_ref[:m], j_ref[:m]
+
+
+@njit(cache=True)
+def _pair_distances(z, i_ref, j_ref, dim, tau, kmax):
+    """dd[a, k] = |e(i_ref[a] + k) - e(j_ref[a] + k)| for k = 0 .. kmax, e(j) = (z[j + d tau])_d
+    the delay vectors (squares summed over d in order, as numpy.linalg.norm sums fewer than 8
+    terms; the loop over k is innermost so that it vectorises)."""
+    out = np.zeros((i_ref.size, kmax + 1))
+    for a in range(i_ref.size):
+        row = out[a]
+        for d in range(dim):
+            zi = z[i_ref[a] + d * tau:]
+            zj = z[j_ref[a] + d * tau:]
+            for k in range(kmax + 1):
+                e = zi[k] - zj[k]
+                row[k] += e * e
+        for k in range(kmax + 1):
+            row[k] = math.sqrt(row[k])
+    return out
+
+
 def lyapunov_rosenstein(y: np.ndarray, dt: float, f0: float, dim: int = 4, horizon: float = 6.0,
                         points_per_cycle: int = 24, max_refs: int = 400) -> float:
     """Largest-Lyapunov-like exponent (1/s) of ``y`` by Rosenstein et al. (1993).
@@ -465,15 +760,15 @@ def lyapunov_rosenstein(y: np.ndarray, dt: float, f0: float, dim: int = 4, horiz
     lambda is the least-squares slope of the mean log distance between 0.5 and ``horizon``
     periods.  About 0 for periodic and quasi-periodic motion, > 0 for chaotic motion
     (and for noise-driven motion, which the floor excludes before this is asked).
+    The neighbour search is exact (:func:`_nearest_far`; the same neighbours as a k-d tree
+    query of the 2 theiler + 3 nearest points).
     """
-    from scipy.spatial import cKDTree
-
     y = np.asarray(y, dtype=float)
     if not (f0 > 0) or y.size < 16:
         return math.nan
     r = max(1, int(round(1.0 / (f0 * dt * points_per_cycle))))
     m = y.size // r
-    z = y[: m * r].reshape(m, r).mean(axis=1)
+    z = block_means(y, r)
     h = r * dt
     ppc = 1.0 / (f0 * h)                    # points per cycle after averaging
     tau = max(1, int(round(ppc / 4)))
@@ -486,24 +781,16 @@ def lyapunov_rosenstein(y: np.ndarray, dt: float, f0: float, dim: int = 4, horiz
     if s <= 0:
         return math.nan
     z = (z - z.mean()) / s
-    emb = np.column_stack([z[i * tau: i * tau + n] for i in range(dim)])
     nref = n - kmax
-    tree = cKDTree(emb[:nref])
-    kq = min(nref, 2 * theiler + 3)
-    idx = np.arange(0, nref, max(1, nref // max_refs))      # reference points (a subsample)
-    dist, nb = tree.query(emb[idx], k=kq)
-    far = np.abs(nb - idx[:, None]) > theiler
-    has = far.any(axis=1)
-    first = np.argmax(far, axis=1)
-    i_ref = idx[has]
-    j_ref = nb[has, first[has]]
-    d0 = dist[has, first[has]]
-    ok = d0 > 0
-    i_ref, j_ref = i_ref[ok], j_ref[ok]
+    i_ref, j_ref = _nearest_far(z, dim, tau, nref, max(1, nref // max_refs), theiler)
     if i_ref.size < 8:
         return math.nan
     ks = np.arange(kmax + 1)
-    dd = np.linalg.norm(emb[i_ref[:, None] + ks[None, :]] - emb[j_ref[:, None] + ks[None, :]], axis=2)
+    if dim < 8:
+        dd = _pair_distances(z, i_ref, j_ref, dim, tau, kmax)
+    else:                                   # numpy sums 8 or more terms pairwise
+        emb = np.column_stack([z[i * tau: i * tau + n] for i in range(dim)])
+        dd = np.linalg.norm(emb[i_ref[:, None] + ks[None, :]] - emb[j_ref[:, None] + ks[None, :]], axis=2)
     curve = np.mean(np.log(np.maximum(dd, 1e-300)), axis=0)
     sel = ks >= 0.5 * ppc
     if sel.sum() < 3:
@@ -512,14 +799,55 @@ def lyapunov_rosenstein(y: np.ndarray, dt: float, f0: float, dim: int = 4, horiz
     return float(slope)
 
 
-def periodic_multiple(amp: np.ndarray, per: np.ndarray, k: int, pmax: int, tol: np.ndarray | float) -> int:
+@njit(cache=True)
+def _class_steady(x, s, step, k, tol):
+    """Whether x[s], x[s + step], ... (k terms) all lie within +-tol (relative) of their
+    mean, the mean > 0 (mean and deviations as numpy computes them; a NaN deviation
+    does not count against, as numpy's max of it does not compare greater)."""
+    m = _pairwise_sum(x, s, k, step) / k
+    if m <= 0:
+        return False
+    dev = -np.inf
+    for i in range(k):
+        d = abs(x[s + i * step] - m)
+        if d != d:
+            return True
+        if d > dev:
+            dev = d
+    return not dev > tol * m
+
+
+@njit(cache=True)
+def _periodic_multiple(amp, per, k, pmax, tol):
+    for p in range(1, pmax + 1):
+        n = p * k
+        if amp.size < n:
+            break
+        base = amp.size - n
+        good = True
+        for rcls in range(p):
+            if not (_class_steady(amp, base + rcls, p, k, tol) and _class_steady(per, base + rcls, p, k, tol)):
+                good = False
+                break
+        if good:
+            return p
+    return 0
+
+
+def periodic_multiple(amp: np.ndarray, per: np.ndarray, k: int, pmax: int, tol: float) -> int:
     """Smallest p <= pmax for which the last p*k cycles are period-p steady, else 0.
 
     Steady: in every residue class modulo p, amplitudes and periods lie within +-tol of
-    the class mean (``tol`` relative; may be per-class-free scalar).
+    the class mean (``tol`` relative).
     """
-    amp = np.asarray(amp, dtype=float)
-    per = np.asarray(per, dtype=float)
+    amp = np.ascontiguousarray(amp, dtype=float)
+    per = np.ascontiguousarray(per, dtype=float)
+    if k > 128:                             # beyond one leaf of numpy's pairwise sum
+        return _periodic_multiple_np(amp, per, k, pmax, tol)
+    return int(_periodic_multiple(amp, per, int(k), int(pmax), float(tol)))
+
+
+def _periodic_multiple_np(amp, per, k, pmax, tol) -> int:
     for p in range(1, pmax + 1):
         n = p * k
         if amp.size < n:
@@ -542,38 +870,50 @@ def periodic_multiple(amp: np.ndarray, per: np.ndarray, k: int, pmax: int, tol: 
 
 # -- the detector -------------------------------------------------------------------------
 class _Ring:
-    """Fixed-size buffer of the latest samples."""
+    """Fixed-size buffer of the latest samples.
+
+    Every sample is stored twice (at p and p + n of a 2 n buffer), so that any run of up to
+    n consecutive samples is one contiguous slice: the reads return read-only views (valid
+    until the next :meth:`extend`), no copies.
+    """
 
     def __init__(self, n: int):
-        self.buf = np.zeros(n)
+        self.buf = np.zeros(2 * n)
         self.n = n
         self.pos = 0            # where the next sample goes
         self.count = 0          # samples written since the last clear
 
     def extend(self, x: np.ndarray) -> None:
         m = x.size
-        if m >= self.n:
-            self.buf[:] = x[-self.n:]
+        n = self.n
+        if m >= n:
+            self.buf[:n] = x[-n:]
+            self.buf[n:] = x[-n:]
             self.pos = 0
         else:
-            j = self.pos + m
-            if j <= self.n:
-                self.buf[self.pos:j] = x
+            p = self.pos
+            j = p + m
+            self.buf[p:j] = x               # first copy up to n, second copy beyond
+            if j <= n:
+                self.buf[p + n:j + n] = x
             else:
-                self.buf[self.pos:] = x[: self.n - self.pos]
-                self.buf[: j - self.n] = x[self.n - self.pos:]
-            self.pos = j % self.n
+                self.buf[p + n:] = x[: n - p]
+                self.buf[: j - n] = x[n - p:]
+            self.pos = j % n
         self.count += m
+
+    def _view(self, start: int, stop: int) -> np.ndarray:
+        """Ring positions [start, stop), -n <= start <= stop <= n."""
+        v = self.buf[start + self.n: stop + self.n]
+        v.flags.writeable = False
+        return v
 
     def last(self, m: int) -> np.ndarray:
         """The latest ``m`` samples (fewer if not yet written), oldest first."""
         m = min(m, self.count, self.n)
         if m <= 0:
             return np.zeros(0)
-        start = self.pos - m
-        if start >= 0:
-            return self.buf[start:self.pos].copy()
-        return np.concatenate((self.buf[start:], self.buf[:self.pos]))
+        return self._view(self.pos - m, self.pos)
 
     def window(self, end: int, m: int) -> np.ndarray:
         """Samples [end - m, end) counted since the last clear (clipped to what is kept)."""
@@ -583,17 +923,45 @@ class _Ring:
         if m <= 0:
             return np.zeros(0)
         stop = (self.pos - lag) % self.n
-        start = stop - m
         if stop == 0:
             stop = self.n
-            start = self.n - m
-        if start >= 0:
-            return self.buf[start:stop].copy()
-        return np.concatenate((self.buf[start:], self.buf[:stop]))
+        return self._view(stop - m, stop)
 
     def clear(self) -> None:
         self.count = 0
         self.pos = 0
+
+
+class _CycleHistory:
+    """The latest ``keep`` cycles' values (one row per quantity), each a contiguous array,
+    so that the tests read them as views instead of rebuilding arrays from the cycle dicts."""
+
+    FIELDS = ("ts", "te", "tm", "T", "amp", "ymax")
+    ROW = {name: i for i, name in enumerate(FIELDS)}
+
+    def __init__(self, keep: int):
+        self.keep = keep
+        self.cap = 4 * keep
+        self.a = np.zeros((len(self.FIELDS), self.cap))
+        self.end = 0                # columns [end - size, end) are valid
+        self.size = 0
+
+    def append(self, values) -> None:
+        if self.end == self.cap:     # move the kept ones to the front
+            self.a[:, : self.keep - 1] = self.a[:, self.cap - self.keep + 1:]
+            self.end = self.keep - 1
+            self.size = min(self.size, self.keep - 1)
+        self.a[:, self.end] = values
+        self.end += 1
+        self.size = min(self.size + 1, self.keep)
+
+    def last(self, name: str, m: int) -> np.ndarray:
+        """The latest min(m, size) values of ``name``, oldest first (a view: not to be written)."""
+        m = min(m, self.size)
+        return self.a[self.ROW[name], self.end - m: self.end]
+
+    def clear(self) -> None:
+        self.end = self.size = 0
 
 
 class LcoDetector:
@@ -622,14 +990,19 @@ class LcoDetector:
         # slow equilibrium reference for the stops (first-order low-pass)
         self._ref_b, self._ref_a = signal.butter(1, th.stop_reference_hz, fs=1.0 / self.dt)
         # the longest window plus one chunk (chunks end at the 1-s noise updates), so that a
-        # window ending inside a chunk is never clipped
-        n_buf = int(round(max(th.spectrum_window, th.lyapunov_window, th.noise_seconds, th.sustain_window)
-                          / self.dt)) + int(round(1.0 / self.dt)) + 2
+        # window ending inside a chunk is never clipped; the spectrum and Lyapunov windows end
+        # up to one spectrum_update earlier than the others
+        self._n_update = max(1, int(round(th.spectrum_update / self.dt)))
+        n_buf = int(round(max(max(th.spectrum_window, th.lyapunov_window) + th.spectrum_update, th.noise_seconds,
+                              th.sustain_window) / self.dt)) + int(round(1.0 / self.dt)) + 2
         self._ring = _Ring(n_buf)
         self._n_init = max(1, int(round(th.init_seconds / self.dt)))
         self._n_noise = max(16, int(round(th.noise_seconds / self.dt)))
         self._noise_every = max(1, int(round(1.0 / self.dt)))
         self._max_len = th.max_period / self.dt
+        self._keep = max(th.growth_cycles, max(th.steady_cycles, th.steady_cycles_entry) * th.max_period_multiple,
+                         th.poincare_cycles + 1) + 2
+        self._hist = _CycleHistory(self._keep)
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
@@ -643,11 +1016,14 @@ class LcoDetector:
         self._x0 = None
         self._sigma = 0.0
         self._cycles = []            # dicts of completed cycles
+        self._hist.clear()           # the same cycles' values as arrays
         self._n_cycles = 0
         self._reset_trigger()
         self._ring.clear()
         self._ring_y = _Ring(self._ring.n)
         self._ring_base = 0          # global index of the first sample in the rings
+        self._spec_cache = None      # ((ring base, update index), spectrum) of the latest update
+        self._lyap_cache = None      # ((ring base, update index), Lyapunov-like exponent)
         self._upto = 0               # global index (exclusive) of the sample being classified
         self._h = None
         self._last_class = "unknown"
@@ -660,6 +1036,7 @@ class LcoDetector:
         self._trend = (-10 ** 9, math.nan)  # (cycle index, rate 1/s) of the last significant trend
         self._last_report_t = -math.inf
         self._bg = []                # (t, rms, T) of stationary background cycles
+        self._bg_value = None        # their background level (None: to be computed)
         self._diverged_reason = ""
         self._settled = False
         self.reports = 0
@@ -727,6 +1104,7 @@ class LcoDetector:
         self._ring.clear()
         self._ring_y.clear()
         self._ring_base = self.k
+        self._spec_cache = self._lyap_cache = None
 
     def _flush_init(self) -> None:
         if self._zi is None and self._init_x:
@@ -780,7 +1158,7 @@ class LcoDetector:
         th = self.th
         if self._h is None or self.k % self._noise_every == 0:
             self._h = self._hysteresis()
-        y, self._zi = signal.sosfilt(self._sos, x, zi=self._zi)
+        y, self._zi = sosfilt_1d(self._sos, x, self._zi)
         self._ring.extend(x)
         self._ring_y.extend(y)
         k0 = self.k
@@ -789,7 +1167,7 @@ class LcoDetector:
         self.k += x.size
         reports: list[CycleReport] = []
         lim = th.stop_fraction * th.stop_amplitude
-        ref, self._ref_zi = signal.lfilter(self._ref_b, self._ref_a, x, zi=self._ref_zi)
+        ref, self._ref_zi = lfilter_1d(self._ref_b, self._ref_a, x, self._ref_zi)
         ay = np.maximum(np.abs(y), np.abs(x - ref))
         hits = np.flatnonzero((ay >= lim) | (np.abs(x - self._x0) > th.divergence_bound))
         ci = 0
@@ -827,7 +1205,7 @@ class LcoDetector:
         return reports
 
     def _win(self, ring: "_Ring", seconds: float) -> np.ndarray:
-        """The last ``seconds`` of ``ring`` up to the sample being classified."""
+        """The last ``seconds`` of ``ring`` up to the sample being classified (a read-only view)."""
         return ring.window(self._upto - self._ring_base, int(round(seconds / self.dt)))
 
     # -- classification ------------------------------------------------------------------
@@ -842,9 +1220,12 @@ class LcoDetector:
     @property
     def background(self) -> float:
         """Median rms of the learnt background cycles (NaN until background_min_seconds)."""
-        if not self._bg or sum(b[2] for b in self._bg) < self.th.background_min_seconds:
-            return math.nan
-        return float(np.median([b[1] for b in self._bg]))
+        if self._bg_value is None:            # recomputed only when the learnt cycles change
+            if not self._bg or sum(b[2] for b in self._bg) < self.th.background_min_seconds:
+                self._bg_value = math.nan
+            else:
+                self._bg_value = float(np.median([b[1] for b in self._bg]))
+        return self._bg_value
 
     def _on_cycle(self, row, u: float) -> CycleReport:
         th = self.th
@@ -854,12 +1235,11 @@ class LcoDetector:
         cyc = dict(ts=ts, te=te, tm=0.5 * (ts + te), T=te - ts, amp=amp,
                    peak=max(row[2], -row[3]), ymax=row[2], rms=row[4], u=u)
         self._cycles.append(cyc)
+        self._hist.append((ts, te, cyc["tm"], cyc["T"], amp, row[2]))
         self._n_cycles += 1
-        keep = max(th.growth_cycles, max(th.steady_cycles, th.steady_cycles_entry) * th.max_period_multiple,
-                   th.poincare_cycles + 1) + 2
+        keep = self._keep
         if len(self._cycles) > keep:
             del self._cycles[: len(self._cycles) - keep]
-        th = self.th
         if cyc["peak"] >= th.stop_fraction * th.stop_amplitude:
             return self._cycle_diverged(te, u, f"cycle peak |y| = {cyc['peak']:.4g} reached {th.stop_fraction:g} "
                                                f"x stop {th.stop_amplitude:.4g}")
@@ -886,10 +1266,11 @@ class LcoDetector:
         if ncyc < th.min_cycles:
             reason = f"{ncyc} cycle(s), {th.min_cycles} needed"
         else:
-            w = cy[-th.growth_cycles:]
-            g, se, lo, hi = envelope_growth([c["tm"] for c in w], [c["amp"] for c in w], th.confidence)
+            hist = self._hist
+            amp_w = hist.last("amp", th.growth_cycles)
+            g, se, lo, hi = envelope_growth(hist.last("tm", th.growth_cycles), amp_w, th.confidence)
             amp_last = last["amp"]
-            amp_ref = float(np.mean([c["amp"] for c in w]))
+            amp_ref = float(np.add.reduce(amp_w)) / amp_w.size     # = np.mean
             sig_up = math.isfinite(lo) and lo > 0 and g >= th.growth_rate_min
             sig_dn = math.isfinite(hi) and hi < 0 and g <= -th.growth_rate_min
             if sig_up or sig_dn:
@@ -902,15 +1283,15 @@ class LcoDetector:
                 sig_dn = False      # an established oscillation: one dip is not a decay
             # limit cycle first: the last cycles are steady even if the longer window still
             # holds the growth that led to it
-            amps = np.array([c["amp"] for c in cy])
-            pers = np.array([c["T"] for c in cy])
+            amps = hist.last("amp", ncyc)
+            pers = hist.last("T", ncyc)
             tol = th.steady_tolerance * min(2.0, max(1.0, 2.0 * self._sigma / max(amp_last * th.steady_tolerance, 1e-300)))
             grew = self._n_cycles - self._grew_at <= 3 * th.growth_cycles
             K = th.steady_cycles if (grew or self._last_class == "limit_cycle") else th.steady_cycles_entry
             pmult = periodic_multiple(amps, pers, K, th.max_period_multiple, tol)
             steady_why = ""
             if pmult:
-                a_steady = float(np.mean(amps[-pmult * K:]))
+                a_steady = float(np.add.reduce(amps[-pmult * K:])) / (pmult * K)
                 lco_floor = max(floor, th.lco_snr_min * self._sigma)
                 recent = self._n_cycles - self._trend[0] <= th.growth_cycles
                 eq_ok, steady_why = self._steady_trend(pmult, K, tol, self._trend[1] if recent else None)
@@ -976,15 +1357,42 @@ class LcoDetector:
                 freqs = f
         return self._report(t, cls, u, g, (lo, hi), freqs, pmult, lyap, reason, floor)
 
+    def _update_key(self):
+        """(ring base, global index of the latest spectrum update at or before the sample being
+        classified): the update instants are the multiples of ``spectrum_update`` s of samples."""
+        return self._ring_base, (self._upto // self._n_update) * self._n_update
+
     def _spectrum(self):
+        """Spectral peaks of step 6: ``(freqs, powers, bin width, line widths)`` over the
+        ``spectrum_window`` ending at the latest spectrum update; computed once per update and
+        held until the next."""
+        key = self._update_key()
+        if self._spec_cache is None or self._spec_cache[0] != key:
+            self._spec_cache = (key, self._spectrum_at(key[1]))
+        return self._spec_cache[1]
+
+    def _lyapunov(self) -> float:
+        """Lyapunov-like exponent of step 6 (1/s) over the ``lyapunov_window`` ending at the
+        latest spectrum update, at the strongest frequency of that update's spectrum; once per
+        update."""
+        key = self._update_key()
+        if self._lyap_cache is None or self._lyap_cache[0] != key:
+            th = self.th
+            f = self._spectrum()[0]
+            y = self._ring_y.window(key[1] - self._ring_base, int(round(th.lyapunov_window / self.dt)))
+            lyap = lyapunov_rosenstein(y, self.dt, f[0], th.embed_dim, th.lyapunov_horizon) if f.size else math.nan
+            self._lyap_cache = (key, lyap)
+        return self._lyap_cache[1]
+
+    def _spectrum_at(self, end: int):
+        """:meth:`_spectrum` over the window ending at global sample index ``end`` (exclusive)."""
         th = self.th
-        y = self._win(self._ring_y, th.spectrum_window)
+        y = self._ring_y.window(end - self._ring_base, int(round(th.spectrum_window / self.dt)))
         if y.size * self.dt < 2.0 / th.f_min:
             return np.zeros(0), np.zeros(0), math.nan, np.zeros(0)
         # block means over r samples (r dt <= 1 / (4 f_max)): same peaks, a tenth of the work
         r = max(1, int(1.0 / (4.0 * th.f_max * self.dt)))
-        m = (y.size // r) * r
-        z = y[y.size - m:].reshape(-1, r).mean(axis=1)
+        z = block_means(y, r, align_end=True)
         f, pw, df = spectral_peaks(z, r * self.dt, th.spectrum_segment, th.f_min, th.f_max, th.peak_rel_power,
                                    th.max_peaks)
         return f, pw, df, line_widths(z, r * self.dt, th.width_segment, f)
@@ -1002,10 +1410,9 @@ class LcoDetector:
         """
         th = self.th
         n = p * K
-        cy = self._cycles[-n:]
-        a = np.array([c["amp"] for c in cy]).reshape(K, p).mean(axis=1)
-        tm = np.array([c["tm"] for c in cy]).reshape(K, p).mean(axis=1)
-        dur = cy[-1]["te"] - cy[0]["ts"]
+        a = block_means(self._hist.last("amp", n), p)
+        tm = block_means(self._hist.last("tm", n), p)
+        dur = self._cycles[-1]["te"] - self._cycles[-n]["ts"]
         g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence)
         lim = min(tol / dur, th.steady_rate_max)
         ok = bool(math.isfinite(lo) and -lim <= lo and hi <= lim)
@@ -1041,8 +1448,7 @@ class LcoDetector:
         f, pw, df, wd = self._spectrum()
         if f.size == 0:
             return "unknown", "no spectral peak", freqs, math.nan
-        y = self._win(self._ring_y, th.lyapunov_window)
-        lyap = lyapunov_rosenstein(y, self.dt, f[0], th.embed_dim, th.lyapunov_horizon)
+        lyap = self._lyapunov()
         per_cycle = lyap / f[0] if math.isfinite(lyap) else math.nan
         incomm = []
         sharp = wd <= th.line_width_bins
@@ -1063,15 +1469,19 @@ class LcoDetector:
 
     def _add_background(self, cyc) -> None:
         self._bg.append((cyc["te"], cyc["rms"], cyc["T"]))
+        self._bg_value = None
         t_min = cyc["te"] - self.th.background_seconds
         while self._bg and self._bg[0][0] < t_min:
             self._bg.pop(0)
 
     def _poincare(self) -> np.ndarray:
-        ym = np.array([c["ymax"] for c in self._cycles[-(self.th.poincare_cycles + 1):]])
+        ym = self._hist.last("ymax", self.th.poincare_cycles + 1)
         if ym.size < 2:
             return np.zeros((0, 2))
-        return np.column_stack((ym[:-1], ym[1:]))
+        out = np.empty((ym.size - 1, 2))        # = np.column_stack((ym[:-1], ym[1:]))
+        out[:, 0] = ym[:-1]
+        out[:, 1] = ym[1:]
+        return out
 
     def _report(self, t, cls, u, g, ci, freqs, pmult, lyap, reason, floor) -> CycleReport:
         if cls != self._last_class:
