@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import yaml
+from . import yamlio
 
 
 class ConfigError(ValueError):
@@ -241,7 +242,7 @@ def _apply(schema: dict, data: Any, path: str, source: str | None) -> dict:
 def _read_yaml(path: str) -> dict:
     try:
         with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+            data = yamlio.safe_load(fh)
     except FileNotFoundError:
         raise ConfigError("file", f"no such configuration file: {path}") from None
     except yaml.YAMLError as exc:

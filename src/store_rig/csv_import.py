@@ -35,6 +35,7 @@ import numpy as np
 import yaml
 
 from .errors import UserError
+from . import yamlio
 
 MODES = {"plunge": "plunge_only", "pitch": "pitch_only", "coupled": "coupled"}
 REQUIRED = {"plunge": ("h", "alpha_g"), "pitch": ("phi", "alpha_g"), "coupled": ("h", "phi", "alpha_g")}
@@ -167,7 +168,7 @@ def conditions(path: str, airspeed=None, theta0=None, mode=None) -> Conditions:
     if sp:
         try:
             with open(sp, encoding="utf-8") as fh:
-                side = yaml.safe_load(fh) or {}
+                side = yamlio.safe_load(fh) or {}
         except yaml.YAMLError as exc:
             raise CsvError(f"{sp}: not valid YAML: {exc}") from None
         if not isinstance(side, dict):

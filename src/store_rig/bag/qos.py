@@ -17,6 +17,7 @@ arguments for ``QoSProfile``.
 from __future__ import annotations
 
 import yaml
+from .. import yamlio
 
 INFINITE_SEC = 9223372036
 INFINITE_NSEC = 854775807
@@ -81,7 +82,7 @@ def load(value) -> list[dict]:
     if not value:
         return []
     if isinstance(value, str):
-        value = yaml.safe_load(value) or []
+        value = yamlio.safe_load(value) or []
     if not isinstance(value, list):
         raise ValueError(f"offered_qos_profiles: expected a list, got {type(value).__name__}")
     return [dict(p) for p in value]

@@ -36,6 +36,7 @@ from mcap.stream_reader import MAGIC_SIZE, breakup_chunk
 from ..errors import UserError
 from . import qos as qosmod
 from .writer import RUN_CONFIG_RECORD
+from .. import yamlio
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -121,7 +122,7 @@ def resolve(path) -> tuple[Path, Path | None, dict | None]:
     meta_path = p / "metadata.yaml"
     if meta_path.is_file():
         try:
-            doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+            doc = yamlio.safe_load(meta_path.read_text(encoding="utf-8"))
         except yaml.YAMLError as exc:
             raise BagError(f"{meta_path}: not valid YAML ({exc.__class__.__name__})") from None
         if not isinstance(doc, dict) or "rosbag2_bagfile_information" not in doc:

@@ -25,6 +25,7 @@ from ..errors import UserError
 from . import METHODS, IdentOptions, OnlineIdentifier
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
 from .freqresp import onera_ck, theodorsen
+from .. import yamlio
 
 SENSOR_PREFIX = "/sensors/"
 CONDITIONS = "/store_plant/conditions"
@@ -219,7 +220,7 @@ def config_from_bag(reader) -> dict:
         raise UserError(f"{reader.mcap_path}: the bag holds no run configuration (store_rig.run_config); "
                         "it was not recorded by the store_rig recorder with run_config set")
     try:
-        raw = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+        raw = yamlio.safe_load(text)
     except yaml.YAMLError as exc:
         raise UserError(f"{reader.mcap_path}: stored run configuration is not valid YAML: {exc}") from None
     if not isinstance(raw, dict):
@@ -627,13 +628,21 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         b["parts"].append(blk.samples)
         b["n"] += blk.samples.size
 
-    # flutter margin: blocks of the classified channel and the plunge RVDT, aligned by sample
+    # flutter margin: blocks of the classified channel and the plunge RVDT, aligned by sample.
+    # A record shorter than one usable step (settle + min_duration) cannot give a prediction:
+    # the monitor is then not fed (its prediction stays empty, as it would after feeding).
     m_pending: dict = {}
     m_next = [0]
+    m_useful: list = []
 
     def margin_feed(blk):
         need = {a.lco_channel} | ({"rvdt_plunge"} if margin_plunge else set())
         if blk.channel not in need or blk.first_sample < m_next[0]:
+            return
+        if not m_useful:
+            n_max = reader.topics[SENSOR_PREFIX + blk.channel].count * blk.samples.size
+            m_useful.append(n_max >= margin.settle_n + margin.min_n)
+        if not m_useful[0]:
             return
         m_pending.setdefault(blk.first_sample, {})[blk.channel] = blk.samples
         for k0 in sorted(m_pending):
@@ -647,7 +656,6 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             m_next[0] = k0 + cols[0].size
 
     sensor_topics = {t for t in wanted if t.startswith(SENSOR_PREFIX)}
-    decode_topics = wanted - sensor_topics
     n_msgs = 0
     for bm in reader.messages(sorted(wanted)):
         n_msgs += 1

@@ -45,6 +45,7 @@ from ..noise import SmoothNoise, rng_for
 from ..params import rig_params
 from ..sensors import CHANNELS, SensorBank
 from .recording import Recording
+from .. import yamlio
 
 REPO = os.environ.get("STORE_RIG_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.realpath(__file__)))))
 CONFIG_DIR = os.path.join(REPO, "config")
@@ -126,17 +127,17 @@ def model_yaml(run: str, duration: float | None = None, aero_model: str = "unste
     if run == "coupled":
         rig = path
         runsec = {"name": "diagnose_coupled", "dof_mode": "coupled", "airspeed": 20.0, "theta0_deg": 0.0}
-        fn = yaml.safe_load(open(rig))["published"]["structure"]["f_h"]
+        fn = yamlio.safe_load(open(rig))["published"]["structure"]["f_h"]
         gust = {"amplitude_deg": 1.0, "harmonic2_ratio": 0.08, "harmonic2_phase_deg": 40.0,
                 "wander_phase_deg": 3.0, "turbulence_deg": 0.02}
     else:
         with open(path) as fh:
-            raw = yaml.safe_load(fh)
+            raw = yamlio.safe_load(fh)
         rig = os.path.normpath(os.path.join(os.path.dirname(path), raw["rig"]))
         runsec = {k: v for k, v in raw["run"].items() if k in ("dof_mode", "airspeed", "theta0_deg")}
         runsec["name"] = "diagnose_" + run
         key = "f_h" if run == "plunge" else "f_phi"
-        fn = yaml.safe_load(open(rig))["published"]["structure"][key]
+        fn = yamlio.safe_load(open(rig))["published"]["structure"][key]
         gust = dict(raw["gust"])
     if gust_program == "identification":
         if run == "coupled":
@@ -165,7 +166,7 @@ def load_yaml_config(doc: dict, where: str) -> dict:
 def _truth_config(case: Case, nominal: dict) -> dict:
     """The configuration of the rig that makes the recording: nominal + the concealed effect."""
     t = copy.deepcopy(nominal)
-    e, v, o = case.effect, case.value, case.opts
+    e, v = case.effect, case.value
     xp = t["rig"]["extra_physics"]
     st = t["rig"]["published"]["structure"]
     dof = case.equation

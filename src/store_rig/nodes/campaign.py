@@ -37,6 +37,7 @@ from ..lco import CLASSES, CycleReport
 from ..ros import topics
 from . import common
 from .common import Diagnostics, RigNode
+from .. import yamlio
 
 
 def report_from_status(msg: LcoStatus) -> CycleReport:
@@ -66,7 +67,7 @@ def settings_from_text(text: str) -> CampaignSettings:
     if not text or not text.strip():
         return CampaignSettings.from_dict({})
     try:
-        d = yaml.safe_load(text)
+        d = yamlio.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError("settings", f"not valid YAML: {exc}") from None
     if d is not None and not isinstance(d, dict):

@@ -36,6 +36,7 @@ from ..config import ConfigError, load_run
 from ..pipeline import build_rig
 from ..plant import OUTPUT_FIELDS
 from ..ros import topics
+from .. import yamlio
 
 EXIT_OK = 0
 EXIT_FAILED = 1      # the run broke (lost block in lockstep, internal error)
@@ -51,7 +52,7 @@ def yaml_mapping(text: str, key: str) -> dict:
     if not text or not text.strip():
         return {}
     try:
-        data = yaml.safe_load(text)
+        data = yamlio.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(key, f"not valid YAML: {exc}") from None
     if data is None:
