@@ -23,7 +23,6 @@ Usage: python bench/bench_ident_accuracy.py [--seeds N] [--quick] [--out FILE]
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import sys

@@ -127,7 +127,7 @@ def markdown(rows, id_rows, cmd, elapsed) -> str:
     ool = [r for r in rows if r["truth"] == "out_of_library"]
     sok = sum(r.get("sindy_correct", False) for r in rows)
     L += ["## Summary", "",
-          f"| | this tool | PySINDy baseline |", "|---|---|---|",
+          "| | this tool | PySINDy baseline |", "|---|---|---|",
           f"| recordings judged correct (name first + parameter within 25 %, `none`, `unexplained`) | {ok}/{n} | - |",
           f"| right physics named first (concealed-effect recordings) | {nr}/{len(named)} | "
           f"{sum(r.get('sindy_correct', False) for r in named)}/{len(named)} |",

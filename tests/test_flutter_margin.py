@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy import linalg, signal
+from scipy import linalg
 
 from store_rig import flutter
 from store_rig.config import load_run

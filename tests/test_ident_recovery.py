@@ -8,7 +8,6 @@ while seed 000's equation-error procedure is visibly biased (bench/results/ident
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from store_rig import flutter, plant, response
+from store_rig import flutter, response
 from store_rig.commands.flutter import load_analysis_config, rig_for
 
 from conftest import CONFIG

@@ -76,7 +76,7 @@ def bag_info(path, progress: bool = False) -> BagInfo:
     """
     reader = BagReader(path)
     bar = None
-    cb = None
+    cb = None  # no progress callback unless the file is large
     if progress and reader.file_size > 50 * 2**20:
         from tqdm import tqdm
 

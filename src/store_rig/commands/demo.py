@@ -16,7 +16,6 @@ The job is a sequence of :class:`Step` s sharing one context dict; later work ap
 from __future__ import annotations
 
 import math
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path

@@ -61,7 +61,7 @@ def sindy_baseline(problem, spec=None) -> dict:
     if not dofs:
         return {"named": "none", "terms": {}, "d_held": 0.0, "note": "no accelerometer channel"}
     inertia = {"plunge": spec.rp.m, "pitch": spec.rp.J_e}
-    cols, dcols, names, dof_names = [], [], [], {}
+    cols, dcols, dof_names = [], [], {}
     for i, d in enumerate(dofs):
         x, v = st[d]["x"], st[d]["v"]
         r = ee[d]["force"] / inertia[d]
@@ -89,7 +89,6 @@ def sindy_baseline(problem, spec=None) -> dict:
         for i, d in enumerate(dofs):
             row = coef[2 * i + 1]
             res = Xd[:ks, 2 * i + 1] - theta[:ks] @ row
-            n = ks
             k = int(np.count_nonzero(row))
             k_tot += k
             # the smoothed residual is correlated: effective samples ~ 2 * 30 Hz * T

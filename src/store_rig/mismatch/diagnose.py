@@ -112,7 +112,6 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
     base = nom
     cur = ranking
     status = "none"
-    excess0 = max(_excess(nom.fit) + _excess(nom.held), 1.0)
     adequate_reached = not loc0.significant
     last_loc = loc0
     for step in range(max_terms):

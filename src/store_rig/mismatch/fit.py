@@ -26,7 +26,7 @@ from scipy import optimize
 
 from . import model as M
 from . import signals
-from .effects import Context, Effect
+from .effects import Context
 from .recording import DOF_CHANNELS, Recording
 from .spectra import NoiseLevels, NoiseModel, estimate_levels
 
@@ -269,8 +269,6 @@ class Problem:
         scale = np.array([p.scale for p in params])
         lo = np.array([p.lower for p in params]) / scale
         hi = np.array([p.upper for p in params]) / scale
-        seg = self.segments["fit"]
-
         def fun(xi):
             spec = self.build(effects, xi * scale, base)
             return self.evaluate(spec, "fit").z

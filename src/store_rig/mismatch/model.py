@@ -235,8 +235,6 @@ def linearisation(spec: ModelSpec, u: float) -> Linear:
     rp = spec.rp
     x_eq = static_equilibrium(rp, u)
     p = rp.vector()
-    f1 = np.empty(N_STATE)
-    f2 = np.empty(N_STATE)
     aux = np.empty(6)
 
     def f(x, ag, agd, pv=p):
