@@ -339,8 +339,8 @@ class _Progress:
                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
         bs = self.plan.cfg["run"]["block_size"]
         dt = 1.0 / self.plan.cfg["run"]["sample_rate"]
-        self.bar.n = round(min(blocks * bs * dt, self.plan.duration), 6)
-        self.bar.refresh()
+        # update() repaints at most every mininterval (30 s when stderr is not a terminal)
+        self.bar.update(round(min(blocks * bs * dt, self.plan.duration), 6) - self.bar.n)
         self.done = blocks
 
     def close(self) -> None:
