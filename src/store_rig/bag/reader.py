@@ -31,7 +31,7 @@ from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema,
                           Statistics)
-from mcap.stream_reader import MAGIC_SIZE, breakup_chunk
+from mcap.stream_reader import MAGIC_SIZE, breakup_chunk, get_chunk_data_stream
 
 from ..errors import UserError
 from . import qos as qosmod
@@ -145,6 +145,38 @@ def resolve(path) -> tuple[Path, Path | None, dict | None]:
     if not mcaps:
         raise BagError(f"{p}: not a bag (no metadata.yaml naming an .mcap file, no .mcap file)")
     raise BagError(f"{p}: {len(mcaps)} .mcap files and no metadata.yaml to choose one")
+
+
+_RECORD_HEAD = struct.Struct("<BQ")       # opcode, record length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")    # channel id, sequence, log time, publish time
+
+
+def chunk_messages(chunk: Chunk, channel_ids=None) -> list:
+    """The Message records of a chunk, in file order (those of ``channel_ids`` if given).
+
+    The chunk is decompressed and its CRC checked by the mcap library
+    (``get_chunk_data_stream``); the records are then split with two ``struct`` reads each
+    (MCAP spec: record = opcode u8, length u64, body; Message body = channel_id u16,
+    sequence u32, log_time u64, publish_time u64, data), the same records as
+    ``mcap.stream_reader.breakup_chunk`` without a Python call per field.
+    """
+    stream, n = get_chunk_data_stream(chunk, validate_crc=True)
+    buf = memoryview(stream.read(n))
+    out = []
+    pos = 0
+    head, mhead = _RECORD_HEAD, _MESSAGE_HEAD
+    while pos + head.size <= n:
+        opcode, length = head.unpack_from(buf, pos)
+        pos += head.size
+        if pos + length > n:
+            raise BagError(f"chunk record of {length} bytes runs past the end of its chunk")
+        if opcode == Opcode.MESSAGE:
+            cid, seq, log_time, pub_time = mhead.unpack_from(buf, pos)
+            if channel_ids is None or cid in channel_ids:
+                out.append(Message(channel_id=cid, log_time=log_time, data=bytes(buf[pos + mhead.size:pos + length]),
+                                   publish_time=pub_time, sequence=seq))
+        pos += length
+    return out
 
 
 def _read_record_body(opcode: int, length: int, body: bytes):
@@ -424,40 +456,41 @@ class BagReader:
                           m.publish_time, m.sequence, data, msg)
 
     def _indexed_messages(self, wanted, decode):
-        with open(self.mcap_path, "rb") as f:
-            reader = SeekingReader(f, validate_crcs=True)
-            for schema, channel, m in reader.iter_messages(
-                    topics=list(wanted) if wanted is not None else None, log_time_order=True):
-                yield self._make(schema, channel, m, decode)
+        schemas, channels = self._schemas_channels()
+        refs = [(ci.message_start_time, ci.chunk_start_offset) for ci in self._summary.chunk_indexes]
+        yield from self._merged(refs, [], schemas, channels, wanted, decode)
 
     def _scanned_messages(self, wanted, decode):
         res = self._scan
-        schemas, channels = res.schemas, res.channels
-        chunks = sorted(res.chunks, key=lambda c: (c.start, c.offset))
+        refs = [(c.start, c.offset) for c in res.chunks]
+        yield from self._merged(refs, res.loose_messages, res.schemas, res.channels, wanted, decode)
+
+    def _merged(self, refs, loose, schemas, channels, wanted, decode):
+        """Messages of the chunks at ``refs`` ((first log time, file offset)) and of ``loose``,
+        merged into log-time order (ties: file order); a chunk is read only once every message
+        before its first log time has been emitted, so memory stays at about one chunk."""
+        ids = None if wanted is None else {cid for cid, ch in channels.items() if ch.topic in wanted}
         heap: list = []
         order = 0
 
         def push(m: Message):
             nonlocal order
-            ch = channels.get(m.channel_id)
-            if ch is None or (wanted is not None and ch.topic not in wanted):
+            if m.channel_id not in channels or (ids is not None and m.channel_id not in ids):
                 return
             heapq.heappush(heap, (m.log_time, order, m))
             order += 1
 
-        for m in res.loose_messages:
+        for m in loose:
             push(m)
         with open(self.mcap_path, "rb") as f:
-            for ref in chunks:
-                # everything earlier than this chunk's first message is final
-                while heap and heap[0][0] < ref.start:
+            for start, offset in sorted(refs):
+                while heap and heap[0][0] < start:
                     yield self._emit(heapq.heappop(heap)[2], schemas, channels, decode)
-                f.seek(ref.offset)
-                opcode, length = struct.unpack("<BQ", f.read(9))
+                f.seek(offset)
+                opcode, length = _RECORD_HEAD.unpack(f.read(_RECORD_HEAD.size))
                 chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(length))))
-                for r in breakup_chunk(chunk, validate_crc=True):
-                    if isinstance(r, Message):
-                        push(r)
+                for m in chunk_messages(chunk, ids):
+                    push(m)
         while heap:
             yield self._emit(heapq.heappop(heap)[2], schemas, channels, decode)
 

@@ -39,6 +39,7 @@ delayed by its half length (streaming-safe).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -120,6 +121,13 @@ def lag_section(tau: float, fs: float) -> np.ndarray:
     return np.array([[1.0 / (k + 1.0), 1.0 / (k + 1.0), 0.0, 1.0, (1.0 - k) / (k + 1.0), 0.0]])
 
 
+@functools.lru_cache(maxsize=64)
+def _butter_sos(order: int, cutoff: float, fs: float) -> np.ndarray:
+    """Low-pass Butterworth sections (a channel's chain is restarted after every gap, and
+    the same few designs recur: each is computed once)."""
+    return np.ascontiguousarray(signal.butter(order, cutoff, fs=fs, output="sos"))
+
+
 class _Stage:
     """Streaming state of one element; ``start(x0)`` puts it at rest at value x0."""
 
@@ -127,7 +135,7 @@ class _Stage:
         self.el = el
         self.state = None
         if el.kind == "butter":
-            self.sos = np.ascontiguousarray(signal.butter(el.b, el.a, fs=fs, output="sos"))
+            self.sos = _butter_sos(int(el.b), float(el.a), float(fs)).copy()
         elif el.kind == "lag":
             self.sos = lag_section(el.a, fs)
         else:
