@@ -76,16 +76,18 @@ def bag_info(path, progress: bool = False) -> BagInfo:
     """
     reader = BagReader(path)
     bar = None
-    cb = None  # no progress callback unless the file is large
+    cb = None
     if progress and reader.file_size > 50 * 2**20:
         from tqdm import tqdm
 
         bar = tqdm(total=reader.file_size, unit="B", unit_scale=True, desc="scanning", leave=False)
         last = [0]
 
-        def cb(pos):
+        def advance(pos):
             bar.update(pos - last[0])
             last[0] = pos
+
+        cb = advance
     try:
         res: ScanResult = reader.scan(progress=cb)
     finally:
