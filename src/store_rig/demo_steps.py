@@ -25,7 +25,9 @@ RUNS = {
 }
 
 
-def _repo_file(rel: str) -> str:
+def repo_file(rel: str) -> str:
+    """``rel`` (a path relative to the repository) found from the working directory or from
+    this package's location; ``rel`` unchanged if neither holds it."""
     here = Path(__file__).resolve()
     for base in [Path.cwd(), *here.parents]:
         if (base / rel).is_file():
@@ -43,7 +45,7 @@ def run_recorded(ctx: dict, key: str) -> str:
     from .config import load_run
     from .errors import UserError
 
-    run_file = _repo_file(RUNS[key])
+    run_file = repo_file(RUNS[key])
     name = load_run(run_file)["run"]["name"]
     bag = str(_bags_root(ctx) / f"{name}_{datetime.now().strftime('%Y%m%d-%H%M%S')}")
     args = ctx["args"]

@@ -50,14 +50,6 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _repo_file(rel: str) -> str:
-    here = Path(__file__).resolve()
-    for base in [Path.cwd(), *here.parents]:
-        if (base / rel).is_file():
-            return str(base / rel)
-    return rel
-
-
 # -- steps ---------------------------------------------------------------------------------
 def step_run(ctx: dict) -> None:
     from .. import runner
@@ -68,7 +60,7 @@ def step_run(ctx: dict) -> None:
     from ..config import load_run
 
     args = ctx["args"]
-    run_file = args.run_file or _repo_file(DEFAULT_RUN)
+    run_file = args.run_file or demo_steps.repo_file(DEFAULT_RUN)
     bag = args.bag
     if bag is None:   # bags/ of the repository for the default run, else of the current folder
         root = Path(run_file).resolve().parents[2] if not args.run_file else Path.cwd()
@@ -186,7 +178,7 @@ def run(args) -> int:
     from datetime import datetime
 
     ctx: dict = {"args": args}
-    root = Path(_repo_file(DEFAULT_RUN)).resolve().parents[2]
+    root = Path(demo_steps.repo_file(DEFAULT_RUN)).resolve().parents[2]
     ctx["report_dir"] = args.report_dir or str(root / "reports" / f"demo_{datetime.now().strftime('%Y%m%d-%H%M%S')}")
     for step in STEPS:
         if args.lift_only and step.name not in LIFT_ONLY:
