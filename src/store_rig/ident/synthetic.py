@@ -10,11 +10,11 @@ identification results written as the ``online_identifier`` node publishes them.
 """
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..cdr import CdrWriter
 from ..config import dump_yaml
 from ..pipeline import blocks, build_rig
 from .replay import _sample_ns
@@ -65,54 +65,15 @@ def feed(identifier, blks) -> list:
     return reps + identifier.finalize()
 
 
-# -- CDR writing (little endian, XCDR1; mirror of replay.CdrReader) ----------------------
-class _W:
-    def __init__(self):
-        self.parts = [b"\x00\x01\x00\x00"]
-        self.n = 0
-
-    def _pad(self, a):
-        p = (-self.n) % a
-        if p:
-            self.parts.append(bytes(p))
-            self.n += p
-
-    def prim(self, fmt, size, v):
-        self._pad(size)
-        self.parts.append(struct.pack("<" + fmt, v))
-        self.n += size
-
-    def string(self, s):
-        b = s.encode() + b"\x00"
-        self.prim("I", 4, len(b))
-        self.parts.append(b)
-        self.n += len(b)
-
-    def f64_seq(self, a):
-        a = np.ascontiguousarray(a, dtype="<f8")
-        self.prim("I", 4, a.size)
-        if a.size:
-            self._pad(8)
-            self.parts.append(a.tobytes())
-            self.n += 8 * a.size
-
-    def header(self, ns):
-        self.prim("i", 4, int(ns // 10 ** 9))
-        self.prim("I", 4, int(ns % 10 ** 9))
-        self.string("")
-
-    def data(self):
-        return b"".join(self.parts)
-
-
+# -- CDR writing (store_rig.cdr; the inverse of replay.CdrReader) -----------------------
 def sensor_cdr(b: Block, dt: float, stamp_ns: int) -> bytes:
-    w = _W()
+    w = CdrWriter()
     w.header(stamp_ns)
     w.prim("Q", 8, b.first_sample)
     w.prim("d", 8, dt)
     w.string(b.channel)
     w.string(b.unit)
-    w.f64_seq(b.samples)
+    w.f64_sequence(b.samples)
     w.prim("d", 8, b.noise_std)
     w.prim("d", 8, b.quantization)
     return w.data()
@@ -120,7 +81,7 @@ def sensor_cdr(b: Block, dt: float, stamp_ns: int) -> bytes:
 
 def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rate: float = 0.0,
                    target: float | None = None) -> bytes:
-    w = _W()
+    w = CdrWriter()
     w.header(stamp_ns)
     for v in (airspeed, airspeed if target is None else target, rate, theta0, cfg["rig"]["chosen"]["air_density"]):
         w.prim("d", 8, float(v))
@@ -132,10 +93,8 @@ def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rat
 
 def aero_cdr(f: dict, stamp_ns: int) -> bytes:
     """AeroCoefficients CDR from the fields of :func:`store_rig.ident.replay.offline_message_fields`."""
-    w = _W()
-    w.prim("i", 4, int(stamp_ns // 10 ** 9))
-    w.prim("I", 4, int(stamp_ns % 10 ** 9))
-    w.string(f["frame_id"])
+    w = CdrWriter()
+    w.header(stamp_ns, f["frame_id"])
     w.string(f["coefficient"])
     w.string(f["method"])
     w.prim("?", 1, bool(f["valid"]))
@@ -147,11 +106,11 @@ def aero_cdr(f: dict, stamp_ns: int) -> bytes:
     for n in f["names"]:
         w.string(n)
     for k in ("values", "stderr", "scatter"):
-        w.f64_seq(f[k])
+        w.f64_sequence(f[k])
     w.prim("d", 8, float(f["condition_number"]))
     w.prim("d", 8, float(f["snr"]))
     for k in ("loop_alpha", "loop_measured", "loop_simulated"):
-        w.f64_seq(f[k])
+        w.f64_sequence(f[k])
     return w.data()
 
 

@@ -32,6 +32,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from store_rig_msgs.msg import GustState, PlantState, SensorSamples
 
+from ..cdr import CdrWriter
 from ..config import ConfigError, load_run
 from ..pipeline import build_rig
 from ..plant import OUTPUT_FIELDS
@@ -228,42 +229,6 @@ def from_time(t: Time) -> int:
 _PRIM = {"double": ("d", 8), "float": ("f", 4), "uint64": ("Q", 8), "int64": ("q", 8), "uint32": ("I", 4),
          "int32": ("i", 4), "uint16": ("H", 2), "int16": ("h", 2), "uint8": ("B", 1), "int8": ("b", 1),
          "octet": ("B", 1), "boolean": ("?", 1)}
-_ZEROS = bytes(8)
-
-
-class _CdrWriter:
-    def __init__(self):
-        self.parts = [b"\x00\x01\x00\x00"]
-        self.n = 0                       # bytes after the encapsulation header
-
-    def _pad(self, align: int) -> None:
-        p = (-self.n) % align
-        if p:
-            self.parts.append(_ZEROS[:p])
-            self.n += p
-
-    def prim(self, fmt: str, size: int, value) -> None:
-        self._pad(size)
-        self.parts.append(struct.pack("<" + fmt, value))
-        self.n += size
-
-    def string(self, text: str) -> None:
-        b = text.encode("utf-8") + b"\x00"
-        self.prim("I", 4, len(b))
-        self.parts.append(b)
-        self.n += len(b)
-
-    def f64_sequence(self, values) -> None:
-        a = np.ascontiguousarray(values, dtype="<f8")
-        self.prim("I", 4, a.size)
-        if a.size:
-            self._pad(8)
-            self.parts.append(a.tobytes())
-            self.n += 8 * a.size
-
-    def data(self) -> bytes:
-        return b"".join(self.parts)
-
 
 def serialize(msg_type, values: dict) -> bytes:
     """CDR bytes of a ``msg_type`` message with field ``values`` (every field given).
@@ -271,14 +236,12 @@ def serialize(msg_type, values: dict) -> bytes:
     Supported field types: std_msgs/Header (value: stamp in integer ns, or
     ``(stamp_ns, frame_id)``), string, primitives, sequence<double> (any array-like).
     """
-    w = _CdrWriter()
+    w = CdrWriter()
     for name, typ in msg_type.get_fields_and_field_types().items():
         v = values[name]
         if typ == "std_msgs/Header":
             ns, frame = (v, "") if isinstance(v, int) else v
-            w.prim("i", 4, int(ns // 10 ** 9))
-            w.prim("I", 4, int(ns % 10 ** 9))
-            w.string(frame)
+            w.header(ns, frame)
         elif typ == "string":
             w.string(v)
         elif typ == "sequence<double>":
