@@ -73,13 +73,19 @@ def _gain(sw, bc, gc):
     return float(np.sum(sw * gc / d - np.log(d)))
 
 
-def _ml_psd(bc, gc) -> tuple[float, float, float]:
-    """(S_w, stderr from the Fisher information, log-likelihood gain)."""
+def _ml_search(bc, gc) -> tuple[float, float]:
+    """(S_w maximising :func:`_gain`, its scale 1 / median(beta)): bounded search on log S_w
+    over 16 decades about the scale."""
     scale = 1.0 / max(float(np.median(bc)), 1e-300)
     res = optimize.minimize_scalar(lambda ls: -_gain(math.exp(ls) * scale, bc, gc),
                                    bounds=(math.log(1e-8), math.log(1e8)), method="bounded",
                                    options={"xatol": 1e-4})
-    sw = math.exp(res.x) * scale
+    return math.exp(res.x) * scale, scale
+
+
+def _ml_psd(bc, gc) -> tuple[float, float, float]:
+    """(S_w, stderr from the Fisher information, log-likelihood gain)."""
+    sw, _ = _ml_search(bc, gc)
     g = _gain(sw, bc, gc)
     if g <= 0:
         return 0.0, math.inf, 0.0
@@ -115,22 +121,14 @@ def _turbulence(problem: Problem, base: FitResult) -> tuple[float, float, float,
     for name, ev in (("fit", base.fit), ("held", base.held)):
         out.append(_turbulence_stats(problem, name, ev))
 
-    def gain(sw, bc, gc):
-        d = 1.0 + sw * bc
-        return float(np.sum(sw * gc / d - np.log(d)))
-
     bc, gc = out[0]
-    scale = 1.0 / max(float(np.median(bc)), 1e-300)
-    res = optimize.minimize_scalar(lambda ls: -gain(math.exp(ls) * scale, bc, gc),
-                                   bounds=(math.log(1e-8), math.log(1e8)), method="bounded",
-                                   options={"xatol": 1e-4})
-    sw = math.exp(res.x) * scale
-    g_fit = gain(sw, bc, gc)
+    sw, scale = _ml_search(bc, gc)
+    g_fit = _gain(sw, bc, gc)
     if g_fit <= 0:
         sw, g_fit = 0.0, 0.0
     info = float(np.sum((bc / (1 + sw * bc)) ** 2))
     err = 1.0 / math.sqrt(info) if info > 0 else math.inf
-    g_held = gain(sw, *out[1]) if sw > 0 else 0.0
+    g_held = _gain(sw, *out[1]) if sw > 0 else 0.0
     return sw, err, 2 * g_fit, 2 * g_held, scale
 
 
