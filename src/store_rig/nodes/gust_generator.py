@@ -192,24 +192,10 @@ class GustGeneratorNode(RigNode):
     def _may_publish(self) -> bool:
         return not self.participants or self.master.may_publish(self.block)
 
-    def _reads_streams(self, fq_name: str) -> bool:
-        """The ROS graph shows node ``fq_name`` subscribed to the gust stream and to every
-        other stream that has a publisher now (a recorder that is to miss nothing)."""
-        ns, _, name = fq_name.rpartition("/")
-        try:
-            subs = {t for t, _ in self.get_subscriber_names_and_types_by_node(name, ns or "/")}
-        except Exception:       # node not (yet) in the graph
-            return False
-        published = {t for t in topics.STREAM_TOPICS if self.count_publishers(t) > 0}
-        return topics.GUST in subs and published <= subs
-
     def _waiting_for(self) -> list[str]:
-        missing = self.master.missing()
-        if not self.deterministic:
-            # real time: the participants only gate the start; a node that does not
-            # acknowledge (a recorder outside lockstep) is ready once it reads the streams
-            missing = [p for p in missing if not self._reads_streams(p)]
-        why = [f"participant {p}" for p in missing]
+        # every participant, the recorder included, acknowledges "ready" (block 0) once its
+        # readers have matched the stream writers; in real time that only gates the start
+        why = [f"participant {p}" for p in self.master.missing()]
         if not self.pub.matched():
             why.append(f"{topics.GUST} readers ({self.pub.pub.get_subscription_count()} matched of "
                        f"{self.count_subscribers(topics.GUST)})")

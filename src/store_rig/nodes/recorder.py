@@ -80,8 +80,8 @@ PARAMETERS = {
                           ParameterType.PARAMETER_STRING_ARRAY)),
     "exclude_topics": (DEFAULT_EXCLUDE, _descr("topics never recorded when recording all",
                                                ParameterType.PARAMETER_STRING_ARRAY)),
-    "mode": ("", _descr("real_time: sensor-data QoS on streams; sim_time: reliable streams and lockstep "
-                        "participation; empty: run.mode of run_config, else real_time",
+    "mode": ("", _descr("real_time: sensor-data QoS on streams (acknowledges only 'ready', which gates "
+                        "the start); sim_time: reliable streams and lockstep participation; empty: run.mode of run_config, else real_time",
                         ParameterType.PARAMETER_STRING)),
     "lockstep_topics": ([], _descr(
         "stream topics whose minimum message count is acknowledged as blocks_done (sim_time); "
@@ -290,7 +290,7 @@ class RecorderNode(Node):
             self._subs[topic] = self.create_subscription(
                 cls, topic, self._callback_for(topic), self._sub_qos(topic, offers), raw=True)
             self.get_logger().info(f"recording {topic} [{type_name}]")
-        if self.deterministic and self._participant is None:
+        if self._participant is None:     # in real time too: its "ready" gates the start
             self._maybe_start_lockstep()
 
     def _maybe_start_lockstep(self) -> None:
