@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from store_rig.config import load_run
-from store_rig.ident import lsp
+from store_rig.ident import linalg, lsp
 from store_rig.ident import output_error as oe
 from store_rig.ident.conditioning import (ConditioningChain, Element, Fusion, channel_elements, d1, d2_5,
                                           matched_chains)
@@ -179,12 +179,31 @@ def test_theodorsen_and_onera_c_of_k():
     assert complex(onera_ck(1e6, 0.195, 1.615, 2.99)) == pytest.approx(1.615 / 2.99, rel=1e-5)
 
 
-def test_bartlett_smoothing_is_the_weighted_convolution():
+def test_least_squares_kernels_match_numpy():
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((500, 4)) * np.array([1e-3, 1.0, 1e2, 5.0])
+    y = A @ np.array([2.0, -1.0, 0.03, 0.5]) + 0.01 * rng.standard_normal(500)
+    ref, *_ = np.linalg.lstsq(A, y, rcond=None)
+    np.testing.assert_allclose(linalg.solve_normal(A, y), ref, rtol=1e-10)
+    As = A / np.linalg.norm(A, axis=0)
+    assert linalg.normalised_cond(A) == pytest.approx(np.linalg.cond(As), rel=1e-9)
+    Q, cov, r = linalg.ols_covariance(A, y)
+    np.testing.assert_allclose(Q, ref, rtol=1e-10)
+    np.testing.assert_allclose(cov, (r @ r) / (500 - 4) * np.linalg.inv(A.T @ A), rtol=1e-8)
+    # HAC with lag 0 is White's sandwich; a zero column gives an infinite condition number
+    U = A * r[:, None]
+    bread = np.linalg.inv(A.T @ A)
+    np.testing.assert_allclose(linalg.hac_covariance(A, r, 0), bread @ U.T @ U @ bread, rtol=1e-8)
+    A[:, 2] = 0.0
+    assert linalg.normalised_cond(A) == math.inf
+
+
+def test_hac_meat_is_u_against_its_bartlett_weighted_convolution():
     U = np.random.default_rng(0).standard_normal((300, 3))
     for L in (1, 7, 40):
         w = 1 - np.abs(np.arange(-L, L + 1)) / (L + 1)
         ref = np.column_stack([np.convolve(U[:, j], w, mode="same") for j in range(3)])
-        assert np.max(np.abs(oe.bartlett_smooth(U, L) - ref)) < 1e-12
+        assert np.max(np.abs(linalg.bartlett_meat(U, L) - U.T @ ref)) < 1e-10
 
 
 def test_sensor_samples_cdr_round_trip():

@@ -130,13 +130,26 @@ def transfer_at(c_us: np.ndarray, c_qs: np.ndarray, start: int, end: int, pad: i
     u = c_qs[i0:i1] - c_qs[i0:i1].mean()
     y = c_us[i0:i1] - c_us[i0:i1].mean()
     n = u.size
-    kb = pad * ncyc
-    # bin kb of the DFT of the record zero-padded to pad * n samples, evaluated directly
-    e = np.exp(-2j * np.pi * kb * np.arange(n) / (pad * n))
-    U = u @ e
+    # bin pad * ncyc of the DFT of the record zero-padded to pad * n samples, evaluated directly
+    U, Y = _dft_bin(u, y, pad * ncyc, pad * n)
     if U == 0:
         return None
-    return (y @ e) / U, ncyc / n, ncyc
+    return Y / U, ncyc / n, ncyc
+
+
+@njit(cache=True)
+def _dft_bin(u, y, kb, npad):
+    """Bin kb of the npad-point DFTs of u and y (zero-padded): sum_k x_k exp(-2 pi i kb k / npad)."""
+    ur = ui = yr = yi = 0.0
+    w = 2.0 * math.pi * kb / npad
+    for k in range(u.size):
+        ph = w * k
+        cs, sn = math.cos(ph), math.sin(ph)
+        ur += u[k] * cs
+        ui -= u[k] * sn
+        yr += y[k] * cs
+        yi -= y[k] * sn
+    return complex(ur, ui), complex(yr, yi)
 
 
 def transfer_function(c_us, c_qs, fs: float, *, n_trims: int = N_TRIMS, trim_start=TRIM_START,

@@ -50,6 +50,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
+
+from .linalg import normalised_cond, ols_covariance
 
 LINEAR_NAMES = ("lambda", "delta", "s")
 NONLINEAR_NAMES = ("w", "d", "e")
@@ -70,33 +73,6 @@ class CycleFit:
     extra: dict = field(default_factory=dict)      # seed's q / p parameters, intercept ...
 
 
-def _normalised_cond(Y: np.ndarray) -> float:
-    """Condition number of Y with unit-norm columns (square root of the Gram matrix's)."""
-    norms = np.linalg.norm(Y, axis=0)
-    if np.any(norms == 0) or not np.all(np.isfinite(Y)):
-        return math.inf
-    Ys = Y / norms
-    ev = np.linalg.eigvalsh(Ys.T @ Ys)
-    return float(math.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else math.inf
-
-
-def _ls(Y: np.ndarray, Z: np.ndarray):
-    """Eq. (14): Q = (Y^T Y)^-1 Y^T Z, with its covariance s^2 (Y^T Y)^-1."""
-    norms = np.linalg.norm(Y, axis=0)
-    Ys = Y / norms
-    G = Ys.T @ Ys
-    try:
-        Ginv = np.linalg.inv(G)
-    except np.linalg.LinAlgError:
-        Ginv = np.linalg.pinv(G)
-    Q = (Ginv @ (Ys.T @ Z)) / norms
-    r = Z - Y @ Q
-    dof = max(len(Z) - Y.shape[1], 1)
-    s2 = float(r @ r) / dof
-    cov = s2 * Ginv / np.outer(norms, norms)
-    return Q, cov, r
-
-
 def rows_every_third(k0: int, k1: int, margin: int = 2) -> np.ndarray:
     """Centre samples j = k0 + margin, k0 + margin + 3, ... < k1 - margin (seed's j = 3 i)."""
     return np.arange(k0 + margin, k1 - margin, 3)
@@ -108,20 +84,14 @@ def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, rows: np.
     ``c``: C_z, ``alpha``: rad, ``alpha_dot``: rad/s, ``a``: static slope (1/rad),
     ``t_tau`` = l / u (s), ``dt`` sample period (s).  Returns lambda, delta, s.
     """
-    jp, jm = rows + 1, rows - 1
-    Z = t_tau * (c[jp] - c[jm]) / (2 * dt)
-    Y = np.column_stack([
-        a * 0.5 * (alpha[jp] + alpha[jm]) - 0.5 * (c[jp] + c[jm]),
-        t_tau * (alpha[jp] - alpha[jm]) / (2 * dt),
-        t_tau * t_tau * (alpha_dot[jp] - alpha_dot[jm]) / (2 * dt),
-        np.ones(rows.size),
-    ])
+    Y, Z = _step1_rows(np.asarray(c, float), np.asarray(alpha, float), np.asarray(alpha_dot, float), float(a),
+                       float(t_tau), float(dt), np.asarray(rows, np.int64))
     names = LINEAR_NAMES
     if rows.size < 8 or not (np.all(np.isfinite(Y)) and np.all(np.isfinite(Z))):
         return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, int(rows.size), math.nan,
                         False, "too few finite rows for the least-squares fit")
-    cond = _normalised_cond(Y[:, :3])
-    Q, cov, r = _ls(Y, Z)
+    cond = normalised_cond(np.ascontiguousarray(Y[:, :3]))
+    Q, cov, r = ols_covariance(Y, Z)
     lam, beta, s = Q[0], Q[1], Q[2]
     delta = beta - lam * s
     # delta method for delta = beta - lambda s
@@ -132,6 +102,22 @@ def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, rows: np.
     f = 1.0 + dt * lam / t_tau
     extra = {"q1": delta / f, "q2": lam / f, "q3": s, "intercept": float(Q[3])}
     return CycleFit(names, vals, se, cond, int(rows.size), float(np.sqrt(np.mean(r * r))), True, "", extra)
+
+
+@njit(cache=True)
+def _step1_rows(c, alpha, alpha_dot, a, t_tau, dt, rows):
+    """Rows [Y] and {Z} of the three-point step-1 equation (module docstring), one per centre j."""
+    m = rows.size
+    Y = np.empty((m, 4))
+    Z = np.empty(m)
+    for i in range(m):
+        jp, jm = rows[i] + 1, rows[i] - 1
+        Z[i] = t_tau * (c[jp] - c[jm]) / (2 * dt)
+        Y[i, 0] = a * 0.5 * (alpha[jp] + alpha[jm]) - 0.5 * (c[jp] + c[jm])
+        Y[i, 1] = t_tau * (alpha[jp] - alpha[jm]) / (2 * dt)
+        Y[i, 2] = t_tau * t_tau * (alpha_dot[jp] - alpha_dot[jm]) / (2 * dt)
+        Y[i, 3] = 1.0
+    return Y, Z
 
 
 def simulate_c1(alpha, a: float, lam: float, delta: float, t_tau: float, dt: float) -> np.ndarray:
@@ -170,8 +156,8 @@ def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: 
     if rows.size < 8 or not (np.all(np.isfinite(Y)) and np.all(np.isfinite(Z))):
         return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, int(rows.size), math.nan,
                         False, "too few finite rows for the least-squares fit")
-    cond = _normalised_cond(Y[:, :3])
-    Q, cov, r = _ls(Y, Z)
+    cond = normalised_cond(np.ascontiguousarray(Y[:, :3]))
+    Q, cov, r = ols_covariance(Y, Z)
     d, w, we = Q[0], Q[1], Q[2]
     if not w > 0:
         return CycleFit(names, np.array([w, d, np.nan]), np.full(3, np.nan), cond, int(rows.size),

@@ -45,92 +45,12 @@ import numpy as np
 from numba import njit
 from scipy import optimize, signal
 
+from .linalg import (column_norms, cond_from_gram, gram, hac_covariance, hac_from_gram, normalised_cond, scaled_gram,
+                     scaled_rhs, solve_normal)
 from .lsp import LINEAR_NAMES, NONLINEAR_NAMES, CycleFit, simulate_c1
 
 LAMBDA_RANGE = (1.0e-3, 20.0)
 _GRID = np.geomspace(*LAMBDA_RANGE, 28)
-
-
-# -- covariance -----------------------------------------------------------------------------
-def bartlett_smooth(U: np.ndarray, lags: int) -> np.ndarray:
-    """V[t] = sum_l (1 - |l| / (L + 1)) U[t - l], |l| <= L (zero outside), by two box sums."""
-    n = U.shape[0]
-    L = lags
-    c = np.cumsum(np.vstack([np.zeros((1, U.shape[1])), U]), axis=0)
-    # causal box over the zero-extended U: V1[i] = sum_{j=0..L} U[i-j], i < n + L
-    i = np.arange(n + L)
-    V1 = c[np.minimum(i + 1, n)] - c[np.maximum(i - L, 0)]
-    c2 = np.cumsum(np.vstack([np.zeros((1, U.shape[1])), V1]), axis=0)
-    # anti-causal box: V2[t] = sum_{j=0..L} V1[t+j]
-    t = np.arange(n)
-    V2 = c2[t + L + 1] - c2[t]
-    return V2 / (L + 1.0)
-
-
-@njit(cache=True)
-def _hac_meat(U, lags):
-    """sum_t u_t v_t^T with v = Bartlett-weighted sum of u over |l| <= lags (one pass each way)."""
-    n, p = U.shape
-    L = lags
-    # V1[i] = sum_{j=0..L} U[i-j] over the zero-extended U, i < n + L
-    V1 = np.zeros((n + L, p))
-    run = np.zeros(p)
-    for i in range(n + L):
-        for k in range(p):
-            if i < n:
-                run[k] += U[i, k]
-            if i - L - 1 >= 0 and i - L - 1 < n:
-                run[k] -= U[i - L - 1, k]
-            V1[i, k] = run[k]
-    meat = np.zeros((p, p))
-    run2 = np.zeros(p)
-    for i in range(L + 1):
-        for k in range(p):
-            run2[k] += V1[i, k]
-    for t in range(n):
-        for a in range(p):
-            for b in range(p):
-                meat[a, b] += U[t, a] * run2[b]
-        for k in range(p):
-            run2[k] -= V1[t, k]
-            if t + L + 1 < n + L:
-                run2[k] += V1[t + L + 1, k]
-    return meat / (L + 1.0)
-
-
-def _inv(G):
-    try:
-        return np.linalg.inv(G)
-    except np.linalg.LinAlgError:
-        return np.linalg.pinv(G)
-
-
-def hac_covariance(J: np.ndarray, r: np.ndarray, lags: int) -> np.ndarray:
-    """Newey-West sandwich covariance of least-squares parameters (Bartlett weights)."""
-    n, p = J.shape
-    norms = np.linalg.norm(J, axis=0)
-    norms[norms == 0] = 1.0
-    Js = J / norms
-    bread = _inv(Js.T @ Js)
-    U = np.ascontiguousarray(Js * r[:, None])
-    lags = int(max(0, min(lags, n // 3)))
-    meat = _hac_meat(U, lags) if lags > 0 else U.T @ U
-    meat = 0.5 * (meat + meat.T)
-    cov = bread @ meat @ bread
-    return cov / np.outer(norms, norms)
-
-
-def _cond(J: np.ndarray) -> float:
-    """Condition number of J with unit-norm columns (from the Gram matrix)."""
-    norms = np.linalg.norm(J, axis=0)
-    keep = norms > 0
-    if not np.all(np.isfinite(J)) or not keep.any():
-        return math.inf
-    Js = J[:, keep] / norms[keep]
-    ev = np.linalg.eigvalsh(Js.T @ Js)
-    if ev[0] <= 0:
-        return math.inf
-    return float(math.sqrt(ev[-1] / ev[0]))
 
 
 # -- linear step ----------------------------------------------------------------------------
@@ -171,9 +91,13 @@ def lag_response(alpha, lam, t_tau, dt):
 @njit(cache=True)
 def _vp_cost(c, alpha, alpha_dot, a, lam, t_tau, dt):
     """Residual sum of squares of the linear model for one lambda, linear parameters
-    (delta, s, c0, x0) projected out by normal equations on unit-norm columns."""
+    (delta, s, c0, x0) projected out by normal equations on unit-norm columns.
+
+    The lag response X (:func:`lag_response`) is formed on the fly, in the same arithmetic."""
     n = alpha.size
-    X = lag_response(alpha, lam, t_tau, dt)
+    den = 2.0 * t_tau + lam * dt
+    pl = (2.0 * t_tau - lam * dt) / den
+    gl = lam * dt / den
     eps = lam * dt / (2.0 * t_tau)
     p = (1.0 - eps) / (1.0 + eps)
     G = np.zeros((4, 4))
@@ -181,18 +105,24 @@ def _vp_cost(c, alpha, alpha_dot, a, lam, t_tau, dt):
     col = np.empty(4)
     hom = 1.0
     yy = 0.0
+    x = alpha[0]
     for i in range(n):
-        col[0] = alpha[i] - X[i]
+        if i > 0:
+            x = pl * x + gl * (alpha[i] + alpha[i - 1])
+        col[0] = alpha[i] - x
         col[1] = t_tau * alpha_dot[i]
         col[2] = 1.0
         col[3] = hom
-        y = c[i] - a * X[i]
+        y = c[i] - a * x
         for j in range(4):
             rhs[j] += col[j] * y
-            for k in range(4):
+            for k in range(j, 4):
                 G[j, k] += col[j] * col[k]
         yy += y * y
         hom *= p
+    for j in range(4):
+        for k in range(j):
+            G[j, k] = G[k, j]
     sc = np.empty(4)
     for j in range(4):
         sc[j] = math.sqrt(G[j, j]) if G[j, j] > 0 else 1.0
@@ -258,31 +188,56 @@ def _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, lo, hi, tol):
     return x
 
 
-def _lag_basis(alpha, alpha_dot, lam, t_tau, dt):
-    X = lag_response(alpha, lam, t_tau, dt)
-    eps = lam * dt / (2 * t_tau)
-    hom = ((1 - eps) / (1 + eps)) ** np.arange(alpha.size)
-    A = np.column_stack([alpha - X, t_tau * alpha_dot, np.ones(alpha.size), hom])
-    return X, A
-
-
-def _solve(A, y):
-    """Least squares by the normal equations on unit-norm columns (4-6 columns)."""
-    norms = np.sqrt(np.einsum("ij,ij->j", A, A))
-    norms[norms == 0] = 1.0
-    As = A / norms
-    G = As.T @ As
-    try:
-        th = np.linalg.solve(G, As.T @ y)
-    except np.linalg.LinAlgError:
-        th, *_ = np.linalg.lstsq(As, y, rcond=1e-12)
-    return th / norms
-
-
 def linear_model(alpha, alpha_dot, a, lam, delta, s, t_tau, dt, c0=0.0, x0=0.0):
-    """C_z of Eqs. (7)-(8) for inputs alpha, alpha' (re-simulation for hysteresis loops)."""
-    X, A = _lag_basis(np.asarray(alpha, float), np.asarray(alpha_dot, float), lam, t_tau, dt)
-    return a * X + A @ np.array([delta, s, c0, x0])
+    """C_z of Eqs. (7)-(8) for inputs alpha (rad), alpha' (rad/s): a X + delta (alpha - X)
+    + s t_tau alpha' + c0 + x0 p^k (re-simulation for hysteresis loops)."""
+    alpha = np.ascontiguousarray(alpha, float)
+    X = lag_response(alpha, lam, t_tau, dt)
+    out = a * X + delta * (alpha - X) + s * t_tau * np.asarray(alpha_dot, float) + c0
+    if x0 != 0.0:
+        eps = lam * dt / (2 * t_tau)
+        out = out + x0 * ((1 - eps) / (1 + eps)) ** np.arange(alpha.size)
+    return out
+
+
+@njit(cache=True)
+def _linear_solution(c, alpha, alpha_dot, a, lam, t_tau, dt, lags):
+    """For a given lambda: the linear parameters (delta, s, c0, x0), the residual, the
+    Jacobian (columns lambda, delta, s, c0, x0), its HAC covariance and the condition number
+    of its first three columns."""
+    n = alpha.size
+    X, dX = lag_response_and_slope(alpha, lam, t_tau, dt)
+    eps = lam * dt / (2.0 * t_tau)
+    pole = (1.0 - eps) / (1.0 + eps)
+    # d pole / d lambda = -(dt / t_tau) / (1 + eps)^2
+    dpole = -(dt / t_tau) / (1.0 + eps) ** 2
+    A = np.empty((n, 4))
+    y = np.empty(n)
+    hom = 1.0
+    for i in range(n):
+        A[i, 0] = alpha[i] - X[i]
+        A[i, 1] = t_tau * alpha_dot[i]
+        A[i, 2] = 1.0
+        A[i, 3] = hom
+        y[i] = c[i] - a * X[i]
+        hom *= pole
+    th = solve_normal(A, y)
+    J = np.empty((n, 5))
+    r = np.empty(n)
+    hom = 1.0
+    for i in range(n):
+        r[i] = y[i] - (th[0] * A[i, 0] + th[1] * A[i, 1] + th[2] + th[3] * A[i, 3])
+        # d model / d lambda: (a - delta) dX + x0 d(p^k)/d lambda, d(p^k)/d lambda = k p^(k-1) dp
+        dhom = i * hom * dpole if i > 0 else 0.0
+        if i > 0:
+            hom *= pole
+        J[i, 0] = (a - th[0]) * dX[i] + th[3] * dhom
+        for j in range(4):
+            J[i, j + 1] = A[i, j]
+    G = gram(J)
+    cov = hac_from_gram(J, r, G, lags)
+    cond = cond_from_gram(G[:3, :3].copy())
+    return th, r, J, cov, cond
 
 
 def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, lags: int,
@@ -321,26 +276,10 @@ def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, lags: int
         b_lo, b_hi = grid_bracket()             # minimum at the edge of the bracket: search all
         x = _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, b_lo, b_hi, 1e-6)
     lam = math.exp(x)
-    X, dX = lag_response_and_slope(alpha, lam, t_tau, dt)
-    eps = lam * dt / (2 * t_tau)
-    pole = (1 - eps) / (1 + eps)
-    k = np.arange(alpha.size)
-    hom = pole ** k
-    A = np.column_stack([alpha - X, t_tau * alpha_dot, np.ones(alpha.size), hom])
-    y = c - a * X
-    th = _solve(A, y)
-    model = a * X + A @ th
-    r = c - model
-    # d model / d lambda: a X - delta X + x0 p^k, with dp/dlambda = -(dt / t_tau) / (1 + eps)^2
-    dpole = -(dt / t_tau) / (1 + eps) ** 2
-    dhom = np.zeros(alpha.size)
-    dhom[1:] = k[1:] * pole ** (k[1:] - 1) * dpole
-    dmodel = (a - th[0]) * dX + th[3] * dhom
-    J = np.column_stack([dmodel, A])
-    cov = hac_covariance(J, r, lags)
+    th, r, J, cov, cond = _linear_solution(c, alpha, alpha_dot, a, lam, t_tau, dt, int(lags))
     se = np.sqrt(np.maximum(np.diag(cov)[:3], 0.0))
     vals = np.array([lam, th[0], th[1]])
-    fit = CycleFit(names, vals, se, _cond(J[:, :3]), int(c.size), float(np.sqrt(np.mean(r * r))), True, "",
+    fit = CycleFit(names, vals, se, cond, int(c.size), float(np.sqrt(np.mean(r * r))), True, "",
                    {"intercept": float(th[2]), "x0": float(th[3]), "edge": bool(x - lo < 1e-3 or hi - x < 1e-3)})
     if fit.extra["edge"]:
         fit.valid = False
@@ -355,18 +294,24 @@ def one_step(J: np.ndarray, r: np.ndarray, theta: np.ndarray, sl: slice) -> np.n
     Gives a per-cycle estimate (asymptotically equivalent to a separate fit on that cycle)
     for the scatter across cycles without refitting.  Returns the first three parameters.
     """
-    Jc = J[sl]
-    rc = r[sl]
-    norms = np.sqrt(np.einsum("ij,ij->j", Jc, Jc))
-    keep = norms > 1e-6 * max(norms.max(), 1e-300)
+    start, stop, _ = sl.indices(r.size)
+    return _one_step(J, r, np.asarray(theta, float), start, stop)
+
+
+@njit(cache=True)
+def _one_step(J, r, theta, start, stop):
+    Jc = J[start:stop]
+    norms = column_norms(Jc)
+    keep = np.nonzero(norms > 1e-6 * max(norms.max(), 1e-300))[0]
     step = np.zeros(theta.size)
-    if keep.sum() >= 3:
-        Js = Jc[:, keep] / norms[keep]
+    if keep.size >= 3:
+        Js = np.ascontiguousarray(Jc[:, keep])
+        nk = norms[keep]
         try:
-            sol = np.linalg.solve(Js.T @ Js, Js.T @ rc)
-        except np.linalg.LinAlgError:
-            sol = np.full(int(keep.sum()), np.nan)
-        step[keep] = sol / norms[keep]
+            sol = np.linalg.solve(scaled_gram(Js, nk), scaled_rhs(Js, nk, np.ascontiguousarray(r[start:stop])))
+        except Exception:  # singular
+            sol = np.full(keep.size, np.nan)
+        step[keep] = sol / nk
     return (theta + step)[:3]
 
 
@@ -421,7 +366,7 @@ def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: 
     def resid(p):
         base, A = _stall_basis(dcw, p[0], p[1], p[2], t_tau, dt)
         y = z2 - base
-        th = _solve(A, y)
+        th = solve_normal(A, y)
         return y - A @ th
 
     starts = [np.array([0.05, 0.3, 0.0])]
@@ -438,7 +383,8 @@ def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: 
     p = best.x
     r = resid(p)
     J = best.jac
-    cov = hac_covariance(J, r, lags)
+    J = np.ascontiguousarray(J, float)
+    cov = hac_covariance(J, r, int(lags))
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    return CycleFit(names, p.copy(), se, _cond(J), int(z2.size), float(np.sqrt(np.mean(r * r))), True, "",
+    return CycleFit(names, p.copy(), se, normalised_cond(J), int(z2.size), float(np.sqrt(np.mean(r * r))), True, "",
                     {"nfev": int(best.nfev)})
