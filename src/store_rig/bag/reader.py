@@ -63,11 +63,21 @@ class TopicInfo:
     schema_text: str = ""
     schema_encoding: str = ""
     message_encoding: str = ""
-    offered_qos: list = field(default_factory=list)
+    offered_qos_text: str = ""      # the channel's offered_qos_profiles (YAML), parsed on first use
     type_hash: str = ""
     count: int = 0
     first_time: int | None = None   # ns; known without a full pass only for a scanned
     last_time: int | None = None    # (truncated) file; bag_info() gives them for every bag
+
+    @property
+    def offered_qos(self) -> list:
+        """The publishers' offered QoS profiles (:mod:`store_rig.bag.qos` dicts; [] if unreadable)."""
+        if not hasattr(self, "_offered_qos"):
+            try:
+                self._offered_qos = qosmod.load(self.offered_qos_text) if self.offered_qos_text else []
+            except Exception:
+                self._offered_qos = []
+        return self._offered_qos
 
 
 @dataclass
@@ -389,15 +399,12 @@ class BagReader:
         out: dict[str, TopicInfo] = {}
         for cid, ch in sorted(channels.items()):
             schema = schemas.get(ch.schema_id)
-            try:
-                offered = qosmod.load(ch.metadata.get("offered_qos_profiles", ""))
-            except Exception:
-                offered = []
             out[ch.topic] = TopicInfo(
                 name=ch.topic, type=schema.name if schema else "", channel_id=cid,
                 schema_text=schema.data.decode("utf-8", "replace") if schema else "",
                 schema_encoding=schema.encoding if schema else "",
-                message_encoding=ch.message_encoding, offered_qos=offered,
+                message_encoding=ch.message_encoding,
+                offered_qos_text=ch.metadata.get("offered_qos_profiles", ""),
                 type_hash=ch.metadata.get("topic_type_hash", ""),
                 count=counts.get(cid, 0), first_time=first.get(cid), last_time=last.get(cid))
         return out

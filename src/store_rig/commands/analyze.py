@@ -161,7 +161,8 @@ def format_text(doc: dict) -> str:
     t = doc["timing"]
     if t["speed_x_real_time"]:
         lines.append(f"analysed {t['data_seconds']:.1f} s of data in {t['cpu_seconds']:.2f} s CPU "
-                     f"({t['speed_x_real_time']:.0f}x real time)")
+                     f"({t['speed_x_real_time']:.0f}x real time, counting the one-off loading of the compiled "
+                     "kernels in a new process; throughput without it: bench/results/analyze_speed.md)")
     return "\n".join(lines)
 
 

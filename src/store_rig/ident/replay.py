@@ -237,6 +237,8 @@ def _rel(a, b) -> float:
     """Largest relative difference of two numbers or arrays (NaN equals NaN)."""
     a = np.atleast_1d(np.asarray(a, dtype=float))
     b = np.atleast_1d(np.asarray(b, dtype=float))
+    if a.shape == b.shape and a.tobytes() == b.tobytes():      # the usual case: bit-identical
+        return 0.0
     if a.shape != b.shape:
         return math.inf
     if a.size == 0:
@@ -551,7 +553,17 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                                    tracker=FlutterMarginTracker(rho=rho, settings=IdentSettings(f_band=(0.9, 3.0))))
             margin_plunge = (cfg["sensors"]["rvdt_plunge"]["enabled"] and a.lco_channel != "rvdt_plunge"
                              and SENSOR_PREFIX + "rvdt_plunge" in have)
-            if margin_plunge:
+            # a record shorter than one usable step (settle + min_duration) cannot give a
+            # prediction: the monitor is then not fed, and its extra channel not read
+            topic = SENSOR_PREFIX + a.lco_channel
+            first = next(iter(reader.messages([topic])), None)
+            try:
+                per_block = decode_sensor_samples(first.data).samples.size if first is not None else 0
+            except Exception:           # a damaged first block: judged by the block size configured
+                per_block = int(cfg["run"]["block_size"])
+            n_max = reader.topics[topic].count * per_block
+            m_useful = n_max >= margin.settle_n + margin.min_n
+            if margin_plunge and m_useful:
                 wanted.add(SENSOR_PREFIX + "rvdt_plunge")
     if CONDITIONS in have:
         wanted.add(CONDITIONS)
@@ -628,21 +640,13 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         b["parts"].append(blk.samples)
         b["n"] += blk.samples.size
 
-    # flutter margin: blocks of the classified channel and the plunge RVDT, aligned by sample.
-    # A record shorter than one usable step (settle + min_duration) cannot give a prediction:
-    # the monitor is then not fed (its prediction stays empty, as it would after feeding).
+    # flutter margin: blocks of the classified channel and the plunge RVDT, aligned by sample
     m_pending: dict = {}
     m_next = [0]
-    m_useful: list = []
 
     def margin_feed(blk):
         need = {a.lco_channel} | ({"rvdt_plunge"} if margin_plunge else set())
         if blk.channel not in need or blk.first_sample < m_next[0]:
-            return
-        if not m_useful:
-            n_max = reader.topics[SENSOR_PREFIX + blk.channel].count * blk.samples.size
-            m_useful.append(n_max >= margin.settle_n + margin.min_n)
-        if not m_useful[0]:
             return
         m_pending.setdefault(blk.first_sample, {})[blk.channel] = blk.samples
         for k0 in sorted(m_pending):
@@ -676,7 +680,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                 ident_feed(blk)
             if det is not None and blk.channel == a.lco_channel:
                 lco_feed(blk)
-            if margin is not None:
+            if margin is not None and m_useful:
                 margin_feed(blk)
             k_last = max(k_last, blk.first_sample + blk.samples.size)
             continue
