@@ -184,6 +184,37 @@ def test_stops_and_non_finite_samples_are_divergence():
     assert "diverged" in _classes(reps)
 
 
+def test_periodic_response_locked_to_the_measured_gust_is_forced():
+    """A gust-driven steady response (the identification runs) is "forced", not an LCO; the
+    same record without the excitation, or a self-excited LCO under a gust at another
+    frequency, is a limit cycle."""
+    t = _t(60)
+    f_g = 4.29
+    rng = np.random.default_rng(7)
+    gust = math.radians(1.0) * (np.sin(2 * math.pi * f_g * t) + 0.08 * np.sin(4 * math.pi * f_g * t + 0.7)) \
+        + math.radians(0.02) * rng.standard_normal(t.size)
+    x = 0.01 * np.sin(2 * math.pi * f_g * t - 0.9) + _noise(t.size, 4)
+    reps = detect_record(x, DT, excitation=gust)
+    cls = _classes(reps, after=10.0)
+    # (a few "unknown" cycles where the short 4.3 Hz cycles leave the trend test open)
+    assert cls.count("forced") > 0.9 * len(cls) and set(cls) <= {"forced", "unknown"}, set(cls)
+    assert "forced" not in ALARM_CLASSES and not reps[-1].alarm
+    assert "locked to the excitation" in reps[-1].reason
+    assert reps[-1].frequencies[0] == pytest.approx(f_g, abs=0.01)
+    cls = _classes(detect_record(x, DT), after=10.0)
+    assert cls.count("limit_cycle") > 0.9 * len(cls) and set(cls) <= {"limit_cycle", "unknown"}, set(cls)
+    lco = 0.05 * np.sin(2 * math.pi * 1.6 * t) + 0.0005 * np.sin(2 * math.pi * f_g * t) + _noise(t.size, 5)
+    reps = detect_record(lco, DT, excitation=gust)
+    cls = _classes(reps, after=15.0)
+    assert cls.count("limit_cycle") > 0.9 * len(cls) and set(cls) <= {"limit_cycle", "unknown"}, set(cls)
+    assert any("self-excited" in r.reason for r in reps if r.classification == "limit_cycle")
+    # the excitation does not make the reports depend on the block split
+    a, b = detect_record(x, DT, block=40, excitation=gust), detect_record(x, DT, block=777, excitation=gust)
+    assert len(a) == len(b) and all(_same(ra.to_dict(), rb.to_dict()) for ra, rb in zip(a, b))
+    with pytest.raises(ValueError, match="excitation has"):
+        LcoDetector(DT).update(x[:100], 0.0, None, gust[:50])
+
+
 def test_block_split_does_not_change_a_report():
     t = _t(70)
     x = (0.004 * np.exp(0.06 * t) * np.sin(2 * math.pi * 1.55 * t)).clip(-0.06, 0.06) \

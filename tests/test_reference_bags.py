@@ -117,3 +117,12 @@ def test_flutter_bag_holds_the_limit_cycle_of_the_model():
     last = a.lco_reports[-1]
     assert 14.0 < math.degrees(last.amplitude_peak) < 17.0  # model: about 15.6 deg
     assert 1.4 < last.frequencies[0] < 1.8                  # about 1.59 Hz
+
+
+def test_gust_driven_identification_run_is_forced_not_an_lco():
+    """The moment run's steady response at the 6.2 Hz gust: the live detector called it
+    "forced" (locked to the gust probe), and no report of the run is an alarm."""
+    a = analyze_bag(_bag("identification_moment"))
+    labels = [m.label for m in a.live_lco]
+    assert labels.count("forced") > len(labels) / 2
+    assert not any(r.alarm for r in a.lco_reports), {r.classification for r in a.lco_reports}

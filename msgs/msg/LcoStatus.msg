@@ -6,6 +6,7 @@ uint8 LIMIT_CYCLE = 3
 uint8 QUASI_PERIODIC = 4
 uint8 CHAOTIC = 5
 uint8 DIVERGED = 6
+uint8 FORCED = 7                # periodic and locked to the measured excitation (gust): not self-excited
 std_msgs/Header header
 uint8 classification           # one of the constants above
 string label                   # the classification as text

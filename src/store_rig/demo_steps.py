@@ -249,7 +249,9 @@ def _time_history(ax, analysis, channel, scale, label):
 def _lco_figure(a, summary: dict):
     import matplotlib.pyplot as plt
 
-    classes = ["unknown", "decaying", "growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged"]
+    from .lco import CLASSES
+
+    classes = list(CLASSES)
     t = np.array([r.t for r in a.lco_reports])
     c = np.array([classes.index(r.classification) for r in a.lco_reports])
     u = schedule_airspeed(a.cfg, t) if len(t) else np.zeros(0)

@@ -3,7 +3,7 @@
 The detector reads one channel (by default the pitch RVDT, rad) block by block and, after
 every oscillation cycle it finds, classifies the response as one of :data:`CLASSES`::
 
-    unknown, decaying, growing, limit_cycle, quasi_periodic, chaotic, diverged
+    unknown, decaying, growing, limit_cycle, quasi_periodic, chaotic, diverged, forced
 
 following the response types of seed 000 Sec. V (single-harmonic LCO, LCO with harmonics
 whose Poincare section has several clusters, quasi-periodic motion with 1.63 Hz and 2.2 Hz
@@ -71,6 +71,16 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    soon as its last cycles are steady.
    The amplitude must be above the floor and above ``lco_snr_min`` sigma_n (the +-tol
    amplitude tests need that signal-to-noise ratio).
+   Forced or self-excited.  A stable model driven by a periodic gust (the identification
+   runs of seed 000, 4.29 and 6.2 Hz) also settles on a steady periodic response; it is not
+   an LCO.  When the measured excitation is given (``excitation``: the gust probe's
+   alpha_G), the share of its variance at the mean frequency f of those p K cycles,
+   2 |E(f)|^2 / (N^2 var e) over their samples (1 for a sinusoid at f, near 0 for a gust at
+   another frequency or for broadband turbulence), decides: at or above ``forced_share`` the
+   class is "forced" (not an alarm), else "limit_cycle" (self-excited; the share is in the
+   reason).  An LCO that the gust entrains to its own frequency is reported "forced" too: from
+   the response alone the two cannot be told apart (switch the gust off, or step it off the
+   LCO frequency).  Without an excitation signal the test is not made.
 6. Sustained but not periodic (amplitude above the floor, no trend): spectrum and dynamics.
    Welch PSD (Hann, ``spectrum_segment`` s segments, 50 % overlap, over the last
    ``spectrum_window`` s), peaks above ``peak_rel_power`` of the strongest between
@@ -142,7 +152,7 @@ try:    # the routines scipy.signal.sosfilt and lfilter end in, without their pe
 except ImportError:                          # pragma: no cover - another scipy layout
     _linear_filter = _sosfilt = None
 
-CLASSES = ("unknown", "decaying", "growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged")
+CLASSES = ("unknown", "decaying", "growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged", "forced")
 #: codes of store_rig_msgs/LcoStatus
 CLASS_CODES = {name: i for i, name in enumerate(CLASSES)}
 #: classes that mean "the model oscillates on its own or departs": stop the airspeed ramp
@@ -208,6 +218,8 @@ class LcoThresholds:
     embed_dim: int = 4                  # delay-embedding dimension
     poincare_cycles: int = 64           # cycles kept for the Poincare section
     quiet_seconds: float = 2.0          # [s] report interval without cycles
+    forced_share: float = 0.5           # [1] share of the excitation's variance at the response frequency
+                                        #     above which a periodic response is "forced"
 
     @classmethod
     def from_kw(cls, **kw) -> "LcoThresholds":
@@ -235,6 +247,8 @@ class LcoThresholds:
         if self.spectrum_update > self.spectrum_window:
             raise ValueError(f"LCO threshold spectrum_update ({self.spectrum_update!r}) must not exceed "
                              f"spectrum_window ({self.spectrum_window!r})")
+        if not 0.0 < self.forced_share <= 1.0:
+            raise ValueError(f"LCO threshold forced_share must be in (0, 1], got {self.forced_share!r}")
         if not 0.5 < self.confidence < 1:
             raise ValueError(f"LCO threshold confidence must be in (0.5, 1), got {self.confidence!r}")
         for name, lo in (("min_cycles", 3), ("growth_cycles", 4), ("steady_cycles", 2), ("steady_cycles_entry", 2),
@@ -1012,7 +1026,7 @@ class LcoDetector:
         self.k = 0                   # samples processed (index of the next one)
         self._k_in = 0               # samples received (processed + held)
         self._zi = None
-        self._init_x, self._init_u = [], []   # held until the filter is initialised
+        self._init_x, self._init_u, self._init_e = [], [], []   # held until the filter is initialised
         self._x0 = None
         self._sigma = 0.0
         self._cycles = []            # dicts of completed cycles
@@ -1021,6 +1035,7 @@ class LcoDetector:
         self._reset_trigger()
         self._ring.clear()
         self._ring_y = _Ring(self._ring.n)
+        self._ring_e = _Ring(self._ring.n)   # the excitation signal (NaN where none was given)
         self._ring_base = 0          # global index of the first sample in the rings
         self._spec_cache = None      # ((ring base, update index), spectrum) of the latest update
         self._lyap_cache = None      # ((ring base, update index), Lyapunov-like exponent)
@@ -1053,14 +1068,18 @@ class LcoDetector:
 
     # -- input ----------------------------------------------------------------------------
     def update(self, samples: np.ndarray, t0: float | None = None,
-               airspeed: float | np.ndarray | None = None) -> list[CycleReport]:
+               airspeed: float | np.ndarray | None = None,
+               excitation: np.ndarray | None = None) -> list[CycleReport]:
         """Consume a block of samples; return the reports of the cycles completed in it.
 
         ``t0`` is the time (s) of ``samples[0]``; without it the block follows the previous
         one.  A ``t0`` later than expected by more than half a sample is a gap: the cycle
         in progress and the spectrum window are dropped and the envelope history kept.
         A ``t0`` earlier than expected raises ``ValueError`` (out-of-order block, ignored).
-        ``airspeed`` (m/s) is a scalar or one value per sample.
+        ``airspeed`` (m/s) is a scalar or one value per sample.  ``excitation`` (any unit, one
+        value per sample, or None) is the measured excitation, e.g. the gust probe's
+        alpha_G: a periodic response locked to it is classified "forced" (module docstring,
+        step 5); without it (or where it is NaN) that test is not made.
         """
         x = np.asarray(samples, dtype=float).ravel()
         if self.t_first is None:
@@ -1078,15 +1097,21 @@ class LcoDetector:
             u = np.full(x.size, math.nan)
         else:
             u = np.array(np.broadcast_to(np.asarray(airspeed, dtype=float), x.shape))
+        if excitation is None:
+            e = np.full(x.size, math.nan)
+        else:
+            e = np.asarray(excitation, dtype=float).ravel()
+            if e.shape != x.shape:
+                raise ValueError(f"{self.channel}: excitation has {e.size} samples, the block {x.size}")
         reports: list[CycleReport] = []
         good = np.isfinite(x)
         if good.all():
-            return self._consume(x, u)
+            return self._consume(x, u, e)
         # finite runs are processed; each non-finite run is a divergence and breaks the cycles
         edges = np.flatnonzero(np.diff(good.astype(np.int8))) + 1
         for a, b in zip(np.r_[0, edges], np.r_[edges, x.size]):
             if good[a]:
-                reports += self._consume(x[a:b], u[a:b])
+                reports += self._consume(x[a:b], u[a:b], e[a:b])
             else:
                 t_bad = self.t_first + self._k_in * self.dt
                 rep = self._diverged_report(t_bad, float(u[a]), f"non-finite sample ({b - a} in a row)")
@@ -1103,27 +1128,30 @@ class LcoDetector:
         self._reset_trigger()
         self._ring.clear()
         self._ring_y.clear()
+        self._ring_e.clear()
         self._ring_base = self.k
         self._spec_cache = self._lyap_cache = None
 
     def _flush_init(self) -> None:
         if self._zi is None and self._init_x:
-            self._init_x, self._init_u = [], []
+            self._init_x, self._init_u, self._init_e = [], [], []
             self.k = self._k_in
 
-    def _consume(self, x: np.ndarray, u: np.ndarray) -> list[CycleReport]:
+    def _consume(self, x: np.ndarray, u: np.ndarray, e: np.ndarray) -> list[CycleReport]:
         out: list[CycleReport] = []
         self._k_in += x.size
         if self._zi is None:
             # hold samples until init_seconds are in: the filter starts at their mean
             self._init_x.append(x)
             self._init_u.append(u)
+            self._init_e.append(e)
             held = sum(a.size for a in self._init_x)
             if held < self._n_init:
                 return out
             x = np.concatenate(self._init_x)
             u = np.concatenate(self._init_u)
-            self._init_x, self._init_u = [], []
+            e = np.concatenate(self._init_e)
+            self._init_x, self._init_u, self._init_e = [], [], []
             if self._x0 is None:
                 self._x0 = float(x[0])
             self._zi = signal.sosfilt_zi(self._sos) * float(x[: self._n_init].mean())
@@ -1134,7 +1162,7 @@ class LcoDetector:
         while pos < x.size:
             k_next = (self.k // self._noise_every + 1) * self._noise_every
             m = min(x.size - pos, k_next - self.k)
-            out += self._chunk(x[pos:pos + m], u[pos:pos + m])
+            out += self._chunk(x[pos:pos + m], u[pos:pos + m], e[pos:pos + m])
             pos += m
             if self.k % self._noise_every == 0:
                 self._sigma = noise_std(self._ring.last(self._n_noise))
@@ -1148,7 +1176,7 @@ class LcoDetector:
             h = max(h, th.hysteresis_rel * float(np.median(recent)))
         return h
 
-    def _chunk(self, x: np.ndarray, u: np.ndarray) -> list[CycleReport]:
+    def _chunk(self, x: np.ndarray, u: np.ndarray, e: np.ndarray) -> list[CycleReport]:
         """Process samples up to (at most) the next noise-update instant.
 
         Everything that depends on the history (hysteresis, the windows of the spectrum and
@@ -1161,6 +1189,7 @@ class LcoDetector:
         y, self._zi = sosfilt_1d(self._sos, x, self._zi)
         self._ring.extend(x)
         self._ring_y.extend(y)
+        self._ring_e.extend(e)
         k0 = self.k
         rows = np.empty((x.size // 2 + 2, 6))
         n = _scan(y, k0, self._h, self._max_len, self._ist, self._fst, rows)
@@ -1278,7 +1307,7 @@ class LcoDetector:
             self._grow_streak = self._grow_streak + 1 if (sig_up and amp_last >= floor) else 0
             sig_up_seen = sig_up and amp_last >= floor
             self._decay_streak = self._decay_streak + 1 if sig_dn else 0
-            if self._last_class in ("limit_cycle", "quasi_periodic", "chaotic") and \
+            if self._last_class in ("limit_cycle", "forced", "quasi_periodic", "chaotic") and \
                     self._decay_streak < th.confirm_cycles:
                 sig_dn = False      # an established oscillation: one dip is not a decay
             # limit cycle first: the last cycles are steady even if the longer window still
@@ -1287,7 +1316,7 @@ class LcoDetector:
             pers = hist.last("T", ncyc)
             tol = th.steady_tolerance * min(2.0, max(1.0, 2.0 * self._sigma / max(amp_last * th.steady_tolerance, 1e-300)))
             grew = self._n_cycles - self._grew_at <= 3 * th.growth_cycles
-            K = th.steady_cycles if (grew or self._last_class == "limit_cycle") else th.steady_cycles_entry
+            K = th.steady_cycles if (grew or self._last_class in ("limit_cycle", "forced")) else th.steady_cycles_entry
             pmult = periodic_multiple(amps, pers, K, th.max_period_multiple, tol)
             steady_why = ""
             if pmult:
@@ -1304,6 +1333,13 @@ class LcoDetector:
                 cls = "limit_cycle"
                 reason = (f"amplitude steady within +-{100 * tol:.3g}% over {pmult * K} cycles"
                           + (f", period {pmult} cycles" if pmult > 1 else ""))
+                share, f_c = self._excitation_share(pmult * K)
+                if share >= th.forced_share:
+                    cls = "forced"
+                    reason += (f"; locked to the excitation: {100 * share:.0f}% of its variance is at the response "
+                               f"frequency {f_c:.4g} Hz (a forced response, not self-excited)")
+                elif math.isfinite(share):
+                    reason += f"; {100 * share:.0f}% of the excitation's variance at {f_c:.4g} Hz (self-excited)"
             elif sig_up and amp_last >= floor and self._grow_streak >= confirm:
                 cls = "growing"
                 reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] > 0"
@@ -1343,7 +1379,7 @@ class LcoDetector:
         if cls == "growing" or sig_up_seen:
             self._grew_at = self._n_cycles
         # hold an established oscillation class over a few unconfirmed cycles
-        held = ("limit_cycle", "quasi_periodic", "chaotic")
+        held = ("limit_cycle", "forced", "quasi_periodic", "chaotic")
         if cls == "unknown" and self._last_class in held and ncyc >= th.min_cycles and \
                 last["amp"] >= floor and self._held < th.release_cycles:
             self._held += 1
@@ -1351,11 +1387,30 @@ class LcoDetector:
             reason = f"held ({self._held}/{th.release_cycles}): {reason}"
         elif cls != "unknown":
             self._held = 0
-        if cls in ("limit_cycle", "growing", "decaying") or (cls == "unknown" and ncyc >= th.min_cycles):
+        if cls in ("limit_cycle", "forced", "growing", "decaying") or (cls == "unknown" and ncyc >= th.min_cycles):
             f = self._spectrum()[0]
             if f.size:
                 freqs = f
         return self._report(t, cls, u, g, (lo, hi), freqs, pmult, lyap, reason, floor)
+
+    def _excitation_share(self, n: int) -> tuple[float, float]:
+        """(share, f): the fraction of the excitation's variance at the mean frequency f (Hz)
+        of the last ``n`` cycles, over the samples of those cycles: 2 |E(f)|^2 / (N^2 var e)
+        with E the DFT of the mean-free excitation at f (1 for a sinusoid at f, about 0 for
+        one at another frequency or for broadband turbulence).  NaN without an excitation."""
+        cy = self._cycles
+        dur = cy[-1]["te"] - cy[-n]["ts"]
+        f = n / dur
+        e = self._win(self._ring_e, dur)
+        if e.size < 8 or not np.isfinite(e).all():
+            return math.nan, f
+        e = e - e.mean()
+        var = float(e @ e) / e.size
+        if not var > 0:
+            return math.nan, f
+        ph = (2.0 * math.pi * f * self.dt) * np.arange(e.size)
+        E = complex(e @ np.cos(ph), -(e @ np.sin(ph)))
+        return 2.0 * abs(E) ** 2 / (e.size ** 2 * var), f
 
     def _update_key(self):
         """(ring base, global index of the latest spectrum update at or before the sample being
@@ -1555,15 +1610,19 @@ def thresholds_for_config(cfg: dict, channel: str = "rvdt_pitch") -> dict:
 
 
 def detect_record(x: np.ndarray, dt: float, t0: float = 0.0, airspeed=None, block: int = 4000,
-                  **thresholds) -> list[CycleReport]:
-    """All reports of :class:`LcoDetector` over a whole record (fed in blocks of ``block``)."""
+                  excitation=None, **thresholds) -> list[CycleReport]:
+    """All reports of :class:`LcoDetector` over a whole record (fed in blocks of ``block``);
+    ``excitation``: the measured excitation, one value per sample (e.g. the gust probe), or None."""
     det = LcoDetector(dt, **thresholds)
     x = np.asarray(x, dtype=float).ravel()
     u = None if airspeed is None else np.broadcast_to(np.asarray(airspeed, dtype=float), x.shape)
+    e = None if excitation is None else np.asarray(excitation, dtype=float).ravel()
+    if e is not None and e.shape != x.shape:
+        raise ValueError(f"excitation has {e.size} samples, the record {x.size}")
     out = []
     for i in range(0, x.size, block):
         out += det.update(x[i:i + block], t0 + i * dt if i == 0 else None,
-                          None if u is None else u[i:i + block])
+                          None if u is None else u[i:i + block], None if e is None else e[i:i + block])
     return out
 
 

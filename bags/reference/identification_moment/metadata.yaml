@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 9950000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 2891
+  message_count: 2882
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 40
+    message_count: 37
   - topic_metadata:
       name: /identification/moment
       type: store_rig_msgs/msg/AeroCoefficients
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_16f500eecf1bab32f83f8fbcd4747e56fd88c47e19ce56286f9e2a65888b6fbf
-    message_count: 1074
+    message_count: 1068
   - topic_metadata:
       name: /sensors/accel_pitch
       type: store_rig_msgs/msg/SensorSamples
@@ -303,8 +303,8 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 9950000000
-    message_count: 2891
+    message_count: 2882
   custom_data:
     store_rig.status: closed
-    store_rig.updated_unix_ns: '1797313589349667007'
+    store_rig.updated_unix_ns: '1797314705722500864'
   ros_distro: jazzy

@@ -29,6 +29,10 @@ def add_parser(subparsers) -> None:
                    help="write the JSON document (docs/analyze-json.md) to FILE, or to stdout without FILE")
     p.add_argument("--cycles", action="store_true", help="include the per-cycle results in the JSON")
     p.add_argument("--no-lco", action="store_true", help="skip the LCO detector")
+    p.add_argument("--excitation", default="gust_probe", metavar="CHANNEL",
+                   help="sensor channel the LCO detector takes as the measured excitation: a periodic response "
+                        "locked to it is 'forced', not a limit cycle (the lco_detector node's excitation_channel; "
+                        "'none' for no such test; default gust_probe)")
     p.add_argument("--tolerance", type=float, default=1e-9,
                    help="relative tolerance of the live/offline comparison (default 1e-9)")
     p.add_argument("--require-live-equal", action="store_true",
@@ -59,9 +63,14 @@ def run(args) -> int:
 
     if not args.tolerance > 0:
         raise UserError(f"--tolerance must be > 0, got {args.tolerance}")
+    from ..sensors import CHANNELS
+
+    if args.excitation not in ("", "none") and args.excitation not in CHANNELS:
+        raise UserError(f"--excitation: unknown channel {args.excitation!r} (known: {', '.join(CHANNELS)}, or none)")
     step, bar = _progress() if sys.stderr.isatty() else (None, None)
     try:
-        a = analyze_bag(args.bag, lco=not args.no_lco, tolerance=args.tolerance, progress=step)
+        a = analyze_bag(args.bag, lco=not args.no_lco, tolerance=args.tolerance, progress=step,
+                        excitation=None if args.excitation in ("", "none") else args.excitation)
     finally:
         if bar is not None:
             bar.close()

@@ -480,8 +480,11 @@ def _rp(cfg):
 
 # -- the replay ---------------------------------------------------------------------------
 def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, tolerance: float = 1e-9,
-                progress=None) -> Analysis:
+                progress=None, excitation: str | None = "gust_probe") -> Analysis:
     """Re-run identification (and LCO detection) over a bag; compare with its live results.
+
+    ``excitation``: the sensor channel the detector takes as the measured excitation for
+    its forced-response test (the ``lco_detector`` node's ``excitation_channel``; None: none).
 
     Raises :class:`UserError` when the bag cannot be read or holds no run configuration.
     Parts that cannot run (missing topics) are skipped and named in ``problems``.
@@ -517,6 +520,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         a.problems.append(f"no identification: DOF mode {cfg['run']['dof_mode']} (the lift needs plunge_only, "
                           "the moment pitch_only)")
     det = None
+    lco_excitation = None
     if lco:
         try:
             from ..lco import LcoDetector, thresholds_for_config
@@ -533,6 +537,11 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                         break
             if SENSOR_PREFIX + ch in have:
                 det = LcoDetector(1.0 / fs, channel=ch, **thresholds_for_config(cfg, ch))   # as the node does
+                # the excitation partner, as the node takes it
+                if (excitation and excitation in cfg["sensors"] and cfg["sensors"][excitation]["enabled"]
+                        and excitation not in (ch, "rvdt_plunge") and SENSOR_PREFIX + excitation in have):
+                    lco_excitation = excitation
+                    wanted.add(SENSOR_PREFIX + excitation)
                 a.lco_channel = ch
                 wanted.add(SENSOR_PREFIX + ch)
             else:
@@ -599,25 +608,44 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
 
     # the LCO detector's reports do not depend on the block split: contiguous blocks at one
     # airspeed are joined into ~1 s batches (its per-call cost dominates otherwise)
-    lco_buf = {"k0": None, "parts": [], "n": 0, "u": None}
+    lco_buf = {"k0": None, "parts": [], "exc": [], "n": 0, "u": None}
 
     def lco_flush():
         if lco_buf["parts"]:
             x = np.concatenate(lco_buf["parts"])
+            e = np.concatenate(lco_buf["exc"]) if lco_excitation else None
             try:
-                a.lco_reports.extend(det.update(x, lco_buf["k0"] / fs, lco_buf["u"]))
+                a.lco_reports.extend(det.update(x, lco_buf["k0"] / fs, lco_buf["u"], e))
             except ValueError as exc:       # out-of-order block: the detector refuses it
                 a.problems.append(str(exc))
-        lco_buf.update(k0=None, parts=[], n=0, u=None)
+        lco_buf.update(k0=None, parts=[], exc=[], n=0, u=None)
 
-    def lco_feed(blk):
-        if lco_buf["parts"] and (blk.first_sample != lco_buf["k0"] + lco_buf["n"] or airspeed != lco_buf["u"]
+    def lco_batch(k0, x, e):
+        if lco_buf["parts"] and (k0 != lco_buf["k0"] + lco_buf["n"] or airspeed != lco_buf["u"]
                                  or lco_buf["n"] >= int(fs)):
             lco_flush()
         if not lco_buf["parts"]:
-            lco_buf.update(k0=blk.first_sample, u=airspeed)
-        lco_buf["parts"].append(blk.samples)
-        lco_buf["n"] += blk.samples.size
+            lco_buf.update(k0=k0, u=airspeed)
+        lco_buf["parts"].append(x)
+        lco_buf["exc"].append(e if e is not None and e.size == x.size else np.full(x.size, math.nan))
+        lco_buf["n"] += x.size
+
+    # blocks of the classified channel and its excitation partner, paired by first sample as
+    # the node pairs them: it waits for the partner in sim time; in real time it goes on
+    # without it once 4 blocks are pending
+    lco_pending: dict = {}
+    lco_need = {a.lco_channel} | ({lco_excitation} if lco_excitation else set())
+    deterministic = cfg["run"]["mode"] == "sim_time"
+
+    def lco_feed(blk):
+        lco_pending.setdefault(blk.first_sample, {})[blk.channel] = blk.samples
+        for k0 in sorted(lco_pending):
+            got = lco_pending[k0]
+            if not lco_need <= set(got) and (deterministic or len(lco_pending) < 4):
+                break
+            del lco_pending[k0]
+            if a.lco_channel in got:
+                lco_batch(k0, got[a.lco_channel], got.get(lco_excitation) if lco_excitation else None)
 
     # the identifier's results do not depend on the block split either (tests/test_ident_recovery):
     # contiguous blocks of a channel are joined into batches of ~0.5 s
@@ -678,7 +706,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                 pending_cond.clear()
             if ident is not None and blk.channel in ident.channels:
                 ident_feed(blk)
-            if det is not None and blk.channel == a.lco_channel:
+            if det is not None and blk.channel in lco_need:
                 lco_feed(blk)
             if margin is not None and m_useful:
                 margin_feed(blk)

@@ -1,8 +1,9 @@
 """``lco_detector``: live classification of the aeroelastic response, one status per cycle.
 
 Subscribes ``/sensors/<channel>`` (default ``rvdt_pitch``; :class:`store_rig_msgs.msg.SensorSamples`),
-``/sensors/rvdt_plunge`` (for the flutter-margin modes) and ``/store_plant/conditions``
-(airspeed, theta0); never the plant's state.  All computation is ROS-free:
+``/sensors/rvdt_plunge`` (for the flutter-margin modes), ``/sensors/gust_probe`` (the
+measured excitation: a periodic response locked to it is "forced", not a limit cycle) and
+``/store_plant/conditions`` (airspeed, theta0); never the plant's state.  All computation is ROS-free:
 :class:`store_rig.lco.LcoDetector` (the object ``store-rig analyze`` and the airspeed sweep
 run offline) and :class:`store_rig.flutter_margin.MarginMonitor` (sub-critical steps ->
 Zimmerman-Weissenburger flutter speed).
@@ -44,6 +45,7 @@ from . import common
 from .common import Diagnostics, RigNode
 
 PLUNGE = "rvdt_plunge"
+PROBE = "gust_probe"
 
 
 def thresholds_from_text(text: str) -> dict:
@@ -90,6 +92,12 @@ class LcoDetectorNode(RigNode):
                                     "YAML mapping of LcoThresholds fields to change, e.g. '{snr_min: 20}' "
                                     "(over store_rig.lco.thresholds_for_config of the run; a replay must "
                                     "use the same)", read_only=True))
+        self.excitation = d(self, "excitation_channel", PROBE,
+                            "measured excitation for the forced-response test ('' for none)", read_only=True,
+                            additional=f"one of {', '.join(CHANNELS)} or ''")
+        if self.excitation and self.excitation not in CHANNELS:
+            raise ConfigError("excitation_channel",
+                              f"unknown channel {self.excitation!r} (known: {', '.join(CHANNELS)}, or '' for none)")
         self.margin_on = d(self, "flutter_margin", True, "predict the flutter speed from sub-critical steps",
                            read_only=True)
         settle = d(self, "margin_settle", 30.0, "s skipped after each airspeed change", low=0.0, high=3600.0,
@@ -113,6 +121,8 @@ class LcoDetectorNode(RigNode):
         self.monitor = MarginMonitor(self.dt, rho=rho, settle=settle, min_duration=min_dur, max_duration=max_dur,
                                      tracker=FlutterMarginTracker(rho=rho, settings=IdentSettings(f_band=(f_lo, f_hi))))
         self.use_plunge = self.margin_on and self.cfg["sensors"][PLUNGE]["enabled"] and self.channel != PLUNGE
+        self.use_probe = bool(self.excitation) and self.cfg["sensors"][self.excitation]["enabled"] \
+            and self.excitation not in (self.channel, PLUNGE)
         self.base_ns = 0 if self.deterministic else None
         self.airspeed = float(self.cfg["run"]["airspeed"])
         self.steady = not self.cfg["run"]["airspeed_schedule"]
@@ -131,11 +141,15 @@ class LcoDetectorNode(RigNode):
         if self.use_plunge:
             self.create_subscription(SensorSamples, topics.sensor_topic(PLUNGE),
                                      lambda m: self._on_samples(PLUNGE, m), self.stream_qos)
+        if self.use_probe:
+            self.create_subscription(SensorSamples, topics.sensor_topic(self.excitation),
+                                     lambda m: self._on_samples(self.excitation, m), self.stream_qos)
         self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, common.CONDITIONS_QOS)
         self.lockstep = LockstepParticipant(self)
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(f"classifying {self.channel}" + (" (flutter margin from "
-                               f"{self.channel} + {PLUNGE})" if self.use_plunge else ""))
+                               f"{self.channel} + {PLUNGE})" if self.use_plunge else "")
+                               + (f", excitation {self.excitation}" if self.use_probe else ""))
 
     # -- inputs ----------------------------------------------------------------------------
     def _on_conditions(self, msg: RunConditions) -> None:
@@ -156,7 +170,8 @@ class LcoDetectorNode(RigNode):
         self._drain()
 
     def _drain(self) -> None:
-        need = {self.channel} | ({PLUNGE} if self.use_plunge else set())
+        need = {self.channel} | ({PLUNGE} if self.use_plunge else set()) | \
+            ({self.excitation} if self.use_probe else set())
         for k0 in sorted(self.pending):
             blk = self.pending[k0]
             if not need <= set(blk):
@@ -173,8 +188,9 @@ class LcoDetectorNode(RigNode):
         if k0 > self.k_next:
             self.gaps += 1
             self.get_logger().warn(f"gap: samples {self.k_next}..{k0 - 1} missing; cycle tracking restarts")
+        e = blk.get(self.excitation) if self.use_probe else None
         try:
-            reps = self.det.update(x, k0 * self.dt, self.airspeed)
+            reps = self.det.update(x, k0 * self.dt, self.airspeed, e if e is not None and e.size == x.size else None)
         except ValueError as exc:
             self.refused += 1
             self.last_error = str(exc)
