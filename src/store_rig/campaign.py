@@ -276,7 +276,8 @@ def run_offline(cfg: dict, settings: CampaignSettings, detector_kw: dict | None 
         n = b.sensors["rvdt_pitch"].size
         u = b.state["airspeed"]
         t0 = b.k0 * dt
-        reps = det.update(b.sensors["rvdt_pitch"], t0, u)
+        # the gust probe as the measured excitation, as the lco_detector node takes it
+        reps = det.update(b.sensors["rvdt_pitch"], t0, u, b.sensors.get("gust_probe"))
         reports += reps
         st = mon.update(np.column_stack([b.sensors["rvdt_pitch"], b.sensors["rvdt_plunge"]]), u)
         t_end = (b.k0 + n - 1) * dt

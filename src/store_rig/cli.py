@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
 
 from .errors import UserError
@@ -42,7 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from .ros.host import discovery_on_this_host
+
+    discovery_on_this_host()
     parser = build_parser()
     args = parser.parse_args(argv)
     from .config import ConfigError

@@ -35,6 +35,7 @@ from pathlib import Path
 import yaml
 
 from .errors import UserError
+from .ros.host import discovery_on_this_host
 
 MASTER = "gust_generator"
 #: the node modules of the suite, in start order (recorder first, time master last)
@@ -188,7 +189,7 @@ def _child_setup() -> None:
 
 def child_env() -> dict:
     env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    discovery_on_this_host(env)
     env["PYTHONUNBUFFERED"] = "1"
     return env
 

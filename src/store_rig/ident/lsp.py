@@ -87,21 +87,34 @@ def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, rows: np.
     Y, Z = _step1_rows(np.asarray(c, float), np.asarray(alpha, float), np.asarray(alpha_dot, float), float(a),
                        float(t_tau), float(dt), np.asarray(rows, np.int64))
     names = LINEAR_NAMES
-    if rows.size < 8 or not (np.all(np.isfinite(Y)) and np.all(np.isfinite(Z))):
-        return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, int(rows.size), math.nan,
-                        False, "too few finite rows for the least-squares fit")
-    cond = normalised_cond(np.ascontiguousarray(Y[:, :3]))
-    Q, cov, r = ols_covariance(Y, Z)
+    sol = _equation_fit(Y, Z, names)
+    if isinstance(sol, CycleFit):
+        return sol
+    Q, cov, r, cond = sol
     lam, beta, s = Q[0], Q[1], Q[2]
     delta = beta - lam * s
     # delta method for delta = beta - lambda s
-    g = np.array([[1, 0, 0], [-s, 1, -lam], [0, 0, 1]], dtype=float)
-    cv = g @ cov[:3, :3] @ g.T
-    vals = np.array([lam, delta, s])
-    se = np.sqrt(np.maximum(np.diag(cv), 0.0))
+    se = _delta_method(np.array([[1, 0, 0], [-s, 1, -lam], [0, 0, 1]], dtype=float), cov)
     f = 1.0 + dt * lam / t_tau
     extra = {"q1": delta / f, "q2": lam / f, "q3": s, "intercept": float(Q[3])}
-    return CycleFit(names, vals, se, cond, int(rows.size), float(np.sqrt(np.mean(r * r))), True, "", extra)
+    return CycleFit(names, np.array([lam, delta, s]), se, cond, int(rows.size), float(np.sqrt(np.mean(r * r))),
+                    True, "", extra)
+
+
+def _equation_fit(Y: np.ndarray, Z: np.ndarray, names: tuple):
+    """Eq. (14) on the rows [Y], {Z}: (Q, covariance, residual, condition number of the first
+    three columns), or the refusing :class:`CycleFit` when fewer than 8 finite rows exist."""
+    if Z.size < 8 or not (np.all(np.isfinite(Y)) and np.all(np.isfinite(Z))):
+        return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, int(Z.size), math.nan,
+                        False, "too few finite rows for the least-squares fit")
+    cond = normalised_cond(np.ascontiguousarray(Y[:, :3]))
+    Q, cov, r = ols_covariance(Y, Z)
+    return Q, cov, r, cond
+
+
+def _delta_method(g: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Standard errors of g @ (first three parameters), g the 3 x 3 Jacobian of the map."""
+    return np.sqrt(np.maximum(np.diag(g @ cov[:3, :3] @ g.T), 0.0))
 
 
 @njit(cache=True)
@@ -153,20 +166,17 @@ def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: 
         np.ones(rows.size),
     ])
     names = NONLINEAR_NAMES
-    if rows.size < 8 or not (np.all(np.isfinite(Y)) and np.all(np.isfinite(Z))):
-        return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, int(rows.size), math.nan,
-                        False, "too few finite rows for the least-squares fit")
-    cond = normalised_cond(np.ascontiguousarray(Y[:, :3]))
-    Q, cov, r = ols_covariance(Y, Z)
+    sol = _equation_fit(Y, Z, names)
+    if isinstance(sol, CycleFit):
+        return sol
+    Q, cov, r, cond = sol
     d, w, we = Q[0], Q[1], Q[2]
     if not w > 0:
         return CycleFit(names, np.array([w, d, np.nan]), np.full(3, np.nan), cond, int(rows.size),
                         float(np.sqrt(np.mean(r * r))), False, f"identified w_z = {w:.3g} is not positive")
     e = we / w
-    g = np.array([[0, 1, 0], [1, 0, 0], [0, -we / w ** 2, 1 / w]], dtype=float)
-    cv = g @ cov[:3, :3] @ g.T
     vals = np.array([w, d, e])
-    se = np.sqrt(np.maximum(np.diag(cv), 0.0))
+    se = _delta_method(np.array([[0, 1, 0], [1, 0, 0], [0, -we / w ** 2, 1 / w]], dtype=float), cov)
     dp = 2 * t_tau ** 2 + d * t_tau * dt + dt * dt * w
     dm = 2 * t_tau ** 2 - d * t_tau * dt + dt * dt * w
     extra = {"p1": w / dp, "p2": w * e / dp, "p3": w / dm, "p4": w * e / dm, "intercept": float(Q[3])}

@@ -31,7 +31,6 @@ The node exits when the bag is done (after the last messages are acknowledged).
 """
 from __future__ import annotations
 
-import os
 import signal
 import sys
 import time
@@ -50,6 +49,7 @@ from ..bag import qos as qosmod
 from ..bag.reader import BagReader, ros_message_class
 from ..errors import UserError
 from ..ros import topics as T
+from ..ros.host import main_on_this_host
 
 DEFAULT_EXCLUDE = [T.CLOCK, T.LOCKSTEP_ACK, "/rosout", "/parameter_events"]
 
@@ -293,8 +293,7 @@ def run(overrides: dict | None = None, args=None) -> int:
 
 
 def main(args=None) -> int:
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return run(args=args if args is not None else sys.argv)
+    return main_on_this_host(run, args)
 
 
 if __name__ == "__main__":

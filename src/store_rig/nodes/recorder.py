@@ -57,6 +57,7 @@ from ..bag.schema import cdr_stamp_ns, msg_text, starts_with_stamp
 from ..bag.writer import COMPRESSION, BagWriter
 from ..errors import UserError
 from ..ros import topics as T
+from ..ros.host import main_on_this_host
 
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
 DRAIN_MAX_S = 10.0      # longest drain of queued messages after a stop request, s
@@ -491,8 +492,7 @@ def run(overrides: dict | None = None, run_config_text: str | None = None, args=
 
 
 def main(args=None) -> int:
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return run(args=args if args is not None else sys.argv)
+    return main_on_this_host(run, args)
 
 
 if __name__ == "__main__":
