@@ -170,3 +170,19 @@ def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
     assert cond[-1].airspeed == pytest.approx(20.0)
     a = analyze_bag(bag)
     assert a.lco_comparison["equal"]
+    # every live status carries the tunnel's airspeed at its cycle end, ramps included
+    # (the detector follows a running ramp from the conditions; compared with the plant)
+    fs = 800.0
+    u_at: dict = {}
+    for m in rd.messages(["/store_plant/state"], decode=True):
+        k0 = int(m.msg.first_sample)
+        for i, v in enumerate(m.msg.airspeed):
+            u_at[k0 + i] = v
+    ramped = 0
+    for m in a.live_lco:
+        k = round((m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec) * fs / 1e9)
+        u_true = u_at.get(k, u_at.get(k - 1))
+        assert u_true is not None
+        assert abs(m.airspeed - u_true) < 0.01, (k / fs, m.airspeed, u_true)
+        ramped += min(abs(u_true - 26.0), abs(u_true - 20.0)) > 0.05   # away from the held speeds
+    assert ramped >= 3, ramped              # statuses published during the climb and the back-off

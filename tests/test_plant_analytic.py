@@ -165,3 +165,20 @@ def test_energy_change_equals_aerodynamic_work(dof):
     assert scale > 1e-4 * e[0], "the gust did no work: the test would be empty"
     err = np.max(np.abs(de - work)) / scale
     assert err < 5e-5, f"energy change and aerodynamic work differ by {err:.2e} of max |dE|"
+
+
+def test_ramp_airspeed_from_conditions_follows_the_tunnel_schedule():
+    """What a RunConditions receiver reconstructs (airspeed at the stamp, target, rate) is the
+    tunnel's own sample-by-sample path, up and down, held at the target."""
+    from store_rig.airspeed import AirspeedSchedule, ramp_airspeed
+
+    dt = 1.0 / 800.0
+    sched = AirspeedSchedule(22.0, dt, [{"t": 1.0, "target": 29.0, "rate": 0.5},
+                                        {"t": 20.0, "target": 20.0, "rate": 2.0}])
+    u = sched.block(800 * 30)
+    up, down = 800, 800 * 20
+    for k_ref, target, rate, end in ((up, 29.0, 0.5, down), (down, 20.0, 2.0, u.size)):
+        r = ramp_airspeed(u[k_ref], k_ref, target, rate, dt, k_ref, end - k_ref)
+        assert np.max(np.abs(r - u[k_ref:end])) < 1e-9
+    assert np.all(ramp_airspeed(25.0, 100, 25.0, 0.5, dt, 0, 10) == 25.0)
+    assert np.all(ramp_airspeed(25.0, 100, 29.0, 0.0, dt, 0, 10) == 25.0)

@@ -3,7 +3,8 @@ uint8 PLUNGE_ONLY = 0
 uint8 PITCH_ONLY = 1
 uint8 COUPLED = 2
 std_msgs/Header header
-float64 airspeed               # m/s, current set-point of the tunnel airspeed u
+float64 airspeed               # m/s, tunnel airspeed u at the stamped sample; during a ramp u then moves
+                               # at airspeed_rate towards airspeed_target (store_rig.airspeed.ramp_airspeed)
 float64 airspeed_target        # m/s, target of a running ramp (equal to airspeed when steady)
 float64 airspeed_rate          # m/s^2, ramp rate (0 when steady)
 float64 theta0                 # rad, initial pitch angle

@@ -60,3 +60,19 @@ class AirspeedSchedule:
             out[i] = self.u
         self.k += n
         return out
+
+
+def ramp_airspeed(u_ref: float, k_ref: int, target: float, rate: float, dt: float, k0: int, n: int) -> np.ndarray:
+    """Airspeed (m/s) at samples k0 .. k0 + n - 1 from a RunConditions message.
+
+    The message gives ``u_ref`` at sample ``k_ref`` (its stamp) and, during a ramp, the
+    ``target`` (m/s) and ``rate`` (m/s^2): u(k) = u_ref + rate dt (k - k_ref) towards the
+    target, held there (the path of :class:`AirspeedSchedule`, to rounding).  Steady
+    (rate <= 0 or u_ref == target): u_ref throughout.  Samples before k_ref get u_ref.
+    """
+    if not rate > 0 or u_ref == target:
+        return np.full(n, float(u_ref))
+    steps = np.maximum(np.arange(k0 - k_ref, k0 - k_ref + n, dtype=float), 0.0) * (rate * dt)
+    if target > u_ref:
+        return np.minimum(u_ref + steps, target)
+    return np.maximum(u_ref - steps, target)

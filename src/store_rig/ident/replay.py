@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
+from ..airspeed import ramp_airspeed
 from ..config import ConfigError, validate
 from ..errors import UserError
 from . import METHODS, IdentOptions, OnlineIdentifier
@@ -588,16 +589,24 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     offline: list[tuple] = []
     airspeed = float(cfg["run"]["airspeed"])
     steady = not cfg["run"]["airspeed_schedule"]
+    ramp = None                  # (sample of the stamp, target, rate) of a running ramp
     k_last = 0
 
     def apply_cond(m):
-        nonlocal airspeed, steady
+        nonlocal airspeed, steady, ramp
         steady = float(m.airspeed_rate) == 0.0
         k = int(round((_stamp_ns(m) - base_ns) * fs / 1e9))
         ident_set = DOF_NAMES.get(int(m.dof_mode), "coupled")
         if ident is not None:
             ident.set_conditions(k, m.airspeed, m.theta0, m.air_density, ident_set, m.airspeed_rate)
         airspeed = float(m.airspeed)
+        ramp = None if steady else (k, float(m.airspeed_target), float(m.airspeed_rate))
+
+    def airspeed_of_block(k0, n):
+        """As the lco_detector node: the latest conditions, followed along a running ramp."""
+        if ramp is None:
+            return airspeed
+        return ramp_airspeed(airspeed, ramp[0], ramp[1], ramp[2], 1.0 / fs, k0, n)
 
     def take(reps):
         for rep in reps:
@@ -606,28 +615,29 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             for res in rep.methods.values():
                 offline.append((stamp, offline_message_fields(rep, res)))
 
-    # the LCO detector's reports do not depend on the block split: contiguous blocks at one
-    # airspeed are joined into ~1 s batches (its per-call cost dominates otherwise)
-    lco_buf = {"k0": None, "parts": [], "exc": [], "n": 0, "u": None}
+    # the LCO detector's reports do not depend on the block split: contiguous blocks are
+    # joined into ~1 s batches (its per-call cost dominates otherwise), each sample with the
+    # airspeed its block was given
+    lco_buf = {"k0": None, "parts": [], "exc": [], "u": [], "n": 0}
 
     def lco_flush():
         if lco_buf["parts"]:
             x = np.concatenate(lco_buf["parts"])
             e = np.concatenate(lco_buf["exc"]) if lco_excitation else None
             try:
-                a.lco_reports.extend(det.update(x, lco_buf["k0"] / fs, lco_buf["u"], e))
+                a.lco_reports.extend(det.update(x, lco_buf["k0"] / fs, np.concatenate(lco_buf["u"]), e))
             except ValueError as exc:       # out-of-order block: the detector refuses it
                 a.problems.append(str(exc))
-        lco_buf.update(k0=None, parts=[], exc=[], n=0, u=None)
+        lco_buf.update(k0=None, parts=[], exc=[], u=[], n=0)
 
     def lco_batch(k0, x, e):
-        if lco_buf["parts"] and (k0 != lco_buf["k0"] + lco_buf["n"] or airspeed != lco_buf["u"]
-                                 or lco_buf["n"] >= int(fs)):
+        if lco_buf["parts"] and (k0 != lco_buf["k0"] + lco_buf["n"] or lco_buf["n"] >= int(fs)):
             lco_flush()
         if not lco_buf["parts"]:
-            lco_buf.update(k0=k0, u=airspeed)
+            lco_buf["k0"] = k0
         lco_buf["parts"].append(x)
         lco_buf["exc"].append(e if e is not None and e.size == x.size else np.full(x.size, math.nan))
+        lco_buf["u"].append(np.broadcast_to(airspeed_of_block(k0, x.size), x.shape))
         lco_buf["n"] += x.size
 
     # blocks of the classified channel and its excitation partner, paired by first sample as

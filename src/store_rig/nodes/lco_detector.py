@@ -18,9 +18,10 @@ with its standard deviation (NaN until two sub-critical steps are identified); a
 Thresholds: :func:`store_rig.lco.thresholds_for_config` of the run (the stop check at the
 rig's amplitude stops, none when the run fits none), then the ``thresholds`` parameter.
 
-Airspeed: the detector gets, per block, the airspeed of the latest RunConditions received
-(as ``store-rig analyze`` does when it replays a bag); the margin monitor gets it only while
-the tunnel is steady (ramp rate 0), so that a step begins when a ramp ends.
+Airspeed: the detector gets, per sample, the airspeed of the latest RunConditions received,
+followed along a running ramp at its rate (:func:`store_rig.airspeed.ramp_airspeed`; as
+``store-rig analyze`` does when it replays a bag); the margin monitor gets it only while the
+tunnel is steady (ramp rate 0), so that a step begins when a ramp ends.
 
 Bad input: a block earlier than the last one is ignored with a warning; a gap in
 ``first_sample`` restarts the cycle tracking after the gap (the detector's envelope history
@@ -35,6 +36,7 @@ import math
 import numpy as np
 from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
 
+from ..airspeed import ramp_airspeed
 from ..config import ConfigError
 from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
 from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, thresholds_for_config
@@ -126,6 +128,7 @@ class LcoDetectorNode(RigNode):
         self.base_ns = 0 if self.deterministic else None
         self.airspeed = float(self.cfg["run"]["airspeed"])
         self.steady = not self.cfg["run"]["airspeed_schedule"]
+        self.ramp = None                       # (stamp ns, target m/s, rate m/s^2) of a running ramp
         self.k_next = 0
         self.blocks = 0
         self.pending: dict[int, dict] = {}     # k0 -> {channel: samples}
@@ -155,6 +158,16 @@ class LcoDetectorNode(RigNode):
     def _on_conditions(self, msg: RunConditions) -> None:
         self.airspeed = float(msg.airspeed)
         self.steady = float(msg.airspeed_rate) == 0.0
+        self.ramp = None if self.steady else (common.from_time(msg.header.stamp), float(msg.airspeed_target),
+                                              float(msg.airspeed_rate))
+
+    def _airspeed_of_block(self, k0: int, n: int):
+        """Airspeed at samples k0 .. k0 + n - 1: the latest conditions, along a running ramp."""
+        if self.ramp is None or self.base_ns is None:
+            return self.airspeed
+        stamp_ns, target, rate = self.ramp
+        k_ref = round((stamp_ns - self.base_ns) * self.fs / 1e9)
+        return ramp_airspeed(self.airspeed, k_ref, target, rate, self.dt, k0, n)
 
     def _on_samples(self, channel: str, msg: SensorSamples) -> None:
         if self.finished:
@@ -190,7 +203,8 @@ class LcoDetectorNode(RigNode):
             self.get_logger().warn(f"gap: samples {self.k_next}..{k0 - 1} missing; cycle tracking restarts")
         e = blk.get(self.excitation) if self.use_probe else None
         try:
-            reps = self.det.update(x, k0 * self.dt, self.airspeed, e if e is not None and e.size == x.size else None)
+            reps = self.det.update(x, k0 * self.dt, self._airspeed_of_block(k0, x.size),
+                                   e if e is not None and e.size == x.size else None)
         except ValueError as exc:
             self.refused += 1
             self.last_error = str(exc)

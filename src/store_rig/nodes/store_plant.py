@@ -55,7 +55,7 @@ class StorePlantNode(RigNode):
         self.gust_sub = self.create_subscription(GustState, topics.GUST, self._on_gust, self.reader_qos, raw=True)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
-        self._publish_conditions(start, self.air.u)
+        self._publish_conditions(start, np.array([self.air.u]))
         self.lockstep = None       # acknowledges once the input stream is connected (poll)
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(
@@ -103,7 +103,7 @@ class StorePlantNode(RigNode):
         st = rows_to_dict(rows, g["alpha_g"])
         h_bar, phi_bar = self._equilibrium(float(u[-1]))
         self.state_pub.publish(common.state_cdr(st, k0, self.dt, stamp_ns, self.rp.theta0, h_bar, phi_bar))
-        self._publish_conditions(common.to_time(stamp_ns), float(u[-1]))
+        self._publish_conditions(common.to_time(stamp_ns), u)
         self._last_input = (float(g["alpha_g"][-1]), float(g["alpha_g_dot"][-1]))
         self.k = k0 + n
         self.blocks += 1
@@ -120,14 +120,17 @@ class StorePlantNode(RigNode):
             self._eq_cache[u] = eq
         return eq
 
-    def _publish_conditions(self, stamp, u: float) -> None:
+    def _publish_conditions(self, stamp, u: np.ndarray) -> None:
+        """RunConditions when they change: steady, the airspeed now held; in a ramp, the
+        airspeed at the stamped (first) sample of the block, from which receivers follow the
+        ramp at its rate (:func:`store_rig.airspeed.ramp_airspeed`)."""
         steady = self.air.steady
-        key = (u if steady else None, self.air.target, 0.0 if steady else self.air.rate)
+        key = (float(u[-1]) if steady else None, self.air.target, 0.0 if steady else self.air.rate)
         if key == self._cond_key:
             return
         self._cond_key = key
         self.cond_pub.publish(common.serialize(RunConditions, {
-            "header": common.from_time(stamp), "airspeed": float(u), "airspeed_target": float(self.air.target),
+            "header": common.from_time(stamp), "airspeed": float(u[-1] if steady else u[0]), "airspeed_target": float(self.air.target),
             "airspeed_rate": 0.0 if steady else float(self.air.rate), "theta0": float(self.rp.theta0),
             "air_density": float(self.rp.rho), "dof_mode": DOF_CODES[self.rp.dof_mode],
             "aero_model": self.rp.aero_model, "configuration": self.cfg["run"]["name"]}))

@@ -19,6 +19,6 @@ def discovery_on_this_host(env=None) -> None:
 
 
 def main_on_this_host(run, args=None) -> int:
-    """Entry point of an executable: discovery on this host, then ``run(args)`` (sys.argv by default)."""
+    """Entry point of an executable: discovery on this host, then ``run(args=args)`` (sys.argv by default)."""
     discovery_on_this_host()
-    return run(args if args is not None else sys.argv)
+    return run(args=args if args is not None else sys.argv)
