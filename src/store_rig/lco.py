@@ -1609,6 +1609,17 @@ def thresholds_for_config(cfg: dict, channel: str = "rvdt_pitch") -> dict:
     return {"stop_amplitude": math.radians(stops) if stops > 0 else math.inf}
 
 
+def excitation_for_config(cfg: dict, channel: str, excitation: str | None) -> str | None:
+    """The sensor channel the detector takes as the measured excitation in a run: ``excitation``
+    (e.g. ``gust_probe``) when the run records it and it is neither the classified channel nor
+    the plunge RVDT (the flutter-margin partner), else None.  The live ``lco_detector`` node
+    uses this; an offline replay of its bag must too."""
+    sensors = cfg["sensors"]
+    if not excitation or excitation not in sensors or not sensors[excitation]["enabled"]:
+        return None
+    return None if excitation in (channel, "rvdt_plunge") else excitation
+
+
 def detect_record(x: np.ndarray, dt: float, t0: float = 0.0, airspeed=None, block: int = 4000,
                   excitation=None, **thresholds) -> list[CycleReport]:
     """All reports of :class:`LcoDetector` over a whole record (fed in blocks of ``block``);

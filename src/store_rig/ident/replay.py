@@ -524,7 +524,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     lco_excitation = None
     if lco:
         try:
-            from ..lco import LcoDetector, thresholds_for_config
+            from ..lco import LcoDetector, excitation_for_config, thresholds_for_config
         except ImportError:
             LcoDetector = None
             a.problems.append("LCO detection skipped: store_rig.lco is not available")
@@ -539,10 +539,11 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             if SENSOR_PREFIX + ch in have:
                 det = LcoDetector(1.0 / fs, channel=ch, **thresholds_for_config(cfg, ch))   # as the node does
                 # the excitation partner, as the node takes it
-                if (excitation and excitation in cfg["sensors"] and cfg["sensors"][excitation]["enabled"]
-                        and excitation not in (ch, "rvdt_plunge") and SENSOR_PREFIX + excitation in have):
-                    lco_excitation = excitation
-                    wanted.add(SENSOR_PREFIX + excitation)
+                lco_excitation = excitation_for_config(cfg, ch, excitation)
+                if lco_excitation is not None and SENSOR_PREFIX + lco_excitation not in have:
+                    lco_excitation = None
+                if lco_excitation is not None:
+                    wanted.add(SENSOR_PREFIX + lco_excitation)
                 a.lco_channel = ch
                 wanted.add(SENSOR_PREFIX + ch)
             else:

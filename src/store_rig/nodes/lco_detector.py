@@ -39,7 +39,7 @@ from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
 from ..airspeed import ramp_airspeed
 from ..config import ConfigError
 from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
-from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, thresholds_for_config
+from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, excitation_for_config, thresholds_for_config
 from ..ros import topics
 from ..ros.lockstep import LockstepParticipant
 from ..sensors import CHANNELS
@@ -123,8 +123,7 @@ class LcoDetectorNode(RigNode):
         self.monitor = MarginMonitor(self.dt, rho=rho, settle=settle, min_duration=min_dur, max_duration=max_dur,
                                      tracker=FlutterMarginTracker(rho=rho, settings=IdentSettings(f_band=(f_lo, f_hi))))
         self.use_plunge = self.margin_on and self.cfg["sensors"][PLUNGE]["enabled"] and self.channel != PLUNGE
-        self.use_probe = bool(self.excitation) and self.cfg["sensors"][self.excitation]["enabled"] \
-            and self.excitation not in (self.channel, PLUNGE)
+        self.use_probe = excitation_for_config(self.cfg, self.channel, self.excitation) is not None
         self.base_ns = 0 if self.deterministic else None
         self.airspeed = float(self.cfg["run"]["airspeed"])
         self.steady = not self.cfg["run"]["airspeed_schedule"]
