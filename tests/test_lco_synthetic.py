@@ -429,3 +429,21 @@ def test_spectrum_is_updated_once_per_spectrum_update():
     assert _classes(reps_every, after=50.0) == _classes(reps, after=50.0)
     with pytest.raises(ValueError, match="spectrum_update"):
         LcoDetector(DT, spectrum_update=120.0)
+
+
+def test_blocks_are_paired_by_first_sample_as_the_node_pairs_them():
+    """store_rig.pairing, the rule the lco_detector node and analyze share."""
+    from store_rig.pairing import PATIENCE, BlockPairer
+
+    sim = BlockPairer({"rvdt_pitch", "gust_probe"}, deterministic=True)
+    assert sim.add(0, "rvdt_pitch", "x0") == []
+    assert sim.add(40, "rvdt_pitch", "x1") == []
+    assert sim.add(40, "gust_probe", "e1") == []               # block 0 still waits for its probe
+    assert sim.add(0, "gust_probe", "e0") == [(0, {"rvdt_pitch": "x0", "gust_probe": "e0"}),
+                                                (40, {"rvdt_pitch": "x1", "gust_probe": "e1"})]
+    for k in range(PATIENCE + 2):                               # sim time: a missing probe stalls
+        assert sim.add(40 * (k + 2), "rvdt_pitch", k) == []
+    real = BlockPairer({"rvdt_pitch", "gust_probe"}, deterministic=False)
+    out = [real.add(40 * k, "rvdt_pitch", k) for k in range(PATIENCE + 1)]
+    assert out[:PATIENCE - 1] == [[]] * (PATIENCE - 1)          # real time: waits, then goes on
+    assert out[PATIENCE - 1] == [(0, {"rvdt_pitch": 0})]

@@ -23,6 +23,7 @@ import yaml
 from ..airspeed import ramp_airspeed
 from ..config import ConfigError, validate
 from ..errors import UserError
+from ..pairing import BlockPairer
 from . import METHODS, IdentOptions, OnlineIdentifier
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
 from .freqresp import onera_ck, theodorsen
@@ -641,20 +642,13 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         lco_buf["u"].append(np.broadcast_to(airspeed_of_block(k0, x.size), x.shape))
         lco_buf["n"] += x.size
 
-    # blocks of the classified channel and its excitation partner, paired by first sample as
-    # the node pairs them: it waits for the partner in sim time; in real time it goes on
-    # without it once 4 blocks are pending
-    lco_pending: dict = {}
+    # blocks of the classified channel and its excitation partner, paired by first sample by
+    # the node's rule (store_rig.pairing)
     lco_need = {a.lco_channel} | ({lco_excitation} if lco_excitation else set())
-    deterministic = cfg["run"]["mode"] == "sim_time"
+    lco_pairs = BlockPairer(lco_need, cfg["run"]["mode"] == "sim_time")
 
     def lco_feed(blk):
-        lco_pending.setdefault(blk.first_sample, {})[blk.channel] = blk.samples
-        for k0 in sorted(lco_pending):
-            got = lco_pending[k0]
-            if not lco_need <= set(got) and (deterministic or len(lco_pending) < 4):
-                break
-            del lco_pending[k0]
+        for k0, got in lco_pairs.add(blk.first_sample, blk.channel, blk.samples):
             if a.lco_channel in got:
                 lco_batch(k0, got[a.lco_channel], got.get(lco_excitation) if lco_excitation else None)
 

@@ -40,6 +40,7 @@ from ..airspeed import ramp_airspeed
 from ..config import ConfigError
 from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
 from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, excitation_for_config, thresholds_for_config
+from ..pairing import BlockPairer
 from ..ros import topics
 from ..ros.lockstep import LockstepParticipant
 from ..sensors import CHANNELS
@@ -130,7 +131,8 @@ class LcoDetectorNode(RigNode):
         self.ramp = None                       # (stamp ns, target m/s, rate m/s^2) of a running ramp
         self.k_next = 0
         self.blocks = 0
-        self.pending: dict[int, dict] = {}     # k0 -> {channel: samples}
+        self.pairs = BlockPairer({self.channel} | ({PLUNGE} if self.use_plunge else set())
+                                 | ({self.excitation} if self.use_probe else set()), self.deterministic)
         self.published = 0
         self.last = None
         self.gaps = 0
@@ -178,20 +180,8 @@ class LcoDetectorNode(RigNode):
             self.refused += 1
             self.get_logger().warn(f"{channel} block at sample {k0} is behind sample {self.k_next}: ignored")
             return
-        self.pending.setdefault(k0, {})[channel] = np.array(msg.samples, dtype=float)
-        self._drain()
-
-    def _drain(self) -> None:
-        need = {self.channel} | ({PLUNGE} if self.use_plunge else set()) | \
-            ({self.excitation} if self.use_probe else set())
-        for k0 in sorted(self.pending):
-            blk = self.pending[k0]
-            if not need <= set(blk):
-                # waiting for the partner channel; in real time a lost partner must not stall us
-                if self.deterministic or len(self.pending) < 4:
-                    break
-            del self.pending[k0]
-            self._process(k0, blk)
+        for k, blk in self.pairs.add(k0, channel, np.array(msg.samples, dtype=float)):
+            self._process(k, blk)
 
     def _process(self, k0: int, blk: dict) -> None:
         x = blk.get(self.channel)
