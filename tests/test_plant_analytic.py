@@ -182,3 +182,24 @@ def test_ramp_airspeed_from_conditions_follows_the_tunnel_schedule():
         assert np.max(np.abs(r - u[k_ref:end])) < 1e-9
     assert np.all(ramp_airspeed(25.0, 100, 25.0, 0.5, dt, 0, 10) == 25.0)
     assert np.all(ramp_airspeed(25.0, 100, 29.0, 0.0, dt, 0, 10) == 25.0)
+
+
+def test_conditions_airspeed_keeps_the_ramp_path_when_the_ramp_ends_mid_block():
+    """The message that ends a ramp is stamped at the start of the block in which the target
+    is reached; the samples of that block before the target keep their ramp values."""
+    from store_rig.airspeed import AirspeedSchedule, ConditionsAirspeed
+
+    fs, n = 800.0, 40
+    sched = AirspeedSchedule(26.0, 1.0 / fs, [{"t": 0.5, "target": 25.9775, "rate": 2.0}])
+    u = sched.block(n * 40)
+    k_start = 400
+    k_end = int(np.argmax(u == 25.9775))          # reached 9 samples into a block
+    assert k_end % n != 0
+    tunnel = ConditionsAirspeed(26.0, fs)
+    tunnel.update(u[k_start], int(k_start * 1e9 / fs), 25.9775, 2.0)
+    b0 = k_end - k_end % n
+    tunnel.update(25.9775, int(b0 * 1e9 / fs), 25.9775, 0.0)   # arrives before that block is used
+    got = np.broadcast_to(tunnel.block(b0, n, 0), (n,))
+    assert np.max(np.abs(got - u[b0:b0 + n])) < 1e-9
+    tunnel.update(24.0, int((b0 + 2 * n) * 1e9 / fs), 24.0, 0.0)    # a step elsewhere: taken as given
+    assert tunnel.block(b0 + 2 * n, n, 0) == 24.0

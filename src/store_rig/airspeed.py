@@ -76,3 +76,36 @@ def ramp_airspeed(u_ref: float, k_ref: int, target: float, rate: float, dt: floa
     if target > u_ref:
         return np.minimum(u_ref + steps, target)
     return np.maximum(u_ref - steps, target)
+
+
+class ConditionsAirspeed:
+    """Per-sample airspeed (m/s) for a receiver of RunConditions (the lco_detector node, and
+    ``store-rig analyze`` replaying its bag).
+
+    A ramp message gives the airspeed at its stamp and the ramp's target and rate
+    (:func:`ramp_airspeed`).  The message that ends a ramp is stamped at the start of the
+    block in which the target was reached, some samples before it was; when it announces the
+    target of the ramp being followed, the ramp's own path (which reaches and holds that
+    target) is kept, so the samples before the target was reached keep their ramp values.
+    """
+
+    def __init__(self, airspeed: float, fs: float):
+        self.airspeed = float(airspeed)
+        self.fs = float(fs)
+        self.ramp = None            # (stamp ns, target m/s, rate m/s^2) of the ramp followed
+
+    def update(self, airspeed: float, stamp_ns: int, target: float, rate: float) -> None:
+        """Take one RunConditions (airspeed, header stamp in ns, airspeed_target, airspeed_rate)."""
+        if rate > 0 and airspeed != target:
+            self.airspeed, self.ramp = float(airspeed), (int(stamp_ns), float(target), float(rate))
+        elif not (self.ramp is not None and airspeed == self.ramp[1]):
+            self.airspeed, self.ramp = float(airspeed), None
+
+    def block(self, k0: int, n: int, base_ns: int | None):
+        """Airspeed at samples k0 .. k0 + n - 1 (a scalar when steady); ``base_ns`` the stamp of
+        sample 0 (None while unknown: the latest airspeed)."""
+        if self.ramp is None or base_ns is None:
+            return self.airspeed
+        stamp_ns, target, rate = self.ramp
+        k_ref = int(round((stamp_ns - base_ns) * self.fs / 1e9))
+        return ramp_airspeed(self.airspeed, k_ref, target, rate, 1.0 / self.fs, k0, n)

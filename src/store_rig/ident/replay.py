@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-from ..airspeed import ramp_airspeed
+from ..airspeed import ConditionsAirspeed
 from ..config import ConfigError, validate
 from ..errors import UserError
 from ..pairing import BlockPairer
@@ -591,24 +591,18 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     offline: list[tuple] = []
     airspeed = float(cfg["run"]["airspeed"])
     steady = not cfg["run"]["airspeed_schedule"]
-    ramp = None                  # (sample of the stamp, target, rate) of a running ramp
+    tunnel = ConditionsAirspeed(airspeed, fs)   # per-sample airspeed, as the lco_detector node
     k_last = 0
 
     def apply_cond(m):
-        nonlocal airspeed, steady, ramp
+        nonlocal airspeed, steady
         steady = float(m.airspeed_rate) == 0.0
         k = int(round((_stamp_ns(m) - base_ns) * fs / 1e9))
         ident_set = DOF_NAMES.get(int(m.dof_mode), "coupled")
         if ident is not None:
             ident.set_conditions(k, m.airspeed, m.theta0, m.air_density, ident_set, m.airspeed_rate)
         airspeed = float(m.airspeed)
-        ramp = None if steady else (k, float(m.airspeed_target), float(m.airspeed_rate))
-
-    def airspeed_of_block(k0, n):
-        """As the lco_detector node: the latest conditions, followed along a running ramp."""
-        if ramp is None:
-            return airspeed
-        return ramp_airspeed(airspeed, ramp[0], ramp[1], ramp[2], 1.0 / fs, k0, n)
+        tunnel.update(m.airspeed, _stamp_ns(m), m.airspeed_target, m.airspeed_rate)
 
     def take(reps):
         for rep in reps:
@@ -639,7 +633,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             lco_buf["k0"] = k0
         lco_buf["parts"].append(x)
         lco_buf["exc"].append(e if e is not None and e.size == x.size else np.full(x.size, math.nan))
-        lco_buf["u"].append(np.broadcast_to(airspeed_of_block(k0, x.size), x.shape))
+        lco_buf["u"].append(np.broadcast_to(tunnel.block(k0, x.size, base_ns), x.shape))
         lco_buf["n"] += x.size
 
     # blocks of the classified channel and its excitation partner, paired by first sample by

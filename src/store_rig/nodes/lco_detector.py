@@ -36,7 +36,7 @@ import math
 import numpy as np
 from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
 
-from ..airspeed import ramp_airspeed
+from ..airspeed import ConditionsAirspeed
 from ..config import ConfigError
 from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
 from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, excitation_for_config, thresholds_for_config
@@ -128,7 +128,7 @@ class LcoDetectorNode(RigNode):
         self.base_ns = 0 if self.deterministic else None
         self.airspeed = float(self.cfg["run"]["airspeed"])
         self.steady = not self.cfg["run"]["airspeed_schedule"]
-        self.ramp = None                       # (stamp ns, target m/s, rate m/s^2) of a running ramp
+        self.tunnel = ConditionsAirspeed(self.airspeed, self.fs)   # per-sample airspeed, ramps followed
         self.k_next = 0
         self.blocks = 0
         self.pairs = BlockPairer({self.channel} | ({PLUNGE} if self.use_plunge else set())
@@ -159,16 +159,8 @@ class LcoDetectorNode(RigNode):
     def _on_conditions(self, msg: RunConditions) -> None:
         self.airspeed = float(msg.airspeed)
         self.steady = float(msg.airspeed_rate) == 0.0
-        self.ramp = None if self.steady else (common.from_time(msg.header.stamp), float(msg.airspeed_target),
-                                              float(msg.airspeed_rate))
-
-    def _airspeed_of_block(self, k0: int, n: int):
-        """Airspeed at samples k0 .. k0 + n - 1: the latest conditions, along a running ramp."""
-        if self.ramp is None or self.base_ns is None:
-            return self.airspeed
-        stamp_ns, target, rate = self.ramp
-        k_ref = round((stamp_ns - self.base_ns) * self.fs / 1e9)
-        return ramp_airspeed(self.airspeed, k_ref, target, rate, self.dt, k0, n)
+        self.tunnel.update(msg.airspeed, common.from_time(msg.header.stamp), msg.airspeed_target,
+                           msg.airspeed_rate)
 
     def _on_samples(self, channel: str, msg: SensorSamples) -> None:
         if self.finished:
@@ -192,7 +184,7 @@ class LcoDetectorNode(RigNode):
             self.get_logger().warn(f"gap: samples {self.k_next}..{k0 - 1} missing; cycle tracking restarts")
         e = blk.get(self.excitation) if self.use_probe else None
         try:
-            reps = self.det.update(x, k0 * self.dt, self._airspeed_of_block(k0, x.size),
+            reps = self.det.update(x, k0 * self.dt, self.tunnel.block(k0, x.size, self.base_ns),
                                    e if e is not None and e.size == x.size else None)
         except ValueError as exc:
             self.refused += 1
