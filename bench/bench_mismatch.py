@@ -9,6 +9,11 @@ same recording and nominal model.  A second block repeats the amplitude-dependen
 the identification runs' own gust (one frequency, 3 % amplitude wander) to show why the
 diagnostic gust program varies frequency and amplitude.
 
+A third block checks the detection limits ``diagnose`` reports (``store_rig.mismatch.detect``):
+on the control recording of a seed the limit of a term is read off, the term is then put into
+the same recording (same seed, noise and gust) at 0.5, 1 and 2 times that size, and how often
+it comes out significant and named first is counted.
+
 Writes ``<out>.md`` (tables: per case, confusion matrix, parameter errors, baseline comparison)
 and ``<out>.json``, headed by the command that produced them.
 
@@ -18,6 +23,7 @@ and ``<out>.json``, headed by the command that produced them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -33,7 +39,15 @@ from tqdm import tqdm
 from store_rig.config import load_run
 from store_rig.mismatch import suite as SU
 from store_rig.mismatch.baseline import sindy_baseline
+from store_rig.mismatch.detect import detection_limits
 from store_rig.mismatch.diagnose import diagnose
+from store_rig.mismatch.simulate import simulate_nominal
+
+#: (control case, term, equation): the detection-limit calibration block
+CALIBRATION = [("pitch_control", "pitch_coulomb_friction", "pitch"), ("pitch_control", "pitch_freeplay", "pitch"),
+               ("plunge_control", "damping_error", "plunge"),
+               ("coupled_control", "plunge_coulomb_friction", "plunge")]
+CALIBRATION_LEVELS = (0.5, 1.0, 2.0)
 
 ID_GUST_CASES = ["pitch_friction", "pitch_quadratic_damping", "pitch_cubic", "pitch_freeplay",
                  "plunge_friction", "plunge_cubic", "plunge_damping"]
@@ -66,6 +80,14 @@ def sindy_key(named: str) -> str:
     return eff
 
 
+def limit_of(limits, effect: str, equation: str | None):
+    """The detection limit of a term among ``limits`` (gust and aerodynamic terms by name)."""
+    for l in limits:
+        if l.effect == effect and (l.equation == equation or l.equation in ("gust", "aero")):
+            return l
+    return None
+
+
 def one(c: SU.Case, wd: str, baseline: bool = True) -> dict:
     t0 = time.time()
     gen = SU.generate(c, wd)
@@ -87,6 +109,9 @@ def one(c: SU.Case, wd: str, baseline: bool = True) -> dict:
     s["noise_floor"] = pb.noise_nrmse("held")[ch]
     if f:
         s["parameters"] = {k: [v, e, u] for k, (v, e, u) in f.parameters.items()}
+    if s["truth"] not in ("none", "out_of_library"):
+        lim = limit_of(detection_limits(pb, d.nominal), s["truth"], s["truth_equation"])
+        s["limit"] = lim.value if lim is not None and lim.kind == "detection" else None
     s["max_term_d_held"] = max((float(c.d_held) for c in d.ranking), default=0.0)
     s["max_term_bic"] = max((float(c.bic) for c in d.ranking), default=0.0)
     if len(d.ranking) > 1:
@@ -108,7 +133,22 @@ def fmt_pct(x):
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{100 * x:.1f} %"
 
 
-def markdown(rows, id_rows, cmd, elapsed) -> str:
+def below_limit_markdown(rows) -> list[str]:
+    L = ["", "## Concealed below the detection limit (not scored)", "",
+         "The same term at a size below the noise RMS, which on these recordings is also below the "
+         "detection limit `diagnose` reports (*limit*, on the recording's own nominal residual). Below "
+         "the limit a term is found less than half the time; when it is not found the summary quotes the "
+         "limit, above the true size.", "",
+         "| case | seed | truth | value | conceal | limit | truth / limit | answer | err |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        conc = max((c["ratio"] for c in r["concealment"].values()), default=0.0)
+        L.append(f"| {r['case']} | {r['seed']} | {r['truth_key']} | {r['true_value']:.3g} | {conc:.2f} | "
+                 f"{r['limit']:.3g} | {_ratio(r)} | {r['named_key']} | {fmt_pct(r.get('relative_error'))} |")
+    return L
+
+
+def markdown(rows, id_rows, cmd, elapsed, calib=(), below=()) -> str:
     L = ["# Model-mismatch benchmark", "", f"Command: `{cmd}`  ",
          f"Host: {platform.node()}, Python {platform.python_version()}; wall time {elapsed / 60:.1f} min.", "",
          "Each recording is generated from a fixed seed with one effect concealed (its contribution "
@@ -151,13 +191,15 @@ def markdown(rows, id_rows, cmd, elapsed) -> str:
           f"{max([r['max_term_bic'] for r in ctrl], default=0):.1f} (significance needs a held-out drop above 16 "
           f"and a positive BIC gain).", ""]
     L += ["## Per recording", "",
-          "| case | run | integrator | seed | truth | named first | err | ok | conceal | held-out NRMSE before -> after (noise floor) | SINDy names | SINDy held-out gain / ours |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "*truth / limit*: the concealed value over the detection limit of its term on the same "
+          "recording's nominal residual (below 1: found less than half the time).", "",
+          "| case | run | integrator | seed | truth | named first | err | ok | conceal | truth / limit | held-out NRMSE before -> after (noise floor) | SINDy names | SINDy held-out gain / ours |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         conc = max((c["ratio"] for c in r["concealment"].values()), default=0.0)
         L.append(f"| {r['case']} | {r['run']} | {r['integrator']} | {r['seed']} | {r['truth_key']} | {r['named_key']} | "
                  f"{fmt_pct(r.get('relative_error'))} | {'yes' if r['correct'] else '**no**'} | {conc:.2f} | "
-                 f"{fmt_pct(r['heldout_nrmse_before'])} -> {fmt_pct(r['ours_heldout_nrmse_after'])} ({fmt_pct(r['noise_floor'])}) | "
+                 f"{_ratio(r)} | {fmt_pct(r['heldout_nrmse_before'])} -> {fmt_pct(r['ours_heldout_nrmse_after'])} ({fmt_pct(r['noise_floor'])}) | "
                  f"{r.get('sindy_named', '-')} | {r.get('sindy_d_held', 0):.0f} / {r['ours_d_held']:.0f} |")
     # confusion matrix
     truths = sorted({r["truth_key"] for r in rows})
@@ -197,7 +239,62 @@ def markdown(rows, id_rows, cmd, elapsed) -> str:
         L += ["", "With a single frequency at nearly constant amplitude an amplitude-dependent term is "
               "close to its describing-function linear equivalent (Coulomb friction ~ extra viscous "
               "damping, a cubic spring ~ a stiffer spring); only the build-up transient tells them apart."]
+    if below:
+        L += below_limit_markdown(below)
+    if calib:
+        L += calibration_markdown(calib)
     return "\n".join(L) + "\n"
+
+
+def _ratio(r) -> str:
+    lim = r.get("limit")
+    if not lim or r["truth"] in ("none", "out_of_library"):
+        return "-"
+    return f"{abs(r['true_value']) / lim:.2f}"
+
+
+def calibration(wd: str, seeds: int) -> list[dict]:
+    """Detection rate of terms put into control recordings at multiples of their limit."""
+    rows = []
+    jobs = [(ctrl, eff, eq, k) for ctrl, eff, eq in CALIBRATION for k in range(seeds)]
+    for ctrl, eff, eq, k in tqdm(jobs, desc="detection-limit calibration"):
+        c0 = SU.case(ctrl)
+        c0 = SU.variant(c0, seed=c0.seed + 1000 * k) if k else c0
+        gen = SU.generate(c0, wd)
+        s1 = simulate_nominal(gen.recording, load_run(gen.model_path))
+        lim = limit_of(detection_limits(s1.problem, s1.nominal), eff, eq)
+        for level in CALIBRATION_LEVELS:
+            c = dataclasses.replace(c0, name=f"{c0.name}+{eff}x{level:g}", effect=eff, equation=eq,
+                                    value=level * lim.value)
+            g = SU.generate(c, wd)
+            d = diagnose(g.recording, load_run(g.model_path))
+            sc = SU.score(g, d)
+            cand = next(x for x in d.ranking if x.effect.name == eff and x.effect.equation == eq)
+            rows.append({"control": c0.name, "seed": c0.seed, "effect": eff, "equation": eq, "level": level,
+                         "limit": lim.value, "unit": lim.unit, "value": c.value, "significant": bool(cand.significant),
+                         "d_held": float(cand.d_held), "bic": float(cand.bic),
+                         "named_first": bool(sc.get("correct_name")), "relative_error": sc.get("relative_error")})
+    return rows
+
+
+def calibration_markdown(rows) -> list[str]:
+    L = ["", "## Detection limits: calibration", "",
+         "On the control recording of each seed the limit `diagnose` reports for a term (the size at which "
+         "its expected held-out chi^2 drop reaches 16 and its expected BIC gain 0) is read; the term is then "
+         "put into the same recording (same seed: same noise and gust) at 0.5, 1 and 2 times that size and "
+         "diagnosed. *significant*: the term passes the significance rule in the ranking; *named first*: "
+         "it is the first finding, in the right equation.", "",
+         "| term | run | limits over the seeds | size / limit | significant | named first | median error when named |",
+         "|---|---|---|---|---|---|---|"]
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["effect"], r["equation"], r["control"].split("_")[0], r["level"]), []).append(r)
+    for (eff, eq, run, level), g in groups.items():
+        errs = [r["relative_error"] for r in g if r["relative_error"] is not None]
+        lims = ", ".join(f"{r['limit']:.2g}" for r in g)
+        L.append(f"| {eff}@{eq} | {run} | {lims} {g[0]['unit']} | {level:g} | {sum(r['significant'] for r in g)}/{len(g)} | "
+                 f"{sum(r['named_first'] for r in g)}/{len(g)} | {fmt_pct(float(np.median(errs))) if errs else '-'} |")
+    return L
 
 
 def _removed(r, key) -> float:
@@ -211,6 +308,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=2, help="seeds per case: the fixed one, then +1000, +2000 ...")
     ap.add_argument("--cases", default="", help="comma-separated case names (default: the full suite)")
     ap.add_argument("--no-id-gust", action="store_true", help="skip the identification-gust block")
+    ap.add_argument("--calibration-seeds", type=int, default=4,
+                    help="seeds per term of the detection-limit calibration (0: skip it)")
     ap.add_argument("--out", default="bench/results/mismatch", help="output path without extension")
     a = ap.parse_args(argv)
     cmd = "python " + " ".join([os.path.relpath(sys.argv[0])] + (argv if argv is not None else sys.argv[1:]))
@@ -227,12 +326,16 @@ def main(argv=None) -> int:
             c = SU.variant(SU.case(name), gust="identification")
             s = one(c, wd, baseline=False)
             id_rows.append(s)
+    below = [] if a.cases else [one(SU.variant(c, seed=c.seed + 1000 * k) if k else c, wd, baseline=False)
+                                for c in SU.BELOW_LIMIT for k in range(a.seeds)]
+    calib = calibration(wd, a.calibration_seeds) if a.calibration_seeds > 0 and not a.cases else []
     elapsed = time.time() - t0
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     with open(a.out + ".md", "w") as fh:
-        fh.write(markdown(rows, id_rows, cmd, elapsed))
+        fh.write(markdown(rows, id_rows, cmd, elapsed, calib, below))
     with open(a.out + ".json", "w") as fh:
-        json.dump({"command": cmd, "elapsed_s": elapsed, "rows": rows, "identification_gust": id_rows}, fh,
+        json.dump({"command": cmd, "elapsed_s": elapsed, "rows": rows, "identification_gust": id_rows,
+                   "below_limit": below, "calibration": calib}, fh,
                   indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     print(f"{sum(r['correct'] for r in rows)}/{len(rows)} correct; written {a.out}.md, {a.out}.json")
     return 0

@@ -8,6 +8,7 @@ name the right effect first with its parameter within 25 %, say ``none`` on the 
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -85,7 +86,11 @@ def test_diagnose_cli_on_a_bag(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "Channel accel_pitch" in p.stdout and "NRMSE" in p.stdout
     j = json.loads(out.read_text())
-    assert set(j) == {"verdict", "findings"}
+    assert set(j) == {"verdict", "findings", "detection_limits"}
+    lims = {(l["effect"], l["equation"]): l for l in j["detection_limits"]}
+    assert ("sensor_delay", "sensor:accel_pitch") not in lims          # found, so not a limit
+    fr = lims[("pitch_coulomb_friction", "pitch")]
+    assert fr["unit"] == "N m" and 0 < fr["value"] < 1e-3
     f = j["findings"][0]
     assert set(f) == {"effect", "equation", "parameters", "evidence", "nrmse_before", "nrmse_after",
                       "heldout_nrmse_before", "heldout_nrmse_after"}
@@ -96,3 +101,29 @@ def test_diagnose_cli_on_a_bag(tmp_path):
     for name in ("overlay.png", "residual_state.png", "residual_spectrum.png", "report.md"):
         assert (rep / name).stat().st_size > 1000, name
     assert json.loads((rep / "diagnosis.json").read_text()) == j
+
+
+def test_detection_limit_is_calibrated(tmp_path):
+    """The limit ``diagnose`` reports for pitch friction on a control recording predicts what
+    it finds when that friction is put into the same recording (same seed, noise and gust):
+    at 0.4 times the limit nothing, at 4 times the limit the friction, named first and within
+    25 %; and the limit it reports on the 0.4 x recording is the control's."""
+    from store_rig.mismatch.detect import detection_limits
+    from store_rig.mismatch.simulate import simulate_nominal
+
+    ctrl = SU.case("pitch_control")
+    gen = SU.generate(ctrl, str(tmp_path))
+    s1 = simulate_nominal(gen.recording, load_run(gen.model_path))
+    lim = next(l for l in detection_limits(s1.problem, s1.nominal) if l.key == "pitch_coulomb_friction@pitch")
+    assert lim.kind == "detection" and 1e-7 < lim.value < 1e-4, lim
+    for level in (0.4, 4.0):
+        c = dataclasses.replace(ctrl, name=f"calibration_x{level:g}", effect="pitch_coulomb_friction",
+                                equation="pitch", value=level * lim.value)
+        g, d, s = SU.run_case(c, str(tmp_path))
+        if level < 1:
+            assert d.status == "none", d.verdict
+            again = next(l for l in d.limits if l.key == lim.key)
+            assert abs(again.value / lim.value - 1) < 0.1, (again.value, lim.value)
+            assert "pitch_coulomb_friction " in d.summary
+        else:
+            assert s["correct"], (d.verdict, s)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import detect as DL
 from . import effects as E
 from . import locate as L
 from . import rank as RK
@@ -57,6 +58,7 @@ class Diagnosis:
     status: str                          # "none", "found", "unexplained", "found+unexplained"
     summary: str = ""
     steps: list = field(default_factory=list)
+    limits: list = field(default_factory=list)   # detect.Limit of the terms not found
 
     @property
     def problem(self) -> Problem:
@@ -160,7 +162,9 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
     elif loc0.significant or any(c.significant for c in ranking):
         status = "unexplained"
     verdict = _verdict(status, findings, loc0 if not accepted else (final_loc or last_loc), pb, nom, ranking)
-    d = Diagnosis(rec, step1, loc0, ranking, findings, final, final_loc, verdict, status, steps=steps)
+    limits = DL.detection_limits(pb, final.result if final else base, exclude={a.key for a in accepted})
+    d = Diagnosis(rec, step1, loc0, ranking, findings, final, final_loc, verdict, status, steps=steps,
+                  limits=limits)
     d.summary = summary(d)
     return d
 
@@ -257,6 +261,11 @@ def _fmt_pm(v: float, e: float, unit: str) -> str:
     m, me = v / 10 ** exp, e / 10 ** exp
     dec = max(1, min(4, -int(math.floor(math.log10(me))) + 1)) if me > 0 else 2
     return f"{m:.{dec}f}e{exp} {unit} +- {me:.{dec}f}e{exp}"
+
+
+def _fmt_size(v: float, unit: str) -> str:
+    """A detection limit to two significant digits (no uncertainty: it is a design figure)."""
+    return f"{v:.2g} {unit}" if unit != "1" else f"{100 * v:.2g} %"
 
 
 def _primary_channel(pb: Problem, eq: str) -> str:
@@ -384,7 +393,12 @@ def _verdict(status, findings, loc, pb, nom, ranking) -> str:
 def summary(d: Diagnosis) -> str:
     """The ten-second summary."""
     if d.status == "none":
-        return "No significant missing physics: " + d.verdict.split(": ", 1)[1]
+        rest = d.verdict.split(": ", 1)[1]
+        out = rest[:1].upper() + rest[1:]
+        lim = DL.summary_line(d.limits, _fmt_size)
+        if lim:
+            out += "\nSmallest terms this recording reveals (found about half the time at that size): " + lim
+        return out
     if d.status == "unexplained":
         return "Unexplained residual (outside the library): " + d.verdict.split(": ", 1)[1]
     lines = []

@@ -19,7 +19,7 @@ max(1, chi2/dof).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import optimize
@@ -405,8 +405,11 @@ def nominal_refit_terms(problem: Problem, effects) -> tuple:
 
 def final_fit(problem: Problem, effects, values) -> FinalModel:
     """Joint estimate of the chosen terms, then with the nominal stiffness and damping
-    re-fitted too; the re-fit is adopted when it is well conditioned (no correlation above
-    :data:`MAX_CORRELATION` with a term) and does not worsen the held-out fit."""
+    re-fitted too; the re-fit is adopted when the data ask for it (its chi^2 gain on the fit
+    part exceeds the BIC penalty k ln N of the re-fitted parameters), it is well conditioned
+    (no correlation above :data:`MAX_CORRELATION` with a term) and it does not worsen the
+    held-out fit.  When only the first condition fails, the terms' values are those fitted on
+    the nominal parameters and their covariance is the joint fit's block."""
     effects = tuple(e for e in effects if not e.stochastic)
     if not effects:
         nom = problem.nominal()
@@ -423,14 +426,25 @@ def final_fit(problem: Problem, effects, values) -> FinalModel:
     corr = cov / np.outer(sd, sd)
     cross = np.abs(corr[:k, k:]) if cov.size else np.zeros((0, 0))
     worst = float(np.nanmax(cross)) if cross.size else 0.0
-    fair = bool(np.isfinite(worst) and worst < MAX_CORRELATION and joint.success
+    conditioned = bool(np.isfinite(worst) and worst < MAX_CORRELATION)
+    gain = terms.fit.chi2 - joint.fit.chi2
+    penalty = (len(joint.values) - k) * math.log(problem.segments["fit"].whitener.dof)
+    fair = bool(conditioned and joint.success and gain > penalty
                 and joint.held.chi2 <= terms.held.chi2 + 2 * len(extra))
     if fair:
         note = (f"nominal {', '.join(e.key for e in extra)} re-fitted jointly "
-                f"(largest correlation with a term {worst:.2f})")
+                f"(chi2 gain {gain:.0f} > BIC penalty {penalty:.0f}; largest correlation with a term {worst:.2f})")
         return FinalModel(joint, terms, joint, extra, True, note)
-    why = (f"correlation {worst:.2f} with a term" if not (np.isfinite(worst) and worst < MAX_CORRELATION)
-           else "held-out fit not better")
+    if conditioned and joint.success and gain <= penalty:
+        # the nominal values stand, but they are not exact: the terms' uncertainty is the
+        # joint fit's, which includes what the nominal stiffness and damping leave open
+        reported = replace(terms, cov=joint.cov[:k, :k].copy())
+        return FinalModel(reported, terms, joint, extra, False,
+                          f"nominal parameters kept: the data do not ask for a re-fit of "
+                          f"{', '.join(e.key for e in extra)} (chi2 gain {gain:.0f} below the BIC penalty "
+                          f"{penalty:.0f}); the standard errors are the joint fit's, so they include the "
+                          f"nominal parameters' uncertainty")
+    why = (f"correlation {worst:.2f} with a term" if not conditioned else "held-out fit not better")
     return FinalModel(terms, terms, joint, extra, False,
                       f"nominal parameters kept: a joint re-fit of {', '.join(e.key for e in extra)} is not "
                       f"fair here ({why})")

@@ -15,6 +15,9 @@
     {"verdict": str, "findings": [{"effect", "equation", "parameters": {name: {"value",
      "stderr", "unit"}}, "evidence", "nrmse_before", "nrmse_after",
      "heldout_nrmse_before", "heldout_nrmse_after"}]}
+
+  with one key added: ``"detection_limits"``, a list of ``{"effect", "equation",
+  "parameter", "value", "unit", "meaning"}`` for the terms not found (:mod:`.detect`).
 """
 from __future__ import annotations
 
@@ -46,6 +49,10 @@ def to_json(d) -> dict:
             "heldout_nrmse_before": float(f.heldout_nrmse_before),
             "heldout_nrmse_after": float(f.heldout_nrmse_after),
         })
+    out["detection_limits"] = [
+        {"effect": l.effect, "equation": l.equation, "parameter": l.parameter,
+         "value": float(l.value) if math.isfinite(l.value) else None, "unit": l.unit, "meaning": l.meaning}
+        for l in d.limits]
     return out
 
 
@@ -304,6 +311,14 @@ def markdown(d) -> str:
             f"{k} = {v:.4g} +- {e:.2g} {u}" for k, (v, e, u) in f.parameters.items()) + f". Evidence: {f.evidence}")
     if not d.findings:
         lines.append("- no term added")
+    lines += ["", "## Detection limits of the terms not found", "",
+              "Smallest size of each term this recording reveals: at this size the term's expected chi^2 gains "
+              "reach the significance rule (found about half the time; twice the size, almost always).", "",
+              "| term | parameter | limit | unit | Fisher information fit / held-out |", "|---|---|---|---|---|"]
+    for l in d.limits:
+        info = "-" if l.kind == "reach" else f"{l.info_fit:.3g} / {l.info_held:.3g}"
+        val = f"{l.value:.3g}" + (" (largest measured amplitude: stops farther out do not act)" if l.kind == "reach" else "")
+        lines.append(f"| {l.key} | {l.parameter} | {val} | {l.unit} | {info} |")
     lines += ["", "## Step 5: fit before and after", "",
               "| channel | NRMSE fit before | after | NRMSE held-out before | after | noise floor |", "|---|---|---|---|---|---|"]
     for r in nrmse_table(d):

@@ -410,17 +410,27 @@ FULL = [
     # coupled (flutter configuration, 20 m/s, theta0 = 0)
     _c("coupled_control", "coupled", None, None, 0.0, "dop853", 61),
     _c("coupled_pitch_friction", "coupled", "pitch_coulomb_friction", "pitch", 6.0e-5, "rk4", 62),
-    _c("coupled_plunge_friction", "coupled", "plunge_coulomb_friction", "plunge", 1.5e-5, "dop853", 63),
+    # plunge friction in the coupled run: at any size below the noise RMS it is under the
+    # recording's detection limit (1.8e-5 N, contribution 1.1-1.2 x noise RMS: the probe noise
+    # the lightly damped 1.5 Hz plunge mode amplifies), so here it is put in at twice the
+    # limit, still invisible in an overlay (0.2 % of the motion); the concealed size is
+    # BELOW_LIMIT's case
+    _c("coupled_plunge_friction", "coupled", "plunge_coulomb_friction", "plunge", 3.7e-5, "dop853", 63),
     _c("coupled_pitch_cubic", "coupled", "pitch_cubic_stiffness", "pitch", 30.0, "dop853", 64),
     _c("coupled_rvdt_gain", "coupled", "sensor_gain", "sensor:rvdt_pitch", 0.02, "rk4", 65),
     _c("coupled_damping", "coupled", "damping_error", "pitch", 0.08, "rk4", 66),
 ]
 
-REDUCED = ["pitch_friction", "pitch_control", "plunge_gust_harmonic", "plunge_vibration", "pitch_accel_delay"]
+#: concealed below the noise RMS and below the recording's detection limit (:mod:`.detect`):
+#: found less than half the time; otherwise the answer is ``none`` with the limit it reports
+#: above the true size (reported beside the suite, not scored)
+BELOW_LIMIT = [
+    _c("coupled_plunge_friction_below_limit", "coupled", "plunge_coulomb_friction", "plunge", 1.5e-5, "dop853", 63),
+]
 
 
 def case(name: str) -> Case:
-    for c in FULL:
+    for c in FULL + BELOW_LIMIT:
         if c.name == name:
             return c
     raise KeyError(name)
