@@ -142,8 +142,7 @@ def below_limit_markdown(rows) -> list[str]:
          "| case | seed | truth | value | conceal | limit | truth / limit | answer | err |",
          "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        conc = max((c["ratio"] for c in r["concealment"].values()), default=0.0)
-        L.append(f"| {r['case']} | {r['seed']} | {r['truth_key']} | {r['true_value']:.3g} | {conc:.2f} | "
+        L.append(f"| {r['case']} | {r['seed']} | {r['truth_key']} | {r['true_value']:.3g} | {_conceal(r):.2f} | "
                  f"{r['limit']:.3g} | {_ratio(r)} | {r['named_key']} | {fmt_pct(r.get('relative_error'))} |")
     return L
 
@@ -196,9 +195,8 @@ def markdown(rows, id_rows, cmd, elapsed, calib=(), below=()) -> str:
           "| case | run | integrator | seed | truth | named first | err | ok | conceal | truth / limit | held-out NRMSE before -> after (noise floor) | SINDy names | SINDy held-out gain / ours |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        conc = max((c["ratio"] for c in r["concealment"].values()), default=0.0)
         L.append(f"| {r['case']} | {r['run']} | {r['integrator']} | {r['seed']} | {r['truth_key']} | {r['named_key']} | "
-                 f"{fmt_pct(r.get('relative_error'))} | {'yes' if r['correct'] else '**no**'} | {conc:.2f} | "
+                 f"{fmt_pct(r.get('relative_error'))} | {'yes' if r['correct'] else '**no**'} | {_conceal(r):.2f} | "
                  f"{_ratio(r)} | {fmt_pct(r['heldout_nrmse_before'])} -> {fmt_pct(r['ours_heldout_nrmse_after'])} ({fmt_pct(r['noise_floor'])}) | "
                  f"{r.get('sindy_named', '-')} | {r.get('sindy_d_held', 0):.0f} / {r['ours_d_held']:.0f} |")
     # confusion matrix
@@ -233,9 +231,8 @@ def markdown(rows, id_rows, cmd, elapsed, calib=(), below=()) -> str:
               "| case | truth | named first | err | ok | conceal | leader vs runner-up (fit + held-out chi^2 drop) |",
               "|---|---|---|---|---|---|---|"]
         for r in id_rows:
-            conc = max((c["ratio"] for c in r["concealment"].values()), default=0.0)
-            L.append(f"| {r['case']} | {r['truth_key']} | {r['named_key']} | {fmt_pct(r.get('relative_error'))} | "
-                     f"{'yes' if r['correct'] else '**no**'} | {conc:.2f} | {r.get('margin', '-')} |")
+                L.append(f"| {r['case']} | {r['truth_key']} | {r['named_key']} | {fmt_pct(r.get('relative_error'))} | "
+                     f"{'yes' if r['correct'] else '**no**'} | {_conceal(r):.2f} | {r.get('margin', '-')} |")
         L += ["", "With a single frequency at nearly constant amplitude an amplitude-dependent term is "
               "close to its describing-function linear equivalent (Coulomb friction ~ extra viscous "
               "damping, a cubic spring ~ a stiffer spring); only the build-up transient tells them apart."]
@@ -244,6 +241,11 @@ def markdown(rows, id_rows, cmd, elapsed, calib=(), below=()) -> str:
     if calib:
         L += calibration_markdown(calib)
     return "\n".join(L) + "\n"
+
+
+def _conceal(r) -> float:
+    """Largest contribution RMS / noise RMS over the channels of a recording."""
+    return max((c["ratio"] for c in r["concealment"].values()), default=0.0)
 
 
 def _ratio(r) -> str:
