@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -158,6 +159,24 @@ def test_cdr_writer_matches_the_typesupport(cls):
         back_ref = deserialize(cls, ref)
         assert all(np.array_equal(back_ref[k], back[k]) if isinstance(back[k], np.ndarray) else back_ref[k] == back[k]
                    for k in back)
+
+
+def _where_stuck(pids, run_dir, lines, wait_s: float = 1.0) -> str:
+    """For a run that does not stop: ask ``pids`` for their threads' stacks (STACK_SIGNAL:
+    each writes them to its stderr, the launcher to ``lines``, a node to its log), then
+    return the launcher's output and the tail of every node log in ``run_dir``."""
+    from store_rig.ros.host import STACK_SIGNAL
+
+    for pid in pids:
+        try:
+            os.kill(pid, STACK_SIGNAL)
+        except ProcessLookupError:
+            pass
+    time.sleep(wait_s if pids else 0.0)
+    parts = ["".join(lines)]
+    for log in sorted(Path(run_dir).glob("*.log")):
+        parts.append(f"--- {log.name} (end)\n" + "\n".join(log.read_text(errors="replace").splitlines()[-60:]))
+    return "\n".join(parts)
 
 
 def _launch(run_path, env, tmp_path, *extra, tag="run"):
@@ -427,7 +446,11 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(mode, run_file, ros_env, tmp_p
         assert proc.poll() is None, "".join(lines)
         t_int = time.monotonic()
         proc.send_signal(signal.SIGINT)
-        proc.wait(90)
+        try:
+            proc.wait(90)
+        except subprocess.TimeoutExpired:
+            pytest.fail("store-rig launch did not stop within 90 s of SIGINT\n"
+                        + _where_stuck([proc.pid, *pids.values()], tmp_path / "rd", lines))
         stop_s = time.monotonic() - t_int
         reader.join(10)
         rest = "".join(lines)
@@ -498,7 +521,7 @@ def test_real_time_catches_up_after_a_stall(run_file, ros_env, tmp_path):
 
         col.spin_while(proc, timeout=240, tick=tick)
         reader.join(5)
-        assert proc.returncode == 0, "".join(lines)
+        assert proc.returncode == 0, "".join(lines) + _where_stuck([], tmp_path / "rundir_stall", [])
         assert stalled.get("done"), "".join(lines)
         for topic in STREAMS:
             firsts = [m.first_sample for m in col.decoded(topic)]
@@ -554,11 +577,19 @@ def test_one_sensor_instance_per_transducer(run_file, ros_env, tmp_path):
 
 
 def test_node_stops_cleanly_on_sigterm(run_file, ros_env):
+    """A waiting node writes its threads' stacks on STACK_SIGNAL and goes on; SIGTERM stops it."""
+    from store_rig.ros.host import STACK_SIGNAL
+
     path = run_file(name="it_term", run={"duration": 1.0})
     p = subprocess.Popen([sys.executable, "-m", "store_rig.nodes.store_plant", "--ros-args", "-p", f"run_config:={path}"],
                          env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     line = p.stdout.readline()         # the node logs one line once it is up
     assert "store_plant" in line, line
+    p.send_signal(STACK_SIGNAL)
+    dump = [p.stdout.readline() for _ in range(4)]
+    assert dump[0].startswith("Current thread") or dump[0].startswith("Thread"), dump
+    assert any("File " in d for d in dump[1:]), dump
+    assert p.poll() is None, "the stack dump stopped the node"
     t = time.monotonic()
     p.send_signal(signal.SIGTERM)
     assert p.wait(10) == 0

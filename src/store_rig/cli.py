@@ -41,9 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from .ros.host import discovery_on_this_host
+    from .ros.host import discovery_on_this_host, stack_dump_on_signal
 
     discovery_on_this_host()
+    stack_dump_on_signal()
     parser = build_parser()
     args = parser.parse_args(argv)
     from .config import ConfigError

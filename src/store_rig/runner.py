@@ -35,7 +35,7 @@ from pathlib import Path
 import yaml
 
 from .errors import UserError
-from .ros.host import discovery_on_this_host
+from .ros.host import STACK_SIGNAL, discovery_on_this_host
 
 MASTER = "gust_generator"
 #: the node modules of the suite, in start order (recorder first, time master last)
@@ -250,8 +250,14 @@ def _wait(group: list[Child], timeout: float, out) -> None:
     for sig, grace in ((None, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
         if sig is not None:
             alive = [c for c in group if c.proc.poll() is None]
+            if sig == signal.SIGKILL and alive:
+                # the node ignored SIGINT and SIGTERM: have it write where it is to its log first
+                for c in alive:
+                    c.signal(STACK_SIGNAL)
+                time.sleep(0.5)
             for c in alive:
-                print(f"store-rig launch: {c.spec.name} (pid {c.pid}) did not stop; sending {sig.name}", file=out)
+                extra = f" (its threads' stacks are in {c.log_path})" if sig == signal.SIGKILL else ""
+                print(f"store-rig launch: {c.spec.name} (pid {c.pid}) did not stop; sending {sig.name}{extra}", file=out)
                 c.signal(sig)
             end = time.monotonic() + grace
         while time.monotonic() < end and any(c.proc.poll() is None for c in group):

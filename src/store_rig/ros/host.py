@@ -1,4 +1,5 @@
-"""DDS discovery on this host by default (no ROS imports: usable before ``rclpy.init``).
+"""Process set-up of every executable (no ROS imports: usable before ``rclpy.init``): DDS
+discovery on this host by default, and a stack dump on request.
 
 Every executable of the suite keeps discovery on the loopback interface unless the user has
 set ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (for a rig spread over several hosts:
@@ -6,11 +7,15 @@ set ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (for a rig spread over several hosts:
 """
 from __future__ import annotations
 
+import faulthandler
 import os
+import signal
 import sys
 
 VARIABLE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 DEFAULT = "LOCALHOST"
+#: asks a process for the Python stack of every thread, written to its stderr (a node's log)
+STACK_SIGNAL = signal.SIGUSR1
 
 
 def discovery_on_this_host(env=None) -> None:
@@ -18,7 +23,16 @@ def discovery_on_this_host(env=None) -> None:
     (os.environ if env is None else env).setdefault(VARIABLE, DEFAULT)
 
 
+def stack_dump_on_signal() -> None:
+    """:data:`STACK_SIGNAL` writes every thread's stack to stderr, even while the main thread
+    is blocked in C where no Python signal handler runs: a node that ignores SIGINT and
+    SIGTERM still says where it is (``store-rig launch`` asks before it sends SIGKILL)."""
+    faulthandler.register(STACK_SIGNAL, all_threads=True)
+
+
 def main_on_this_host(run, args=None) -> int:
-    """Entry point of an executable: discovery on this host, then ``run(args=args)`` (sys.argv by default)."""
+    """Entry point of an executable: discovery on this host, stack dump on request, then
+    ``run(args=args)`` (sys.argv by default)."""
     discovery_on_this_host()
+    stack_dump_on_signal()
     return run(args=args if args is not None else sys.argv)
