@@ -363,6 +363,19 @@ def _on_sigterm(signum, frame):
     raise _Interrupt()
 
 
+def _stop_signals() -> tuple:
+    """SIGTERM raises :class:`_Interrupt` and SIGINT KeyboardInterrupt, also when this
+    process started with SIGINT ignored (Python then leaves it ignored: a run started in the
+    background by a script, or under nohup, could not be stopped by ``kill -INT``).
+    Returns the previous handlers for :func:`_restore_signals`."""
+    return signal.signal(signal.SIGTERM, _on_sigterm), signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _restore_signals(old: tuple) -> None:
+    signal.signal(signal.SIGTERM, old[0])
+    signal.signal(signal.SIGINT, old[1])
+
+
 # -- launch ----------------------------------------------------------------------------------
 def launch(plan: RunPlan, *, progress: bool = True, out=sys.stdout) -> RunResult:
     """Run ``plan`` to its end (or Ctrl-C); returns a :class:`RunResult`."""
@@ -387,7 +400,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
     print(_header(plan), file=out)
     t_start = time.monotonic()
     children: list[Child] = []
-    old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    old_signals = _stop_signals()
     interrupted = completed = False
     failure = None
     t_run0 = t_end = None
@@ -449,8 +462,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
         try:
             stop_children(children)
         finally:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-            signal.signal(signal.SIGTERM, old_term)
+            _restore_signals(old_signals)
             if monitor is not None:
                 blocks = monitor.blocks_done()
                 master_wall = monitor.master_run_wall()
@@ -516,7 +528,7 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
     write_params(plan)
     print(_header(plan) + " [composed]", file=out)
     t_start = time.monotonic()
-    old_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    old_signals = _stop_signals()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     interrupted = completed = False
@@ -571,7 +583,7 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
         if monitor is not None:
             monitor.destroy_node()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGTERM, old_term)
+        _restore_signals(old_signals)
     code = 130 if interrupted else (0 if completed and not failed else 1)
     wall = time.monotonic() - t_start
     run_wall = (t_end - t_run0) if (t_end and t_run0) else None

@@ -26,8 +26,14 @@ def discovery_on_this_host(env=None) -> None:
 def stack_dump_on_signal() -> None:
     """:data:`STACK_SIGNAL` writes every thread's stack to stderr, even while the main thread
     is blocked in C where no Python signal handler runs: a node that ignores SIGINT and
-    SIGTERM still says where it is (``store-rig launch`` asks before it sends SIGKILL)."""
-    faulthandler.register(STACK_SIGNAL, all_threads=True)
+    SIGTERM still says where it is (``store-rig launch`` asks before it sends SIGKILL).  Written
+    to the process's own standard error (``sys.__stderr__``), so a caller that redirects
+    ``sys.stderr`` (a test calling ``cli.main``) changes nothing."""
+    err = sys.__stderr__
+    try:
+        faulthandler.register(STACK_SIGNAL, file=err, all_threads=True)
+    except (AttributeError, OSError, ValueError):   # no file descriptor behind stderr: nothing to dump to
+        pass
 
 
 def main_on_this_host(run, args=None) -> int:
