@@ -168,3 +168,18 @@ def test_sweep_bag_gives_c_of_k_points_and_a_bode_plot(tmp_path):
         assert abs(p["phase_deg"] - on["phase_deg"]) < 3 * p["phase_sigma_deg"]
         assert p["k"] == pytest.approx(math.pi * p["frequency_hz"] * 0.268 / 25.7, rel=1e-9)
     assert png.stat().st_size > 10_000
+
+
+def test_results_do_not_depend_on_where_the_conditions_were_recorded(tmp_path):
+    """Airspeed steps whose RunConditions the recorder wrote 0.3 s (six blocks) after the
+    sensor blocks they govern give the same identification and LCO reports as in order:
+    conditions take effect by sample, not by their place in the file."""
+    cfg = load_run(str(LIFT), {"run": {"duration": 8.0, "airspeed_schedule": [
+        {"t": 2.5, "target": 24.0, "rate": 0.0}, {"t": 5.0, "target": 25.0, "rate": 2.0}]}})
+    a = analyze_bag(write_bag(tmp_path / "in_order", cfg))
+    b = analyze_bag(write_bag(tmp_path / "late", cfg, conditions_delay_s=0.3))
+    assert len(a.lco_reports) > 10 and len(a.reports) > 5
+    u_a = [r.airspeed for r in a.lco_reports]
+    assert {round(u, 6) for u in u_a if math.isfinite(u)} >= {25.7, 24.0}      # both steps were seen
+    assert u_a == [r.airspeed for r in b.lco_reports]
+    assert [(r.k1, r.airspeed) for r in a.reports] == [(r.k1, r.airspeed) for r in b.reports]

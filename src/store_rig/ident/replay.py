@@ -12,9 +12,11 @@ sparse topics through ``mcap_ros2`` with the schema stored in the bag.
 """
 from __future__ import annotations
 
+import heapq
 import math
 import struct
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +35,8 @@ SENSOR_PREFIX = "/sensors/"
 CONDITIONS = "/store_plant/conditions"
 IDENT_TOPICS = {"L": "/identification/lift", "M": "/identification/moment"}
 LCO_STATUS = "/lco/status"
+#: s of log time a sensor block waits for RunConditions recorded after it but stamped before it
+REORDER_S = 1.0
 DOF_NAMES = {0: "plunge_only", 1: "pitch_only", 2: "coupled"}
 NAMES = {"L": "lift", "M": "moment"}
 
@@ -686,12 +690,38 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
                 margin.update(np.column_stack(cols), airspeed if steady else math.nan)
             m_next[0] = k0 + cols[0].size
 
+    # RunConditions take effect by sample, not by where the recorder happened to write them:
+    # a block waits until the log has moved REORDER_S past it, and the conditions stamped at
+    # or before its first sample are applied first (messages of different topics reach the
+    # recorder in either order; the results must not depend on it)
+    held: deque = deque()
+    cond_due: list = []          # (sample, arrival, msg), applied in sample order
+
+    def process(blk):
+        while cond_due and cond_due[0][0] <= blk.first_sample:
+            apply_cond(heapq.heappop(cond_due)[2])
+        if ident is not None and blk.channel in ident.channels:
+            ident_feed(blk)
+        if det is not None and blk.channel in lco_need:
+            lco_feed(blk)
+        if margin is not None and m_useful:
+            margin_feed(blk)
+
+    def release(upto_ns):
+        while held and held[0][0] <= upto_ns:
+            process(held.popleft()[1])
+
+    def due(msg):
+        k = int(round((_stamp_ns(msg) - base_ns) * fs / 1e9))
+        heapq.heappush(cond_due, (k, len(a.problems) + n_msgs, msg))
+
     sensor_topics = {t for t in wanted if t.startswith(SENSOR_PREFIX)}
     n_msgs = 0
     for bm in reader.messages(sorted(wanted)):
         n_msgs += 1
         if progress is not None and n_msgs % 200 == 0:
             progress(n_msgs)
+        release(bm.log_time - int(REORDER_S * 1e9))
         if bm.topic in sensor_topics:
             try:
                 blk = decode_sensor_samples(bm.data)
@@ -701,14 +731,9 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             if base_ns is None:
                 base_ns = blk.stamp_ns - _sample_ns(blk.first_sample, fs)
                 for m in pending_cond:
-                    apply_cond(m)
+                    due(m)
                 pending_cond.clear()
-            if ident is not None and blk.channel in ident.channels:
-                ident_feed(blk)
-            if det is not None and blk.channel in lco_need:
-                lco_feed(blk)
-            if margin is not None and m_useful:
-                margin_feed(blk)
+            held.append((bm.log_time, blk))
             k_last = max(k_last, blk.first_sample + blk.samples.size)
             continue
         msg = reader_decode(reader, bm)
@@ -718,11 +743,14 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             if base_ns is None:
                 pending_cond.append(msg)
             else:
-                apply_cond(msg)
+                due(msg)
         elif bm.topic in IDENT_TOPICS.values():
             live_ident.append((_stamp_ns(msg), live_message_fields(msg)))
         elif bm.topic == LCO_STATUS:
             a.live_lco.append(msg)
+    release(math.inf)
+    while cond_due:                       # conditions after the last block (run end)
+        apply_cond(heapq.heappop(cond_due)[2])
     if det is not None:
         lco_flush()
     if ident is not None:

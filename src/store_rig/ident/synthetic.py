@@ -115,11 +115,13 @@ def aero_cdr(f: dict, stamp_ns: int) -> bytes:
 
 
 def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(), conditions: bool = True,
-              results: list | None = None, run_config: bool = True) -> str:
+              results: list | None = None, run_config: bool = True, conditions_delay_s: float = 0.0) -> str:
     """Bag folder at ``path`` with the sensor blocks (and conditions) of ``cfg``'s run.
 
     ``blks`` default to :func:`sensor_blocks`; pass a modified list to damage the record.
-    Log times are the block stamps (sim time), as the recorder writes them in sim-time mode.
+    Log times are the block stamps (sim time), as the recorder writes them in sim-time mode;
+    ``conditions_delay_s`` writes the RunConditions that much later in log time (stamps
+    unchanged), as a recorder that received them after the sensor blocks they govern.
     """
     import math
 
@@ -138,7 +140,8 @@ def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(
             th0 = math.radians(cfg["run"]["theta0_deg"])
             for k0, u, target, rate in conds:
                 st = _sample_ns(k0, fs)
-                w.write("/store_plant/conditions", conditions_cdr(cfg, st, u, th0, rate, target), st)
+                w.write("/store_plant/conditions", conditions_cdr(cfg, st, u, th0, rate, target),
+                        st + int(round(conditions_delay_s * 1e9)))
         for b in blks:
             topic = "/sensors/" + b.channel
             if topic in drop_topics:
