@@ -102,8 +102,10 @@ class StorePlantNode(RigNode):
         rows = self.plant.step_block(g["alpha_g"], g["alpha_g_dot"], u)
         st = rows_to_dict(rows, g["alpha_g"])
         h_bar, phi_bar = self._equilibrium(float(u[-1]))
-        self.state_pub.publish(common.state_cdr(st, k0, self.dt, stamp_ns, self.rp.theta0, h_bar, phi_bar))
+        # the change first, then the block it governs: receivers of the sensor blocks made
+        # from this state (one hop further) then mostly hold the new conditions already
         self._publish_conditions(common.to_time(stamp_ns), u)
+        self.state_pub.publish(common.state_cdr(st, k0, self.dt, stamp_ns, self.rp.theta0, h_bar, phi_bar))
         self._last_input = (float(g["alpha_g"][-1]), float(g["alpha_g_dot"][-1]))
         self.k = k0 + n
         self.blocks += 1
