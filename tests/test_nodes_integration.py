@@ -419,7 +419,7 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(mode, run_file, ros_env, tmp_p
                                           "dof_mode": "plunge_only"})
     bag = tmp_path / "bag_ctrlc"
     extra = ["--bag", str(bag)] if record else ["--no-record"]
-    # started with SIGINT ignored, as a background job of a script or nohup starts it: the
+    # started with SIGINT ignored, as a background job of a script starts it: the
     # runner must still stop on an explicit SIGINT (it once inherited the SIG_IGN)
     proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "launch", str(path), "--no-progress",
                              "--run-dir", str(tmp_path / "rd"), *extra], env=ros_env,

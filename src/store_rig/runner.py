@@ -365,8 +365,9 @@ def _on_sigterm(signum, frame):
 
 def _stop_signals() -> tuple:
     """SIGTERM raises :class:`_Interrupt` and SIGINT KeyboardInterrupt, also when this
-    process started with SIGINT ignored (Python then leaves it ignored: a run started in the
-    background by a script, or under nohup, could not be stopped by ``kill -INT``).
+    process started with SIGINT ignored (Python then leaves it ignored: a run started as a
+    background job of a script, ``store-rig launch run.yaml &``, could not be stopped by
+    ``kill -INT``).
     Returns the previous handlers for :func:`_restore_signals`."""
     return signal.signal(signal.SIGTERM, _on_sigterm), signal.signal(signal.SIGINT, signal.default_int_handler)
 

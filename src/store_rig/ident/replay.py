@@ -13,6 +13,7 @@ sparse topics through ``mcap_ros2`` with the schema stored in the bag.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 import struct
 import time
@@ -695,7 +696,8 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     # or before its first sample are applied first (messages of different topics reach the
     # recorder in either order; the results must not depend on it)
     held: deque = deque()
-    cond_due: list = []          # (sample, arrival, msg), applied in sample order
+    cond_due: list = []          # heap of (sample, arrival number, msg): applied in sample order
+    arrival = itertools.count()
 
     def process(blk):
         while cond_due and cond_due[0][0] <= blk.first_sample:
@@ -713,7 +715,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
 
     def due(msg):
         k = int(round((_stamp_ns(msg) - base_ns) * fs / 1e9))
-        heapq.heappush(cond_due, (k, len(a.problems) + n_msgs, msg))
+        heapq.heappush(cond_due, (k, next(arrival), msg))
 
     sensor_topics = {t for t in wanted if t.startswith(SENSOR_PREFIX)}
     n_msgs = 0
