@@ -88,12 +88,9 @@ def _sensitivity(problem: Problem, base: FitResult, e: E.Effect) -> tuple[float,
 
 
 def _expected_gain(s: float, beta: np.ndarray) -> float:
-    x = s * beta
-    return 2.0 * float(np.sum(x - np.log1p(x)))
-
-
-def _fisher(s: float, beta: np.ndarray) -> float:
-    return float(np.sum((beta / (1.0 + s * beta)) ** 2))
+    """2 dlogL of :func:`.rank._gain` at S_w = s when the data hold that PSD: the expected
+    gamma_k is beta_k + s beta_k^2, which gives 2 sum_k [s beta_k - ln(1 + s beta_k)]."""
+    return 2.0 * RK._gain(s, beta, beta + s * beta ** 2)
 
 
 def _turbulence_limit(problem: Problem, base: FitResult, n_fit: int) -> Limit:
@@ -111,11 +108,11 @@ def _turbulence_limit(problem: Problem, base: FitResult, n_fit: int) -> Limit:
         return math.exp(optimize.brentq(lambda ls: cond(math.exp(ls)), lo, hi, xtol=1e-6))
 
     s_bic = first(lambda s: _expected_gain(s, b_fit) + 1.0 - math.log(n_fit))
-    s_held = first(lambda s: _expected_gain(s, b_held) - _fisher(s, b_held) / max(_fisher(s, b_fit), 1e-300)
+    s_held = first(lambda s: _expected_gain(s, b_held) - RK.psd_fisher(s, b_held) / max(RK.psd_fisher(s, b_fit), 1e-300)
                    - RK.HELD_THRESHOLD)
     p = eff.params[0]
     return Limit(eff.key, eff.name, eff.equation, p.name, max(s_bic, s_held), p.unit,
-                 _fisher(0.0, b_fit), _fisher(0.0, b_held))
+                 RK.psd_fisher(0.0, b_fit), RK.psd_fisher(0.0, b_held))
 
 
 def detection_limits(problem: Problem, base: FitResult, exclude=()) -> list[Limit]:

@@ -73,6 +73,11 @@ def _gain(sw, bc, gc):
     return float(np.sum(sw * gc / d - np.log(d)))
 
 
+def psd_fisher(sw, bc) -> float:
+    """Fisher information of the unmeasured-gust PSD S_w over the bins (beta_k = ``bc``)."""
+    return float(np.sum((bc / (1 + sw * bc)) ** 2))
+
+
 def _ml_search(bc, gc) -> tuple[float, float]:
     """(S_w maximising :func:`_gain`, its scale 1 / median(beta)): bounded search on log S_w
     over 16 decades about the scale."""
@@ -89,7 +94,7 @@ def _ml_psd(bc, gc) -> tuple[float, float, float]:
     g = _gain(sw, bc, gc)
     if g <= 0:
         return 0.0, math.inf, 0.0
-    info = float(np.sum((bc / (1 + sw * bc)) ** 2))
+    info = psd_fisher(sw, bc)
     return sw, (1.0 / math.sqrt(info) if info > 0 else math.inf), g
 
 
@@ -126,7 +131,7 @@ def _turbulence(problem: Problem, base: FitResult) -> tuple[float, float, float,
     g_fit = _gain(sw, bc, gc)
     if g_fit <= 0:
         sw, g_fit = 0.0, 0.0
-    info = float(np.sum((bc / (1 + sw * bc)) ** 2))
+    info = psd_fisher(sw, bc)
     err = 1.0 / math.sqrt(info) if info > 0 else math.inf
     g_held = _gain(sw, *out[1]) if sw > 0 else 0.0
     return sw, err, 2 * g_fit, 2 * g_held, scale
