@@ -152,19 +152,28 @@ def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
     finally:
         _stop(det)
         _stop(camp)
-    log = (tmp_path / "camp.log").read_text(errors="replace")
-    doc = json.loads(summary.read_text())
-    states = [e["state"] for e in doc["events"]]
-    assert states == ["start_hold", "climb", "backoff", "recover", "done"], log
-    assert doc["alarm"]["classification"] in ("growing", "limit_cycle", "diverged")
-    u_alarm = doc["u_alarm"]
-    assert 26.0 <= u_alarm < 31.0
-    # the bag holds the commands and the tunnel's response to them (read with mcap_ros2)
     from store_rig.bag.reader import BagReader
 
+    log = (tmp_path / "camp.log").read_text(errors="replace")
+    plant_log = (tmp_path / "rundir" / "store_plant.log").read_text(errors="replace")
+    heard = [ln for ln in plant_log.splitlines() if "airspeed command" in ln]
+    doc = json.loads(summary.read_text())
+    states = [e["state"] for e in doc["events"]]
+    # the bag holds the commands and the tunnel's response to them (read with mcap_ros2)
     rd = BagReader(bag)
     cmds = [(m.msg.target, m.msg.rate) for m in rd.messages(["/store_plant/airspeed_command"], decode=True)]
+    why = f"campaign:\n{log}\nplant heard:\n" + "\n".join(heard) + f"\nrecorded commands: {cmds}"
+    assert len(heard) == len(cmds) == len(doc["events"]) - 2, why   # recover and done send nothing
+    assert states == ["start_hold", "climb", "backoff", "recover", "done"], why
     assert cmds == [(26.0, 0.05), (31.0, 0.05), (20.0, 2.0)]
+    assert doc["alarm"]["classification"] in ("growing", "limit_cycle", "diverged")
+    # the alarm's airspeed is the tunnel's when it came (the climb followed from the
+    # conditions), not the speed at which the ramp began
+    u_alarm = doc["u_alarm"]
+    t_climb, t_alarm = (e["t"] for e in doc["events"][1:3])
+    assert 26.0 < u_alarm < 31.0
+    assert u_alarm == pytest.approx(26.0 + 0.05 * (t_alarm - t_climb), abs=0.05), (u_alarm, t_climb, t_alarm)
+    assert u_alarm == pytest.approx(doc["alarm"]["airspeed"], abs=0.05)
     cond = [m.msg for m in rd.messages(["/store_plant/conditions"], decode=True)]
     assert any(c.airspeed_target == 20.0 and c.airspeed_rate == 2.0 for c in cond)
     assert cond[-1].airspeed == pytest.approx(20.0)

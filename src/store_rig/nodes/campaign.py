@@ -13,7 +13,12 @@ Parameters: ``run_config`` / ``overrides`` (the run; its theta0, DOF mode and ae
 model must be those of the campaign, else the node refuses to start, exit code 2),
 ``settings`` (YAML mapping of :class:`store_rig.campaign.CampaignSettings` fields),
 ``summary_file``.  Time is the node clock (``use_sim_time`` follows ``/clock``); a timer at
-``tick`` s advances the state machine.
+``tick`` s advances the state machine.  The campaign starts once the plant's command
+subscription is matched (a reliable, volatile command sent earlier would be lost).  The
+airspeed it acts on is the tunnel's at the node's time: the latest
+``/store_plant/conditions`` followed along a running ramp at its rate
+(:class:`store_rig.airspeed.ConditionsAirspeed`, as the lco_detector), so ``u_alarm`` is the
+airspeed reached when the alarm came, not the speed at which the ramp began.
 
 Determinism: the node is not a lockstep participant; in the sim-time mode a command takes
 effect at the plant's next block after it arrives, so the sample at which the airspeed
@@ -30,6 +35,7 @@ import numpy as np
 import yaml
 from store_rig_msgs.msg import AirspeedCommand, LcoStatus, RunConditions
 
+from ..airspeed import ConditionsAirspeed
 from ..campaign import Campaign, CampaignSettings
 from ..config import ConfigError
 from ..flutter_margin import FlutterPrediction
@@ -92,10 +98,11 @@ class CampaignNode(RigNode):
         if stops <= 0:
             self.get_logger().warn("the run has no amplitude stops (rig.extra_physics.amplitude_stops_deg = 0): "
                                    "nothing limits the model's motion")
-        self.airspeed = float(self.cfg["run"]["airspeed"])
+        self.tunnel = ConditionsAirspeed(float(self.cfg["run"]["airspeed"]), self.fs)
         self.reports: list[CycleReport] = []
         self.prediction = FlutterPrediction()
         self.started = False
+        self._waiting = False
         self.t0 = None
         self.commands = 0
         self.pub = self.create_publisher(AirspeedCommand, topics.AIRSPEED_COMMAND, topics.RELIABLE)
@@ -109,8 +116,20 @@ class CampaignNode(RigNode):
                                f"{', '.join(s.alarm_classes)}")
 
     def _on_conditions(self, msg: RunConditions) -> None:
-        self.airspeed = float(msg.airspeed)
-        self._conditions_target = float(msg.airspeed_target)
+        self.tunnel.update(msg.airspeed, common.from_time(msg.header.stamp), msg.airspeed_target,
+                           msg.airspeed_rate)
+
+    @property
+    def airspeed(self) -> float:
+        """The tunnel airspeed (m/s) now: the latest RunConditions, followed along a running ramp."""
+        k = round(self.get_clock().now().nanoseconds * self.fs / 1e9)
+        return float(np.ravel(self.tunnel.block(k, 1, 0))[-1])
+
+    def _plant_listens(self) -> bool:
+        """The plant's command subscription is matched (a command sent before would be lost)."""
+        subs = self.get_subscriptions_info_by_topic(topics.AIRSPEED_COMMAND)
+        return (any(i.node_name == "store_plant" for i in subs)
+                and self.pub.get_subscription_count() >= len(subs))
 
     def _on_status(self, msg: LcoStatus) -> None:
         self.reports.append(report_from_status(msg))
@@ -141,6 +160,11 @@ class CampaignNode(RigNode):
             return
         if self.deterministic and self.get_clock().now().nanoseconds == 0 and not self.reports:
             return      # sim time has not started yet
+        if not self.started and not self._plant_listens():
+            if not self._waiting:
+                self._waiting = True
+                self.get_logger().info(f"waiting for store_plant to subscribe to {topics.AIRSPEED_COMMAND}")
+            return
         t = self._now()
         if not self.started:
             self.started = True
