@@ -39,7 +39,7 @@ from store_rig.config import load_run  # noqa: E402
 from store_rig.nodes.common import CONDITIONS_QOS, STATE_FIELDS, from_time, reader_qos, sample_ns  # noqa: E402
 from store_rig.pipeline import simulate_run  # noqa: E402
 from store_rig.ros import topics  # noqa: E402
-from store_rig.ros.lockstep import LockstepParticipant  # noqa: E402
+from store_rig.ros.lockstep import ParticipantGate  # noqa: E402
 
 STREAMS = {topics.GUST: GustState, topics.PLANT_STATE: PlantState,
            **{topics.sensor_topic(c): SensorSamples for c in topics.SENSOR_CHANNELS}}
@@ -64,16 +64,15 @@ class Collector:
                                       CONDITIONS_QOS, raw=True)
         # ready (ack 0) only once this reader has discovered every stream's writer, as the
         # suite's own participants do: before that a best-effort stream would be lost to it
-        self.participant = participant
-        self.lockstep = None
+        self.gate = ParticipantGate(self.node, self.stream_subs) if participant else None
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
     def _cb(self, topic):
         def cb(data):
             self.raw[topic].append(bytes(data))
-            if self.lockstep is not None and topic in STREAMS:
-                self.lockstep.done(min(len(self.raw[t]) for t in STREAMS))
+            if self.gate is not None and self.gate.participant is not None and topic in STREAMS:
+                self.gate.done(min(len(self.raw[t]) for t in STREAMS))
         return cb
 
     def decoded(self, topic):
@@ -88,9 +87,8 @@ class Collector:
                 proc.wait(30)
                 pytest.fail(f"{proc.args} did not finish within {timeout} s")
             self.ex.spin_once(timeout_sec=0.02)
-            if (self.participant and self.lockstep is None
-                    and all(sub.get_publisher_count() > 0 for sub in self.stream_subs)):
-                self.lockstep = LockstepParticipant(self.node)
+            if self.gate is not None:
+                self.gate.ready()
             if tick:
                 tick()
         drain = time.monotonic() + 0.3
@@ -232,6 +230,49 @@ def _check_against_offline(raw, run_path):
             assert all(m.channel == ch for m in msgs)
             assert np.array_equal(np.concatenate([m.samples for m in msgs]), off["sensors"][ch]), ch
     return nb, bs, fs
+
+
+def test_participant_joins_only_when_it_hears_its_inputs(ros_env):
+    """A lockstep participant acknowledges "ready" only once its streams have a publisher and
+    the optional inputs (the run conditions) too, or a timeout after the streams matched; a
+    master that started earlier would lose stream blocks or deliver the conditions late."""
+    from store_rig_msgs.msg import LockstepAck
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        reader, writer = Node("gate_reader", context=ctx), Node("gate_writer", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(reader)
+        ex.add_node(writer)
+        acks = []
+        writer.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, lambda m: acks.append(m.node), topics.ACK_READER)
+        stream = reader.create_subscription(SensorSamples, topics.sensor_topic("rvdt_pitch"), lambda m: None,
+                                            reader_qos(True))
+        cond = reader.create_subscription(RunConditions, topics.CONDITIONS, lambda m: None, CONDITIONS_QOS)
+        gate = ParticipantGate(reader, [stream], [cond], optional_timeout=60.0)
+
+        def spin_until(done, timeout=20.0):
+            end = time.monotonic() + timeout
+            while not done() and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.02)
+            return done()
+
+        assert not spin_until(gate.ready, 1.0)          # nothing to hear yet
+        writer.create_publisher(SensorSamples, topics.sensor_topic("rvdt_pitch"), reader_qos(True))
+        assert spin_until(lambda: stream.get_publisher_count() > 0)
+        assert not spin_until(gate.ready, 1.0)          # the stream, but no conditions yet
+        assert "/gate_reader" not in acks
+        writer.create_publisher(RunConditions, topics.CONDITIONS, CONDITIONS_QOS)
+        assert spin_until(gate.ready)
+        assert spin_until(lambda: "/gate_reader" in acks)
+        # without a conditions publisher (a bag that has none) it joins after the timeout
+        late = ParticipantGate(reader, [stream], [reader.create_subscription(
+            AirspeedCommand, "/gate_test/absent", lambda m: None, 10)], optional_timeout=0.5)
+        t0 = time.monotonic()
+        assert spin_until(late.ready, 10.0) and time.monotonic() - t0 >= 0.5
+    finally:
+        rclpy.try_shutdown(context=ctx)
 
 
 def test_sim_time_lockstep_exact_and_deterministic(run_file, ros_env, tmp_path):

@@ -26,8 +26,9 @@ tunnel is steady (ramp rate 0), so that a step begins when a ramp ends.
 Bad input: a block earlier than the last one is ignored with a warning; a gap in
 ``first_sample`` restarts the cycle tracking after the gap (the detector's envelope history
 stays); non-finite samples are reported as "diverged" (the detector's rule) and skipped.
-In the sim-time mode the node is a lockstep participant: block b is acknowledged after its
-reports are published.
+In the sim-time mode the node is a lockstep participant: it joins once its streams and the
+conditions have matched publishers (:class:`store_rig.ros.lockstep.ParticipantGate`), and
+block b is acknowledged after its reports are published.
 """
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
 from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, excitation_for_config, thresholds_for_config
 from ..pairing import BlockPairer
 from ..ros import topics
-from ..ros.lockstep import LockstepParticipant
+from ..ros.lockstep import ParticipantGate
 from ..sensors import CHANNELS
 from . import common
 from .common import Diagnostics, RigNode
@@ -131,8 +132,8 @@ class LcoDetectorNode(RigNode):
         self.tunnel = ConditionsAirspeed(self.airspeed, self.fs)   # per-sample airspeed, ramps followed
         self.k_next = 0
         self.blocks = 0
-        self.pairs = BlockPairer({self.channel} | ({PLUNGE} if self.use_plunge else set())
-                                 | ({self.excitation} if self.use_probe else set()), self.deterministic)
+        inputs = [self.channel] + ([PLUNGE] if self.use_plunge else []) + ([self.excitation] if self.use_probe else [])
+        self.pairs = BlockPairer(set(inputs), self.deterministic)
         self.published = 0
         self.last = None
         self.gaps = 0
@@ -140,16 +141,13 @@ class LcoDetectorNode(RigNode):
         self.steps = 0
         self.last_error = ""
         self.pub = self.create_publisher(LcoStatus, topics.LCO_STATUS, topics.RELIABLE)
-        self.create_subscription(SensorSamples, topics.sensor_topic(self.channel),
-                                 lambda m: self._on_samples(self.channel, m), self.stream_qos)
-        if self.use_plunge:
-            self.create_subscription(SensorSamples, topics.sensor_topic(PLUNGE),
-                                     lambda m: self._on_samples(PLUNGE, m), self.stream_qos)
-        if self.use_probe:
-            self.create_subscription(SensorSamples, topics.sensor_topic(self.excitation),
-                                     lambda m: self._on_samples(self.excitation, m), self.stream_qos)
-        self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, common.CONDITIONS_QOS)
-        self.lockstep = LockstepParticipant(self)
+        streams = [self.create_subscription(SensorSamples, topics.sensor_topic(c),
+                                            lambda m, c=c: self._on_samples(c, m), self.stream_qos)
+                   for c in inputs]
+        cond = self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, common.CONDITIONS_QOS)
+        # the master starts only when this node hears its streams and the conditions, so that
+        # a ramp's conditions do not arrive after the blocks they govern
+        self.lockstep = ParticipantGate(self, streams, [cond])
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(f"classifying {self.channel}" + (" (flutter margin from "
                                f"{self.channel} + {PLUNGE})" if self.use_plunge else "")
@@ -208,6 +206,9 @@ class LcoDetectorNode(RigNode):
         self.k_next = k0 + x.size
         self.blocks = (self.k_next + self.block_size - 1) // self.block_size
         self.lockstep.done(self.blocks)
+
+    def poll(self) -> float | None:
+        return None if self.lockstep.ready(self.blocks > 0) else 0.05
 
     # -- diagnostics -----------------------------------------------------------------------
     def _status(self):

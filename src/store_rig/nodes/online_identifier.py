@@ -13,7 +13,8 @@ A cycle without sufficient excitation or with missing data gives ``valid = false
 and no values.  ``/diagnostics`` carries the cycle counts, the latest coefficients, the
 data events and the C(k) points of a gust sweep.
 
-In the sim-time mode the node is a lockstep participant: block b is acknowledged after its
+In the sim-time mode the node is a lockstep participant: it joins once its streams and the
+conditions have matched publishers, and block b is acknowledged after its
 samples have been processed and the resulting messages published.  Conditions are applied at
 the sample their stamp names (stamp - stamp of sample 0, times the sample rate).
 """
@@ -29,7 +30,7 @@ from ..ident import IdentOptions, OnlineIdentifier
 from ..ident.excitation import ExcitationLimits
 from ..ident.force_coefficients import CHANNELS
 from ..ros import topics
-from ..ros.lockstep import LockstepParticipant
+from ..ros.lockstep import ParticipantGate
 from . import common
 from .common import Diagnostics, RigNode
 
@@ -91,19 +92,23 @@ class OnlineIdentifierNode(RigNode):
         self.last: dict = {}
         self.last_reason = ""
         self.reports = 0
-        self.lockstep = LockstepParticipant(self)
         # idle (coupled DOF) it still follows the probe stream to acknowledge blocks
         self.channels = CHANNELS[self.coefficient] if self.coefficient else ("gust_probe",)
+        streams = []
         for ch in self.channels:
-            self.create_subscription(SensorSamples, topics.sensor_topic(ch),
-                                     lambda m, c=ch: self._on_samples(c, m), self.stream_qos)
+            streams.append(self.create_subscription(SensorSamples, topics.sensor_topic(ch),
+                                                    lambda m, c=ch: self._on_samples(c, m), self.stream_qos))
             self.blocks_in[ch] = 0
-        self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, topics.LATCHED)
+        cond = self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, topics.LATCHED)
+        self.lockstep = ParticipantGate(self, streams, [cond])   # ready once it hears its inputs
         self.pub = (self.create_publisher(AeroCoefficients, TOPIC_FOR[self.coefficient], topics.RELIABLE)
                     if self.coefficient else None)
         self.diag = Diagnostics(self, self._status)
         what = {"L": "lift (plunge only)", "M": "moment (pitch only)", None: "nothing (coupled DOF mode)"}
         self.get_logger().info(f"identifying {what[self.coefficient]}, channels {', '.join(self.channels) or '-'}")
+
+    def poll(self) -> float | None:
+        return None if self.lockstep.ready(any(self.blocks_in.values())) else 0.05
 
     # -- inputs ----------------------------------------------------------------------------
     def _on_conditions(self, msg: RunConditions) -> None:

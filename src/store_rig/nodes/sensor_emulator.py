@@ -18,7 +18,7 @@ from store_rig_msgs.msg import PlantState, SensorSamples
 
 from ..config import ConfigError
 from ..ros import topics
-from ..ros.lockstep import LockstepParticipant
+from ..ros.lockstep import ParticipantGate
 from ..sensors import CHANNELS, SensorBank
 from . import common
 from .common import Diagnostics, RigNode, StreamPublisher
@@ -46,7 +46,7 @@ class SensorEmulatorNode(RigNode):
         self.blocks = 0
         self.gaps = 0
         self.state_sub = self.create_subscription(PlantState, topics.PLANT_STATE, self._on_state, self.reader_qos, raw=True)
-        self.lockstep = None       # acknowledges once the input stream is connected (poll)
+        self.lockstep = ParticipantGate(self, [self.state_sub])   # ready once it hears the plant
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(f"channels: {', '.join(chosen)}")
 
@@ -69,18 +69,10 @@ class SensorEmulatorNode(RigNode):
             self.pubs[c].publish(common.sensor_cdr(c, ch.unit, y, k0, self.dt, stamp_ns, ch.noise_std, ch.q))
         self.k = k0 + msg["h"].size
         self.blocks += 1
-        self._participate()
         self.lockstep.done(self.blocks)
 
-    def _participate(self) -> bool:
-        """Become a lockstep participant (ack 0: ready) once the input stream has a matched
-        publisher, so the master does not start before this node can hear it."""
-        if self.lockstep is None and (self.state_sub.get_publisher_count() > 0 or self.blocks):
-            self.lockstep = LockstepParticipant(self)
-        return self.lockstep is not None
-
     def poll(self) -> float | None:
-        ready = self._participate()
+        ready = self.lockstep.ready(self.blocks > 0)
         held = [p for p in self.pubs.values() if not p.flush()]
         return 0.05 if held or not ready else None
 

@@ -27,7 +27,7 @@ from store_rig_msgs.msg import AirspeedCommand, GustState, PlantState, RunCondit
 from ..pipeline import rows_to_dict
 from ..plant import X_H, X_PHI, static_equilibrium
 from ..ros import topics
-from ..ros.lockstep import LockstepParticipant
+from ..ros.lockstep import ParticipantGate
 from . import common
 from .common import Diagnostics, RigNode, StreamPublisher
 
@@ -56,7 +56,7 @@ class StorePlantNode(RigNode):
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
         self._publish_conditions(start, np.array([self.air.u]))
-        self.lockstep = None       # acknowledges once the input stream is connected (poll)
+        self.lockstep = ParticipantGate(self, [self.gust_sub])   # ready once it hears the gust
         self.diag = Diagnostics(self, self._status)
         self.get_logger().info(
             f"{self.cfg['run']['name']}: {self.rp.dof_mode}, {self.rp.aero_model} aerodynamics, "
@@ -109,7 +109,6 @@ class StorePlantNode(RigNode):
         self._last_input = (float(g["alpha_g"][-1]), float(g["alpha_g_dot"][-1]))
         self.k = k0 + n
         self.blocks += 1
-        self._participate()
         self.lockstep.done(self.blocks)
 
     def _equilibrium(self, u: float) -> tuple[float, float]:
@@ -137,15 +136,8 @@ class StorePlantNode(RigNode):
             "air_density": float(self.rp.rho), "dof_mode": DOF_CODES[self.rp.dof_mode],
             "aero_model": self.rp.aero_model, "configuration": self.cfg["run"]["name"]}))
 
-    def _participate(self) -> bool:
-        """Become a lockstep participant (ack 0: ready) once the input stream has a matched
-        publisher, so the master does not start before this node can hear it."""
-        if self.lockstep is None and (self.gust_sub.get_publisher_count() > 0 or self.blocks):
-            self.lockstep = LockstepParticipant(self)
-        return self.lockstep is not None
-
     def poll(self) -> float | None:
-        ready = self._participate()
+        ready = self.lockstep.ready(self.blocks > 0)
         return None if self.state_pub.flush() and ready else 0.05
 
     def _status(self):

@@ -38,6 +38,53 @@ class LockstepParticipant:
         self.pub.publish(msg)
 
 
+class ParticipantGate:
+    """Makes ``node`` a lockstep participant (ack 0: ready) only once it can hear its inputs.
+
+    ``required``: subscriptions that must have a matched publisher; ``optional``: ones waited
+    for at most ``optional_timeout`` s (wall) after the required ones matched (a replayed bag
+    may lack the run conditions, say), then the node joins without them and warns.  A master
+    that started before a participant's subscription matched would lose, with a volatile
+    stream, the first blocks, and with a transient-local one (the run conditions) deliver them
+    late, after blocks they govern.  ``ready(started)``: True once joined; ``started`` (blocks
+    already received) joins at once.
+    """
+
+    def __init__(self, node, required, optional=(), optional_timeout: float = 5.0):
+        self.node = node
+        self.required = list(required)
+        self.optional = list(optional)
+        self.timeout = float(optional_timeout)
+        self.participant: LockstepParticipant | None = None
+        self._t_required = None
+
+    def ready(self, started: bool = False) -> bool:
+        if self.participant is not None:
+            return True
+        import time
+
+        if not started:
+            if not all(s.get_publisher_count() > 0 for s in self.required):
+                return False
+            now = time.monotonic()
+            if self._t_required is None:
+                self._t_required = now
+            late = [s.topic_name for s in self.optional if s.get_publisher_count() == 0]
+            if late and now - self._t_required < self.timeout:
+                return False
+            if late:
+                self.node.get_logger().warn(f"lockstep without {', '.join(late)}: no publisher "
+                                            f"{self.timeout:g} s after the streams matched")
+            else:
+                self.node.get_logger().info("lockstep participant: every input has a publisher")
+        self.participant = LockstepParticipant(self.node)
+        return True
+
+    def done(self, blocks_done: int) -> None:
+        self.ready(started=True)
+        self.participant.done(blocks_done)
+
+
 class LockstepMaster:
     """Tracks participants' acknowledgements for the time master."""
 
