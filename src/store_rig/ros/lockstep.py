@@ -9,6 +9,8 @@ transient-local as well, so a master that joins late still hears it).
 """
 from __future__ import annotations
 
+import time
+
 from store_rig_msgs.msg import LockstepAck
 
 from . import topics
@@ -61,8 +63,6 @@ class ParticipantGate:
     def ready(self, started: bool = False) -> bool:
         if self.participant is not None:
             return True
-        import time
-
         if not started:
             if not all(s.get_publisher_count() > 0 for s in self.required):
                 return False
