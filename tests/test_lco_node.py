@@ -167,13 +167,8 @@ def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
     assert states == ["start_hold", "climb", "backoff", "recover", "done"], why
     assert cmds == [(26.0, 0.05), (31.0, 0.05), (20.0, 2.0)]
     assert doc["alarm"]["classification"] in ("growing", "limit_cycle", "diverged")
-    # the alarm's airspeed is the tunnel's when it came (the climb followed from the
-    # conditions), not the speed at which the ramp began
     u_alarm = doc["u_alarm"]
-    t_climb, t_alarm = (e["t"] for e in doc["events"][1:3])
     assert 26.0 < u_alarm < 31.0
-    assert u_alarm == pytest.approx(26.0 + 0.05 * (t_alarm - t_climb), abs=0.05), (u_alarm, t_climb, t_alarm)
-    assert u_alarm == pytest.approx(doc["alarm"]["airspeed"], abs=0.05)
     cond = [m.msg for m in rd.messages(["/store_plant/conditions"], decode=True)]
     assert any(c.airspeed_target == 20.0 and c.airspeed_rate == 2.0 for c in cond)
     assert cond[-1].airspeed == pytest.approx(20.0)
@@ -187,6 +182,12 @@ def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
         k0 = int(m.msg.first_sample)
         for i, v in enumerate(m.msg.airspeed):
             u_at[k0 + i] = v
+    # the alarm's airspeed is the tunnel's when it came (the climb followed from the
+    # conditions), not the speed at which the ramp began; the detector's report is older by
+    # the campaign's reaction time, during which the climb went on at 0.05 m/s^2
+    t_alarm = doc["events"][2]["t"]
+    assert u_alarm == pytest.approx(u_at[round(t_alarm * fs)], abs=0.005), (t_alarm, u_alarm)
+    assert u_alarm - doc["alarm"]["airspeed"] == pytest.approx(0.05 * (t_alarm - doc["alarm"]["t"]), abs=0.005)
     ramped = 0
     for m in a.live_lco:
         k = round((m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec) * fs / 1e9)
