@@ -231,7 +231,7 @@ def markdown(rows, id_rows, cmd, elapsed, calib=(), below=()) -> str:
               "| case | truth | named first | err | ok | conceal | leader vs runner-up (fit + held-out chi^2 drop) |",
               "|---|---|---|---|---|---|---|"]
         for r in id_rows:
-                L.append(f"| {r['case']} | {r['truth_key']} | {r['named_key']} | {fmt_pct(r.get('relative_error'))} | "
+            L.append(f"| {r['case']} | {r['truth_key']} | {r['named_key']} | {fmt_pct(r.get('relative_error'))} | "
                      f"{'yes' if r['correct'] else '**no**'} | {_conceal(r):.2f} | {r.get('margin', '-')} |")
         L += ["", "With a single frequency at nearly constant amplitude an amplitude-dependent term is "
               "close to its describing-function linear equivalent (Coulomb friction ~ extra viscous "

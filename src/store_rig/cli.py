@@ -41,10 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from .ros.host import discovery_on_this_host, stack_dump_on_signal
+    from .ros.host import process_setup
 
-    discovery_on_this_host()
-    stack_dump_on_signal()
+    process_setup()
     parser = build_parser()
     args = parser.parse_args(argv)
     from .config import ConfigError

@@ -317,7 +317,7 @@ def markdown(d) -> str:
               "| term | parameter | limit | unit | Fisher information fit / held-out |", "|---|---|---|---|---|"]
     for l in d.limits:
         info = "-" if l.kind == "reach" else f"{l.info_fit:.3g} / {l.info_held:.3g}"
-        val = f"{l.value:.3g}" + (" (largest measured amplitude: stops farther out do not act)" if l.kind == "reach" else "")
+        val = f"{l.value:.3g}" + (f" (largest measured amplitude: {l.meaning})" if l.kind == "reach" else "")
         lines.append(f"| {l.key} | {l.parameter} | {val} | {l.unit} | {info} |")
     lines += ["", "## Step 5: fit before and after", "",
               "| channel | NRMSE fit before | after | NRMSE held-out before | after | noise floor |", "|---|---|---|---|---|---|"]

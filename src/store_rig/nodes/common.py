@@ -37,7 +37,7 @@ from ..config import ConfigError, load_run
 from ..pipeline import build_rig
 from ..plant import OUTPUT_FIELDS
 from ..ros import topics
-from ..ros.host import discovery_on_this_host, stack_dump_on_signal
+from ..ros.host import process_setup
 from .. import yamlio
 
 EXIT_OK = 0
@@ -488,8 +488,7 @@ def spin(nodes, executor=None) -> int:
 def run_node(cls, name: str, args=None) -> int:
     """``main()`` of a node executable: init (DDS on this host unless set), build (refusing a
     bad config), spin, shut down."""
-    discovery_on_this_host()
-    stack_dump_on_signal()
+    process_setup()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     install_stop_handlers()
     try:

@@ -36,9 +36,14 @@ def stack_dump_on_signal() -> None:
         pass
 
 
-def main_on_this_host(run, args=None) -> int:
-    """Entry point of an executable: discovery on this host, stack dump on request, then
-    ``run(args=args)`` (sys.argv by default)."""
+def process_setup() -> None:
+    """What every executable does first: discovery on this host, stack dump on request."""
     discovery_on_this_host()
     stack_dump_on_signal()
+
+
+def main_on_this_host(run, args=None) -> int:
+    """Entry point of an executable: :func:`process_setup`, then ``run(args=args)``
+    (sys.argv by default)."""
+    process_setup()
     return run(args=args if args is not None else sys.argv)
