@@ -1,4 +1,4 @@
-"""Offered QoS profiles as rosbag2 stores them (metadata version 9).
+"""Offered QoS profiles as rosbag2 stores them (metadata version 9), read in every layout.
 
 A profile is a plain dict::
 
@@ -9,6 +9,12 @@ A profile is a plain dict::
 ``metadata.yaml`` holds the list of a topic's offered profiles as a YAML sequence; the MCAP
 channel's ``offered_qos_profiles`` user-data entry holds the same list as YAML text.
 An infinite duration is ``{sec: 9223372036, nsec: 854775807}`` (RMW_DURATION_INFINITE).
+
+Older layouts are read too (:func:`load` normalises them to the form above): metadata
+versions 4-8 and Humble/Iron MCAP channels store the list as YAML *text* with the policies as
+rmw enum *integers* (``reliability: 1``); Foxy-era recordings wrote "infinite" as the RMW's
+own largest value (``{sec: 2147483647, nsec: 4294967295}`` Fast DDS, ``2**63-1`` ns Cyclone,
+``{sec: 2147483647, nsec: 2147483647}`` Connext), read here as infinite as rosbag2 does.
 
 :func:`from_profile` reads any object with the attributes of ``rclpy.qos.QoSProfile`` (so
 this module itself needs no rclpy); :func:`to_kwargs` turns a profile back into keyword
@@ -27,7 +33,7 @@ INFINITE_NS = INFINITE_SEC * 1_000_000_000 + INFINITE_NSEC
 HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
 RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown", 4: "best_available"}
 DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown", 4: "best_available"}
-LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 4: "unknown", 5: "best_available"}
+LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "manual_by_topic", 4: "unknown", 5: "best_available"}
 
 
 def _duration(value) -> dict:
@@ -77,15 +83,46 @@ def dump(profiles: list[dict]) -> str:
                      default_flow_style=False).strip()
 
 
+#: durations older RMWs reported as "infinite" ({sec, nsec})
+_FOXY_INFINITE = {(2147483647, 4294967295), (2147483647, 2147483647), (9223372036, 854775807)}
+_POLICIES = {"history": HISTORY, "reliability": RELIABILITY, "durability": DURABILITY,
+             "liveliness": LIVELINESS}
+_DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
+
+
 def load(value) -> list[dict]:
-    """A profile list from metadata.yaml (sequence) or MCAP user data (YAML text)."""
+    """A profile list from metadata.yaml (sequence, or YAML text before version 9) or MCAP
+    user data (YAML text), normalised to the version 9 form (policy names, {sec, nsec}).
+
+    Raises ValueError when the value is not a list of mappings.
+    """
     if not value:
         return []
     if isinstance(value, str):
         value = yamlio.safe_load(value) or []
-    if not isinstance(value, list):
-        raise ValueError(f"offered_qos_profiles: expected a list, got {type(value).__name__}")
-    return [dict(p) for p in value]
+    if not isinstance(value, list) or not all(isinstance(p, dict) for p in value):
+        raise ValueError(f"offered_qos_profiles: expected a list of mappings, got {value!r:.80}")
+    return [normalise(p) for p in value]
+
+
+def normalise(profile: dict) -> dict:
+    """One profile with rmw enum integers replaced by their names and old infinite durations
+    by RMW_DURATION_INFINITE; names and other keys are kept as they are."""
+    out = dict(profile)
+    for key, table in _POLICIES.items():
+        v = out.get(key)
+        if isinstance(v, int) and not isinstance(v, bool):
+            out[key] = table.get(v, "unknown")
+        elif isinstance(v, str):
+            out[key] = v.lower()
+    for key in _DURATIONS:
+        d = out.get(key)
+        if isinstance(d, dict):
+            sec, nsec = d.get("sec"), d.get("nsec")
+            if (sec, nsec) in _FOXY_INFINITE or (isinstance(sec, int) and isinstance(nsec, int)
+                                                 and sec * 1_000_000_000 + nsec >= INFINITE_NS):
+                out[key] = {"sec": INFINITE_SEC, "nsec": INFINITE_NSEC}
+    return out
 
 
 def playback_policies(profiles: list[dict]) -> dict:

@@ -1,19 +1,26 @@
-"""Read a bag folder (or a bare ``.mcap``), intact or truncated.
+"""Read a bag (folder, metadata.yaml, or one storage file), intact, split, truncated or damaged.
 
 :class:`BagReader` yields :class:`BagMessage` (topic, type, log_time, publish_time, raw CDR
-bytes and, on request, the decoded message) in log-time order.
+bytes and, on request, the decoded message) in log-time order over every storage file of
+the bag (:mod:`.layout`: a split bag's files are merged; sqlite3 ``.db3`` files through
+:mod:`.db3`).  Per MCAP file (:class:`McapFile`):
 
-- An intact file (footer and summary present) is read through its indexes by the ``mcap``
-  library's seeking reader, chunk CRCs checked.
+- An intact file (footer and summary present) is read through its chunk indexes, chunk
+  CRCs checked.
 - A file without a valid footer/summary (a recorder killed with SIGKILL) is scanned record
   by record from the start: every complete chunk whose CRC matches is used, reading stops at
-  the first incomplete or corrupt record, and ``truncated`` / ``truncated_at`` (byte offset)
-  say so.  Messages are merged across chunks into log-time order exactly (chunks are visited
-  by their start time, as the indexed reader does).
+  the first incomplete record, and ``truncated`` / ``truncated_at`` (byte offset) say so.
+- A chunk whose CRC does not match or whose data does not decompress (a flipped bit) is
+  *damaged*: :meth:`BagReader.messages` raises :class:`BagError` naming the file, the chunk's
+  byte offset and log-time span and what is wrong, unless the caller passes a ``damage`` list
+  (recovery), in which case the chunk is skipped, the chunks after it are read, and a
+  :class:`Damage` (what was lost, per topic, from the chunk's message index) is appended.
 
-Decoding uses ``mcap_ros2`` with the schema text stored in the file (no ROS install needed);
-:func:`store_rig.bag.reader.ros_message_class` gives the rclpy class for a type name when
-the caller wants rclpy objects.
+Messages are merged across chunks (and files) into log-time order exactly: a chunk (file) is
+read only once every message before its first log time has been emitted, so memory stays at
+about one chunk per file being read.  Decoding uses ``mcap_ros2`` with the schema text
+stored in the file (no ROS install needed); :func:`ros_message_class` gives the rclpy class
+for a type name when the caller wants rclpy objects.
 """
 from __future__ import annotations
 
@@ -25,24 +32,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
 
-import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema,
-                          Statistics)
-from mcap.stream_reader import MAGIC_SIZE, breakup_chunk, get_chunk_data_stream
+from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex,
+                          Metadata, Schema, Statistics)
+from mcap.stream_reader import MAGIC_SIZE, CRCValidationError, breakup_chunk, get_chunk_data_stream
 
-from ..errors import UserError
 from . import qos as qosmod
+from .layout import MCAP_MAGIC as MAGIC
+from .layout import BagError, Layout, resolve
 from .writer import RUN_CONFIG_RECORD
-from .. import yamlio
 
-MAGIC = b"\x89MCAP0\r\n"
-
-
-class BagError(UserError):
-    """Not a bag, unreadable file, or a bag whose content is inconsistent."""
+__all__ = ["BagError", "BagMessage", "BagReader", "Damage", "McapFile", "TopicInfo", "resolve"]
 
 
 class BagMessage(NamedTuple):
@@ -59,25 +61,43 @@ class BagMessage(NamedTuple):
 class TopicInfo:
     name: str
     type: str
-    channel_id: int
     schema_text: str = ""
     schema_encoding: str = ""
     message_encoding: str = ""
-    offered_qos_text: str = ""      # the channel's offered_qos_profiles (YAML), parsed on first use
+    offered_qos: list = field(default_factory=list)   # :mod:`.qos` profile dicts (normalised)
     type_hash: str = ""
     count: int = 0
     first_time: int | None = None   # ns; known without a full pass only for a scanned
     last_time: int | None = None    # (truncated) file; bag_info() gives them for every bag
 
+
+@dataclass
+class Damage:
+    """A damaged (skipped) region of one storage file and what it held."""
+
+    file: str
+    offset: int                    # byte offset of the damaged record
+    length: int                    # bytes skipped
+    reason: str
+    start: int | None = None       # log-time span (ns) of the lost messages, when known
+    end: int | None = None
+    lost: dict = field(default_factory=dict)   # topic -> message count (from the message index)
+    exact_span: bool = False       # start/end from the message index (else the chunk header's)
+
     @property
-    def offered_qos(self) -> list:
-        """The publishers' offered QoS profiles (:mod:`store_rig.bag.qos` dicts; [] if unreadable)."""
-        if not hasattr(self, "_offered_qos"):
-            try:
-                self._offered_qos = qosmod.load(self.offered_qos_text) if self.offered_qos_text else []
-            except Exception:
-                self._offered_qos = []
-        return self._offered_qos
+    def lost_count(self) -> int | None:
+        return sum(self.lost.values()) if self.lost else None
+
+    def describe(self) -> str:
+        """One line: where, when, what was lost, why."""
+        span = ("" if self.start is None else
+                f", log time {self.start * 1e-9:.6f}-{self.end * 1e-9:.6f} s")
+        if self.lost:
+            what = f"{self.lost_count} messages (" + ", ".join(
+                f"{t} {n}" for t, n in sorted(self.lost.items())) + ")"
+        else:
+            what = "messages not countable (no readable message index)"
+        return f"{Path(self.file).name} chunk at byte {self.offset}{span}: {what}: {self.reason}"
 
 
 @dataclass
@@ -90,12 +110,13 @@ class _ChunkRef:
 
 @dataclass
 class ScanResult:
-    """What a linear pass over the file found."""
+    """What a linear pass over one storage file found."""
 
     file_size: int = 0
     header_profile: str = ""
     header_library: str = ""
     chunks: list = field(default_factory=list)          # _ChunkRef, complete and CRC-valid
+    damaged: list = field(default_factory=list)         # Damage, skipped chunks
     loose_messages: list = field(default_factory=list)  # Message records outside chunks
     schemas: dict = field(default_factory=dict)
     channels: dict = field(default_factory=dict)
@@ -115,50 +136,12 @@ class ScanResult:
         return sum(self.counts.values())
 
 
-def resolve(path) -> tuple[Path, Path | None, dict | None]:
-    """(mcap file, bag folder or None, metadata.yaml content or None) for a path.
-
-    Raises :class:`BagError` with a message naming the path when it is missing, is not a
-    bag folder, or its metadata.yaml is unreadable.
-    """
-    p = Path(path)
-    if not p.exists():
-        raise BagError(f"{p}: no such file or folder")
-    if p.is_file():
-        if p.name == "metadata.yaml":
-            return resolve(p.parent)
-        return p, None, None
-    meta = None
-    meta_path = p / "metadata.yaml"
-    if meta_path.is_file():
-        try:
-            doc = yamlio.safe_load(meta_path.read_text(encoding="utf-8"))
-        except yaml.YAMLError as exc:
-            raise BagError(f"{meta_path}: not valid YAML ({exc.__class__.__name__})") from None
-        if not isinstance(doc, dict) or "rosbag2_bagfile_information" not in doc:
-            raise BagError(f"{meta_path}: no rosbag2_bagfile_information mapping")
-        meta = doc["rosbag2_bagfile_information"]
-        if meta.get("storage_identifier") != "mcap":
-            raise BagError(f"{meta_path}: storage_identifier {meta.get('storage_identifier')!r} "
-                           "is not 'mcap' (only MCAP bags are supported)")
-        files = meta.get("relative_file_paths") or []
-        if len(files) > 1:
-            raise BagError(f"{p}: split bags ({len(files)} files) are not supported")
-        if files:
-            f = p / Path(files[0]).name
-            if f.is_file():
-                return f, p, meta
-            raise BagError(f"{p}: metadata.yaml names {files[0]}, which does not exist")
-    mcaps = sorted(p.glob("*.mcap"))
-    if len(mcaps) == 1:
-        return mcaps[0], p, meta
-    if not mcaps:
-        raise BagError(f"{p}: not a bag (no metadata.yaml naming an .mcap file, no .mcap file)")
-    raise BagError(f"{p}: {len(mcaps)} .mcap files and no metadata.yaml to choose one")
-
-
 _RECORD_HEAD = struct.Struct("<BQ")       # opcode, record length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")    # channel id, sequence, log time, publish time
+
+
+class ChunkDamaged(Exception):
+    """A chunk record that cannot be used (internal: turned into :class:`Damage`)."""
 
 
 def chunk_messages(chunk: Chunk, channel_ids=None) -> list:
@@ -167,10 +150,13 @@ def chunk_messages(chunk: Chunk, channel_ids=None) -> list:
     The chunk is decompressed and its CRC checked by the mcap library
     (``get_chunk_data_stream``); the records are then split with two ``struct`` reads each
     (MCAP spec: record = opcode u8, length u64, body; Message body = channel_id u16,
-    sequence u32, log_time u64, publish_time u64, data), the same records as
-    ``mcap.stream_reader.breakup_chunk`` without a Python call per field.
+    sequence u32, log_time u64, publish_time u64, data).  Raises :class:`ChunkDamaged`
+    saying what is wrong when the CRC does not match or the data does not decompress/split.
     """
-    stream, n = get_chunk_data_stream(chunk, validate_crc=True)
+    try:
+        stream, n = get_chunk_data_stream(chunk, validate_crc=True)
+    except Exception as exc:
+        raise _damaged(exc, chunk) from None
     buf = memoryview(stream.read(n))
     out = []
     pos = 0
@@ -179,7 +165,7 @@ def chunk_messages(chunk: Chunk, channel_ids=None) -> list:
         opcode, length = head.unpack_from(buf, pos)
         pos += head.size
         if pos + length > n:
-            raise BagError(f"chunk record of {length} bytes runs past the end of its chunk")
+            raise ChunkDamaged(f"a record of {length} bytes runs past the end of the chunk")
         if opcode == Opcode.MESSAGE:
             cid, seq, log_time, pub_time = mhead.unpack_from(buf, pos)
             if channel_ids is None or cid in channel_ids:
@@ -189,112 +175,163 @@ def chunk_messages(chunk: Chunk, channel_ids=None) -> list:
     return out
 
 
+def _damaged(exc: Exception, chunk: Chunk) -> ChunkDamaged:
+    """What is wrong with a chunk that failed to decompress or to match its CRC."""
+    if isinstance(exc, CRCValidationError):
+        return ChunkDamaged(f"CRC mismatch (stored {exc.expected:#010x}, computed {exc.actual:#010x})")
+    return ChunkDamaged(f"its {chunk.compression or 'uncompressed'} data does not decompress "
+                        f"({exc.__class__.__name__}: {exc})")
+
+
+_READERS = {Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read, Opcode.METADATA: Metadata.read,
+            Opcode.HEADER: Header.read, Opcode.DATA_END: DataEnd.read, Opcode.FOOTER: Footer.read,
+            Opcode.STATISTICS: Statistics.read, Opcode.MESSAGE_INDEX: MessageIndex.read}
+
+
 def _read_record_body(opcode: int, length: int, body: bytes):
     stream = ReadDataStream(io.BytesIO(body))
-    if opcode == Opcode.CHUNK:
-        return Chunk.read(stream)
-    if opcode == Opcode.SCHEMA:
-        return Schema.read(stream)
-    if opcode == Opcode.CHANNEL:
-        return Channel.read(stream)
     if opcode == Opcode.MESSAGE:
         return Message.read(stream, length)
-    if opcode == Opcode.METADATA:
-        return Metadata.read(stream)
-    if opcode == Opcode.HEADER:
-        return Header.read(stream)
-    if opcode == Opcode.DATA_END:
-        return DataEnd.read(stream)
-    if opcode == Opcode.FOOTER:
-        return Footer.read(stream)
-    if opcode == Opcode.STATISTICS:
-        return Statistics.read(stream)
-    return None
+    reader = _READERS.get(opcode)
+    return reader(stream) if reader else None
+
+
+def _chunk_records(records: list, res: ScanResult) -> int:
+    """Count the messages of a valid chunk's records into ``res`` (schemas/channels too)."""
+    n = 0
+    for r in records:
+        if isinstance(r, Message):
+            n += 1
+            _count(res, r)
+        elif isinstance(r, Schema):
+            res.schemas[r.id] = r
+        elif isinstance(r, Channel):
+            res.channels[r.id] = r
+    return n
+
+
+def _index_into(damage: Damage, index: MessageIndex, channels: dict | None) -> None:
+    """Add a message index's entries (the messages of a damaged chunk) to ``damage``, per
+    topic (per channel id when ``channels`` is None: :func:`_name_losses` names them)."""
+    if not index.records:
+        return
+    if channels is None:
+        topic = index.channel_id
+    else:
+        ch = channels.get(index.channel_id)
+        topic = ch.topic if ch else f"channel {index.channel_id}"
+    damage.lost[topic] = damage.lost.get(topic, 0) + len(index.records)
+    times = [t for t, _ in index.records]
+    exact = damage.exact_span
+    damage.start = min(times) if not exact else min(damage.start, min(times))
+    damage.end = max(times) if not exact else max(damage.end, max(times))
+    damage.exact_span = True
 
 
 def scan(mcap_path, progress=None) -> ScanResult:
     """One linear pass: every record, chunk CRCs checked, counts and time spans per channel.
 
-    ``progress``, if given, is called with the number of bytes consumed so far.
-    Never raises on a damaged file: the result says where and why reading stopped.
+    ``progress``, if given, is called with the number of bytes consumed so far.  A chunk
+    that fails its CRC check or does not decompress is recorded in ``damaged`` (with what its
+    message index says it held) and skipped; reading stops at the first incomplete record.
+    Never raises on a damaged file: the result says where and why.
     """
     res = ScanResult(file_size=os.path.getsize(mcap_path))
     with open(mcap_path, "rb") as f:
         if f.read(MAGIC_SIZE) != MAGIC:
             raise BagError(f"{mcap_path}: not an MCAP file (bad magic bytes)")
-        pos = MAGIC_SIZE
-        res.valid_end = pos
+        pos = res.valid_end = MAGIC_SIZE
         in_summary = False
+        damaged: Damage | None = None     # the damaged chunk whose message indexes follow
         while True:
             head = f.read(9)
-            if len(head) == 0:
-                res.truncated_at, res.problem = pos, "file ends without footer"
-                break
             if len(head) < 9:
-                res.truncated_at, res.problem = pos, "incomplete record header"
-                break
-            opcode, length = struct.unpack("<BQ", head)
-            present = res.file_size - pos - 9
-            if length > present:
                 res.truncated_at = pos
-                res.problem = (f"incomplete {_opname(opcode)} record "
-                               f"({max(present, 0)} of {length} bytes present)")
+                res.problem = "file ends without footer" if not head else "incomplete record header"
                 break
-            body = f.read(length)
+            opcode, length = _RECORD_HEAD.unpack(head)
+            body = f.read(length) if length <= res.file_size - pos - 9 else b""
             if len(body) < length:
                 res.truncated_at = pos
                 res.problem = (f"incomplete {_opname(opcode)} record "
-                               f"({len(body)} of {length} bytes present)")
+                               f"({max(res.file_size - pos - 9, 0)} of {length} bytes present)")
                 break
-            try:
-                rec = _read_record_body(opcode, length, body)
-            except Exception as exc:  # malformed record body
-                res.truncated_at, res.problem = pos, f"malformed {_opname(opcode)} record: {exc}"
-                break
-            if isinstance(rec, Chunk):
+            if opcode == Opcode.CHUNK:
+                damaged = _scan_chunk(res, str(mcap_path), pos, length, body)
+            else:
                 try:
-                    records = breakup_chunk(rec, validate_crc=True)
-                except Exception as exc:
-                    res.truncated_at, res.problem = pos, f"corrupt chunk: {exc}"
+                    rec = _read_record_body(opcode, length, body)
+                except Exception as exc:  # malformed record body
+                    res.truncated_at, res.problem = pos, f"malformed {_opname(opcode)} record: {exc}"
                     break
-                n = 0
-                for r in records:
-                    if isinstance(r, Message):
-                        n += 1
-                        _count(res, r)
-                    elif isinstance(r, Schema):
-                        res.schemas[r.id] = r
-                    elif isinstance(r, Channel):
-                        res.channels[r.id] = r
-                res.chunks.append(_ChunkRef(pos, rec.message_start_time, rec.message_end_time, n))
-            elif isinstance(rec, Message) and not in_summary:
-                res.loose_messages.append(rec)
-                _count(res, rec)
-            elif isinstance(rec, Schema):
-                res.schemas.setdefault(rec.id, rec)
-            elif isinstance(rec, Channel):
-                res.channels.setdefault(rec.id, rec)
-            elif isinstance(rec, Metadata):
-                res.metadata[rec.name] = dict(rec.metadata)
-            elif isinstance(rec, Header):
-                res.header_profile, res.header_library = rec.profile, rec.library
-            elif isinstance(rec, DataEnd):
-                res.data_end = True
-                in_summary = True
-            elif isinstance(rec, Statistics):
-                res.statistics = rec
+                if isinstance(rec, MessageIndex):
+                    if damaged is not None:
+                        _index_into(damaged, rec, None)
+                else:
+                    damaged = None
+                    in_summary = _scan_record(res, rec, in_summary)
             pos += 9 + length
             res.valid_end = pos
             if progress is not None:
                 progress(pos)
-            if isinstance(rec, Footer):
-                tail = f.read(MAGIC_SIZE)
-                if tail != MAGIC:
+            if opcode == Opcode.FOOTER:
+                if f.read(MAGIC_SIZE) != MAGIC:
                     res.truncated_at, res.problem = pos, "footer not followed by closing magic"
                 else:
                     res.footer = True
                 break
+    _name_losses(res)
     return res
+
+
+def _name_losses(res: ScanResult) -> None:
+    """Channel ids of the damaged chunks' losses -> topic names (channels seen anywhere)."""
+    for d in res.damaged:
+        d.lost = {(res.channels[k].topic if k in res.channels else f"channel {k}") if isinstance(k, int)
+                  else k: n for k, n in d.lost.items()}
+
+
+def _scan_chunk(res: ScanResult, path: str, pos: int, length: int, body: bytes) -> Damage | None:
+    """Count a chunk into ``res``; a damaged one is recorded and returned (else None)."""
+    rec = None
+    try:
+        rec = Chunk.read(ReadDataStream(io.BytesIO(body)))
+    except Exception as exc:
+        reason = f"malformed chunk header ({exc.__class__.__name__}: {exc})"
+    else:
+        try:
+            records = breakup_chunk(rec, validate_crc=True)
+        except Exception as exc:      # CRC, decompression, record framing
+            reason = str(_damaged(exc, rec))
+        else:
+            n = _chunk_records(records, res)
+            res.chunks.append(_ChunkRef(pos, rec.message_start_time, rec.message_end_time, n))
+            return None
+    d = Damage(path, pos, 9 + length, reason,
+               rec.message_start_time if rec else None, rec.message_end_time if rec else None)
+    res.damaged.append(d)
+    return d
+
+
+def _scan_record(res: ScanResult, rec, in_summary: bool) -> bool:
+    """Fold one non-chunk record into ``res``; returns whether the summary section began."""
+    if isinstance(rec, Message) and not in_summary:
+        res.loose_messages.append(rec)
+        _count(res, rec)
+    elif isinstance(rec, Schema):
+        res.schemas.setdefault(rec.id, rec)
+    elif isinstance(rec, Channel):
+        res.channels.setdefault(rec.id, rec)
+    elif isinstance(rec, Metadata):
+        res.metadata[rec.name] = dict(rec.metadata)
+    elif isinstance(rec, Header):
+        res.header_profile, res.header_library = rec.profile, rec.library
+    elif isinstance(rec, DataEnd):
+        res.data_end = True
+        return True
+    elif isinstance(rec, Statistics):
+        res.statistics = rec
+    return in_summary
 
 
 def _ends_with_magic(path, size: int) -> bool:
@@ -322,120 +359,123 @@ def _opname(opcode: int) -> str:
         return f"opcode-{opcode:#x}"
 
 
-class BagReader:
-    """Messages and facts of one bag.
+def damage_hint(bag: str) -> str:
+    """What to run about a damaged or truncated bag (appended to error messages)."""
+    return f"`store-rig info {bag}` lists the damage; `store-rig info {bag} --recover NEW_BAG` keeps every intact chunk"
+
+
+class McapFile:
+    """One MCAP storage file of a bag: its facts and its messages.
 
     Parameters
     ----------
-    path : bag folder, its metadata.yaml, or an .mcap file.
+    path : the .mcap file.
+    bag : the bag as the user named it (for messages).
+    decompress : undo rosbag2 per-message zstd compression (``compression_mode: message``).
     """
 
-    def __init__(self, path):
-        self.mcap_path, self.folder, self.metadata = resolve(path)
-        self.file_size = os.path.getsize(self.mcap_path)
-        with open(self.mcap_path, "rb") as f:
+    storage = "mcap"
+
+    def __init__(self, path, bag: str = "", decompress: bool = False):
+        self.path = Path(path)
+        self.bag = bag or str(path)
+        self.decompress = decompress
+        self.size = os.path.getsize(self.path)
+        with open(self.path, "rb") as f:
             if f.read(MAGIC_SIZE) != MAGIC:
-                raise BagError(f"{self.mcap_path}: not an MCAP file (bad magic bytes)")
-        self._summary = None
+                raise BagError(f"{self.path}: not an MCAP file (bad magic bytes)")
+        self.summary = None
         self._scan: ScanResult | None = None
-        if _ends_with_magic(self.mcap_path, self.file_size):
+        if _ends_with_magic(self.path, self.size):
             try:
-                with open(self.mcap_path, "rb") as f:
-                    self._summary = SeekingReader(f).get_summary()
+                with open(self.path, "rb") as f:
+                    self.summary = SeekingReader(f).get_summary()
             except Exception:  # any parse failure of the tail means "no usable index"
-                self._summary = None
-        if self._summary is not None and not self._summary.chunk_indexes:
-            stats = self._summary.statistics
+                self.summary = None
+        if self.summary is not None and not self.summary.chunk_indexes:
+            stats = self.summary.statistics
             if stats is None or stats.message_count:
-                self._summary = None    # messages but no chunk index: not the layout we use
-        if self._summary is None:
-            self._scan = scan(self.mcap_path)
+                self.summary = None    # messages but no chunk index: read by scanning
+        if self.summary is None:
+            self._scan = scan(self.path)
         self._decoders: dict = {}
-        self._topics: dict | None = None
 
     # ----------------------------------------------------------------- facts
     @property
     def indexed(self) -> bool:
         """The file has a footer and summary (chunk indexes, statistics)."""
-        return self._summary is not None
+        return self.summary is not None
 
     @property
     def truncated(self) -> bool:
-        return self._summary is None
+        return self.summary is None and self._scan.truncated_at is not None
 
     @property
     def truncated_at(self) -> int | None:
-        return None if self._summary is not None else self._scan.truncated_at
+        return None if self.summary is not None else self._scan.truncated_at
 
     @property
     def problem(self) -> str:
-        return "" if self._summary is not None else self._scan.problem
+        return "" if self.summary is not None else self._scan.problem
+
+    @property
+    def start(self) -> int | None:
+        """Log time (ns) of the file's first message (None: no messages)."""
+        if self.summary is not None:
+            stats = self.summary.statistics
+            if stats is not None and stats.message_count:
+                return stats.message_start_time
+            return min((ci.message_start_time for ci in self.summary.chunk_indexes), default=None)
+        return min(self._scan.first.values(), default=None)
 
     def scan(self, progress=None) -> ScanResult:
         """Full linear pass (CRC check of every chunk); cached."""
         if self._scan is None:
-            self._scan = scan(self.mcap_path, progress)
+            self._scan = scan(self.path, progress)
         return self._scan
 
-    def _schemas_channels(self):
-        if self._summary is not None:
-            return self._summary.schemas, self._summary.channels
+    def schemas_channels(self):
+        if self.summary is not None:
+            return self.summary.schemas, self.summary.channels
         return self._scan.schemas, self._scan.channels
 
-    @property
-    def topics(self) -> dict[str, TopicInfo]:
-        """Topic name -> TopicInfo (counts from the summary, or from the scan if truncated)."""
-        if self._topics is None:
-            self._topics = self._make_topics()
-        return self._topics
-
-    def _make_topics(self) -> dict[str, TopicInfo]:
-        schemas, channels = self._schemas_channels()
-        if self._summary is not None:
-            counts = dict(self._summary.statistics.channel_message_counts) if self._summary.statistics else {}
+    def topic_infos(self) -> list[TopicInfo]:
+        """The file's topics (counts from the summary, or from the scan if not indexed)."""
+        schemas, channels = self.schemas_channels()
+        if self.summary is not None:
+            stats = self.summary.statistics
+            counts = dict(stats.channel_message_counts) if stats else {}
             first = last = {}
         else:
             counts, first, last = self._scan.counts, self._scan.first, self._scan.last
-        out: dict[str, TopicInfo] = {}
+        out = []
         for cid, ch in sorted(channels.items()):
             schema = schemas.get(ch.schema_id)
-            out[ch.topic] = TopicInfo(
-                name=ch.topic, type=schema.name if schema else "", channel_id=cid,
+            try:
+                offered = qosmod.load(ch.metadata.get("offered_qos_profiles", ""))
+            except Exception:          # unreadable user data: the metadata.yaml's are used
+                offered = []
+            out.append(TopicInfo(
+                name=ch.topic, type=schema.name if schema else "",
                 schema_text=schema.data.decode("utf-8", "replace") if schema else "",
                 schema_encoding=schema.encoding if schema else "",
-                message_encoding=ch.message_encoding,
-                offered_qos_text=ch.metadata.get("offered_qos_profiles", ""),
+                message_encoding=ch.message_encoding, offered_qos=offered,
                 type_hash=ch.metadata.get("topic_type_hash", ""),
-                count=counts.get(cid, 0), first_time=first.get(cid), last_time=last.get(cid))
+                count=counts.get(cid, 0), first_time=first.get(cid), last_time=last.get(cid)))
         return out
 
-    @property
-    def message_count(self) -> int:
-        return sum(t.count for t in self.topics.values())
-
-    @property
-    def run_config(self) -> str | None:
-        """YAML text of the run configuration stored with the bag, if any."""
-        for name, data in self._metadata_records().items():
-            if name == RUN_CONFIG_RECORD:
-                return data.get("yaml")
-        return None
-
-    def _metadata_records(self) -> dict:
-        if self._summary is None:
+    def metadata_records(self) -> dict:
+        """Metadata records, name -> dict."""
+        if self.summary is None:
             return self._scan.metadata
         out = {}
-        with open(self.mcap_path, "rb") as f:
-            for m in SeekingReader(f).iter_metadata():
-                out[m.name] = dict(m.metadata)
+        try:
+            with open(self.path, "rb") as f:
+                for m in SeekingReader(f).iter_metadata():
+                    out[m.name] = dict(m.metadata)
+        except Exception:    # a damaged metadata record: as if absent (info's scan names it)
+            pass
         return out
-
-    @property
-    def header(self) -> tuple[str, str]:
-        """(profile, library) of the MCAP header."""
-        with open(self.mcap_path, "rb") as f:
-            h = SeekingReader(f).get_header()
-        return h.profile, h.library
 
     # -------------------------------------------------------------- messages
     def _decoder(self, schema: Schema | None, channel: Channel):
@@ -443,39 +483,51 @@ class BagReader:
         if key not in self._decoders:
             from mcap_ros2.decoder import DecoderFactory
 
-            if schema is None:
-                raise BagError(f"topic {channel.topic}: no schema, cannot decode")
-            self._decoders[key] = DecoderFactory().decoder_for(channel.message_encoding, schema)
+            if schema is None or not schema.data:
+                raise BagError(f"{self.path}: topic {channel.topic}: no message definition in the "
+                               "bag, cannot decode")
+            decoder = DecoderFactory().decoder_for(channel.message_encoding, schema)
+            if decoder is None:
+                raise BagError(f"{self.path}: topic {channel.topic}: cannot decode "
+                               f"{channel.message_encoding!r} with a {schema.encoding!r} schema")
+            self._decoders[key] = decoder
         return self._decoders[key]
 
-    def messages(self, topics: Iterable[str] | None = None, decode: bool = False) -> Iterator[BagMessage]:
-        """Messages in log-time order (ties: file order), optionally only some topics."""
-        wanted = set(topics) if topics is not None else None
-        if self._summary is not None:
-            yield from self._indexed_messages(wanted, decode)
+    def messages(self, wanted: set | None, decode: bool, damage: list | None) -> Iterator[BagMessage]:
+        """Messages in log-time order (ties: file order) of the topics ``wanted`` (None: all).
+
+        A damaged chunk raises :class:`BagError`, or, with a ``damage`` list, is skipped and
+        recorded there.
+        """
+        if self.summary is not None:
+            refs = [(ci.message_start_time, ci.chunk_start_offset, ci)
+                    for ci in self.summary.chunk_indexes]
+            loose = []
         else:
-            yield from self._scanned_messages(wanted, decode)
+            res = self._scan
+            if res.damaged:
+                if damage is None:
+                    raise self._error(res.damaged[0])
+                damage.extend(res.damaged)
+            refs = [(c.start, c.offset, None) for c in res.chunks]
+            loose = res.loose_messages
+        schemas, channels = self.schemas_channels()
+        for m in self._merged(refs, loose, channels, wanted, damage):
+            ch = channels[m.channel_id]
+            yield self._make(schemas.get(ch.schema_id), ch, m, decode)
 
     def _make(self, schema, channel, m: Message, decode: bool) -> BagMessage:
         data = bytes(m.data)
+        if self.decompress:
+            data = _zstd_message(data, self.path, channel.topic, m.log_time)
         msg = self._decoder(schema, channel)(data) if decode else None
         return BagMessage(channel.topic, schema.name if schema else "", m.log_time,
                           m.publish_time, m.sequence, data, msg)
 
-    def _indexed_messages(self, wanted, decode):
-        schemas, channels = self._schemas_channels()
-        refs = [(ci.message_start_time, ci.chunk_start_offset) for ci in self._summary.chunk_indexes]
-        yield from self._merged(refs, [], schemas, channels, wanted, decode)
-
-    def _scanned_messages(self, wanted, decode):
-        res = self._scan
-        refs = [(c.start, c.offset) for c in res.chunks]
-        yield from self._merged(refs, res.loose_messages, res.schemas, res.channels, wanted, decode)
-
-    def _merged(self, refs, loose, schemas, channels, wanted, decode):
-        """Messages of the chunks at ``refs`` ((first log time, file offset)) and of ``loose``,
-        merged into log-time order (ties: file order); a chunk is read only once every message
-        before its first log time has been emitted, so memory stays at about one chunk."""
+    def _merged(self, refs, loose, channels, wanted, damage):
+        """Message records of the chunks at ``refs`` ((first log time, offset, chunk index))
+        and of ``loose``, merged into log-time order (ties: file order); a chunk is read only
+        once every message before its first log time has been emitted."""
         ids = None if wanted is None else {cid for cid, ch in channels.items() if ch.topic in wanted}
         heap: list = []
         order = 0
@@ -489,21 +541,198 @@ class BagReader:
 
         for m in loose:
             push(m)
-        with open(self.mcap_path, "rb") as f:
-            for start, offset in sorted(refs):
+        with open(self.path, "rb") as f:
+            for start, offset, index in sorted(refs, key=lambda r: (r[0], r[1])):
                 while heap and heap[0][0] < start:
-                    yield self._emit(heapq.heappop(heap)[2], schemas, channels, decode)
-                f.seek(offset)
-                opcode, length = _RECORD_HEAD.unpack(f.read(_RECORD_HEAD.size))
-                chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(length))))
-                for m in chunk_messages(chunk, ids):
+                    yield heapq.heappop(heap)[2]
+                try:
+                    msgs = self._read_chunk(f, offset, ids)
+                except ChunkDamaged as exc:
+                    d = self._damage(f, offset, index, str(exc))
+                    if damage is None:
+                        raise self._error(d) from None
+                    damage.append(d)
+                    continue
+                for m in msgs:
                     push(m)
         while heap:
-            yield self._emit(heapq.heappop(heap)[2], schemas, channels, decode)
+            yield heapq.heappop(heap)[2]
 
-    def _emit(self, m: Message, schemas, channels, decode) -> BagMessage:
-        ch = channels[m.channel_id]
-        return self._make(schemas.get(ch.schema_id), ch, m, decode)
+    def _read_chunk(self, f, offset: int, ids) -> list:
+        f.seek(offset)
+        head = f.read(_RECORD_HEAD.size)
+        if len(head) < _RECORD_HEAD.size:
+            raise ChunkDamaged("the chunk index points past the end of the file")
+        opcode, length = _RECORD_HEAD.unpack(head)
+        if opcode != Opcode.CHUNK or length > self.size - offset - 9:
+            raise ChunkDamaged(f"no chunk record at the offset its index gives ({_opname(opcode)}, "
+                               f"{length} bytes)")
+        try:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(f.read(length))))
+        except Exception as exc:
+            raise ChunkDamaged(f"malformed chunk header ({exc.__class__.__name__}: {exc})") from None
+        return chunk_messages(chunk, ids)
+
+    def _damage(self, f, offset: int, index, reason: str) -> Damage:
+        """The Damage of an indexed chunk: lost messages per topic from its message indexes."""
+        d = Damage(str(self.path), offset, index.chunk_length if index else 0, reason,
+                   index.message_start_time if index else None, index.message_end_time if index else None)
+        _, channels = self.schemas_channels()
+        for _cid, pos in sorted((index.message_index_offsets if index else {}).items()):
+            try:
+                f.seek(pos)
+                opcode, length = _RECORD_HEAD.unpack(f.read(_RECORD_HEAD.size))
+                if opcode == Opcode.MESSAGE_INDEX and length < self.size:
+                    _index_into(d, MessageIndex.read(ReadDataStream(io.BytesIO(f.read(length)))), channels)
+            except Exception:        # an unreadable index: that channel's loss is not counted
+                continue
+        return d
+
+    def _error(self, d: Damage) -> BagError:
+        return BagError(f"{self.bag}: damaged: {d.describe()}; {damage_hint(self.bag)}")
+
+
+def _zstd_message(data: bytes, path, topic: str, log_time: int) -> bytes:
+    """A message's CDR from rosbag2 per-message zstd compression."""
+    import zstandard
+
+    try:
+        return zstandard.ZstdDecompressor().decompressobj().decompress(data)
+    except zstandard.ZstdError as exc:
+        raise BagError(f"{path}: {topic} message at log time {log_time * 1e-9:.6f} s does not "
+                       f"decompress (compression_mode message, zstd: {exc})") from None
+
+
+def open_file(path: Path, layout: Layout, bag: str):
+    """The storage reader of one file of ``layout`` (:class:`McapFile` or db3.Db3File)."""
+    decompress = layout.compression_mode == "message"
+    if layout.storage == "sqlite3":
+        from .db3 import Db3File
+
+        return Db3File(path, bag, layout.topics, decompress)
+    return McapFile(path, bag, decompress)
+
+
+class BagReader:
+    """Messages and facts of one bag (every storage file of it).
+
+    Parameters
+    ----------
+    path : bag folder, its metadata.yaml, or one storage file (.mcap, .db3).
+    """
+
+    def __init__(self, path):
+        self.layout = resolve(path)
+        self.folder, self.metadata = self.layout.folder, self.layout.metadata
+        self.bag = str(path)
+        self.files = [open_file(p, self.layout, self.bag) for p in self.layout.files]
+        self.mcap_path = self.files[0].path     # first storage file (named in messages)
+        self.file_size = sum(f.size for f in self.files)
+        self._topics: dict | None = None
+
+    # ----------------------------------------------------------------- facts
+    @property
+    def indexed(self) -> bool:
+        """Every storage file is closed and indexed."""
+        return all(f.indexed for f in self.files)
+
+    @property
+    def truncated(self) -> bool:
+        return not self.indexed
+
+    @property
+    def truncated_at(self) -> int | None:
+        """Byte offset where reading stopped in the first file that is not closed."""
+        return next((f.truncated_at for f in self.files if not f.indexed), None)
+
+    @property
+    def problem(self) -> str:
+        probs = [(f.path.name, f.problem) for f in self.files if f.problem]
+        if len(self.files) == 1:
+            return probs[0][1] if probs else ""
+        return "; ".join(f"{name}: {p}" for name, p in probs)
+
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        """Topic name -> TopicInfo over every file; types and QoS the files do not give come
+        from metadata.yaml."""
+        if self._topics is None:
+            self._topics = self._make_topics()
+        return self._topics
+
+    def _make_topics(self) -> dict[str, TopicInfo]:
+        out: dict[str, TopicInfo] = {}
+        for f in self.files:
+            for ti in f.topic_infos():
+                have = out.get(ti.name)
+                if have is None:
+                    out[ti.name] = ti
+                    continue
+                have.count += ti.count
+                have.type = have.type or ti.type
+                have.schema_text = have.schema_text or ti.schema_text
+                have.offered_qos = qosmod.dedupe(have.offered_qos + ti.offered_qos)
+                have.first_time = _opt(min, have.first_time, ti.first_time)
+                have.last_time = _opt(max, have.last_time, ti.last_time)
+        for name, mt in self.layout.topics.items():
+            ti = out.setdefault(name, TopicInfo(name, mt.type, message_encoding=mt.serialization_format))
+            ti.type = ti.type or mt.type
+            ti.offered_qos = ti.offered_qos or mt.offered_qos
+            ti.type_hash = ti.type_hash or mt.type_hash
+        return out
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics.values())
+
+    @property
+    def run_config(self) -> str | None:
+        """YAML text of the run configuration stored with the bag, if any."""
+        for f in self.files:
+            data = f.metadata_records().get(RUN_CONFIG_RECORD)
+            if data is not None:
+                return data.get("yaml")
+        return None
+
+    def metadata_records(self) -> dict:
+        """Metadata records of every file, name -> dict (the first file's win)."""
+        out: dict = {}
+        for f in reversed(self.files):
+            out.update(f.metadata_records())
+        return out
+
+    # -------------------------------------------------------------- messages
+    def messages(self, topics: Iterable[str] | None = None, decode: bool = False,
+                 damage: list | None = None) -> Iterator[BagMessage]:
+        """Messages in log-time order (ties: file order, then earlier file), optionally only
+        some topics.  A damaged chunk raises :class:`BagError`; with a ``damage`` list it is
+        skipped and a :class:`Damage` appended (recovery)."""
+        wanted = set(topics) if topics is not None else None
+        if len(self.files) == 1:
+            yield from self.files[0].messages(wanted, decode, damage)
+            return
+        pending = sorted(((f.start, i, f) for i, f in enumerate(self.files) if f.start is not None),
+                         key=lambda x: (x[0], x[1]))
+        heap: list = []
+
+        def advance(i, it):
+            m = next(it, None)
+            if m is not None:
+                heapq.heappush(heap, (m.log_time, i, m, it))
+
+        while pending or heap:
+            while pending and (not heap or pending[0][0] <= heap[0][0]):
+                _, i, f = pending.pop(0)
+                advance(i, f.messages(wanted, decode, damage))
+            if heap:
+                _, i, m, it = heapq.heappop(heap)
+                yield m
+                advance(i, it)
+
+
+def _opt(fn, a, b):
+    vals = [v for v in (a, b) if v is not None]
+    return fn(vals) if vals else None
 
 
 def ros_message_class(type_name: str):
@@ -519,27 +748,3 @@ def ros_message_class(type_name: str):
     except (ImportError, AttributeError) as exc:
         raise BagError(f"message type {pkg}/msg/{name} is not importable here ({exc}); "
                        "source scripts/env.sh or build the interface package") from None
-
-
-def recover(src, dst, overwrite: bool = False) -> int:
-    """Copy every readable message of the bag ``src`` (e.g. truncated by a killed recorder)
-    into a new, closed and indexed bag ``dst``; returns the number of messages copied.
-
-    Topics keep their type, schema text, offered QoS and type hash; messages keep their log
-    time, publish time, sequence and bytes; the stored run configuration is carried over.
-    """
-    from .writer import BagWriter
-
-    reader = BagReader(src)
-    topics = reader.topics
-    writer = BagWriter(dst, run_config=reader.run_config, overwrite=overwrite)
-    try:
-        for name, ti in topics.items():
-            writer.add_topic(name, ti.type, ti.offered_qos, ti.type_hash, schema_text=ti.schema_text)
-        n = 0
-        for m in reader.messages():
-            writer.write(m.topic, m.data, m.log_time, m.publish_time, m.sequence)
-            n += 1
-    finally:
-        writer.close()
-    return n

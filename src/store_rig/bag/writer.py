@@ -139,6 +139,10 @@ class BagWriter:
         self._topics[name] = _Topic(name, type_name, channel_id, offered, type_hash or "")
         return channel_id
 
+    def add_metadata(self, name: str, data: dict) -> None:
+        """Store a Metadata record ``name`` (string keys and values) in the MCAP file."""
+        self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+
     # ---------------------------------------------------------------- messages
     def write(self, topic: str, data: bytes, log_time: int, publish_time: int | None = None,
               sequence: int = 0) -> None:
