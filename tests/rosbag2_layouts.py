@@ -9,7 +9,8 @@ rosbag2_storage_mcap, rosbag2_storage_default_plugins' sqlite3 schema):
   4-8 store ``offered_qos_profiles`` as YAML *text* with rmw enum integers, 9 as a sequence
   with names; Foxy-era "infinite" durations ``{sec: 2147483647, nsec: 4294967295}``;
 - MCAP files (profile ``ros2``, schemas ``ros2msg``, channel user data
-  ``offered_qos_profiles`` in the same form as the version's metadata), chunk compression
+  ``offered_qos_profiles`` in the same form as the version's metadata, none before version
+  4, which had no QoS), chunk compression
   zstd, lz4 or none, split over several files with the channels registered in a different
   order per file (so channel ids differ between files, as they may in rosbag2);
 - sqlite3 ``.db3`` files: ``topics``/``messages`` (+ ``offered_qos_profiles`` from version 4,
@@ -123,7 +124,7 @@ def write_mcap(path: Path, topics: list[Topic], messages: list[tuple], version: 
         ids = {}
         for t in (reversed(topics) if reverse else topics):
             sid = w.register_schema(name=t.type, encoding="ros2msg", data=t.schema.encode())
-            meta = {"offered_qos_profiles": _qos_text(t.qos(version))}
+            meta = {"offered_qos_profiles": _qos_text(t.qos(version))} if version >= 4 else {}
             if version >= 7:
                 meta["topic_type_hash"] = t.hash
             ids[t.name] = w.register_channel(topic=t.name, message_encoding="cdr", schema_id=sid, metadata=meta)

@@ -1,9 +1,12 @@
 """``player`` node: replays a bag onto its topics, publishing ``/clock``.
 
-Each recorded topic is published with the recorded QoS (reliability and durability of its
+Each recorded topic whose message type is installed here is published with the recorded QoS (reliability and durability of its
 publishers' offers when they agree, else reliable/volatile; history keep-last ``qos_depth``)
 and the recorded CDR bytes (``publisher.publish(bytes)``: nothing is re-serialized), with
-the message class imported from the type name (``pkg/msg/Name`` -> ``pkg.msg.Name``).
+the message class imported from the type name (``pkg/msg/Name`` -> ``pkg.msg.Name``); the
+topics whose type is not installed are named (warning at start, and in the final line).
+Any bag :class:`~store_rig.bag.BagReader` reads is replayed (split, sqlite3, older
+rosbag2 layouts); a damaged chunk stops the replay with one error line naming it.
 Messages go out in log-time order:
 
 - ``rate > 0``: at the recorded timing scaled by ``rate`` (1.0 = as recorded, 2.0 = twice as
@@ -127,12 +130,13 @@ class Player(Node):
             chosen = [t for t in recorded if t not in p["exclude_topics"]]
         self.pubs: dict = {}
         self.totals: dict = {}
+        self.skipped: dict = {}          # topic -> type whose interface is not installed here
         for topic in chosen:
             info = recorded[topic]
             try:
                 cls = ros_message_class(info.type)
-            except UserError as exc:
-                self.get_logger().warn(f"{topic}: not replayed: {exc}")
+            except UserError:
+                self.skipped[topic] = info.type or "(no type)"
                 continue
             pol = qosmod.playback_policies(info.offered_qos)
             qos = QoSProfile(
@@ -143,8 +147,11 @@ class Player(Node):
                             else DurabilityPolicy.VOLATILE))
             self.pubs[topic] = self.create_publisher(cls, topic, qos)
             self.totals[topic] = info.count
+        if self.skipped:
+            self.get_logger().warn(f"not replayed: {self.skipped_text()}")
         if not self.pubs:
-            raise UserError(f"{p['bag']}: nothing to replay (topics {chosen or 'none'})")
+            raise UserError(f"{p['bag']}: nothing to replay (topics {chosen or 'none'}"
+                            + (f"; {self.skipped_text()}" if self.skipped else "") + ")")
         self.clock_pub = self.create_publisher(Clock, T.CLOCK, T.CLOCK_QOS) if p["clock"] else None
         self.master = None
         self.gated = [t for t in p["lockstep_topics"] if t in self.pubs]
@@ -161,6 +168,11 @@ class Player(Node):
         self.last_clock: int | None = None
 
     # ------------------------------------------------------------------ helpers
+    def skipped_text(self) -> str:
+        """The recorded topics not replayed because their type's interface is not installed."""
+        return ("interface not installed here for " + ", ".join(
+            f"{t} ({typ})" for t, typ in sorted(self.skipped.items())))
+
     def _spin_until(self, executor, done, timeout: float | None, step: float = 0.01) -> bool:
         """Spin until ``done()`` or ``timeout`` (s, None: forever) or a stop signal."""
         t_end = None if timeout is None else time.monotonic() + timeout
@@ -256,6 +268,7 @@ class Player(Node):
             pending = [pub for pub in pending if not pub.wait_for_all_acked(Duration(nanoseconds=20_000_000))]
         print(f"player: published {self.published} messages on {len(self.pubs)} topics in "
               f"{elapsed:.3f} s; /clock ticks {self.clock_ticks}"
+              f"{'; not replayed: ' + self.skipped_text() if self.skipped else ''}"
               f"{'; interrupted (' + self.stop_reason + ')' if self.stop_reason else ''}", flush=True)
         return 130 if self.stop_reason else 0
 
