@@ -12,7 +12,8 @@ rosbag2_storage_mcap, rosbag2_storage_default_plugins' sqlite3 schema):
   ``offered_qos_profiles`` in the same form as the version's metadata, none before version
   4, which had no QoS), chunk compression
   zstd, lz4 or none, split over several files with the channels registered in a different
-  order per file (so channel ids differ between files, as they may in rosbag2);
+  order per file (so channel ids differ between files, as they may in rosbag2), or
+  unchunked (messages outside chunks, rosbag2's ``fastwrite`` preset);
 - sqlite3 ``.db3`` files: ``topics``/``messages`` (+ ``offered_qos_profiles`` from version 4,
   + ``type_description_hash``, ``schema``, ``metadata``, ``message_definitions`` from 7).
 
@@ -119,7 +120,10 @@ def write_mcap(path: Path, topics: list[Topic], messages: list[tuple], version: 
     """One MCAP file as rosbag2_storage_mcap writes it (``reverse``: register channels in
     reverse order, so their ids differ from another file's)."""
     with open(path, "wb") as f:
-        w = Writer(f, chunk_size=chunk_size, compression=COMPRESSION[compression])
+        if compression == "unchunked":      # rosbag2's "fastwrite" storage preset
+            w = Writer(f, use_chunking=False, enable_crcs=False)
+        else:
+            w = Writer(f, chunk_size=chunk_size, compression=COMPRESSION[compression])
         w.start(profile="ros2", library="rosbag2_storage_mcap (test layout)")
         ids = {}
         for t in (reversed(topics) if reverse else topics):

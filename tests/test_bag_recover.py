@@ -16,7 +16,6 @@ from __future__ import annotations
 import re
 import shlex
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
@@ -134,7 +133,7 @@ def test_recover_keeps_the_chunks_after_the_damaged_one_and_says_what_was_lost(d
     with AnyReader([fixed]) as r:
         assert [(c.topic, t, bytes(d)) for c, t, d in r.messages()] == kept
     info = store_rig("info", fixed, env=None)
-    assert "Integrity:      PARTIAL" in info.stdout and "OK" not in info.stdout.split("\n")[4], info.stdout
+    assert "Integrity:      PARTIAL: a recovered copy of" in info.stdout and "OK" not in info.stdout, info.stdout
     assert f"a recovered copy of {bag} that lost: dmg_0.mcap chunk at byte {ci.chunk_start_offset}" in info.stdout
     assert store_rig("info", "--strict", fixed, env=None).returncode == 1
 

@@ -4,14 +4,14 @@ reader where it reads them.
 
 Layouts: metadata.yaml versions 1-9 (integer QoS enums and QoS as YAML text before 9, paths
 with the folder name before 4), split bags (5 MCAP files, channel ids differing between
-files; also without metadata.yaml), chunk compression zstd/lz4/none, per-message zstd
+files; also without metadata.yaml), chunk compression zstd/lz4/none, no chunks (rosbag2's
+fastwrite preset), per-message zstd
 compression, a message type installed nowhere (listed and decoded from the bag's schema,
 skipped by ``play`` with its name), sqlite3 .db3 files (Foxy/Humble and Iron+ tables).
 """
 from __future__ import annotations
 
 import re
-import subprocess
 
 import pytest
 
@@ -91,7 +91,7 @@ def test_split_bag_of_five_files(tmp_path):
     assert "metadata.yaml:  missing" in _info_ok(bag, len(want))
 
 
-@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none", "unchunked"])
 def test_chunk_compression(tmp_path, compression):
     bag = tmp_path / compression
     want = write_bag(bag, compression=compression)

@@ -175,8 +175,9 @@ def bag_info(path, progress: bool = False) -> BagInfo:
     recovery = records.get(RECOVERY_RECORD)
     if integrity == "ok" and recovery and recovery.get("complete") != "true":
         integrity = "partial"
-        detail = (f"{detail}; a recovered copy of {recovery.get('source')} that lost: "
-                  + "; ".join((recovery.get("lost") or "?").splitlines()))
+        detail = (f"a recovered copy of {recovery.get('source')} that lost: "
+                  + "; ".join((recovery.get("lost") or "?").splitlines())
+                  + " (the copy itself is intact)")
     topics = _topics(reader, scans)
     firsts = [t.first_time for t in topics if t.first_time is not None]
     lasts = [t.last_time for t in topics if t.last_time is not None]

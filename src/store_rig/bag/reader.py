@@ -77,7 +77,6 @@ class Damage:
 
     file: str
     offset: int                    # byte offset of the damaged record
-    length: int                    # bytes skipped
     reason: str
     start: int | None = None       # log-time span (ns) of the lost messages, when known
     end: int | None = None
@@ -117,7 +116,9 @@ class ScanResult:
     header_library: str = ""
     chunks: list = field(default_factory=list)          # _ChunkRef, complete and CRC-valid
     damaged: list = field(default_factory=list)         # Damage, skipped chunks
-    loose_messages: list = field(default_factory=list)  # Message records outside chunks
+    loose_count: int = 0                                 # Message records outside chunks
+    loose_sorted: bool = True                            # ... in log-time order in the file
+    loose_last: int = -1
     schemas: dict = field(default_factory=dict)
     channels: dict = field(default_factory=dict)
     metadata: dict = field(default_factory=dict)        # name -> dict
@@ -307,7 +308,7 @@ def _scan_chunk(res: ScanResult, path: str, pos: int, length: int, body: bytes) 
             n = _chunk_records(records, res)
             res.chunks.append(_ChunkRef(pos, rec.message_start_time, rec.message_end_time, n))
             return None
-    d = Damage(path, pos, 9 + length, reason,
+    d = Damage(path, pos, reason,
                rec.message_start_time if rec else None, rec.message_end_time if rec else None)
     res.damaged.append(d)
     return d
@@ -316,7 +317,9 @@ def _scan_chunk(res: ScanResult, path: str, pos: int, length: int, body: bytes) 
 def _scan_record(res: ScanResult, rec, in_summary: bool) -> bool:
     """Fold one non-chunk record into ``res``; returns whether the summary section began."""
     if isinstance(rec, Message) and not in_summary:
-        res.loose_messages.append(rec)
+        res.loose_count += 1
+        res.loose_sorted = res.loose_sorted and rec.log_time >= res.loose_last
+        res.loose_last = rec.log_time
         _count(res, rec)
     elif isinstance(rec, Schema):
         res.schemas.setdefault(rec.id, rec)
@@ -394,8 +397,10 @@ class McapFile:
                 self.summary = None
         if self.summary is not None and not self.summary.chunk_indexes:
             stats = self.summary.statistics
-            if stats is None or stats.message_count:
-                self.summary = None    # messages but no chunk index: read by scanning
+            if stats is None:
+                self.summary = None    # no chunk index and no statistics: read by scanning
+            elif stats.message_count:
+                self._scan = scan(self.path)   # unchunked (rosbag2 "fastwrite"): messages loose
         if self.summary is None:
             self._scan = scan(self.path)
         self._decoders: dict = {}
@@ -499,18 +504,21 @@ class McapFile:
         A damaged chunk raises :class:`BagError`, or, with a ``damage`` list, is skipped and
         recorded there.
         """
+        res = self._scan
         if self.summary is not None:
             refs = [(ci.message_start_time, ci.chunk_start_offset, ci)
                     for ci in self.summary.chunk_indexes]
-            loose = []
         else:
-            res = self._scan
             if res.damaged:
                 if damage is None:
                     raise self._error(res.damaged[0])
                 damage.extend(res.damaged)
             refs = [(c.start, c.offset, None) for c in res.chunks]
-            loose = res.loose_messages
+        loose = iter(())
+        if res is not None and res.loose_count:
+            loose = _loose_messages(self.path, res.valid_end)
+            if not res.loose_sorted:       # out of order in the file: sorted in memory
+                loose = iter(sorted(loose, key=lambda m: m.log_time))
         schemas, channels = self.schemas_channels()
         for m in self._merged(refs, loose, channels, wanted, damage):
             ch = channels[m.channel_id]
@@ -526,8 +534,9 @@ class McapFile:
 
     def _merged(self, refs, loose, channels, wanted, damage):
         """Message records of the chunks at ``refs`` ((first log time, offset, chunk index))
-        and of ``loose``, merged into log-time order (ties: file order); a chunk is read only
-        once every message before its first log time has been emitted."""
+        and of ``loose`` (messages outside chunks, an iterator in log-time order), merged into
+        log-time order (ties: file order); a chunk is read only once every message before its
+        first log time has been emitted."""
         ids = None if wanted is None else {cid for cid, ch in channels.items() if ch.topic in wanted}
         heap: list = []
         order = 0
@@ -539,10 +548,12 @@ class McapFile:
             heapq.heappush(heap, (m.log_time, order, m))
             order += 1
 
-        for m in loose:
-            push(m)
+        head = next(loose, None)
         with open(self.path, "rb") as f:
             for start, offset, index in sorted(refs, key=lambda r: (r[0], r[1])):
+                while head is not None and head.log_time < start:
+                    push(head)
+                    head = next(loose, None)
                 while heap and heap[0][0] < start:
                     yield heapq.heappop(heap)[2]
                 try:
@@ -555,6 +566,11 @@ class McapFile:
                     continue
                 for m in msgs:
                     push(m)
+        while head is not None:
+            push(head)
+            while heap and heap[0][0] <= head.log_time:
+                yield heapq.heappop(heap)[2]
+            head = next(loose, None)
         while heap:
             yield heapq.heappop(heap)[2]
 
@@ -575,7 +591,7 @@ class McapFile:
 
     def _damage(self, f, offset: int, index, reason: str) -> Damage:
         """The Damage of an indexed chunk: lost messages per topic from its message indexes."""
-        d = Damage(str(self.path), offset, index.chunk_length if index else 0, reason,
+        d = Damage(str(self.path), offset, reason,
                    index.message_start_time if index else None, index.message_end_time if index else None)
         _, channels = self.schemas_channels()
         for _cid, pos in sorted((index.message_index_offsets if index else {}).items()):
@@ -590,6 +606,23 @@ class McapFile:
 
     def _error(self, d: Damage) -> BagError:
         return BagError(f"{self.bag}: damaged: {d.describe()}; {damage_hint(self.bag)}")
+
+
+def _loose_messages(path, end: int) -> Iterator[Message]:
+    """The Message records outside chunks of an MCAP file, in file order, up to byte ``end``
+    (chunks are skipped by seeking)."""
+    with open(path, "rb") as f:
+        pos = MAGIC_SIZE
+        f.seek(pos)
+        while pos + 9 <= end:
+            opcode, length = _RECORD_HEAD.unpack(f.read(9))
+            if opcode in (Opcode.DATA_END, Opcode.FOOTER):
+                return
+            if opcode == Opcode.MESSAGE:
+                yield Message.read(ReadDataStream(io.BytesIO(f.read(length))), length)
+            else:
+                f.seek(length, os.SEEK_CUR)
+            pos += 9 + length
 
 
 def _zstd_message(data: bytes, path, topic: str, log_time: int) -> bytes:
@@ -693,13 +726,6 @@ class BagReader:
             if data is not None:
                 return data.get("yaml")
         return None
-
-    def metadata_records(self) -> dict:
-        """Metadata records of every file, name -> dict (the first file's win)."""
-        out: dict = {}
-        for f in reversed(self.files):
-            out.update(f.metadata_records())
-        return out
 
     # -------------------------------------------------------------- messages
     def messages(self, topics: Iterable[str] | None = None, decode: bool = False,
