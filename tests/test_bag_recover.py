@@ -212,3 +212,47 @@ def test_play_fast_of_a_damaged_bag_is_one_line(bag_env, tmp_path):
     _flip(mcap, _chunks(mcap)[3][0])
     out = store_rig("play", bag, "--fast", env=bag_env, timeout=120)
     _one_line_error(out, "player: error:", "dmgplay_0.mcap chunk at byte", "--recover")
+
+
+def test_a_broken_chunk_record_length_is_skipped_by_the_index(tmp_path):
+    """A flipped bit in a chunk's record length breaks the file's framing: the linear scan
+    resumes at the next chunk the chunk index knows; only that chunk is lost, and counted."""
+    bag = tmp_path / "frame"
+    want = write_bag(bag, default_topics(n=160), version=9, chunk_size=1024)
+    mcap = bag / "frame_0.mcap"
+    chunks = _chunks(mcap)
+    ci, lost = chunks[3]
+    data = bytearray(mcap.read_bytes())
+    data[ci.chunk_start_offset + 8] ^= 0x10           # high byte of the u64 record length
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=f"frame_0.mcap chunk at byte {ci.chunk_start_offset}"):
+        list(BagReader(bag).messages())
+    out = store_rig("info", bag, env=None)
+    line = next(x for x in out.stdout.splitlines() if x.startswith("Damaged:"))
+    assert f"frame_0.mcap bytes {ci.chunk_start_offset}-{chunks[4][0].chunk_start_offset}" in line
+    assert f": {len(lost)} messages (" in line and "unreadable records (incomplete chunk record" in line
+    rec = store_rig("info", bag, "--recover", tmp_path / "fixed", env=None)
+    assert f"recovered {len(want) - len(lost)} messages" in rec.stdout, rec.stdout + rec.stderr
+    assert [(m.topic, m.log_time, m.data) for m in BagReader(tmp_path / "fixed").messages()] == \
+        [m for m in want if m not in lost]
+
+
+def test_split_bag_killed_during_its_last_file(tmp_path):
+    """No metadata.yaml (rosbag2 writes it at the end), the last of three files cut: the
+    first two are intact, the third is read to its last complete chunk; recovery says so."""
+    bag = tmp_path / "killed"
+    want = write_bag(bag, default_topics(n=160), version=9, split=3, chunk_size=1024)
+    (bag / "metadata.yaml").unlink()
+    last = bag / "killed_2.mcap"
+    chunks = _chunks(last)
+    cut = chunks[2][0].chunk_start_offset + 20
+    last.write_bytes(last.read_bytes()[:cut])
+    readable = [m for m in want if m[1] < chunks[0][1][0][1]] + [m for _, msgs in chunks[:2] for m in msgs]
+    readable.sort(key=lambda m: m[1])
+    assert [(m.topic, m.log_time, m.data) for m in BagReader(bag).messages()] == readable
+    out = store_rig("info", bag, env=None)
+    assert "Integrity:      TRUNCATED: killed_2.mcap: TRUNCATED" in out.stdout, out.stdout
+    assert "(killed_2.mcap)" in out.stdout and "Recover with:" in out.stdout
+    rec = store_rig("info", bag, "--recover", tmp_path / "fixed", env=None)
+    assert f"recovered {len(readable)} messages" in rec.stdout
+    assert f"killed_2.mcap: bytes {chunks[2][0].chunk_start_offset}-{cut} unreadable" in rec.stdout, rec.stdout

@@ -81,6 +81,7 @@ class Damage:
     start: int | None = None       # log-time span (ns) of the lost messages, when known
     end: int | None = None
     lost: dict = field(default_factory=dict)   # topic -> message count (from the message index)
+    region_end: int | None = None  # for unreadable records: the offset where reading resumed
     exact_span: bool = False       # start/end from the message index (else the chunk header's)
 
     @property
@@ -96,7 +97,9 @@ class Damage:
                 f"{t} {n}" for t, n in sorted(self.lost.items())) + ")"
         else:
             what = "messages not countable (no readable message index)"
-        return f"{Path(self.file).name} chunk at byte {self.offset}{span}: {what}: {self.reason}"
+        where = (f"chunk at byte {self.offset}" if self.region_end is None
+                 else f"bytes {self.offset}-{self.region_end}")
+        return f"{Path(self.file).name} {where}{span}: {what}: {self.reason}"
 
 
 @dataclass
@@ -131,6 +134,7 @@ class ScanResult:
     truncated_at: int | None = None                     # byte offset where reading stopped
     problem: str = ""                                    # why it stopped early ("" if clean)
     valid_end: int = 0                                   # end offset of the last good record
+    last_record: object = None                           # (during the pass) the record just read
 
     @property
     def message_count(self) -> int:
@@ -229,15 +233,18 @@ def _index_into(damage: Damage, index: MessageIndex, channels: dict | None) -> N
     damage.exact_span = True
 
 
-def scan(mcap_path, progress=None) -> ScanResult:
+def scan(mcap_path, progress=None, resume=()) -> ScanResult:
     """One linear pass: every record, chunk CRCs checked, counts and time spans per channel.
 
     ``progress``, if given, is called with the number of bytes consumed so far.  A chunk
     that fails its CRC check or does not decompress is recorded in ``damaged`` (with what its
-    message index says it held) and skipped; reading stops at the first incomplete record.
-    Never raises on a damaged file: the result says where and why.
+    message index says it held) and skipped.  An incomplete or malformed record ends the
+    pass (``truncated_at``) unless ``resume`` (byte offsets of chunks, from the file's chunk
+    index) holds a later offset: then the bytes up to it are recorded as one damaged region
+    and the pass goes on there.  Never raises on a damaged file: the result says where and why.
     """
     res = ScanResult(file_size=os.path.getsize(mcap_path))
+    resume = sorted(resume)
     with open(mcap_path, "rb") as f:
         if f.read(MAGIC_SIZE) != MAGIC:
             raise BagError(f"{mcap_path}: not an MCAP file (bad magic bytes)")
@@ -245,32 +252,26 @@ def scan(mcap_path, progress=None) -> ScanResult:
         in_summary = False
         damaged: Damage | None = None     # the damaged chunk whose message indexes follow
         while True:
-            head = f.read(9)
-            if len(head) < 9:
-                res.truncated_at = pos
-                res.problem = "file ends without footer" if not head else "incomplete record header"
-                break
-            opcode, length = _RECORD_HEAD.unpack(head)
-            body = f.read(length) if length <= res.file_size - pos - 9 else b""
-            if len(body) < length:
-                res.truncated_at = pos
-                res.problem = (f"incomplete {_opname(opcode)} record "
-                               f"({max(res.file_size - pos - 9, 0)} of {length} bytes present)")
-                break
-            if opcode == Opcode.CHUNK:
-                damaged = _scan_chunk(res, str(mcap_path), pos, length, body)
+            problem, opcode, length = _scan_one(f, res, str(mcap_path), pos)
+            if problem is None and opcode == Opcode.MESSAGE_INDEX:
+                if damaged is not None:
+                    _index_into(damaged, res.last_record, None)
+            elif problem is None and opcode == Opcode.CHUNK:
+                damaged = res.last_record
+            elif problem is None:
+                damaged = None
+                in_summary = _scan_record(res, res.last_record, in_summary)
             else:
-                try:
-                    rec = _read_record_body(opcode, length, body)
-                except Exception as exc:  # malformed record body
-                    res.truncated_at, res.problem = pos, f"malformed {_opname(opcode)} record: {exc}"
+                nxt = next((o for o in resume if o > pos), None)
+                if nxt is None:
+                    res.truncated_at, res.problem = pos, problem
                     break
-                if isinstance(rec, MessageIndex):
-                    if damaged is not None:
-                        _index_into(damaged, rec, None)
-                else:
-                    damaged = None
-                    in_summary = _scan_record(res, rec, in_summary)
+                res.damaged.append(Damage(str(mcap_path), pos, f"unreadable records ({problem})",
+                                          region_end=nxt))
+                damaged = None
+                f.seek(nxt)
+                pos = nxt
+                continue
             pos += 9 + length
             res.valid_end = pos
             if progress is not None:
@@ -281,8 +282,30 @@ def scan(mcap_path, progress=None) -> ScanResult:
                 else:
                     res.footer = True
                 break
+    res.last_record = None
     _name_losses(res)
     return res
+
+
+def _scan_one(f, res: ScanResult, path: str, pos: int) -> tuple:
+    """Read the record at ``pos`` (``res.last_record``: the parsed record, or for a chunk its
+    Damage or None); returns (problem or None, opcode, length)."""
+    head = f.read(9)
+    if len(head) < 9:
+        return ("file ends without footer" if not head else "incomplete record header"), None, 0
+    opcode, length = _RECORD_HEAD.unpack(head)
+    body = f.read(length) if length <= res.file_size - pos - 9 else b""
+    if len(body) < length:
+        return (f"incomplete {_opname(opcode)} record "
+                f"({max(res.file_size - pos - 9, 0)} of {length} bytes present)"), opcode, length
+    if opcode == Opcode.CHUNK:
+        res.last_record = _scan_chunk(res, path, pos, length, body)
+        return None, opcode, length
+    try:
+        res.last_record = _read_record_body(opcode, length, body)
+    except Exception as exc:  # malformed record body
+        return f"malformed {_opname(opcode)} record: {exc}", opcode, length
+    return None, opcode, length
 
 
 def _name_losses(res: ScanResult) -> None:
@@ -434,10 +457,26 @@ class McapFile:
         return min(self._scan.first.values(), default=None)
 
     def scan(self, progress=None) -> ScanResult:
-        """Full linear pass (CRC check of every chunk); cached."""
+        """Full linear pass (CRC check of every chunk), resuming after unreadable records at
+        the next chunk the chunk index knows; cached."""
         if self._scan is None:
-            self._scan = scan(self.path, progress)
+            index = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+            self._scan = scan(self.path, progress, [c.chunk_start_offset for c in index])
+            with open(self.path, "rb") as f:
+                for d in self._scan.damaged:
+                    if d.region_end is not None:
+                        self._region_losses(f, d, index)
         return self._scan
+
+    def _region_losses(self, f, d: Damage, index: list) -> None:
+        """What the chunks indexed inside an unreadable region held."""
+        for ci in index:
+            if d.offset <= ci.chunk_start_offset < d.region_end:
+                lost = self._damage(f, ci.chunk_start_offset, ci, "")
+                for t, n in lost.lost.items():
+                    d.lost[t] = d.lost.get(t, 0) + n
+                d.start = _opt(min, d.start, lost.start)
+                d.end = _opt(max, d.end, lost.end)
 
     def schemas_channels(self):
         if self.summary is not None:
@@ -501,14 +540,16 @@ class McapFile:
     def messages(self, wanted: set | None, decode: bool, damage: list | None) -> Iterator[BagMessage]:
         """Messages in log-time order (ties: file order) of the topics ``wanted`` (None: all).
 
-        A damaged chunk raises :class:`BagError`, or, with a ``damage`` list, is skipped and
-        recorded there.
+        A damaged chunk raises :class:`BagError`, or, with a ``damage`` list (recovery), is
+        skipped and recorded there; then the chunks are those the linear scan found intact
+        (:meth:`scan`), not those the summary indexes, so a damaged summary loses nothing.
         """
         res = self._scan
-        if self.summary is not None:
+        if self.summary is not None and damage is None:
             refs = [(ci.message_start_time, ci.chunk_start_offset, ci)
                     for ci in self.summary.chunk_indexes]
         else:
+            res = self.scan()
             if res.damaged:
                 if damage is None:
                     raise self._error(res.damaged[0])

@@ -66,13 +66,13 @@ def _lost_total(damaged: list, truncated: list) -> str:
 
 def _truncation(f) -> str | None:
     """The lost tail of a file that is not closed (None if it is)."""
-    if f.indexed or f.truncated_at is None:
-        return None
     res = f.scan()
+    if res.truncated_at is None or res.data_end:    # complete, or cut only in the summary
+        return None
     last = max(res.last.values(), default=None)
     after = "" if last is None else f" (after log time {last * 1e-9:.6f} s, the last message kept)"
     return (f"{Path(f.path).name}: bytes {res.valid_end}-{res.file_size} unreadable{after}: "
-            f"{f.problem}; the messages there cannot be counted")
+            f"{res.problem}; the messages there cannot be counted")
 
 
 def recover(src, dst, overwrite: bool = False) -> Recovery:
