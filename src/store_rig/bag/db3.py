@@ -27,7 +27,6 @@ class Db3File:
 
     storage = "sqlite3"
     indexed = True
-    truncated = False
     truncated_at = None
     problem = ""
     summary = None

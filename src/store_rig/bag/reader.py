@@ -435,10 +435,6 @@ class McapFile:
         return self.summary is not None
 
     @property
-    def truncated(self) -> bool:
-        return self.summary is None and self._scan.truncated_at is not None
-
-    @property
     def truncated_at(self) -> int | None:
         return None if self.summary is not None else self._scan.truncated_at
 
@@ -530,7 +526,11 @@ class McapFile:
             if schema is None or not schema.data:
                 raise BagError(f"{self.path}: topic {channel.topic}: no message definition in the "
                                "bag, cannot decode")
-            decoder = DecoderFactory().decoder_for(channel.message_encoding, schema)
+            try:
+                decoder = DecoderFactory().decoder_for(channel.message_encoding, schema)
+            except Exception as exc:     # a schema text the decoder cannot parse
+                raise BagError(f"{self.path}: topic {channel.topic}: the bag's definition of "
+                               f"{schema.name} does not parse ({exc})") from None
             if decoder is None:
                 raise BagError(f"{self.path}: topic {channel.topic}: cannot decode "
                                f"{channel.message_encoding!r} with a {schema.encoding!r} schema")

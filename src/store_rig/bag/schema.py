@@ -172,5 +172,6 @@ def cdr_stamp_ns(data: bytes) -> int:
 
 
 def nested_names(schema_text: str) -> list[str]:
-    """Types named by ``MSG:`` lines of a schema text (for checks and ``info``)."""
-    return [line[4:].strip() for line in schema_text.splitlines() if line.startswith("MSG: ")]
+    """Types named by the ``MSG:`` (``ros2msg``) or ``IDL:`` (``ros2idl``) lines of a schema
+    text (for checks and ``info``)."""
+    return [line[4:].strip() for line in schema_text.splitlines() if line.startswith(("MSG: ", "IDL: "))]
