@@ -99,6 +99,11 @@ def _check_file(f, res: ScanResult) -> tuple[str, str]:
     """(integrity, detail) of one storage file from its scan."""
     if f.storage == "sqlite3":
         return ("damaged", res.problem) if res.problem else ("ok", "sqlite3: quick_check ok")
+    if f.summary_problem:
+        return "damaged", (f"{f.summary_problem}: the summary is not used; the data section, "
+                           f"scanned instead, holds {res.message_count} messages in "
+                           f"{len(res.chunks)} intact chunks" + (f" and {len(res.damaged)} damaged"
+                                                                 if res.damaged else ""))
     if res.damaged:
         lost = sum(d.lost_count or 0 for d in res.damaged)
         n = len(res.chunks) + len(res.damaged)

@@ -28,6 +28,7 @@ import heapq
 import io
 import os
 import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
@@ -201,18 +202,22 @@ def _read_record_body(opcode: int, length: int, body: bytes):
     return reader(stream) if reader else None
 
 
-def _chunk_records(records: list, res: ScanResult) -> int:
-    """Count the messages of a valid chunk's records into ``res`` (schemas/channels too)."""
-    n = 0
+def _chunk_records(records: list, res: ScanResult) -> tuple:
+    """Count the messages of a valid chunk's records into ``res`` (schemas/channels too);
+    returns (messages, first log time, last log time) as the messages say (the chunk
+    header's times are outside its CRC)."""
+    n, first, last = 0, None, None
     for r in records:
         if isinstance(r, Message):
             n += 1
             _count(res, r)
+            first = r.log_time if first is None else min(first, r.log_time)
+            last = r.log_time if last is None else max(last, r.log_time)
         elif isinstance(r, Schema):
             res.schemas[r.id] = r
         elif isinstance(r, Channel):
             res.channels[r.id] = r
-    return n
+    return n, first, last
 
 
 def _index_into(damage: Damage, index: MessageIndex, channels: dict | None) -> None:
@@ -328,8 +333,9 @@ def _scan_chunk(res: ScanResult, path: str, pos: int, length: int, body: bytes) 
         except Exception as exc:      # CRC, decompression, record framing
             reason = str(_damaged(exc, rec))
         else:
-            n = _chunk_records(records, res)
-            res.chunks.append(_ChunkRef(pos, rec.message_start_time, rec.message_end_time, n))
+            n, first, last = _chunk_records(records, res)
+            res.chunks.append(_ChunkRef(pos, rec.message_start_time if first is None else first,
+                                        rec.message_end_time if last is None else last, n))
             return None
     d = Damage(path, pos, reason,
                rec.message_start_time if rec else None, rec.message_end_time if rec else None)
@@ -358,6 +364,35 @@ def _scan_record(res: ScanResult, rec, in_summary: bool) -> bool:
     elif isinstance(rec, Statistics):
         res.statistics = rec
     return in_summary
+
+
+def _summary_problem(path, size: int) -> str:
+    """Why the summary section cannot be trusted ('' if its CRC matches or none is stored).
+
+    MCAP spec: the footer's summary_crc covers every byte from the summary start through the
+    footer's summary_offset_start field; the summary (chunk indexes, statistics, schemas,
+    channels) is otherwise not checksummed, and a reader trusting a damaged one reads the
+    wrong chunks or in the wrong order.
+    """
+    footer = size - MAGIC_SIZE - 29          # footer record: opcode, length 20, u64, u64, u32
+    if footer < MAGIC_SIZE:
+        return ""
+    with open(path, "rb") as f:
+        f.seek(footer)
+        opcode, length, start, _offsets, stored = struct.unpack("<BQQQI", f.read(29))
+        if opcode != Opcode.FOOTER or length != 20 or not stored or not start:
+            return ""
+        if start > footer:
+            return f"the footer's summary offset {start} lies past the footer"
+        f.seek(start)
+        crc, left = 0, footer + 25 - start
+        while left > 0:
+            block = f.read(min(left, 1 << 20))
+            crc = zlib.crc32(block, crc)
+            left -= len(block)
+    if crc != stored:
+        return f"summary section CRC mismatch (stored {stored:#010x}, computed {crc:#010x})"
+    return ""
 
 
 def _ends_with_magic(path, size: int) -> bool:
@@ -412,7 +447,8 @@ class McapFile:
                 raise BagError(f"{self.path}: not an MCAP file (bad magic bytes)")
         self.summary = None
         self._scan: ScanResult | None = None
-        if _ends_with_magic(self.path, self.size):
+        self.summary_problem = _summary_problem(self.path, self.size) if _ends_with_magic(self.path, self.size) else ""
+        if _ends_with_magic(self.path, self.size) and not self.summary_problem:
             try:
                 with open(self.path, "rb") as f:
                     self.summary = SeekingReader(f).get_summary()
@@ -440,7 +476,9 @@ class McapFile:
 
     @property
     def problem(self) -> str:
-        return "" if self.summary is not None else self._scan.problem
+        if self.summary is not None:
+            return ""
+        return self.summary_problem or self._scan.problem
 
     @property
     def start(self) -> int | None:

@@ -506,8 +506,8 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     a = Analysis(str(path), cfg, COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"]))
     a.truncated = bool(reader.truncated)
     if a.truncated:
-        a.problems.append(f"bag truncated at byte {reader.truncated_at} ({reader.problem}); "
-                          "the complete part was analysed")
+        where = "not indexed" if reader.truncated_at is None else f"truncated at byte {reader.truncated_at}"
+        a.problems.append(f"bag {where} ({reader.problem}); the complete part was analysed")
     have = {t for t, info in topics.items() if info.count > 0}
     ident = None
     wanted: set = set()
