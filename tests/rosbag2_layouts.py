@@ -116,15 +116,20 @@ def _parts(topics: list[Topic], split: int) -> list[list[tuple]]:
 
 
 def write_mcap(path: Path, topics: list[Topic], messages: list[tuple], version: int = 9,
-               compression: str = "zstd", chunk_size: int = 2048, reverse: bool = False) -> None:
+               compression: str = "zstd", chunk_size: int = 2048, reverse: bool = False,
+               metadata: dict | None = None) -> None:
     """One MCAP file as rosbag2_storage_mcap writes it (``reverse``: register channels in
-    reverse order, so their ids differ from another file's)."""
+    reverse order, so their ids differ from another file's; ``metadata``: name -> dict of
+    Metadata records, written first, with the data section's CRC enabled)."""
     with open(path, "wb") as f:
         if compression == "unchunked":      # rosbag2's "fastwrite" storage preset
             w = Writer(f, use_chunking=False, enable_crcs=False)
         else:
-            w = Writer(f, chunk_size=chunk_size, compression=COMPRESSION[compression])
+            w = Writer(f, chunk_size=chunk_size, compression=COMPRESSION[compression],
+                       enable_data_crcs=bool(metadata))
         w.start(profile="ros2", library="rosbag2_storage_mcap (test layout)")
+        for name, values in (metadata or {}).items():
+            w.add_metadata(name, values)
         ids = {}
         for t in (reversed(topics) if reverse else topics):
             sid = w.register_schema(name=t.type, encoding="ros2msg", data=t.schema.encode())

@@ -256,3 +256,26 @@ def test_split_bag_killed_during_its_last_file(tmp_path):
     rec = store_rig("info", bag, "--recover", tmp_path / "fixed", env=None)
     assert f"recovered {len(readable)} messages" in rec.stdout
     assert f"killed_2.mcap: bytes {chunks[2][0].chunk_start_offset}-{cut} unreadable" in rec.stdout, rec.stdout
+
+
+def test_data_section_crc_names_a_damaged_metadata_record(tmp_path):
+    """A file written with the data section's CRC: a flipped byte in a Metadata record
+    (outside every chunk) is reported DAMAGED, not OK."""
+    from rosbag2_layouts import expected, write_mcap
+
+    bag = tmp_path / "meta"
+    bag.mkdir()
+    topics = default_topics(n=40)
+    mcap = bag / "meta_0.mcap"
+    write_mcap(mcap, topics, expected(topics), metadata={"store_rig.run_config": {"yaml": "run:\n  seed: 7\n"}})
+    assert "Integrity:      OK" in store_rig("info", bag, env=None).stdout
+    data = bytearray(mcap.read_bytes())
+    pos = data.index(b"seed: 7")
+    data[pos + 6] ^= 0x01                                # "seed: 6"
+    mcap.write_bytes(bytes(data))
+    out = store_rig("info", bag, env=None)
+    assert "Integrity:      DAMAGED: data section CRC mismatch" in out.stdout, out.stdout
+    assert "a metadata record such as the stored run configuration" in out.stdout
+    rec = store_rig("info", bag, "--recover", tmp_path / "copy", env=None)
+    assert "PARTIAL: lost no message, but a record outside the chunks is damaged" in rec.stdout, rec.stdout
+    assert "Integrity:      PARTIAL" in store_rig("info", tmp_path / "copy", env=None).stdout

@@ -111,6 +111,10 @@ def _check_file(f, res: ScanResult) -> tuple[str, str]:
                            f"{len(res.chunks)} intact" + ("" if f.indexed else f"; also {_truncated(res)}"))
     if not f.indexed:
         return "truncated", _truncated(res)
+    if res.data_problem:
+        return "damaged", (f"{res.data_problem} while all {len(res.chunks)} chunk CRCs match: a "
+                           "record outside the chunks (a metadata record such as the stored run "
+                           "configuration, a message index) is damaged")
     stats = f.summary.statistics
     got = {k: v for k, v in res.counts.items() if v}
     if stats is None:

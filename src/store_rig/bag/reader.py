@@ -136,6 +136,8 @@ class ScanResult:
     problem: str = ""                                    # why it stopped early ("" if clean)
     valid_end: int = 0                                   # end offset of the last good record
     last_record: object = None                           # (during the pass) the record just read
+    data_crc: int = 0                                    # CRC32 of the data section read so far
+    data_problem: str = ""                               # data section CRC mismatch ("" if none)
 
     @property
     def message_count(self) -> int:
@@ -248,7 +250,7 @@ def scan(mcap_path, progress=None, resume=()) -> ScanResult:
     index) holds a later offset: then the bytes up to it are recorded as one damaged region
     and the pass goes on there.  Never raises on a damaged file: the result says where and why.
     """
-    res = ScanResult(file_size=os.path.getsize(mcap_path))
+    res = ScanResult(file_size=os.path.getsize(mcap_path), data_crc=zlib.crc32(MAGIC))
     resume = sorted(resume)
     with open(mcap_path, "rb") as f:
         if f.read(MAGIC_SIZE) != MAGIC:
@@ -303,6 +305,8 @@ def _scan_one(f, res: ScanResult, path: str, pos: int) -> tuple:
     if len(body) < length:
         return (f"incomplete {_opname(opcode)} record "
                 f"({max(res.file_size - pos - 9, 0)} of {length} bytes present)"), opcode, length
+    if not res.data_end and opcode != Opcode.DATA_END:
+        res.data_crc = zlib.crc32(body, zlib.crc32(head, res.data_crc))
     if opcode == Opcode.CHUNK:
         res.last_record = _scan_chunk(res, path, pos, length, body)
         return None, opcode, length
@@ -360,6 +364,10 @@ def _scan_record(res: ScanResult, rec, in_summary: bool) -> bool:
         res.header_profile, res.header_library = rec.profile, rec.library
     elif isinstance(rec, DataEnd):
         res.data_end = True
+        stored = rec.data_section_crc
+        if stored and stored != res.data_crc and not res.damaged:
+            res.data_problem = (f"data section CRC mismatch (stored {stored:#010x}, computed "
+                                f"{res.data_crc:#010x})")
         return True
     elif isinstance(rec, Statistics):
         res.statistics = rec

@@ -28,14 +28,15 @@ class Recovery:
     copied: int = 0
     damaged: list = field(default_factory=list)      # Damage
     truncated: list = field(default_factory=list)    # one line per truncated file
+    suspect: list = field(default_factory=list)      # one line per file whose data CRC fails
 
     @property
     def complete(self) -> bool:
-        return not self.damaged and not self.truncated
+        return not self.damaged and not self.truncated and not self.suspect
 
     def lost_lines(self) -> list[str]:
-        """One line per lost region (empty when nothing was lost)."""
-        return [d.describe() for d in self.damaged] + list(self.truncated)
+        """One line per lost (or doubtful) region (empty when nothing was lost)."""
+        return [d.describe() for d in self.damaged] + list(self.truncated) + list(self.suspect)
 
     def report(self) -> str:
         """What ``store-rig info --recover`` prints."""
@@ -61,7 +62,7 @@ def _lost_total(damaged: list, truncated: list) -> str:
                      + ("" if len(counted) == len(damaged) else " (some not countable)"))
     if truncated:
         parts.append(f"the unreadable end of {len(truncated)} file(s)")
-    return " and ".join(parts)
+    return " and ".join(parts) or "no message, but a record outside the chunks is damaged"
 
 
 def _truncation(f) -> str | None:
@@ -94,6 +95,8 @@ def recover(src, dst, overwrite: bool = False) -> Recovery:
             out.copied += 1
         out.damaged = damage
         out.truncated = [t for t in map(_truncation, reader.files) if t]
+        out.suspect = [f"{Path(f.path).name}: {f.scan().data_problem}: the metadata records copied "
+                       "(run configuration) may be wrong" for f in reader.files if f.scan().data_problem]
         writer.add_metadata(RECOVERY_RECORD, out.record())
     except BaseException as exc:
         writer.add_metadata(RECOVERY_RECORD, {"source": str(src), "complete": "false",
