@@ -7,8 +7,10 @@ def add_parser(subparsers) -> None:
         "play", help="replay a bag at recorded timing, a rate factor, or as fast as possible",
         description="Replay a bag's messages in log-time order with the recorded QoS, publishing "
                     "/clock from the recorded times. As fast as possible, use --lockstep NODE ... "
-                    "so that slow subscribers lose nothing.")
-    p.add_argument("bag", help="bag folder or .mcap file")
+                    "so that slow subscribers lose nothing. Topics whose message type is not "
+                    "installed here are named and skipped; a damaged chunk stops the replay "
+                    "with one error line.")
+    p.add_argument("bag", help="bag folder (any rosbag2 layout: split, .mcap or .db3) or one storage file")
     p.add_argument("-r", "--rate", type=float, default=1.0,
                    help="speed factor on recorded timing; 0 = as fast as possible (default 1)")
     p.add_argument("--fast", action="store_true", help="as fast as possible (same as --rate 0)")
