@@ -5,11 +5,15 @@ bytes and, on request, the decoded message) in log-time order over every storage
 the bag (:mod:`.layout`: a split bag's files are merged; sqlite3 ``.db3`` files through
 :mod:`.db3`).  Per MCAP file (:class:`McapFile`):
 
-- An intact file (footer and summary present) is read through its chunk indexes, chunk
-  CRCs checked.
-- A file without a valid footer/summary (a recorder killed with SIGKILL) is scanned record
-  by record from the start: every complete chunk whose CRC matches is used, reading stops at
-  the first incomplete record, and ``truncated`` / ``truncated_at`` (byte offset) say so.
+- An intact file (footer and summary present, the summary's CRC matching) is read through
+  its chunk indexes, chunk CRCs checked; an unchunked one (rosbag2's ``fastwrite`` preset)
+  is streamed in file order.
+- A file without a valid footer/summary (a recorder killed with SIGKILL), or whose summary
+  fails its CRC, is scanned record by record from the start: every complete chunk whose CRC
+  matches is used, reading stops at the first incomplete record, and ``truncated_at`` (byte
+  offset) and ``problem`` say so.  :meth:`McapFile.scan` (``store-rig info``, recovery)
+  also checks the data section's CRC when the file has one, and in an indexed file resumes
+  after a broken record at the next chunk the index knows.
 - A chunk whose CRC does not match or whose data does not decompress (a flipped bit) is
   *damaged*: :meth:`BagReader.messages` raises :class:`BagError` naming the file, the chunk's
   byte offset and log-time span and what is wrong, unless the caller passes a ``damage`` list
