@@ -112,8 +112,11 @@ def resolve(path) -> Layout:
 
 
 def _storage_of_file(p: Path) -> str:
-    with open(p, "rb") as f:
-        head = f.read(16)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(16)
+    except OSError as exc:
+        raise BagError(f"{p}: cannot read ({exc.strerror or exc})") from None
     if head.startswith(SQLITE_MAGIC[:15]) or p.suffix == ".db3":
         return "sqlite3"
     return "mcap"      # checked (magic) when opened: "not an MCAP file"
@@ -142,6 +145,8 @@ def _load_metadata(meta_path: Path) -> dict:
         raise BagError(f"{meta_path}: not valid YAML ({exc.__class__.__name__})") from None
     except UnicodeDecodeError:
         raise BagError(f"{meta_path}: not UTF-8 text") from None
+    except OSError as exc:
+        raise BagError(f"{meta_path}: cannot read ({exc.strerror or exc})") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"), dict):
         raise BagError(f"{meta_path}: no rosbag2_bagfile_information mapping")
     return doc["rosbag2_bagfile_information"]

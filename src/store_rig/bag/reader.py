@@ -749,7 +749,10 @@ class BagReader:
         self.layout = resolve(path)
         self.folder, self.metadata = self.layout.folder, self.layout.metadata
         self.bag = str(path)
-        self.files = [open_file(p, self.layout, self.bag) for p in self.layout.files]
+        try:
+            self.files = [open_file(p, self.layout, self.bag) for p in self.layout.files]
+        except OSError as exc:        # unreadable (permissions, I/O error)
+            raise BagError(f"{exc.filename or path}: cannot read ({exc.strerror or exc})") from None
         self.mcap_path = self.files[0].path     # first storage file (named in messages)
         self.file_size = sum(f.size for f in self.files)
         self._topics: dict | None = None
