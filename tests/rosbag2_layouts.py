@@ -215,11 +215,13 @@ def metadata(folder: Path, topics: list[Topic], files: list[str], parts: list[li
 
 def write_bag(folder: Path, topics: list[Topic] | None = None, *, version: int = 9, split: int = 1,
               storage: str = "mcap", compression: str = "zstd", chunk_size: int = 2048,
-              message_compression: bool = False) -> list[tuple]:
+              message_compression: bool = False, file_compression: bool = False) -> list[tuple]:
     """A rosbag2 bag folder; returns the expected (topic, log_time, data) in log-time order.
 
     ``message_compression``: rosbag2_compression's ``compression_mode: message`` (each
     message's data one zstd frame); the expected data are the uncompressed bytes.
+    ``file_compression``: ``compression_mode: file`` (each storage file one zstd stream,
+    ``<name>.zstd`` in relative_file_paths, the uncompressed name in ``files``).
     """
     import zstandard
 
@@ -235,6 +237,14 @@ def write_bag(folder: Path, topics: list[Topic] | None = None, *, version: int =
             write_mcap(folder / name, topics, stored, version, compression, chunk_size, reverse=bool(k % 2))
         else:
             write_db3(folder / name, topics, stored, version)
-    doc = metadata(folder, topics, files, parts, version, storage, "message" if message_compression else "")
+    mode = "message" if message_compression else "file" if file_compression else ""
+    if file_compression:
+        for name in files:
+            raw = folder / name
+            (folder / f"{name}.zstd").write_bytes(zstandard.ZstdCompressor().compress(raw.read_bytes()))
+            raw.unlink()
+    doc = metadata(folder, topics, files, parts, version, storage, mode)
+    if file_compression:
+        doc["rosbag2_bagfile_information"]["relative_file_paths"] = [f"{n}.zstd" for n in files]
     (folder / "metadata.yaml").write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
     return expected(topics)

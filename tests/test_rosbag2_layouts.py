@@ -107,6 +107,17 @@ def test_per_message_compression(tmp_path):
     assert [m.msg.data for m in BagReader(bag).messages(["/chatter"], decode=True)][:2] == ["hello 0", "hello 1"]
 
 
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_per_file_compression(tmp_path, storage):
+    bag = tmp_path / "filezstd"
+    want = write_bag(bag, version=5, split=2, storage=storage, file_compression=True)
+    assert sorted(p.name for p in bag.iterdir()) == ["filezstd_0.%s.zstd" % ("mcap" if storage == "mcap" else "db3"),
+                                                      "filezstd_1.%s.zstd" % ("mcap" if storage == "mcap" else "db3"),
+                                                      "metadata.yaml"]
+    assert _read(bag) == want and _rosbags(bag) == want
+    _info_ok(bag, len(want))
+
+
 def test_type_installed_nowhere_is_listed_and_decoded_from_the_bag(tmp_path):
     bag = tmp_path / "unknown"
     write_bag(bag)

@@ -67,6 +67,7 @@ class FileSummary:
 class BagInfo:
     path: str
     storage: str                  # "mcap" / "sqlite3"
+    compression: str              # rosbag2_compression mode: "", "message", "file" (zstd)
     metadata_version: int | None  # metadata.yaml version (None: no metadata.yaml)
     file_size: int                # bytes, all storage files
     metadata_yaml: str            # "closed", "recording (provisional)", "missing", ...
@@ -164,9 +165,9 @@ def bag_info(path, progress: bool = False) -> BagInfo:
     reader = BagReader(path)
     scans = _scan_all(reader, progress)
     files, damaged = [], []
-    for f, res in zip(reader.files, scans):
+    for src, f, res in zip(reader.layout.files, reader.files, scans):
         integrity, detail = _check_file(f, res)
-        files.append(FileSummary(str(f.path), res.file_size, res.header_profile, res.header_library,
+        files.append(FileSummary(str(src), res.file_size, res.header_profile, res.header_library,
                                  len(res.chunks), integrity, detail,
                                  None if f.indexed else res.truncated_at, res.valid_end))
         damaged += [d.describe() for d in res.damaged]
@@ -194,6 +195,7 @@ def bag_info(path, progress: bool = False) -> BagInfo:
     first_cut = next((fs.truncated_at for fs in files if fs.truncated_at is not None), None)
     return BagInfo(
         path=str(reader.folder or reader.mcap_path), storage=reader.layout.storage,
+        compression=reader.layout.compression_mode,
         metadata_version=reader.layout.version, file_size=sum(fs.size for fs in files),
         metadata_yaml=_metadata_state(reader, count), integrity=integrity, integrity_detail=detail,
         truncated_at=first_cut, chunks=sum(fs.chunks for fs in files), message_count=count,
@@ -292,7 +294,9 @@ def _file_lines(info: BagInfo) -> list[str]:
 def format_info(info: BagInfo) -> str:
     """Human-readable report (what ``store-rig info`` prints)."""
     layout = (f"{info.storage}, {len(info.files)} file{'s' if len(info.files) > 1 else ''}"
-              + (" (split bag)" if len(info.files) > 1 else ""))
+              + (" (split bag)" if len(info.files) > 1 else "")
+              + {"message": "; zstd per message", "file": "; zstd per file (sizes: decompressed)"}.get(
+                  info.compression, ""))
     lines = [f"Bag:            {info.path}", f"Storage:        {layout}"] + _file_lines(info) + [
         f"metadata.yaml:  {info.metadata_yaml}",
         f"Integrity:      {info.integrity.upper()}: {info.integrity_detail}",

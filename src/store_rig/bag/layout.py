@@ -24,8 +24,8 @@ Only ``storage_identifier`` and the file list are needed; every other key is opt
 (so a provisional or hand-made metadata.yaml still opens).  A folder without metadata.yaml
 (a recorder killed before writing it) is read from its ``.mcap`` (or ``.db3``) files, ordered
 by their ``_<index>`` suffix.  rosbag2 per-message compression (``compression_mode:
-message``, zstd) is undone on reading; per-file compression (``.mcap.zstd``) is refused with
-the command that decompresses it.
+message``, zstd) is undone on reading; per-file compression (``compression_mode: file``,
+``.mcap.zstd``) by :class:`store_rig.bag.reader.BagReader`, into a temporary copy.
 """
 from __future__ import annotations
 
@@ -67,7 +67,7 @@ class Layout:
     files: list                       # storage files (Path), recording order
     metadata: dict | None = None      # the rosbag2_bagfile_information mapping
     topics: dict = field(default_factory=dict)   # name -> MetaTopic
-    compression_mode: str = ""        # "", "message" (rosbag2_compression)
+    compression_mode: str = ""        # "", "message" or "file" (rosbag2_compression, zstd)
 
     @property
     def version(self) -> int | None:
@@ -104,11 +104,7 @@ def resolve(path) -> Layout:
     if mode in ("message", "file") and fmt != "zstd":
         raise BagError(f"{meta_path}: compression_format {fmt!r} is not supported (only zstd)")
     files = _listed_files(p, meta_path, meta)
-    if mode == "file":
-        raise BagError(f"{meta_path}: compression_mode file ({files[0].name} is one zstd stream) "
-                       "is not read here; write an uncompressed copy first (ros2 bag convert with "
-                       "compression_mode: none in its output options)")
-    return Layout(p, storage, files, meta, _topics(meta_path, meta), "message" if mode == "message" else "")
+    return Layout(p, storage, files, meta, _topics(meta_path, meta), mode if mode in ("message", "file") else "")
 
 
 def _storage_of_file(p: Path) -> str:

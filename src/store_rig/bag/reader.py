@@ -749,13 +749,34 @@ class BagReader:
         self.layout = resolve(path)
         self.folder, self.metadata = self.layout.folder, self.layout.metadata
         self.bag = str(path)
+        self._tmp = None          # the decompressed copies of a compression_mode: file bag
         try:
-            self.files = [open_file(p, self.layout, self.bag) for p in self.layout.files]
+            paths = self._decompressed() if self.layout.compression_mode == "file" else self.layout.files
+            self.files = [open_file(p, self.layout, self.bag) for p in paths]
         except OSError as exc:        # unreadable (permissions, I/O error)
             raise BagError(f"{exc.filename or path}: cannot read ({exc.strerror or exc})") from None
         self.mcap_path = self.files[0].path     # first storage file (named in messages)
         self.file_size = sum(f.size for f in self.files)
         self._topics: dict | None = None
+
+    def _decompressed(self) -> list:
+        """rosbag2 per-file compression: each zstd file decompressed (streaming) into a
+        temporary folder that lives as long as this reader; returns the copies' paths."""
+        import tempfile
+
+        import zstandard
+
+        self._tmp = tempfile.TemporaryDirectory(prefix="store_rig_bag_")
+        out = []
+        for src in self.layout.files:
+            dst = Path(self._tmp.name) / (src.name[:-5] if src.name.endswith(".zstd") else src.name)
+            try:
+                with open(src, "rb") as fi, open(dst, "wb") as fo:
+                    zstandard.ZstdDecompressor().copy_stream(fi, fo)
+            except zstandard.ZstdError as exc:
+                raise BagError(f"{src}: does not decompress (compression_mode file, zstd: {exc})") from None
+            out.append(dst)
+        return out
 
     # ----------------------------------------------------------------- facts
     @property
