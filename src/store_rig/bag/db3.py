@@ -49,17 +49,18 @@ class Db3File:
         self._schemas, self._channels = self._read_topics(tables, meta_topics or {})
         self._decoders: dict = {}
         self._stats: tuple | None = None
-        self._start = None
 
-    def _query(self, sql: str, args=()):
+    def _query(self, sql: str, args=(), columns: bool = False):
+        """Rows of a query (and its column names, with ``columns``); BagError on failure."""
         try:
-            return self._db.execute(sql, args).fetchall()
+            cur = self._db.execute(sql, args)
+            rows = cur.fetchall()
         except sqlite3.Error as exc:
             raise BagError(f"{self.path}: sqlite3 error ({exc})") from None
+        return (rows, [d[0] for d in cur.description]) if columns else rows
 
     def _read_topics(self, tables: set, meta_topics: dict):
-        cols = [r[1] for r in self._query("PRAGMA table_info(topics)")]
-        rows = self._query(f"SELECT {', '.join(cols)} FROM topics ORDER BY id")
+        rows, cols = self._query("SELECT * FROM topics ORDER BY id", columns=True)
         defs = {}
         if "message_definitions" in tables:
             defs = {t: (enc, text) for t, enc, text in self._query(
