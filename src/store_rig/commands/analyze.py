@@ -7,7 +7,7 @@ the nodes published live into the bag.  The JSON document is specified in
 ``docs/analyze-json.md`` (schema ``store_rig.analyze/1``).
 
 Exit codes: 0 done; 1 with ``--require-live-equal`` when the live results in the bag differ
-from the offline ones (or are absent); 2 the bag cannot be analysed (unreadable, no run
+from the offline ones by more than ``--live-tolerance`` (or are absent); 2 the bag cannot be analysed (unreadable, no run
 configuration, none of the needed topics).
 """
 from __future__ import annotations
@@ -33,10 +33,15 @@ def add_parser(subparsers) -> None:
                    help="sensor channel the LCO detector takes as the measured excitation: a periodic response "
                         "locked to it is 'forced', not a limit cycle (the lco_detector node's excitation_channel; "
                         "'none' for no such test; default gust_probe)")
-    p.add_argument("--tolerance", type=float, default=1e-9,
-                   help="relative tolerance of the live/offline comparison (default 1e-9)")
+    p.add_argument("--live-tolerance", default="auto", metavar="auto|exact|cross-machine|REL",
+                   help="how closely the live results must equal the offline ones: exact (bit-identical, "
+                        "what holds on the machine that recorded the bag), cross-machine (bounds derived from "
+                        "the estimators' numerics, docs/analyze-json.md), a relative bound REL for every "
+                        "field, or auto (default): exact if the bag's recording host is like this machine, "
+                        "else cross-machine")
     p.add_argument("--require-live-equal", action="store_true",
-                   help="exit 1 unless the bag's live identification results equal the offline ones")
+                   help="exit 1 unless the bag's live identification results equal the offline ones "
+                        "within --live-tolerance")
     p.add_argument("--bode", metavar="PNG", help="write the Bode plot of the C(k) points here")
     p.add_argument("--loops", metavar="PNG", help="write the hysteresis loops of the last valid cycle here")
     p.set_defaults(func=run)
@@ -59,17 +64,20 @@ def _progress():
 
 def run(args) -> int:
     from ..errors import UserError
+    from ..ident import live_tolerance
     from ..ident.replay import analyze_bag
-
-    if not args.tolerance > 0:
-        raise UserError(f"--tolerance must be > 0, got {args.tolerance}")
     from ..sensors import CHANNELS
+
+    try:
+        tolerance = live_tolerance.parse(args.live_tolerance)
+    except ValueError as exc:
+        raise UserError(f"--live-tolerance: {exc}") from None
 
     if args.excitation not in ("", "none") and args.excitation not in CHANNELS:
         raise UserError(f"--excitation: unknown channel {args.excitation!r} (known: {', '.join(CHANNELS)}, or none)")
     step, bar = _progress() if sys.stderr.isatty() else (None, None)
     try:
-        a = analyze_bag(args.bag, lco=not args.no_lco, tolerance=args.tolerance, progress=step,
+        a = analyze_bag(args.bag, lco=not args.no_lco, tolerance=tolerance, progress=step,
                         excitation=None if args.excitation in ("", "none") else args.excitation)
     finally:
         if bar is not None:
@@ -91,10 +99,16 @@ def run(args) -> int:
     if args.require_live_equal:
         cmp = doc["live_comparison"]["identification"]
         if not cmp or not cmp.get("equal"):
-            print("store-rig analyze: live identification results absent or different from the offline ones",
-                  file=sys.stderr)
+            print("store-rig analyze: live identification results absent or different from the offline ones"
+                  + (f" ({_policy(cmp)})" if cmp else ""), file=sys.stderr)
             return 1
     return 0
+
+
+def _policy(cmp: dict | None) -> str:
+    """'tolerance NAME: reason' of a comparison block."""
+    p = (cmp or {}).get("tolerance_policy") or {}
+    return f"tolerance {p.get('name', '?')}: {p.get('reason') or 'as given'}"
 
 
 def _default(o):
@@ -160,7 +174,8 @@ def format_text(doc: dict) -> str:
     if cmp:
         lines.append(f"live vs offline identification: {cmp['matched']}/{cmp['messages_live']} messages matched, "
                      f"max relative difference {cmp['max_rel_diff']:.3g} -> "
-                     + ("EQUAL" if cmp["equal"] else f"DIFFERENT ({len(cmp['mismatches'])} mismatches)"))
+                     + ("EQUAL" if cmp["equal"] else f"DIFFERENT ({len(cmp['mismatches'])} mismatches)")
+                     + f" ({_policy(cmp)})")
     else:
         lines.append("live vs offline identification: no live results in the bag")
     lc = doc["live_comparison"]["lco"]

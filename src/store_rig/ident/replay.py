@@ -30,6 +30,7 @@ from ..pairing import BlockPairer
 from . import METHODS, IdentOptions, OnlineIdentifier
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
 from .freqresp import onera_ck, theodorsen
+from .live_tolerance import LiveTolerance, within
 from .. import yamlio
 
 SENSOR_PREFIX = "/sensors/"
@@ -292,11 +293,12 @@ def live_message_fields(msg) -> dict:
     }
 
 
-def compare_identification(live: list[tuple], offline: list[tuple], tol: float) -> dict:
-    """Match live and offline results by (stamp, method) and compare every field."""
+def compare_identification(live: list[tuple], offline: list[tuple], tol: LiveTolerance) -> dict:
+    """Match live and offline results by (stamp, method) and compare every field (``tol``:
+    :mod:`store_rig.ident.live_tolerance`)."""
     off = {(s, f["method"]): f for s, f in offline}
     out = {"messages_live": len(live), "messages_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
-           "tolerance": tol, "mismatches": []}
+           "tolerance": tol.computed_rel, "tolerance_policy": tol.to_json(), "mismatches": []}
     for stamp, lf in live:
         of = off.get((stamp, lf["method"]))
         if of is None:
@@ -307,10 +309,11 @@ def compare_identification(live: list[tuple], offline: list[tuple], tol: float) 
             if lf[key] != of[key]:
                 out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "field": key,
                                           "live": lf[key], "offline": of[key]})
+        se = np.fmax(np.abs(lf["stderr"]), np.abs(of["stderr"])) if lf["stderr"].shape == of["stderr"].shape else None
         for key in NUMERIC_FIELDS:
             d = _rel(lf[key], of[key])
             out["max_rel_diff"] = max(out["max_rel_diff"], d)
-            if d > tol:
+            if not tol.field_within(key, lf[key], of[key], se):
                 out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "field": key,
                                           "rel_diff": d})
     live_keys = {(s, f["method"]) for s, f in live}
@@ -486,9 +489,14 @@ def _rp(cfg):
 
 
 # -- the replay ---------------------------------------------------------------------------
-def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, tolerance: float = 1e-9,
-                progress=None, excitation: str | None = "gust_probe") -> Analysis:
+def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True,
+                tolerance: LiveTolerance | str = "auto", progress=None,
+                excitation: str | None = "gust_probe") -> Analysis:
     """Re-run identification (and LCO detection) over a bag; compare with its live results.
+
+    ``tolerance`` of that comparison (:mod:`store_rig.ident.live_tolerance`); ``"auto"``:
+    exact when the bag was recorded on a machine like this one
+    (:func:`store_rig.bag.recording_host.same_machine`), cross-machine otherwise.
 
     ``excitation``: the sensor channel the detector takes as the measured excitation for
     its forced-response test (the ``lco_detector`` node's ``excitation_channel``; None: none).
@@ -589,6 +597,8 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     if ident is None and det is None:
         raise UserError(f"{path}: nothing to analyse: " + "; ".join(a.problems))
 
+    if tolerance == "auto":
+        tolerance = live_tolerance_for(reader.mcap_path)
     deterministic = cfg["run"]["mode"] == "sim_time"
     base_ns = 0 if deterministic else None
     pending_cond = []
@@ -787,6 +797,15 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     return a
 
 
+def live_tolerance_for(mcap_path) -> LiveTolerance:
+    """Exact if the bag at ``mcap_path`` was recorded on a machine like this one, else cross-machine."""
+    from ..bag import recording_host
+    from .live_tolerance import CROSS_MACHINE, EXACT
+
+    same, why = recording_host.same_machine(recording_host.read(mcap_path))
+    return (EXACT if same else CROSS_MACHINE).with_reason(why)
+
+
 def reader_decode(reader, bm):
     """Decode one sparse-topic message (RunConditions, AeroCoefficients, LcoStatus); None if
     the type is unknown or the bytes do not parse."""
@@ -799,11 +818,12 @@ def reader_decode(reader, bm):
         return None
 
 
-def compare_lco(live: list, offline: list, base_ns: int, tol: float) -> dict:
-    """Live /lco/status messages against the offline detector's reports (by time)."""
+def compare_lco(live: list, offline: list, base_ns: int, tol: LiveTolerance) -> dict:
+    """Live /lco/status messages against the offline detector's reports (by time); every
+    number within ``tol.computed_rel`` (:mod:`store_rig.ident.live_tolerance`)."""
     off = {int(round(r.t * 1e9)) + base_ns: r for r in offline}
     out = {"messages_live": len(live), "reports_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
-           "tolerance": tol, "mismatches": []}
+           "tolerance": tol.computed_rel, "tolerance_policy": tol.to_json(), "mismatches": []}
     for m in live:
         st = _stamp_ns(m)
         r = off.get(st)
@@ -823,7 +843,7 @@ def compare_lco(live: list, offline: list, base_ns: int, tol: float) -> dict:
                             ("frequencies", np.asarray(m.frequencies, float), np.asarray(r.frequencies, float))):
             d = _rel(lv, ov)
             out["max_rel_diff"] = max(out["max_rel_diff"], d)
-            if d > tol:
+            if not within(lv, ov, tol.computed_rel):
                 out["mismatches"].append({"stamp_ns": st, "field": key, "rel_diff": d})
     out["equal"] = bool(live) and not out["mismatches"] and out["matched"] == len(live)
     return out
