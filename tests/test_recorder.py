@@ -9,6 +9,9 @@
   second (flush period 0.5 s).
 - sim_time mode: the recorder is a lockstep participant; a master gated on its
   acknowledgements completes and every block is in the bag; /diagnostics reports counts.
+- SIGKILL in sim time: every block the recorder acknowledged to the master is in the
+  recovered bag, and the provisional metadata.yaml counts what is in the file.
+- Log times of the recorder's bags are non-decreasing in file order (tests/test_log_order.py).
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ import yaml
 
 from conftest_bag import REPO, bag_env, node_cmd, read_until, spawn, stop, store_rig  # noqa: F401
 from store_rig.bag import BagReader
+from test_log_order import assert_ordered
 
 # A reliable publisher of std_msgs/UInt64 0, 1, 2, ... on /test/seq at RATE Hz, plus a latched
 # String on /test/latched.  It waits until the recorder's subscription is matched, prints
@@ -109,6 +113,7 @@ def test_sigint_leaves_indexed_bag_with_every_message_received(bag_env, tmp_path
     assert [q["durability"] for q in qos["/test/latched"]] == ["transient_local"]
     info = store_rig("info", bag, env=bag_env)
     assert info.returncode == 0 and "Integrity:      OK" in info.stdout, info.stdout + info.stderr
+    assert_ordered(bag)                                 # receive times
 
 
 def test_sigkill_leaves_bag_info_reads_to_last_complete_chunk(bag_env, tmp_path):
@@ -266,6 +271,7 @@ def test_records_every_block_of_a_launched_sim_time_run(bag_env, tmp_path):
     assert counts == {t: i.count for t, i in r.topics.items() if i.count}
     cfg = yaml.safe_load(r.run_config)
     assert cfg["run"]["name"] == "identification_lift" and cfg["run"]["duration"] == 0.5
+    assert_ordered(bag)              # header stamps of several topics, /clock, acks, diagnostics
 
 
 BURST = r"""

@@ -12,16 +12,29 @@ Layout written (what ``ros2 bag record -s mcap`` produces on Jazzy, read back by
   ``store_rig.run_config`` (key ``yaml``) written first, so even a truncated file keeps it;
   at close a Metadata record ``rosbag2`` holds ``serialized_metadata`` as rosbag2 does.
 - ``<bag>/metadata.yaml``: ``rosbag2_bagfile_information`` version 9.  While recording it is
-  rewritten (atomically) at every :meth:`BagWriter.flush` with what is on disk so far and
-  ``custom_data: {store_rig.status: recording}``; :meth:`BagWriter.close` writes the final one
+  rewritten (atomically) each time a chunk has reached the file, with exactly the messages of
+  the complete chunks and ``custom_data: {store_rig.status: recording}``; so after a kill it
+  counts what a reader recovers, short by at most the one chunk written while the process
+  died between the two writes.  That provisional file is written in YAML's JSON form (the
+  same content; ~25x cheaper to write than the block style, which matters at one rewrite per
+  chunk); :meth:`BagWriter.close` writes the final one in block style
   (``store_rig.status: closed``).
+
+Chunks: the writer closes a chunk itself once ``chunk_size`` bytes of messages are in it, or
+at :meth:`BagWriter.flush`; a closed chunk is handed to the operating system at once (written
+and the file object flushed; with ``fsync`` also forced to the device), so what
+:attr:`_Topic.flushed` counts survives a kill of the process (and, with ``fsync``, a power
+loss).
 
 Times are integer nanoseconds: ``log_time`` (when the recorder received the message, on its
 clock: sim time in sim-time mode) and ``publish_time`` (the publisher's source timestamp).
+Callers write log times in non-decreasing order, as rosbag2 does (the strict-order readers,
+``mcap doctor --strict-message-order``, require it); the writer does not reorder.
 The writer never re-serializes: it stores the CDR bytes it is given.
 """
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass, field
@@ -50,7 +63,7 @@ class _Topic:
     qos: list = field(default_factory=list)
     type_hash: str = ""
     count: int = 0          # messages handed to the writer
-    flushed: int = 0        # of which known to be on disk (at the last flush)
+    flushed: int = 0        # of which in complete chunks handed to the operating system
 
 
 class BagWriter:
@@ -67,12 +80,19 @@ class BagWriter:
     compression : {"zstd", "lz4", "none"}
     run_config : str, optional
         YAML text of the run configuration, stored as Metadata record ``store_rig.run_config``.
+    records : dict, optional
+        Further Metadata records written at the start, ``{name: {key: text}}`` (the recorder
+        stores the recording host there: :mod:`store_rig.bag.recording_host`).
+    fsync : bool
+        Force every closed chunk (and metadata.yaml) to the device, not only to the
+        operating system: survives a power loss, costs a disk flush per chunk.
     ros_distro : str
         Written to metadata.yaml.
     """
 
     def __init__(self, path, *, chunk_size: int = 256 * 1024, compression: str = "zstd",
-                 run_config: str | None = None, overwrite: bool = False, ros_distro: str = "jazzy"):
+                 run_config: str | None = None, overwrite: bool = False, ros_distro: str = "jazzy",
+                 records: dict | None = None, fsync: bool = False):
         self.path = Path(path)
         if compression not in COMPRESSION:
             raise UserError(f"bag compression {compression!r}: expected one of {sorted(COMPRESSION)}")
@@ -92,20 +112,27 @@ class BagWriter:
         self.mcap_name = f"{self.path.name}_0.mcap"
         self.mcap_path = self.path / self.mcap_name
         self.ros_distro = ros_distro
+        self.chunk_size = int(chunk_size)
+        self.fsync = bool(fsync)
         self._stream = open(self.mcap_path, "wb")
-        self._writer = Writer(self._stream, chunk_size=int(chunk_size),
+        # chunks are closed here (_close_chunk), never by the mcap writer behind our back, so
+        # the counts of what is on disk stay exact
+        self._writer = Writer(self._stream, chunk_size=2 ** 62,
                               compression=COMPRESSION[compression], enable_crcs=True)
         self._writer.start(profile="ros2", library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
-        self._t_min: int | None = None
-        self._t_max: int | None = None
-        self._flushed_span: tuple[int, int] | None = None
+        self._open_bytes = 0                      # bytes of messages in the open chunk
+        self._open_span: tuple[int, int] | None = None       # log times in the open chunk
+        self._flushed_span: tuple[int, int] | None = None    # log times in the closed chunks
         self.closed = False
         self.bytes_in = 0
+        self.chunks = 0                           # chunks closed
         if run_config is not None:
             self._writer.add_metadata(RUN_CONFIG_RECORD, {"yaml": str(run_config)})
-        self._stream.flush()
+        for name, data in (records or {}).items():
+            self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+        self._writer.flush()
         self._write_metadata(final=False)
 
     # ------------------------------------------------------------------ topics
@@ -150,22 +177,36 @@ class BagWriter:
                                  sequence=int(sequence) & 0xFFFFFFFF)
         t.count += 1
         self.bytes_in += len(data)
-        self._t_min = log_time if self._t_min is None else min(self._t_min, log_time)
-        self._t_max = log_time if self._t_max is None else max(self._t_max, log_time)
+        self._open_bytes += len(data)
+        self._open_span = _span(self._open_span, log_time, log_time)
+        if self._open_bytes >= self.chunk_size:
+            self._close_chunk()
 
     @property
     def message_count(self) -> int:
         return sum(t.count for t in self._topics.values())
 
+    @property
+    def pending(self) -> int:
+        """Messages in the open chunk (not yet in the file)."""
+        return sum(t.count - t.flushed for t in self._topics.values())
+
     def flush(self) -> None:
-        """Close the open chunk, push it to the file, refresh the provisional metadata.yaml."""
-        if self.closed:
-            return
-        self._writer.flush()
+        """Close the open chunk and hand it to the file (and metadata.yaml its counts), so every
+        message written so far survives a kill of this process; nothing to do when none is open."""
+        if not self.closed and self.pending:
+            self._close_chunk()
+
+    def _close_chunk(self) -> None:
+        self._writer.flush()                 # chunk + its message indexes written, stream flushed
+        if self.fsync:
+            os.fsync(self._stream.fileno())
+        self.chunks += 1
         for t in self._topics.values():
             t.flushed = t.count
-        if self._t_min is not None:
-            self._flushed_span = (self._t_min, self._t_max)
+        if self._open_span is not None:
+            self._flushed_span = _span(self._flushed_span, *self._open_span)
+        self._open_bytes, self._open_span = 0, None
         self._write_metadata(final=False)
 
     def close(self) -> None:
@@ -174,12 +215,15 @@ class BagWriter:
             return
         for t in self._topics.values():
             t.flushed = t.count
-        if self._t_min is not None:
-            self._flushed_span = (self._t_min, self._t_max)
+        if self._open_span is not None:
+            self._flushed_span = _span(self._flushed_span, *self._open_span)
         info = self._info(final=True)
         self._writer.add_metadata("rosbag2", {"serialized_metadata": yaml.dump(
             info["rosbag2_bagfile_information"], Dumper=qosmod.NoAliasDumper, sort_keys=False)})
         self._writer.finish()
+        if self.fsync:
+            self._stream.flush()
+            os.fsync(self._stream.fileno())
         self._stream.close()
         self.closed = True
         self._write_yaml(info)
@@ -225,10 +269,22 @@ class BagWriter:
         }}
 
     def _write_metadata(self, final: bool) -> None:
-        self._write_yaml(self._info(final))
+        self._write_yaml(self._info(final), block_style=final)
 
-    def _write_yaml(self, info: dict) -> None:
+    def _write_yaml(self, info: dict, block_style: bool = True) -> None:
         tmp = self.path / ".metadata.yaml.tmp"
         with open(tmp, "w", encoding="utf-8") as f:
-            yaml.dump(info, f, Dumper=qosmod.NoAliasDumper, sort_keys=False, default_flow_style=False)
+            if block_style:
+                yaml.dump(info, f, Dumper=qosmod.NoAliasDumper, sort_keys=False, default_flow_style=False)
+            else:                 # JSON is YAML: same content, written in a fraction of the time
+                json.dump(info, f, indent=1)
+                f.write("\n")
+            if self.fsync:
+                f.flush()
+                os.fsync(f.fileno())
         os.replace(tmp, self.path / "metadata.yaml")
+
+
+def _span(span: tuple[int, int] | None, lo: int, hi: int) -> tuple[int, int]:
+    """The (first, last) log-time span ``span`` widened to cover ``lo`` .. ``hi``."""
+    return (lo, hi) if span is None else (min(span[0], lo), max(span[1], hi))

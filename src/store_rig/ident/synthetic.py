@@ -134,14 +134,15 @@ def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(
     else:
         conds = [(0, float(cfg["run"]["airspeed"]), float(cfg["run"]["airspeed"]), 0.0)]
     text = dump_yaml({k: v for k, v in cfg.items() if k != "source"}) if run_config else None
+    msgs = []                       # (log time, topic, CDR): written in log-time order, as a recorder
     with BagWriter(path, run_config=text) as w:
         if conditions and "/store_plant/conditions" not in drop_topics:
             w.add_topic("/store_plant/conditions", "store_rig_msgs/msg/RunConditions")
             th0 = math.radians(cfg["run"]["theta0_deg"])
             for k0, u, target, rate in conds:
                 st = _sample_ns(k0, fs)
-                w.write("/store_plant/conditions", conditions_cdr(cfg, st, u, th0, rate, target),
-                        st + int(round(conditions_delay_s * 1e9)))
+                msgs.append((st + int(round(conditions_delay_s * 1e9)), "/store_plant/conditions",
+                             conditions_cdr(cfg, st, u, th0, rate, target)))
         for b in blks:
             topic = "/sensors/" + b.channel
             if topic in drop_topics:
@@ -149,10 +150,12 @@ def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(
             if topic not in w.topics:
                 w.add_topic(topic, "store_rig_msgs/msg/SensorSamples")
             stamp = _sample_ns(b.first_sample, fs)
-            w.write(topic, sensor_cdr(b, dt, stamp), stamp)
+            msgs.append((stamp, topic, sensor_cdr(b, dt, stamp)))
         # identification results as the node publishes them: (topic, stamp_ns, fields)
         for topic, stamp, f in results or []:
             if topic not in w.topics:
                 w.add_topic(topic, "store_rig_msgs/msg/AeroCoefficients")
-            w.write(topic, aero_cdr(f, stamp), stamp)
+            msgs.append((stamp, topic, aero_cdr(f, stamp)))
+        for log_time, topic, data in sorted(msgs, key=lambda m: m[0]):     # stable: ties keep their order
+            w.write(topic, data, log_time)
     return str(path)

@@ -5,21 +5,31 @@ re-serialized), to the configured topics or, when ``topics`` is empty, to every 
 discovers (minus ``exclude_topics``), polling the graph every ``discovery_period``.
 The offered QoS of every publisher is recorded (MCAP channel user data and metadata.yaml).
 
-Timing: ``log_time`` is, with ``log_time: receive`` (default in real time), the node clock
-at reception, as rosbag2 does; with ``log_time: header`` (default in sim time) the stamp of
-messages whose first field is a std_msgs/Header or a Time (streams, /clock, conditions), so
-that a sim-time bag carries each block at its sample time, independent of how the executor
+Timing: log times are non-decreasing in file order, as rosbag2 writes them (strict-order
+readers, ``mcap doctor --strict-message-order``, accept the bag).  With ``log_time: receive``
+(default in real time) a message's log time is the node clock at reception, as rosbag2 does;
+with ``log_time: header`` (default in sim time) it is the stamp of messages whose first field
+is a std_msgs/Header or a Time (streams, /clock, conditions; the node clock for other types),
+so that a sim-time bag carries each block at its sample time, independent of how the executor
 interleaved /clock (a reception clock advances in lockstep windows), and the player's /clock
-reproduces the run's clock; other types get the node clock.  ``publish_time`` is the
-publisher's source timestamp; the MCAP ``sequence`` is the publication sequence number.
+reproduces the run's clock.  To keep the order, messages are held (at most ``HOLD_MAX``) and
+written in stamp order up to the low-water mark: the oldest of the latest stamps of the
+lockstep streams, before which no stream message can still arrive (each stream's stamps
+increase).  Stream blocks are so logged exactly at their stamps; a message that arrives
+after later-stamped data was written (an identification result stamped at the cycle end it
+describes) is logged at the latest log time written instead, i.e. when it was received in
+sample time; its header keeps the stamp.  ``publish_time`` is the publisher's source
+timestamp; the MCAP ``sequence`` is the publication sequence number.
 On the stream topics (one publisher each) gaps in it count as messages lost upstream,
 reported on /diagnostics and in the closing line (sequence numbers are per publisher and the
 message info does not name the publisher, so other topics are not checked).
 
-Crash safety: chunks are closed every ``flush_period`` seconds (wall) or at ``chunk_size``
-bytes, whichever comes first, and metadata.yaml is refreshed at every flush, so a SIGKILL
-loses at most about ``flush_period`` of data; ``store-rig info`` reads such a file up to
-its last complete chunk.  SIGINT/SIGTERM: the messages already queued that were published
+Crash safety: chunks are closed every ``flush_period`` seconds (wall), at ``chunk_size``
+bytes, and before every lockstep acknowledgement, whichever comes first; each closed chunk is
+handed to the operating system at once and metadata.yaml then counts exactly the complete
+chunks (:class:`store_rig.bag.writer.BagWriter`).  So a SIGKILL loses at most about
+``flush_period`` of data, and no lockstep block that was acknowledged; ``store-rig info``
+reads such a file up to its last complete chunk.  SIGINT/SIGTERM: the messages already queued that were published
 before the signal are drained and written (later ones are not), the bag is closed (summary,
 indexes, footer, final metadata.yaml) and the node exits 0.
 
@@ -29,13 +39,23 @@ Deterministic mode (``mode: sim_time``): stream topics are subscribed with
 ``topics.stream_qos(True)`` (transient-local instead of volatile when every publisher offers
 it, so blocks sent before the match come from the writers' history) and the node is a
 lockstep participant: it acknowledges ``blocks_done = min`` over the lockstep stream
-topics present in the run of messages received, so the time master never runs ahead of
-what is on disk.  It only starts acknowledging once its subscriptions to those topics are
-matched with their publishers (or after ``lockstep_start_timeout`` with the topics found
-by then).
+topics present in the run of the messages in complete chunks handed to the operating system
+(``durability: file``, the default), so the time master never runs ahead of what is in the
+file: a SIGKILL of the recorder, or of every process, loses no acknowledged block.  That
+survives a process kill (the kernel writes the file out), not a power loss or kernel crash:
+``durability: fsync`` forces each such chunk to the device first, and ``durability:
+received`` acknowledges on reception (the master may then run up to ``flush_period`` ahead
+of the file).  The cost of each: ``bench/recorder_durability.py``.  To keep chunks from being
+tiny, the chunk is closed and the blocks acknowledged once ``ack_blocks`` blocks wait, and
+at least every ``ack_period``.  It only starts acknowledging once its subscriptions to those
+topics are matched with their publishers (or after ``lockstep_start_timeout`` with the
+topics found by then).
 """
 from __future__ import annotations
 
+import heapq
+import itertools
+import math
 import os
 import signal
 import sys
@@ -52,6 +72,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..bag import qos as qosmod
+from ..bag import recording_host
 from ..bag.reader import ros_message_class
 from ..bag.schema import cdr_stamp_ns, msg_text, starts_with_stamp
 from ..bag.writer import COMPRESSION, BagWriter
@@ -61,6 +82,8 @@ from ..ros.host import main_on_this_host
 
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
 DRAIN_MAX_S = 10.0      # longest drain of queued messages after a stop request, s
+HOLD_MAX = 20000        # messages held for the log-time order at most; beyond, the oldest are written
+DURABILITY = ("received", "file", "fsync")
 
 
 def _descr(text: str, ptype: int, *, fmin=None, fmax=None, imin=None, imax=None,
@@ -101,6 +124,14 @@ PARAMETERS = {
                                  "bounds what a SIGKILL loses", ParameterType.PARAMETER_DOUBLE,
                                  fmin=0.05, fmax=60.0)),
     "compression": ("zstd", _descr("chunk compression: zstd, lz4 or none", ParameterType.PARAMETER_STRING)),
+    "durability": ("file", _descr(
+        "when a lockstep block is acknowledged (sim_time): file (its chunk handed to the operating system: "
+        "survives a kill of the process), fsync (forced to the device: survives a power loss), received "
+        "(on reception: the master may run up to flush_period ahead of the file)", ParameterType.PARAMETER_STRING)),
+    "ack_blocks": (4, _descr("close the chunk and acknowledge once this many lockstep blocks wait (durability "
+                             "file/fsync)", ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
+    "ack_period": (0.01, _descr("s (wall): and at least this often while a block waits", ParameterType.PARAMETER_DOUBLE,
+                                fmin=0.001, fmax=10.0)),
     "queue_depth": (T.LOCKSTEP_DEPTH, _descr("history depth of non-stream subscriptions",
                                              ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
     "discovery_period": (0.2, _descr("s (wall) between graph polls for new topics/publishers",
@@ -177,6 +208,8 @@ class RecorderNode(Node):
             p["log_time"] = "header" if p["mode"] == "sim_time" else "receive"
         if p["log_time"] not in ("header", "receive"):
             raise UserError(f"recorder parameter log_time: {p['log_time']!r} is not header or receive")
+        if p["durability"] not in DURABILITY:
+            raise UserError(f"recorder parameter durability: {p['durability']!r} is not one of {', '.join(DURABILITY)}")
         if p["compression"] not in COMPRESSION:
             raise UserError(f"recorder parameter compression: {p['compression']!r} is not one of "
                             f"{sorted(COMPRESSION)}")
@@ -189,12 +222,18 @@ class RecorderNode(Node):
             name = cfg["run"]["name"] if cfg else "recording"
             bag = os.path.join("bags", f"{name}_{time.strftime('%Y%m%d_%H%M%S')}")
         self.writer = BagWriter(bag, chunk_size=int(p["chunk_size"]), compression=p["compression"],
-                                run_config=run_config_text, overwrite=bool(p["overwrite"]))
+                                run_config=run_config_text, overwrite=bool(p["overwrite"]),
+                                records={recording_host.RECORD: recording_host.fingerprint()},
+                                fsync=p["durability"] == "fsync")
         self.bag_path = str(self.writer.path)
         self._subs: dict = {}              # topic -> Subscription
         self._types: dict = {}             # topic -> type
         self._stamped: dict = {}           # topic -> log time taken from the message's stamp
         self._counts: dict = {}            # topic -> messages received
+        self._held: list = []              # heap (log time, arrival, topic, data, publish time, sequence)
+        self._arrival = itertools.count()
+        self._last_log: int | None = None  # latest log time written, ns
+        self._last_stamp: dict = {}        # lockstep topic -> log time of its latest message, ns
         self._last_seq: dict = {}          # topic -> last publication sequence number
         self._gap_checked: dict = {}       # topic -> sequence gaps counted (one volatile publisher)
         self.gaps = 0
@@ -213,6 +252,7 @@ class RecorderNode(Node):
         self.create_timer(float(p["discovery_period"]), self._discover, clock=steady)
         self.create_timer(float(p["flush_period"]), self._flush, clock=steady)
         self.create_timer(float(p["diagnostics_period"]), self._diagnostics, clock=steady)
+        self.create_timer(float(p["ack_period"]), self._ack_due, clock=steady)
         self.get_logger().info(f"recording to {self.bag_path} (mode {p['mode']}, "
                                f"{'topics ' + ', '.join(p['topics']) if p['topics'] else 'all topics'})")
         self._discover()
@@ -350,18 +390,57 @@ class RecorderNode(Node):
             log_time = cdr_stamp_ns(data)
         if log_time is None or log_time < 0:
             log_time = self.get_clock().now().nanoseconds
+        if topic in self.p["lockstep_topics"]:
+            self._last_stamp[topic] = log_time
+        heapq.heappush(self._held, (log_time, next(self._arrival), topic, data,
+                                    info.get("source_timestamp") if info else None, seq or 0))
+        self._counts[topic] += 1
         try:
-            self.writer.write(topic, data, log_time,
-                              info.get("source_timestamp") if info else None, seq or 0)
+            self._release(self._low_water())
         except Exception as exc:  # disk full, closed file: stop cleanly, say why
             self._fail(f"writing {topic} to {self.bag_path}: {exc}")
             return
-        self._counts[topic] += 1
         if self._participant is not None and topic in self._lockstep_present:
             self._ack()
 
-    def _ack(self) -> None:
-        self._participant.done(min(self._counts[t] for t in self._lockstep_present))
+    def _low_water(self) -> float:
+        """Log time (ns) up to which held messages may be written: with header stamps, the
+        oldest latest stamp of the lockstep streams subscribed; with receive times, no limit."""
+        if self.p["log_time"] != "header":
+            return math.inf
+        streams = self._lockstep_present or [t for t in self.p["lockstep_topics"] if t in self._subs]
+        return min((self._last_stamp.get(t, -math.inf) for t in streams), default=math.inf)
+
+    def _release(self, upto: float) -> None:
+        """Write the held messages logged at or before ``upto`` (and the oldest beyond
+        ``HOLD_MAX``) in log-time order, none before the latest log time written."""
+        held = self._held
+        while held and (held[0][0] <= upto or len(held) > HOLD_MAX):
+            log_time, _, topic, data, publish_time, seq = heapq.heappop(held)
+            if self._last_log is not None and log_time < self._last_log:
+                log_time = self._last_log
+            self._last_log = log_time
+            self.writer.write(topic, data, log_time, publish_time, seq)
+
+    def _ack(self, due: bool = False) -> None:
+        """Acknowledge the lockstep blocks in the file (``durability`` file/fsync: closing the
+        chunk once ``ack_blocks`` wait, or when ``due``), or those received (``received``)."""
+        present = self._lockstep_present
+        if self.p["durability"] == "received":
+            self._participant.done(min(self._counts[t] for t in present))
+            return
+        topics = self.writer.topics
+        waiting = min(topics[t].count for t in present) - self._participant.blocks_done
+        if waiting >= int(self.p["ack_blocks"]) or (due and waiting > 0):
+            self.writer.flush()
+        self._participant.done(min(topics[t].flushed for t in present))
+
+    def _ack_due(self) -> None:
+        if self._participant is not None and not self.failed and not self.writer.closed:
+            try:
+                self._ack(due=True)
+            except Exception as exc:
+                self._fail(f"flushing {self.bag_path}: {exc}")
 
     @property
     def received(self) -> int:
@@ -391,7 +470,8 @@ class RecorderNode(Node):
             st.level, st.message = DiagnosticStatus.WARN, f"{self.gaps} messages lost upstream (sequence gaps)"
         else:
             st.level, st.message = DiagnosticStatus.OK, "recording"
-        vals = {"messages_written": n, "rate_msgs_per_s": f"{(n - n0) / dt:.1f}",
+        vals = {"messages_written": self.writer.message_count, "messages_held": len(self._held),
+                "rate_msgs_per_s": f"{(n - n0) / dt:.1f}",
                 "rate_MB_per_s": f"{(b - b0) / dt / 1e6:.3f}", "bytes_written": b,
                 "dropped_sequence_gaps": self.gaps, "topics": len(self._subs),
                 "blocks_done": self._participant.blocks_done if self._participant else -1}
@@ -418,7 +498,10 @@ class RecorderNode(Node):
         """Close the bag (summary, indexes, final metadata.yaml); idempotent."""
         self.finished = True
         if not self.writer.closed:
-            self.writer.close()
+            try:
+                self._release(math.inf)
+            finally:
+                self.writer.close()
             per_topic = ", ".join(f"{t}={c}" for t, c in self._counts.items())
             # one parseable line on stdout, also for tests and the launcher
             print(f"recorder: closed {self.bag_path}: {self.received} messages received and written"
