@@ -317,3 +317,69 @@ def test_sequence_gaps_of_a_lossy_publisher_are_counted(bag_env, tmp_path):
     missing = vals[-1] - vals[0] + 1 - len(vals)
     assert missing > 0, "the burst should overflow a 1-deep queue"
     assert gaps == missing
+
+
+# A lockstep master of /test/stream blocks as fast as the recorder acknowledges them (window
+# 8, as the gust generator's); it prints every acknowledgement of /recorder as "ACK n".
+ACK_MASTER = r"""
+import sys, time, rclpy
+from rclpy.node import Node
+from store_rig.ros import topics
+from store_rig.ros.lockstep import LockstepMaster
+from store_rig_msgs.msg import SensorSamples
+rclpy.init()
+node = Node("kill_master")
+pub = node.create_publisher(SensorSamples, "/test/stream", topics.stream_qos(True))
+master = LockstepMaster(node, ["/recorder"], window=8)
+seen = -1
+k = 0
+t_end = time.monotonic() + 120
+while time.monotonic() < t_end:
+    if master.may_publish(k):
+        m = SensorSamples(first_sample=k * 40, sample_period=1 / 800, channel="test")
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 50_000_000, 10**9)
+        m.samples = [float(k)] * 40
+        pub.publish(m)
+        k += 1
+    else:
+        rclpy.spin_once(node, timeout_sec=0.005)
+    done = master.participants.get("/recorder")
+    if done is not None and done > seen:
+        seen = done
+        print("ACK", done, flush=True)
+"""
+
+
+def test_sigkill_in_sim_time_loses_no_acknowledged_block(bag_env, tmp_path):
+    """The master never runs ahead of the file: SIGKILL the recorder mid-run (real processes),
+    recover the bag; every block it acknowledged is there, contiguous from the first, and the
+    provisional metadata.yaml counts exactly what the file holds."""
+    bag = tmp_path / "killed"
+    rec = subprocess.Popen(node_cmd("store_rig.nodes.recorder", "-p", f"bag:={bag}", "-p", "mode:=sim_time",
+                                    "-p", "topics:=['/test/stream']", "-p", "lockstep_topics:=['/test/stream']"),
+                           env=bag_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=str(tmp_path))
+    master = spawn(ACK_MASTER, bag_env, tmp_path, "ack_master")
+    acked = 0
+    try:
+        acked = int(read_until(master, r"^ACK ([3-9]\d{2}|\d{4,})$", 150).group(1))   # >= 300 blocks
+        rec.kill()
+        rec.wait(10)
+        time.sleep(0.5)                   # acks sent before the kill have arrived
+        master.kill()
+        rest, _ = master.communicate(timeout=10)
+        acked = max([acked] + [int(x) for x in re.findall(r"^ACK (\d+)$", rest, re.M)])
+    finally:
+        stop(master)
+        stop(rec)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    fixed = tmp_path / "recovered"
+    r = store_rig("info", bag, "--recover", fixed, env=bag_env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    firsts = [m.msg.first_sample for m in BagReader(fixed).messages(topics=["/test/stream"], decode=True)]
+    assert firsts == [40 * k for k in range(len(firsts))], "recovered blocks must be contiguous from 0"
+    assert len(firsts) >= acked >= 300, (len(firsts), acked)
+    assert meta["custom_data"]["store_rig.status"] == "recording"
+    # metadata.yaml is rewritten after each chunk reaches the file and before the blocks in it
+    # are acknowledged: it may miss the one chunk (<= ack_blocks = 4 blocks) written while the
+    # process died between the two writes, never more
+    assert acked <= meta["message_count"] <= len(firsts) <= meta["message_count"] + 4
