@@ -6,6 +6,10 @@ extra lockstep participants, so the bag holds the sensor streams *and* the resul
 nodes published live.  ``tests/test_reference_bags.py`` re-reads them with the independent
 ``mcap`` reader and re-analyses them with ``store-rig analyze``.
 
+The recorder writes log times in non-decreasing file order and its host's fingerprint
+(``store_rig.recording_host``), so ``store-rig analyze`` compares these bags exactly on a
+machine like the recording one and with the cross-machine tolerance elsewhere.
+
 Re-record after a deliberate change of the identifier's or detector's numerics (the tests
 then say the live results in the old bags no longer equal the new offline ones):
 
@@ -56,11 +60,11 @@ REFERENCES = (
 )
 
 
-def _run_file(ref: Reference, folder: Path) -> Path:
+def _run_file(ref: Reference, folder: Path, duration: float | None = None) -> Path:
     src = REPO / "config" / "runs" / ref.run_file
     doc = yaml.safe_load(src.read_text())
     doc["rig"] = str((src.parent / doc["rig"]).resolve())
-    doc["run"].update({"name": f"reference_{ref.name}", "duration": ref.duration, **ref.run})
+    doc["run"].update({"name": f"reference_{ref.name}", "duration": duration or ref.duration, **ref.run})
     if ref.rig:
         doc["overrides"] = {"rig": ref.rig}
     path = folder / "run.yaml"
@@ -93,11 +97,13 @@ def _stop(p: subprocess.Popen) -> None:
             p.wait(10)
 
 
-def record(ref: Reference, env: dict) -> Path:
-    bag = OUT / ref.name
+def record(ref: Reference, env: dict, out: Path = OUT, duration: float | None = None) -> Path:
+    """Record ``ref`` into ``out``/NAME (replaced only once the new bag is complete);
+    ``duration``: s of sim time instead of the reference's (tests record shorter ones)."""
+    bag = out / ref.name
     with tempfile.TemporaryDirectory(prefix=f"ref_{ref.name}_") as tmp:
         tmp = Path(tmp)
-        run_file = _run_file(ref, tmp)
+        run_file = _run_file(ref, tmp, duration)
         params = tmp / "nodes.yaml"
         params.write_text(yaml.safe_dump({f"/{n}": {"ros__parameters": {"run_config": str(run_file),
                                                                           "use_sim_time": True}}

@@ -8,25 +8,37 @@ coupled run at theta0 = 10 deg above the flutter speed with the live ``lco_detec
 - An independent reader (``mcap`` + ``mcap_ros2``) finds every topic of ``metadata.yaml``
   with its count, and gap-free sensor blocks.
 - ``store-rig analyze`` (a real process) reproduces every result the nodes published live
-  into the bag; a deliberate change of the estimators' numerics makes this fail until the
-  bags are recorded again.
+  into the bag, within the tolerance ``--live-tolerance auto`` picks: exact on a machine like
+  the recording one (the bag's ``store_rig.recording_host``), else the cross-machine bounds
+  of ``store_rig.ident.live_tolerance`` (compiled kernels and BLAS round differently on
+  another CPU; measured on an AMD EPYC against bags recorded elsewhere: up to 2.2e-5
+  relative, 0.0017 of the bounds).  On the recording machine a deliberate change of the
+  estimators' numerics makes this fail until the bags are recorded again.
+- A moment run recorded here through the node suite and analysed at once: live and offline
+  bit-identical (``exact``), its log times in file order; a copy with the live results
+  nudged by 1e-5 relative (rounding on another CPU) passes the cross-machine bounds and not
+  the exact ones, a copy nudged by 0.05 standard errors (a real difference) passes neither.
 - The physics in them: the output-error coefficients within 3.5 standard errors of the
   configured truth (with standard errors small enough to mean something); the limit cycle
   of the flutter configuration at the amplitude and frequency the model gives.
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from store_rig.ident.replay import analyze_bag
+from store_rig.ident.live_tolerance import CROSS_MACHINE, EXACT
+from store_rig.ident.replay import analyze_bag, live_tolerance_for
 
-from conftest import REPO
+from conftest import REPO, domain_env
+from test_log_order import assert_ordered
 
 REFERENCE = REPO / "bags" / "reference"
 BAGS = ("identification_lift", "identification_moment", "flutter_lco_theta10")
@@ -81,10 +93,15 @@ def test_analyze_command_reproduces_the_live_identification(tmp_path):
 @pytest.mark.parametrize("name", BAGS)
 def test_live_results_in_the_bag_equal_analyze(name):
     a = analyze_bag(_bag(name))
+    policy = live_tolerance_for(_bag(name) / f"{name}_0.mcap")
+    assert policy.name in ("exact", "cross-machine"), policy
     if name.startswith("identification"):
         c = a.comparison
         assert c is not None and c["equal"], json.dumps((c or {}).get("mismatches", [])[:3], default=str)
-        assert c["max_rel_diff"] <= 1e-9 and c["matched"] == c["messages_live"] == 2 * len(a.reports)
+        assert c["tolerance_policy"]["name"] == policy.name, (c["tolerance_policy"], policy)
+        assert c["matched"] == c["messages_live"] == 2 * len(a.reports)
+        if policy.name == "exact":
+            assert c["max_rel_diff"] == 0.0
     if name != "identification_lift":
         lc = a.lco_comparison
         assert lc is not None and lc["equal"] and lc["matched"] == lc["messages_live"] == len(a.lco_reports) > 30
@@ -126,3 +143,78 @@ def test_gust_driven_identification_run_is_forced_not_an_lco():
     labels = [m.label for m in a.live_lco]
     assert labels.count("forced") > len(labels) / 2
     assert not any(r.alarm for r in a.lco_reports), {r.classification for r in a.lco_reports}
+
+
+# -- recorded here, analysed at once ------------------------------------------------------
+def _recorder_script():
+    spec = importlib.util.spec_from_file_location("record_reference_bags", REPO / "scripts" / "record_reference_bags.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod             # its dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def fresh_moment(tmp_path_factory):
+    """The moment reference run (identifier + detector live), 4 s, recorded on this machine."""
+    rr = _recorder_script()
+    (ref,) = [r for r in rr.REFERENCES if r.name == "identification_moment"]
+    tmp = tmp_path_factory.mktemp("fresh")
+    with domain_env(tmp) as env:
+        return rr.record(ref, env, out=tmp / "bags", duration=4.0)
+
+
+def test_recorded_here_live_equals_analyze_bit_for_bit(fresh_moment, tmp_path):
+    out = tmp_path / "a.json"
+    r = subprocess.run([sys.executable, "-m", "store_rig.cli", "analyze", str(fresh_moment), "--json", str(out),
+                        "--require-live-equal"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    c = json.loads(out.read_text())["live_comparison"]
+    ident, lco = c["identification"], c["lco"]
+    assert ident["tolerance_policy"]["name"] == "exact", ident["tolerance_policy"]   # auto: same machine
+    assert ident["equal"] and ident["max_rel_diff"] == 0.0 and ident["matched"] == ident["messages_live"] >= 20
+    assert lco["equal"] and lco["max_rel_diff"] == 0.0 and lco["matched"] == lco["messages_live"] > 0
+    assert_ordered(fresh_moment)
+
+
+def _nudged_copy(src: Path, dst: Path, nudge) -> int:
+    """Copy of bag ``src`` with every valid live AeroCoefficients message changed by ``nudge(msg)``."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from store_rig.bag import BagReader, BagWriter
+    from store_rig.bag.reader import ros_message_class
+
+    reader = BagReader(src)
+    n = 0
+    with BagWriter(dst, run_config=reader.run_config) as w:
+        for name, ti in reader.topics.items():
+            w.add_topic(name, ti.type, ti.offered_qos, ti.type_hash, schema_text=ti.schema_text)
+        for m in reader.messages():
+            data = m.data
+            if m.type == "store_rig_msgs/msg/AeroCoefficients":
+                msg = deserialize_message(data, ros_message_class(m.type))
+                if msg.valid:
+                    nudge(msg)
+                    data, n = serialize_message(msg), n + 1
+            w.write(m.topic, data, m.log_time, m.publish_time, m.sequence)
+    return n
+
+
+def test_cross_machine_bounds_accept_rounding_and_reject_a_real_difference(fresh_moment, tmp_path):
+    def rounding(msg):          # what another CPU's rounding did to the reference bags, 1e-5
+        msg.values = [v * (1 + 1e-5) for v in msg.values]
+        msg.stderr = [v * (1 - 1e-5) for v in msg.stderr]
+        msg.loop_simulated = [v * (1 + 1e-5) for v in msg.loop_simulated]
+
+    def real(msg):              # 0.05 standard errors: small, but not rounding
+        msg.values = [v + 0.05 * se for v, se in zip(msg.values, msg.stderr)]
+
+    rounded, shifted = tmp_path / "rounded", tmp_path / "shifted"
+    assert _nudged_copy(fresh_moment, rounded, rounding) >= 10
+    assert _nudged_copy(fresh_moment, shifted, real) >= 10
+    assert live_tolerance_for(rounded / "rounded_0.mcap").name == "cross-machine"   # no host record
+    c = analyze_bag(rounded, lco=False).comparison
+    assert c["equal"] and 5e-6 < c["max_rel_diff"] < 2e-5, c["max_rel_diff"]
+    assert not analyze_bag(rounded, lco=False, tolerance=EXACT).comparison["equal"]
+    c = analyze_bag(shifted, lco=False, tolerance=CROSS_MACHINE).comparison
+    assert not c["equal"] and {m["field"] for m in c["mismatches"]} == {"values"}
