@@ -1,6 +1,6 @@
 """Fast DDS shared-memory files of killed processes (store_rig.ros.shm).
 
-- Real DDS: a publisher process is SIGKILLed; its segment and port files stay in /dev/shm
+- Real DDS: a participant process is SIGKILLed; its segment files stay in /dev/shm
   and are found stale, while the files of a participant that is still running are not.
   (Read-only on /dev/shm: other users' live runs share it.)
 - ``clean_stale`` in a private folder: a group whose lock file a live process holds is kept,
@@ -35,29 +35,35 @@ while True:
 """
 
 
-def _fastrtps() -> set:
-    return {n for n in os.listdir(shm.SHM_DIR) if n.startswith(("fastrtps_", "sem.fastrtps_"))}
+def _own_segment_files(pid: int) -> set:
+    """The participant segments of process ``pid``: the lock files it holds open (others' runs
+    share /dev/shm, and a reader also maps the writers' segments) and the segments they lock."""
+    locks = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            name = os.path.basename(os.readlink(f"/proc/{pid}/fd/{fd}"))
+        except OSError:
+            continue
+        if name.startswith("fastrtps_") and not name.startswith("fastrtps_port") and name.endswith(("_el", "_sl")):
+            locks.add(name)
+    return locks | {n[:-3] for n in locks}
 
 
 def test_files_of_a_killed_participant_are_stale_and_a_live_ones_are_not(bag_env, tmp_path):
-    before = _fastrtps()
     victim = spawn(PARTICIPANT, bag_env, tmp_path, "victim")
-    read_until(victim, "^UP", 90)
-    mid = _fastrtps()
     live = spawn(PARTICIPANT, bag_env, tmp_path, "live")
     try:
+        read_until(victim, "^UP", 90)
         read_until(live, "^UP", 90)
-        live_files = _fastrtps() - mid
-        victim_files = mid - before
-        assert any(n.endswith("_el") for n in victim_files), victim_files     # segment files exist
+        victim_files, live_files = _own_segment_files(victim.pid), _own_segment_files(live.pid)
+        assert victim_files and live_files, (victim_files, live_files)
         victim.kill()
         victim.wait(10)
         time.sleep(0.2)
-        assert victim_files <= _fastrtps(), "a SIGKILLed participant leaves its files"
+        assert victim_files <= set(os.listdir(shm.SHM_DIR)), "a SIGKILLed participant leaves its files"
         found = {p.name for p in shm.stale(min_age=0.0)}
-        victim_locks = {n for n in victim_files if n.endswith(("_el", "_sl")) and not n.startswith("fastrtps_port")}
-        assert victim_locks and victim_locks <= found, (victim_locks, found)
-        assert not (found & {n for n in live_files if not n.startswith("fastrtps_port")}), found & live_files
+        assert victim_files <= found, (victim_files, found)
+        assert not (found & live_files), found & live_files
     finally:
         stop(victim)
         stop(live)

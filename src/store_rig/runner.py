@@ -379,7 +379,14 @@ def _restore_signals(old: tuple) -> None:
 
 # -- launch ----------------------------------------------------------------------------------
 def launch(plan: RunPlan, *, progress: bool = True, out=sys.stdout) -> RunResult:
-    """Run ``plan`` to its end (or Ctrl-C); returns a :class:`RunResult`."""
+    """Run ``plan`` to its end (or Ctrl-C); returns a :class:`RunResult`.  First removes the
+    Fast DDS shared-memory files that killed processes left in /dev/shm (:mod:`store_rig.ros.shm`)."""
+    from .ros.shm import clean_stale
+
+    n, size = clean_stale()
+    if n:
+        print(f"store-rig launch: removed {n} shared-memory files ({size / 1e6:.1f} MB) of killed DDS "
+              "processes from /dev/shm", file=out)
     if plan.composed:
         return _launch_composed(plan, progress=progress, out=out)
     return _launch_processes(plan, progress=progress, out=out)
