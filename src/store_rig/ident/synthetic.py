@@ -125,7 +125,7 @@ def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(
     """
     import math
 
-    from ..bag import BagWriter
+    from ..bag import BagWriter, recording_host
 
     fs = float(cfg["run"]["sample_rate"])
     dt = 1.0 / fs
@@ -135,7 +135,8 @@ def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(
         conds = [(0, float(cfg["run"]["airspeed"]), float(cfg["run"]["airspeed"]), 0.0)]
     text = dump_yaml({k: v for k, v in cfg.items() if k != "source"}) if run_config else None
     msgs = []                       # (log time, topic, CDR): written in log-time order, as a recorder
-    with BagWriter(path, run_config=text) as w:
+    # the results are computed on this machine, as the recorder's host record says
+    with BagWriter(path, run_config=text, records={recording_host.RECORD: recording_host.fingerprint()}) as w:
         if conditions and "/store_plant/conditions" not in drop_topics:
             w.add_topic("/store_plant/conditions", "store_rig_msgs/msg/RunConditions")
             th0 = math.radians(cfg["run"]["theta0_deg"])

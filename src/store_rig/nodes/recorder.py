@@ -29,9 +29,9 @@ bytes, and before every lockstep acknowledgement, whichever comes first; each cl
 handed to the operating system at once and metadata.yaml then counts exactly the complete
 chunks (:class:`store_rig.bag.writer.BagWriter`).  So a SIGKILL loses at most about
 ``flush_period`` of data, and no lockstep block that was acknowledged; ``store-rig info``
-reads such a file up to its last complete chunk.  SIGINT/SIGTERM: the messages already queued that were published
-before the signal are drained and written (later ones are not), the bag is closed (summary,
-indexes, footer, final metadata.yaml) and the node exits 0.
+reads such a file up to its last complete chunk.  SIGINT/SIGTERM: the messages already
+queued that were published before the signal are drained and written (later ones are not),
+the bag is closed (summary, indexes, footer, final metadata.yaml) and the node exits 0.
 
 Real-time mode: stream topics are subscribed with the sensor-data profile of
 ``topics.stream_qos(False)`` (best effort) but a reader queue of ``queue_depth``.
@@ -47,7 +47,8 @@ survives a process kill (the kernel writes the file out), not a power loss or ke
 received`` acknowledges on reception (the master may then run up to ``flush_period`` ahead
 of the file).  The cost of each: ``bench/recorder_durability.py``.  To keep chunks from being
 tiny, the chunk is closed and the blocks acknowledged once ``ack_blocks`` blocks wait, and
-at least every ``ack_period``.  It only starts acknowledging once its subscriptions to those
+at least every ``ack_period``.  "In the file" means handed to the kernel (write(2) done):
+the page cache outlives the process, so fsync is needed only against a power loss.  It only starts acknowledging once its subscriptions to those
 topics are matched with their publishers (or after ``lockstep_start_timeout`` with the
 topics found by then).
 """
@@ -82,7 +83,7 @@ from ..ros.host import main_on_this_host
 
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
 DRAIN_MAX_S = 10.0      # longest drain of queued messages after a stop request, s
-HOLD_MAX = 20000        # messages held for the log-time order at most; beyond, the oldest are written
+HOLD_MAX = 5000         # messages held for the log-time order (about 60 in lockstep); beyond, the oldest go out
 DURABILITY = ("received", "file", "fsync")
 
 
@@ -424,9 +425,10 @@ class RecorderNode(Node):
 
     def _ack(self, due: bool = False) -> None:
         """Acknowledge the lockstep blocks in the file (``durability`` file/fsync: closing the
-        chunk once ``ack_blocks`` wait, or when ``due``), or those received (``received``)."""
+        chunk once ``ack_blocks`` wait, or when ``due``), or those received (``received``, and
+        in real time, where the acknowledgement gates only the start)."""
         present = self._lockstep_present
-        if self.p["durability"] == "received":
+        if self.p["durability"] == "received" or not self.deterministic:
             self._participant.done(min(self._counts[t] for t in present))
             return
         topics = self.writer.topics
