@@ -45,12 +45,15 @@ file: a SIGKILL of the recorder, or of every process, loses no acknowledged bloc
 survives a process kill (the kernel writes the file out), not a power loss or kernel crash:
 ``durability: fsync`` forces each such chunk to the device first, and ``durability:
 received`` acknowledges on reception (the master may then run up to ``flush_period`` ahead
-of the file).  The cost of each: ``bench/recorder_durability.py``.  To keep chunks from being
-tiny, the chunk is closed and the blocks acknowledged once ``ack_blocks`` blocks wait, and
-at least every ``ack_period``.  "In the file" means handed to the kernel (write(2) done):
-the page cache outlives the process, so fsync is needed only against a power loss.  It only starts acknowledging once its subscriptions to those
-topics are matched with their publishers (or after ``lockstep_start_timeout`` with the
-topics found by then).
+of the file).  Cost (``bench/results/recorder_durability.md``): ``file`` 0.91 of the
+sim-time throughput of ``received`` (+2.5 ms of writer CPU per simulated second), ``fsync``
+0.60; acknowledged blocks lost to a SIGKILL: 0 with either, up to 303 with ``received``.
+To keep chunks from
+being tiny, the chunk is closed and the blocks acknowledged once ``ack_blocks`` blocks wait,
+and at least every ``ack_period``.  "In the file" means handed to the kernel (write(2)
+done): the page cache outlives the process, so fsync is needed only against a power loss.
+It only starts acknowledging once its subscriptions to those topics are matched with their
+publishers (or after ``lockstep_start_timeout`` with the topics found by then).
 """
 from __future__ import annotations
 
