@@ -127,7 +127,6 @@ class BagWriter:
         self._flushed_span: tuple[int, int] | None = None    # log times in the closed chunks
         self.closed = False
         self.bytes_in = 0
-        self.chunks = 0                           # chunks closed
         if run_config is not None:
             self._writer.add_metadata(RUN_CONFIG_RECORD, {"yaml": str(run_config)})
         for name, data in (records or {}).items():
@@ -201,7 +200,6 @@ class BagWriter:
         self._writer.flush()                 # chunk + its message indexes written, stream flushed
         if self.fsync:
             os.fsync(self._stream.fileno())
-        self.chunks += 1
         for t in self._topics.values():
             t.flushed = t.count
         if self._open_span is not None:
