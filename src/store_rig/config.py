@@ -53,7 +53,10 @@ class Field:
     def check(self, key: str, value: Any) -> Any:
         kinds = self.kind if isinstance(self.kind, tuple) else (self.kind,)
         if float in kinds and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ConfigError(key, f"{value} is too large for a float") from None
         if list in kinds and isinstance(value, list):
             return value
         if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
@@ -91,10 +94,10 @@ def _stall(a_default_k: float) -> dict:
 SCHEMA: dict = {
     "run": {
         "name": F(str, "run"),
-        "duration": F(NUM, 20.0, positive=True, doc="s"),
+        "duration": F(NUM, 20.0, positive=True, high=86400.0, doc="s, at most a day"),
         "mode": F(str, "sim_time", choices=("sim_time", "real_time")),
         "seed": F(int, 0, low=0),
-        "sample_rate": F(NUM, 800.0, positive=True, doc="Hz, DAQ and plant output rate"),
+        "sample_rate": F(NUM, 800.0, positive=True, high=20000.0, doc="Hz, DAQ and plant output rate"),
         "block_size": F(int, 40, low=1, high=8000, doc="samples per published message"),
         "dof_mode": F(str, "coupled", choices=("plunge_only", "pitch_only", "coupled")),
         "aero_model": F(str, "unsteady", choices=("unsteady", "quasi_steady")),
@@ -116,7 +119,8 @@ SCHEMA: dict = {
     },
     "gust": {
         "enabled": F(bool, True),
-        "frequency": F(NUM, 4.29, positive=True, doc="Hz, vane frequency"),
+        "frequency": F(NUM, 4.29, positive=True, high=100.0,
+                       doc="Hz, vane frequency (and below the Nyquist frequency of run.sample_rate)"),
         "amplitude_deg": F(NUM, 1.0, low=0.0, high=10.0, doc="gust-angle amplitude, deg"),
         "harmonic2_ratio": F(NUM, 0.0, low=0.0, high=1.0, doc="amplitude of the 2-omega part / fundamental"),
         "harmonic2_phase_deg": F(NUM, 0.0, doc="deg"),
@@ -240,17 +244,37 @@ def _apply(schema: dict, data: Any, path: str, source: str | None) -> dict:
 
 
 def _read_yaml(path: str) -> dict:
+    """The top-level mapping of a YAML file; any unusable file is a :class:`ConfigError`.
+
+    An empty file (or one of only comments) gives ``{}``; the callers that need keys say
+    that the file is empty (:func:`read_nonempty_yaml`).
+    """
     try:
         with open(path, encoding="utf-8") as fh:
             data = yamlio.safe_load(fh)
     except FileNotFoundError:
         raise ConfigError("file", f"no such configuration file: {path}") from None
+    except IsADirectoryError:
+        raise ConfigError("file", f"{path} is a folder, not a configuration file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError("file", f"{path} is not a UTF-8 text file (byte {exc.start}: "
+                                  f"{exc.reason}); a configuration is YAML text") from None
+    except OSError as exc:
+        raise ConfigError("file", f"cannot read {path}: {exc.strerror}") from None
     except yaml.YAMLError as exc:
-        raise ConfigError("file", f"{path} is not valid YAML: {exc}") from None
+        raise ConfigError("file", f"{path} is not valid YAML: {yamlio.error_line(exc)}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError("file", f"{path}: top level must be a mapping")
+        raise ConfigError("file", f"{path}: top level must be a mapping, got {type(data).__name__}")
+    return data
+
+
+def read_nonempty_yaml(path: str) -> dict:
+    """:func:`_read_yaml`, refusing a file that holds no keys at all."""
+    data = _read_yaml(path)
+    if not data:
+        raise ConfigError("file", f"{path} is empty (no keys); expected a run or rig file")
     return data
 
 
@@ -280,22 +304,83 @@ def _check_consistency(cfg: dict, source: str | None) -> None:
     for z in ("stall_lift", "stall_moment"):
         for c in ("w", "d", "e"):
             v = cfg["rig"]["chosen"][z][c]
-            if len(v) != 2 or not all(isinstance(x, (int, float)) for x in v):
+            if len(v) != 2 or not all(_finite_number(x) for x in v):
                 raise ConfigError(f"rig.chosen.{z}.{c}", f"expected two numbers [c0, c2], got {v!r}", source)
         if cfg["rig"]["chosen"][z]["w"][0] <= 0:
             raise ConfigError(f"rig.chosen.{z}.w", "w[0] must be > 0", source)
+    _check_schedules(cfg, source)
+    _check_sampling(cfg, source)
+
+
+#: samples of one run (duration x sample_rate): a day at 800 Hz; every node, the bag and an
+#: offline analysis hold or stream this many samples per channel
+MAX_RUN_SAMPLES = 10 ** 8
+
+
+def _finite_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _number(key: str, value, low: float, high: float, source: str | None) -> float:
+    """``value`` as a finite float within [low, high], else :class:`ConfigError` at ``key``."""
+    if not _finite_number(value):
+        raise ConfigError(key, f"expected a finite number, got {value!r}", source)
+    if not low <= value <= high:
+        raise ConfigError(key, f"must be within {low:g}..{high:g}, got {value!r}", source)
+    return float(value)
+
+
+def _check_schedules(cfg: dict, source: str | None) -> None:
+    """Entries of run.airspeed_schedule ({t, target, rate}) and gust.sweep ({frequency, duration})."""
     for i, step in enumerate(cfg["run"]["airspeed_schedule"]):
         key = f"run.airspeed_schedule[{i}]"
         if not isinstance(step, dict) or set(step) - {"t", "target", "rate"} or "target" not in step:
             raise ConfigError(key, f"expected {{t, target, rate}}, got {step!r}", source)
-        if not 0 <= float(step.get("target", 0)) <= 80:
-            raise ConfigError(key + ".target", "must be within 0..80 m/s", source)
+        _number(key + ".target", step["target"], 0.0, 80.0, source)
+        _number(key + ".t", step.get("t", 0.0), 0.0, math.inf, source)
+        _number(key + ".rate", step.get("rate", 0.0), 0.0, math.inf, source)
     for i, step in enumerate(cfg["gust"]["sweep"]):
         key = f"gust.sweep[{i}]"
         if not isinstance(step, dict) or set(step) != {"frequency", "duration"}:
             raise ConfigError(key, f"expected {{frequency, duration}}, got {step!r}", source)
-        if not (float(step["frequency"]) > 0 and float(step["duration"]) > 0):
-            raise ConfigError(key, "frequency and duration must be > 0", source)
+        for name in ("frequency", "duration"):
+            if not _number(f"{key}.{name}", step[name], 0.0, math.inf, source) > 0:
+                raise ConfigError(f"{key}.{name}", "must be > 0", source)
+
+
+def _check_sampling(cfg: dict, source: str | None) -> None:
+    """The gust below the Nyquist frequency; the run's sample count bounded."""
+    run, gust = cfg["run"], cfg["gust"]
+    nyquist = 0.5 * run["sample_rate"]
+    highest = 2.0 if gust["harmonic2_ratio"] > 0 else 1.0
+    freqs = [("gust.frequency", gust["frequency"])]
+    freqs += [(f"gust.sweep[{i}].frequency", float(s["frequency"])) for i, s in enumerate(gust["sweep"])]
+    for key, f in freqs:
+        if highest * f >= nyquist:
+            part = f" (its 2-omega part: {highest * f:g} Hz)" if highest == 2.0 else ""
+            raise ConfigError(key, f"{f:g} Hz{part} is not below the Nyquist frequency {nyquist:g} Hz of "
+                                   f"run.sample_rate = {run['sample_rate']:g} Hz", source)
+    n = run["duration"] * run["sample_rate"]
+    if n > MAX_RUN_SAMPLES:
+        raise ConfigError("run.duration", f"{run['duration']:g} s at {run['sample_rate']:g} Hz is {n:.3g} samples "
+                                          f"per channel, more than the {MAX_RUN_SAMPLES:.0e} a run may hold", source)
+
+
+def load_config(path: str, overrides: dict | None = None) -> dict:
+    """A validated configuration from a rig file (``published:``/``chosen:``) or a run file.
+
+    A rig file is wrapped into a run with the schema's defaults; ``overrides`` (same layout
+    as a run file) are merged last.  Raises :class:`ConfigError`.
+    """
+    raw = read_nonempty_yaml(path)
+    if "published" not in raw:
+        return load_run(path, overrides)
+    for key in raw:
+        if key not in ("published", "chosen", "extra_physics"):
+            raise ConfigError(f"rig.{key}", "unknown key (known: chosen, extra_physics, published)", path)
+    cfg = validate(_merge({"rig": raw}, overrides or {}), source=path)
+    cfg["source"] = {"run_file": None, "rig_file": os.path.abspath(path)}
+    return cfg
 
 
 def load_run(path: str, overrides: dict | None = None) -> dict:
@@ -308,14 +393,14 @@ def load_run(path: str, overrides: dict | None = None) -> dict:
     overrides : dict, optional
         Extra values merged last (same layout as the file), e.g. from the command line.
     """
-    raw = _read_yaml(path)
+    raw = read_nonempty_yaml(path)
     for key in raw:
         if key not in RUN_TOP_KEYS:
             raise ConfigError(key, f"unknown top-level key (known: {', '.join(sorted(RUN_TOP_KEYS))})", path)
     rig_ref = raw.get("rig")
     if isinstance(rig_ref, str):
         rig_path = rig_ref if os.path.isabs(rig_ref) else os.path.join(os.path.dirname(path), rig_ref)
-        rig = _read_yaml(rig_path)
+        rig = read_nonempty_yaml(rig_path)
         for key in rig:
             if key not in ("published", "chosen", "extra_physics"):
                 raise ConfigError(f"rig.{key}", "unknown key (known: chosen, extra_physics, published)", rig_path)
