@@ -3,12 +3,17 @@
 Each subcommand lives in :mod:`store_rig.commands.<name>` and registers itself through
 ``add_parser(subparsers)``; the chosen handler returns the process exit code.  Errors a user
 can act on (:class:`~store_rig.config.ConfigError`, :class:`UserError`) are printed as one
-line on stderr with exit code 2.
+line on stderr with exit code 2; a file that cannot be used (:class:`OSError`) as one line
+with exit code 1; a closed stdout (``store-rig info BAG | head``) ends the command quietly
+with 141, as SIGPIPE ends a Unix tool.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import re
+import signal
 import sys
 
 from .errors import UserError
@@ -40,21 +45,48 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: a value that starts with '-' but is a number range or list (``-10:-5:1``, ``-5,-3``), which
+#: argparse would take for an option; a lone negative number (``-5``) it already accepts
+_NEGATIVE_RANGE = re.compile(r"^-\.?[0-9][0-9.eE+\-]*[:,][0-9.eE+\-:,]*$")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``--opt -10:-5:1`` as ``--opt=-10:-5:1``, so that argparse reads it as the option's value."""
+    out: list[str] = []
+    for tok in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE_RANGE.match(tok):
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv=None) -> int:
     from .ros.host import process_setup
 
     process_setup()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     from .config import ConfigError
 
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()          # a closed pipe shows here, not at exit
+        return rc
     except (ConfigError, UserError) as exc:
         print(f"store-rig {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # the reader of stdout went away (``store-rig info BAG | head``): stop quietly, as a
+        # Unix tool ended by SIGPIPE does; stdout goes to /dev/null so the exit flush is silent
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
+    except OSError as exc:   # a file the command was pointed at cannot be used
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"store-rig {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -43,6 +43,50 @@ class Branch:
         return len(self.speeds)
 
 
+#: the most airspeed points one sweep may hold (every model, theta0 and direction counted)
+MAX_POINTS = 10_000
+#: bytes the kept results of a sweep may take: each point keeps its final window (t, phi, h)
+#: and its decimated history at full precision, 3 float64 arrays each
+MAX_RESULT_BYTES = 2 * 1024 ** 3
+MAX_SAMPLE_RATE = 20_000.0     # Hz, as run.sample_rate of the configuration schema
+
+
+def check_settings(s: response.ResponseSettings, n_points: int) -> None:
+    """Refuse, before any work, settings a sweep of ``n_points`` points cannot honour.
+
+    Checks: duration, window and sample rate positive and finite; the analysed window
+    (``--window``) at most half the simulated time (the first half is the transient); the
+    sample rate at most :data:`MAX_SAMPLE_RATE`; the samples per point within the
+    configuration's ``MAX_RUN_SAMPLES``; the kept results within :data:`MAX_RESULT_BYTES`.
+    Raises :class:`~store_rig.errors.UserError` naming the command-line option.
+    """
+    from .config import MAX_RUN_SAMPLES
+    from .errors import UserError
+
+    for name, v in (("--duration", s.duration), ("--window", s.window), ("--sample-rate", 1.0 / s.dt)):
+        if not (math.isfinite(v) and v > 0):
+            raise UserError(f"{name} must be a finite number > 0, got {v:g}")
+    if not math.isfinite(s.perturb_phi_deg) or abs(s.perturb_phi_deg) > 30.0:
+        raise UserError(f"--perturb {s.perturb_phi_deg:g}: must be within -30..30 deg")
+    if s.window > 0.5 * s.duration:
+        raise UserError(f"--window {s.window:g} s: at most half of --duration {s.duration:g} s "
+                        f"(the first half of every point is its transient)")
+    if 1.0 / s.dt > MAX_SAMPLE_RATE:
+        raise UserError(f"--sample-rate {1.0 / s.dt:g} Hz: at most {MAX_SAMPLE_RATE:g} Hz")
+    per_point = s.duration / s.dt
+    if per_point > MAX_RUN_SAMPLES:
+        raise UserError(f"--duration {s.duration:g} s at {1.0 / s.dt:g} Hz is {per_point:.3g} samples per point, "
+                        f"more than {MAX_RUN_SAMPLES:.0e}")
+    if n_points > MAX_POINTS:
+        raise UserError(f"--u: {n_points} points in all (airspeeds x models x theta0 x directions), "
+                        f"more than {MAX_POINTS}")
+    kept = n_points * 3 * 8 * (s.window / s.dt + s.duration * s.record_rate)
+    if kept > MAX_RESULT_BYTES:
+        raise UserError(f"the sweep would keep {kept / 1024 ** 3:.3g} GiB of results ({n_points} points with "
+                        f"--window {s.window:g} s at {1.0 / s.dt:g} Hz), more than "
+                        f"{MAX_RESULT_BYTES / 1024 ** 3:g} GiB; use fewer points or a shorter --window")
+
+
 def make_branches(rps: list, speeds, settings: response.ResponseSettings, down: bool = False,
                   up: bool = True, independent: bool = False) -> list:
     """Tasks for every RigParams in ``rps`` (one per model/theta0 combination).

@@ -1,17 +1,22 @@
-"""``store-rig demo``: the main job — a recorded sim-time run of the lift identification case
-and one screen about it.
+"""``store-rig demo``: the main job (about 3 minutes) — recorded sim-time runs of the lift and
+moment identification cases, a C(k) gust sweep and a flutter-configuration ramp through the
+LCO onset, every bag re-analysed, a diagnosis of a recording with concealed friction, and an
+HTML report; ``--lift-only`` stops after the first run's screen.
 
-The job is a sequence of :class:`Step` s sharing one context dict; later work appends steps
-(identification, LCO detection, ...) to :data:`STEPS`.  As it stands:
+The job is a sequence of :class:`Step` s sharing one context dict (:data:`STEPS`).  The first
+three:
 
 1. ``run``: 20 s sim-time run of ``config/runs/identification_lift.yaml`` (plunge only,
-   u = 25.7 m/s, theta0 = 0, gust 4.29 Hz about 1 deg with a small 2-omega part), recorded
-   under ``bags/`` by the node suite (``store-rig launch``);
+   u = 25.7 m/s, theta0 = 0, gust 4.29 Hz about 1 deg with a small 2-omega part),
+   recorded under ``bags/`` by the node suite (``store-rig launch``);
 2. ``read``: the bag, read back with :mod:`store_rig.bag` (counts, rates, integrity) and
    its plant-state, gust and probe streams decoded;
 3. ``report``: topics, message counts and rates; RMS of h and phi about the static
    equilibrium; the gust amplitude (least-squares fit of the fundamental and 2-omega part at
    the commanded frequency, from the true alpha_G and from the pressure probe); the bag path.
+
+The rest (:mod:`store_rig.demo_steps`): the other runs, the analyses, the identification and
+LCO tables, the diagnosis and the HTML report.
 """
 from __future__ import annotations
 
@@ -36,7 +41,8 @@ class Step:
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("demo", help="the main job: recorded 20 s sim-time identification run, one-screen summary",
+    p = subparsers.add_parser("demo", help="the main job (~3 min): lift and moment identification runs, C(k) sweep, "
+                                           "flutter/LCO run, analyses, diagnosis, HTML report",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("--run-file", default=None, help=f"run file (default: {DEFAULT_RUN} of the repository)")
     p.add_argument("--duration", type=float, metavar="S", help="override run.duration (default: the file's, 20 s)")

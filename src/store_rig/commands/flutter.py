@@ -13,46 +13,55 @@ import os
 
 import numpy as np
 
+from ..config import load_config as load_analysis_config  # noqa: F401 (sweep, report_stability)
 from ..errors import UserError
 
 MODELS = ("unsteady", "quasi_steady")
 
 
-def parse_range(text: str, name: str) -> np.ndarray:
-    """``START:STOP:STEP`` (STOP included when on the grid) or a comma list -> array."""
+#: the most points a grid given on the command line may have (checked before it is made)
+MAX_GRID_POINTS = 100_000
+
+
+def parse_range(text: str, name: str, max_points: int = MAX_GRID_POINTS) -> np.ndarray:
+    """``START:STOP:STEP`` (STOP included when on the grid) or a comma list -> array.
+
+    Raises :class:`UserError` for a malformed or non-finite value, or a grid of more than
+    ``max_points`` points (counted before anything is allocated).
+    """
     try:
-        if ":" in text:
-            parts = [float(p) for p in text.split(":")]
-            if len(parts) != 3:
-                raise ValueError
-            a, b, c = parts
-            if c <= 0 or b < a:
-                raise UserError(f"{name} {text!r}: need START <= STOP and STEP > 0")
-            n = int(math.floor((b - a) / c + 1e-9)) + 1
-            return a + c * np.arange(n)
-        return np.array([float(p) for p in text.split(",") if p.strip()])
+        parts = [float(p) for p in (text.split(":") if ":" in text else text.split(",")) if p.strip()]
     except ValueError:
         raise UserError(f"{name} {text!r}: expected START:STOP:STEP or a comma-separated list") from None
+    if not all(math.isfinite(p) for p in parts):
+        raise UserError(f"{name} {text!r}: values must be finite numbers")
+    if ":" not in text:
+        n = len(parts)
+    elif len(parts) != 3:
+        raise UserError(f"{name} {text!r}: expected START:STOP:STEP or a comma-separated list")
+    else:
+        a, b, c = parts
+        if c <= 0 or b < a:
+            raise UserError(f"{name} {text!r}: need START <= STOP and STEP > 0")
+        n = int(math.floor((b - a) / c + 1e-9)) + 1
+    if n > max_points:
+        raise UserError(f"{name} {text!r}: {n:.3g} points, more than the {max_points} allowed; use a larger STEP")
+    if ":" not in text:
+        return np.array(parts)
+    return a + c * np.arange(n)
 
 
-def load_analysis_config(path: str, overrides: dict | None = None) -> dict:
-    """A validated configuration from a rig file (``published:``/``chosen:``) or a run file.
+def check_airspeeds(speeds: np.ndarray, name: str = "--u") -> None:
+    """Airspeeds (m/s) above wind-off (plant.U_MIN) and up to the cap of ``run.airspeed``."""
+    from ..config import SCHEMA
+    from ..plant import U_MIN
 
-    A rig file is wrapped into a run with the schema's defaults; ``overrides`` (same layout
-    as a run file) are merged last.  Raises :class:`~store_rig.config.ConfigError`.
-    """
-    from .. import config
-
-    raw = config._read_yaml(path)
-    if "published" in raw:
-        for key in raw:
-            if key not in ("published", "chosen", "extra_physics"):
-                raise config.ConfigError(f"rig.{key}", "unknown key (known: chosen, extra_physics, published)", path)
-        merged = config._merge({"rig": raw}, overrides or {})
-        cfg = config.validate(merged, source=path)
-        cfg["source"] = {"run_file": None, "rig_file": os.path.abspath(path)}
-        return cfg
-    return config.load_run(path, overrides)
+    top = SCHEMA["run"]["airspeed"].high
+    if len(speeds) == 0:
+        raise UserError(f"{name}: no airspeed given")
+    if speeds.min() <= U_MIN or speeds.max() > top:
+        raise UserError(f"{name}: airspeeds must be within ({U_MIN:g}, {top:g}] m/s (run.airspeed's range), "
+                        f"got {speeds.min():g}..{speeds.max():g}")
 
 
 def rig_for(cfg: dict, model: str, theta0_deg: float):
@@ -61,6 +70,22 @@ def rig_for(cfg: dict, model: str, theta0_deg: float):
 
     rp = rig_params(cfg)
     return rp.with_(aero_model=model, theta0=math.radians(theta0_deg), dof_mode="coupled")
+
+
+def check_theta0(values, name: str = "--theta0") -> None:
+    """Initial pitch angles (deg) within -30..30, as ``run.theta0_deg`` of the schema."""
+    if len(values) == 0:
+        raise UserError(f"{name}: no value given")
+    for t in values:
+        if not -30.0 <= t <= 30.0:
+            raise UserError(f"{name} {t:g}: must be within -30..30 deg (run.theta0_deg)")
+
+
+def check_workers(workers: int | None) -> None:
+    """A process count within 1..4 x the machine's cores (None: the executor's default)."""
+    top = 4 * (os.cpu_count() or 1)
+    if workers is not None and not 1 <= workers <= top:
+        raise UserError(f"--workers {workers}: must be within 1..{top} (4 x this machine's cores)")
 
 
 def add_parser(sub) -> None:
@@ -91,13 +116,20 @@ def run(args) -> int:
 
     cfg = load_analysis_config(args.config)
     speeds = parse_range(args.u, "--u")
-    if len(speeds) < 2 or speeds[0] <= 0:
-        raise UserError("--u: need at least two airspeeds above 0 m/s")
+    check_airspeeds(speeds)
+    if len(speeds) < 2 or np.any(np.diff(speeds) <= 0):
+        raise UserError(f"--u {args.u!r}: need at least two increasing airspeeds")
+    lead = (speeds[0] - flutter.U_START) / (speeds[1] - speeds[0])
+    if lead > MAX_GRID_POINTS:   # eigen_sweep tracks the branches from U_START at the grid's step
+        raise UserError(f"--u {args.u!r}: the branches are tracked from {flutter.U_START:g} m/s at the grid's "
+                        f"step, {lead:.3g} points; use a larger STEP")
     models = MODELS if args.model == "both" else (args.model,)
     thetas = args.theta0 if args.theta0 else [cfg["run"]["theta0_deg"]]
-    for t in thetas:
-        if not -30.0 <= t <= 30.0:
-            raise UserError(f"--theta0 {t:g}: must be within -30..30 deg")
+    check_theta0(thetas)
+    check_workers(args.workers)
+    th = parse_range(args.theta0_sweep, "--theta0-sweep", max_points=1000) if args.theta0_sweep else None
+    if th is not None:
+        check_theta0(th, "--theta0-sweep")
     if args.out:
         os.makedirs(args.out, exist_ok=True)
     result = {"config": os.path.abspath(args.config), "speeds": [float(speeds[0]), float(speeds[-1]),
@@ -119,8 +151,7 @@ def run(args) -> int:
             tag = f"theta0_{t:+g}".replace("+", "p").replace("-", "m").replace(".", "_")
             flutter.plot_vg_vf(sweeps, os.path.join(args.out, f"vg_vf_{tag}.png"))
             flutter.plot_root_locus(sweeps, os.path.join(args.out, f"root_locus_{tag}.png"))
-    if args.theta0_sweep:
-        th = parse_range(args.theta0_sweep, "--theta0-sweep")
+    if th is not None:
         res = _theta0_sweep(cfg, models, th, speeds, args.workers)
         for r in res:
             for t, cs in zip(r.theta0_deg, r.crossings):

@@ -1,6 +1,12 @@
 """``store-rig launch <run.yaml>``: run the node suite for one run file (see :mod:`store_rig.runner`)."""
 from __future__ import annotations
 
+import re
+
+#: a fully qualified ROS node name: '/'-separated tokens of letters, digits and '_', none
+#: starting with a digit (the leading '/' may be left out)
+_NODE_NAME = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -24,8 +30,21 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def check_participants(names) -> None:
+    """Refuse a ``--participant`` that is not a valid node name before anything starts
+    (the master would otherwise wait its whole start-up timeout for a node that cannot exist)."""
+    from ..errors import UserError
+
+    for name in names:
+        if not _NODE_NAME.match(name):
+            raise UserError(f"--participant {name!r}: not a ROS node name (letters, digits and '_', "
+                            f"not starting with a digit, namespaces separated by '/', e.g. /my_ns/my_node)")
+
+
 def run(args) -> int:
     from .. import runner
+
+    check_participants(args.participant)
 
     plan = runner.plan_run(args.run_file, duration=args.duration, mode=args.mode,
                            record=False if args.no_record else None, bag=args.bag, composed=args.composed,

@@ -9,10 +9,11 @@ sweep.json and lco_*.png to ``--out``.
 """
 from __future__ import annotations
 
+import math
 import os
 
-from ..errors import UserError
-from .flutter import MODELS, load_analysis_config, parse_range, rig_for
+from .flutter import (MODELS, check_airspeeds, check_theta0, check_workers, load_analysis_config, parse_range,
+                      rig_for)
 
 
 def add_parser(sub) -> None:
@@ -43,23 +44,16 @@ def run(args) -> int:
     from .. import response, sweep
 
     cfg = load_analysis_config(args.config)
-    speeds = parse_range(args.u, "--u")
-    if len(speeds) == 0 or speeds.min() <= 0:
-        raise UserError("--u: airspeeds must be > 0 m/s")
-    for name, v in (("--duration", args.duration), ("--window", args.window),
-                    ("--sample-rate", args.sample_rate)):
-        if not v > 0:
-            raise UserError(f"{name} must be > 0, got {v:g}")
-    if args.workers is not None and args.workers < 1:
-        raise UserError("--workers must be >= 1")
+    speeds = parse_range(args.u, "--u", max_points=sweep.MAX_POINTS)
+    check_airspeeds(speeds)
+    check_workers(args.workers)
     models = MODELS if args.model == "both" else (args.model or cfg["run"]["aero_model"],)
     thetas = args.theta0 if args.theta0 else [cfg["run"]["theta0_deg"]]
-    for t in thetas:
-        if not -30.0 <= t <= 30.0:
-            raise UserError(f"--theta0 {t:g}: must be within -30..30 deg")
+    check_theta0(thetas)
     settings = response.ResponseSettings(
-        duration=args.duration, dt=1.0 / args.sample_rate, window=args.window,
+        duration=args.duration, dt=1.0 / args.sample_rate if args.sample_rate else math.inf, window=args.window,
         perturb_phi_deg=args.perturb, substeps=cfg["plant"]["substeps"])
+    sweep.check_settings(settings, n_points=len(speeds) * len(models) * len(thetas) * (2 if args.down else 1))
     rps = [rig_for(cfg, m, t) for m in models for t in thetas]
     branches = sweep.make_branches(rps, speeds, settings, down=args.down,
                                    independent=args.independent)
