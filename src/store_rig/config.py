@@ -56,7 +56,7 @@ class Field:
             try:
                 value = float(value)
             except OverflowError:
-                raise ConfigError(key, f"{value} is too large for a float") from None
+                raise ConfigError(key, f"an integer of {len(str(value))} digits is too large for a float") from None
         if list in kinds and isinstance(value, list):
             return value
         if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
@@ -304,7 +304,7 @@ def _check_consistency(cfg: dict, source: str | None) -> None:
     for z in ("stall_lift", "stall_moment"):
         for c in ("w", "d", "e"):
             v = cfg["rig"]["chosen"][z][c]
-            if len(v) != 2 or not all(_finite_number(x) for x in v):
+            if len(v) != 2 or not all(finite_number(x) for x in v):
                 raise ConfigError(f"rig.chosen.{z}.{c}", f"expected two numbers [c0, c2], got {v!r}", source)
         if cfg["rig"]["chosen"][z]["w"][0] <= 0:
             raise ConfigError(f"rig.chosen.{z}.w", "w[0] must be > 0", source)
@@ -317,13 +317,19 @@ def _check_consistency(cfg: dict, source: str | None) -> None:
 MAX_RUN_SAMPLES = 10 ** 8
 
 
-def _finite_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+def finite_number(value) -> bool:
+    """True for an int or float (not a bool) that is finite as a float."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:       # an int beyond the float range
+        return False
 
 
 def _number(key: str, value, low: float, high: float, source: str | None) -> float:
     """``value`` as a finite float within [low, high], else :class:`ConfigError` at ``key``."""
-    if not _finite_number(value):
+    if not finite_number(value):
         raise ConfigError(key, f"expected a finite number, got {value!r}", source)
     if not low <= value <= high:
         raise ConfigError(key, f"must be within {low:g}..{high:g}, got {value!r}", source)

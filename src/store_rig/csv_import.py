@@ -14,26 +14,34 @@ phi_ddot   rad/s^2   pitch acceleration (optional)
 others     --        kept in the file, ignored
 ========== ========= =========================================================
 
+A header name may declare its unit in brackets, ``phi[deg]``, ``h[mm]``, ``t[ms]``,
+``h_ddot[g]`` (:data:`DECLARABLE`); the column is converted to SI on import.
+
 Conditions -- airspeed (m/s), theta0 (deg), mode (plunge | pitch | coupled) -- come from the
 command line and/or a YAML sidecar next to the file (``<file>.yaml`` or ``<file>.csv.yaml``,
 same keys); a value given in both places must agree.  The rig file supplies the probe
 calibration (Delta p = probe_gain q alpha_G) and the air density.
 
-Checks, each failing with a message naming the row or column: missing header or required
-column, a value that is not a number, NaN or empty, time not strictly increasing or not
-uniformly sampled, and unit mistakes visible in the magnitudes (phi or alpha_g in degrees,
-h in millimetres).
+Checks, each failing with a message naming the file and the row or column: not UTF-8 text
+(binary, gzip, latin-1), missing header or required column, a value that is not a number,
+NaN, infinite or empty, a value beyond what the rig can produce (:data:`LIMITS`), time not
+strictly increasing or not uniformly sampled, more than :data:`MAX_ROWS` rows; then the
+rig's physics (:mod:`store_rig.csv_units`): a unit mistake the magnitudes do not show
+(pitch in degrees below 0.6, time in milliseconds) is refused with the unit it likely is.
 """
 from __future__ import annotations
 
 import csv
 import math
 import os
+import re
+from array import array
 from dataclasses import dataclass, field
 
 import numpy as np
 import yaml
 
+from .config import finite_number
 from .errors import UserError
 from . import yamlio
 
@@ -43,11 +51,24 @@ KNOWN = ("t", "h", "phi", "alpha_g", "h_ddot", "phi_ddot")
 CHANNEL_OF = {"h": "rvdt_plunge", "phi": "rvdt_pitch", "h_ddot": "accel_plunge", "phi_ddot": "accel_pitch"}
 UNITS = {"t": "s", "h": "m", "phi": "rad", "alpha_g": "rad", "h_ddot": "m/s^2", "phi_ddot": "rad/s^2"}
 
-#: magnitudes beyond which a column is in the wrong unit (the rig's motion is far smaller:
-#: amplitude stops at 10 deg, leaf-spring plunge of a few mm, gust angle about 1 deg)
-LIMITS = {"phi": (0.6, "deg", 180 / math.pi), "alpha_g": (0.3, "deg", 180 / math.pi),
-          "h": (0.05, "mm", 1000.0)}
+#: |value| (SI) beyond which a column is not a reading of this rig, with the unit it then
+#: likely is in (the rig's motion is far smaller: amplitude stops at 10 deg, leaf-spring
+#: plunge of a few mm, gust angle about 1 deg; accelerometers of a few g)
+LIMITS = {"phi": (0.6, "deg"), "alpha_g": (0.3, "deg"), "h": (0.05, "mm"),
+          "h_ddot": (1.0e3, ""), "phi_ddot": (1.0e4, "")}
+#: units a header may declare, ``name[unit]`` (e.g. ``phi[deg]``), with their factor to SI
+DECLARABLE = {
+    "t": {"s": 1.0, "ms": 1e-3, "us": 1e-6},
+    "h": {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6},
+    "phi": {"rad": 1.0, "mrad": 1e-3, "deg": math.pi / 180},
+    "alpha_g": {"rad": 1.0, "mrad": 1e-3, "deg": math.pi / 180},
+    "h_ddot": {"m/s^2": 1.0, "mm/s^2": 1e-3, "g": 9.80665},
+    "phi_ddot": {"rad/s^2": 1.0, "deg/s^2": math.pi / 180},
+}
+_DECLARED = re.compile(r"^([^\[\]]+)\[([^\[\]]+)\]$")
 STEP_TOL = 1e-3          # relative jitter of the time step allowed
+MAX_ROWS = 10 ** 7       # rows one import may hold (3.5 h at 800 Hz; 8 bytes per value and column)
+GZIP_MAGIC = b"\x1f\x8b"
 
 
 class CsvError(UserError):
@@ -62,6 +83,7 @@ class CsvData:
     dt: float
     n: int
     t0: float
+    units: dict = field(default_factory=dict)      # column -> unit its header declared (converted to SI)
 
 
 @dataclass
@@ -78,53 +100,106 @@ class Conditions:
 
 def read_csv(path: str) -> CsvData:
     """Parse and check a CSV export (see the module docstring)."""
+    if os.path.isdir(path):
+        raise CsvError(f"{path} is a folder, not a CSV file")
     if not os.path.isfile(path):
         raise CsvError(f"{path}: no such file")
-    with open(path, newline="", encoding="utf-8-sig") as fh:
-        reader = csv.reader(fh)
+    with open(path, "rb") as fh:
+        if fh.read(2) == GZIP_MAGIC:
+            raise CsvError(f"{path} is gzip-compressed; decompress it first (gunzip)")
+    line_no = 1
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(fh)
+            header, units = _header(path, reader)
+            idx = {h: i for i, h in enumerate(header) if h in KNOWN}
+            ignored = [h for h in header if h and h not in KNOWN]
+            data = {h: array("d") for h in idx}
+            for line_no, row in enumerate(reader, start=2):
+                _parse_row(path, line_no, row, len(header), idx, data)
+    except UnicodeDecodeError:
+        bad_line, byte = _first_non_utf8(path)
+        raise CsvError(f"{path}: line {bad_line}: byte 0x{byte:02x} is not UTF-8 text (a binary file, or "
+                       f"another encoding such as latin-1: save the export as UTF-8)") from None
+    except csv.Error as exc:
+        raise CsvError(f"{path}: line {line_no + 1}: not readable as CSV ({exc})") from None
+    cols = {h: np.array(v, dtype=float) * DECLARABLE[h].get(units.get(h), 1.0) for h, v in data.items()}
+    t, dt = _check_time(path, cols["t"])
+    _check_magnitudes(path, cols, units)
+    return CsvData(path, cols, ignored, dt, len(t), float(t[0]), units)
+
+
+def _first_non_utf8(path: str) -> tuple[int, int]:
+    """Line number and value of the first byte of ``path`` that is not UTF-8 text."""
+    with open(path, "rb") as fh:
+        for line_no, line in enumerate(fh, start=1):
+            try:
+                line.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                return line_no, line[exc.start]
+    return 0, 0
+
+
+def _header(path: str, reader) -> tuple[list, dict]:
+    """Column names of the header row and ``{column: unit}`` for the units it declares."""
+    try:
+        raw = next(reader)
+    except StopIteration:
+        raise CsvError(f"{path}: empty file (a header row is required)") from None
+    raw = [h.strip() for h in raw]
+    if not any(raw):
+        raise CsvError(f"{path}: line 1: empty header row")
+    if all(_is_number(h) for h in raw if h):
+        raise CsvError(f"{path}: line 1 holds numbers, not column names: the header row is missing "
+                       f"(expected names such as t, h, phi, alpha_g)")
+    header, units = [], {}
+    for h in raw:
+        m = _DECLARED.match(h)
+        name = m.group(1).strip() if m else h
+        if m and name in KNOWN:
+            unit = m.group(2).strip()
+            if unit not in DECLARABLE[name]:
+                raise CsvError(f"{path}: line 1: column '{h}': unit '{unit}' unknown for {name} "
+                               f"(known: {', '.join(DECLARABLE[name])})")
+            units[name] = unit
+        header.append(name)
+    dup = {h for h in header if header.count(h) > 1 and h}
+    if dup:
+        raise CsvError(f"{path}: line 1: column(s) {', '.join(sorted(dup))} appear more than once")
+    if "t" not in header:
+        raise CsvError(f"{path}: required column 't' (time, s) is missing; columns: {', '.join(header)}")
+    return header, units
+
+
+def _parse_row(path: str, line_no: int, row: list, width: int, idx: dict, data: dict) -> None:
+    """Append one data row's known columns to ``data`` (blank rows are skipped)."""
+    if not row or all(not c.strip() for c in row):
+        return
+    where = f"{path}: line {line_no} (row {line_no - 1})"
+    if len(row) < width:
+        raise CsvError(f"{where}: {len(row)} fields, header has {width}")
+    if line_no - 1 > MAX_ROWS:
+        raise CsvError(f"{where}: more than {MAX_ROWS} rows; split the export")
+    for h, i in idx.items():
+        txt = row[i].strip()
+        if txt == "":
+            raise CsvError(f"{where}: column '{h}' is empty")
         try:
-            header = next(reader)
-        except StopIteration:
-            raise CsvError(f"{path}: empty file (a header row is required)") from None
-        header = [h.strip() for h in header]
-        if not any(header):
-            raise CsvError(f"{path}: line 1: empty header row")
-        if all(_is_number(h) for h in header if h):
-            raise CsvError(f"{path}: line 1 holds numbers, not column names: the header row is missing "
-                           f"(expected names such as t, h, phi, alpha_g)")
-        dup = {h for h in header if header.count(h) > 1 and h}
-        if dup:
-            raise CsvError(f"{path}: line 1: column(s) {', '.join(sorted(dup))} appear more than once")
-        if "t" not in header:
-            raise CsvError(f"{path}: required column 't' (time, s) is missing; columns: {', '.join(header)}")
-        idx = {h: i for i, h in enumerate(header) if h in KNOWN}
-        ignored = [h for h in header if h and h not in KNOWN]
-        data = {h: [] for h in idx}
-        for line_no, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) < len(header):
-                raise CsvError(f"{path}: line {line_no} (row {line_no - 1}): {len(row)} fields, header has {len(header)}")
-            for h, i in idx.items():
-                txt = row[i].strip()
-                if txt == "":
-                    raise CsvError(f"{path}: line {line_no} (row {line_no - 1}): column '{h}' is empty")
-                try:
-                    v = float(txt)
-                except ValueError:
-                    raise CsvError(f"{path}: line {line_no} (row {line_no - 1}): column '{h}': "
-                                   f"{txt!r} is not a number") from None
-                if not math.isfinite(v):
-                    raise CsvError(f"{path}: line {line_no} (row {line_no - 1}): column '{h}' is {txt} "
-                                   f"(NaN or infinite values are not accepted)")
-                data[h].append(v)
-    cols = {h: np.asarray(v, dtype=float) for h, v in data.items()}
-    n = len(cols["t"])
+            v = float(txt)
+        except ValueError:
+            raise CsvError(f"{where}: column '{h}': {txt[:40]!r} is not a number") from None
+        if not math.isfinite(v):
+            raise CsvError(f"{where}: column '{h}' is {txt[:40]} (NaN or infinite values are not accepted)")
+        data[h].append(v)
+
+
+def _check_time(path: str, t: np.ndarray) -> tuple[np.ndarray, float]:
+    """At least 3 rows, t strictly increasing and uniformly sampled; returns (t, step s)."""
+    n = len(t)
     if n < 3:
         raise CsvError(f"{path}: {n} data rows; at least 3 are needed")
-    t = cols["t"]
     d = np.diff(t)
-    bad = np.flatnonzero(d <= 0)
+    bad = np.flatnonzero(~(d > 0))
     if bad.size:
         k = int(bad[0])
         raise CsvError(f"{path}: line {k + 3} (row {k + 2}): t = {t[k + 1]:.9g} s does not increase "
@@ -135,14 +210,24 @@ def read_csv(path: str) -> CsvData:
         k = int(jit[0])
         raise CsvError(f"{path}: line {k + 3} (row {k + 2}): time step {d[k]:.6g} s differs from the "
                        f"record's {dt:.6g} s; the record must be uniformly sampled")
-    for h, (lim, unit, factor) in LIMITS.items():
-        if h in cols:
-            big = float(np.max(np.abs(cols[h])))
-            if big > lim:
-                raise CsvError(f"{path}: column '{h}': largest |value| {big:.4g} is not plausible in "
-                               f"{UNITS[h]} (limit {lim:g}); it looks like {unit} -- divide by {factor:g} "
-                               f"to give {UNITS[h]}")
-    return CsvData(path, cols, ignored, dt, n, float(t[0]))
+    return t, dt
+
+
+def _check_magnitudes(path: str, cols: dict, units: dict) -> None:
+    """Every value within what the rig can produce (:data:`LIMITS`), naming the first row beyond."""
+    for h, (lim, unit) in LIMITS.items():
+        if h not in cols:
+            continue
+        beyond = np.flatnonzero(np.abs(cols[h]) > lim)
+        if not beyond.size:
+            continue
+        k = int(beyond[0])
+        big = float(np.max(np.abs(cols[h])))
+        msg = (f"{path}: column '{h}': |value| up to {big:.4g} (first at line {k + 2}, row {k + 1}) is not "
+               f"plausible in {UNITS[h]} (limit {lim:g})")
+        if unit and h not in units:
+            msg += f"; it looks like {unit}: declare it in the header as '{h}[{unit}]'"
+        raise CsvError(msg)
 
 
 def _is_number(s: str) -> bool:
@@ -170,15 +255,19 @@ def conditions(path: str, airspeed=None, theta0=None, mode=None) -> Conditions:
             with open(sp, encoding="utf-8") as fh:
                 side = yamlio.safe_load(fh) or {}
         except yaml.YAMLError as exc:
-            raise CsvError(f"{sp}: not valid YAML: {exc}") from None
+            raise CsvError(f"{sp}: not valid YAML: {yamlio.error_line(exc)}") from None
+        except UnicodeDecodeError:
+            raise CsvError(f"{sp}: not UTF-8 text; the sidecar holds YAML (airspeed, theta0, mode)") from None
         if not isinstance(side, dict):
             raise CsvError(f"{sp}: top level must be a mapping of airspeed, theta0, mode")
         unknown = set(side) - {"airspeed", "theta0", "mode", "config"}
         if unknown:
-            raise CsvError(f"{sp}: unknown key(s) {', '.join(sorted(unknown))} (known: airspeed, theta0, mode, config)")
+            raise CsvError(f"{sp}: unknown key(s) {', '.join(sorted(map(str, unknown)))} (known: airspeed, theta0, mode, config)")
     out, src = {}, {}
     for key, cli in (("airspeed", airspeed), ("theta0", theta0), ("mode", mode)):
         sv = side.get(key)
+        if sv is not None and key != "mode" and not finite_number(sv):
+            raise CsvError(f"{sp}: {key} must be a finite number, got {sv!r}")
         if cli is not None and sv is not None:
             same = (str(cli) == str(sv)) if key == "mode" else math.isclose(float(cli), float(sv), rel_tol=1e-6, abs_tol=1e-9)
             if not same:
@@ -188,12 +277,12 @@ def conditions(path: str, airspeed=None, theta0=None, mode=None) -> Conditions:
             raise CsvError(f"{path}: condition '{key}' not given (use --{key} or the sidecar {os.path.splitext(path)[0]}.yaml)")
         out[key] = v
         src[key] = "command line" if cli is not None else sp
-    if out["mode"] not in MODES:
+    if not isinstance(out["mode"], str) or out["mode"] not in MODES:
         raise CsvError(f"mode {out['mode']!r}: expected one of {', '.join(MODES)}")
     try:
         u = float(out["airspeed"])
         th = float(out["theta0"])
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise CsvError(f"airspeed and theta0 must be numbers, got {out['airspeed']!r}, {out['theta0']!r}") from None
     if not 0.0 < u <= 80.0:
         raise CsvError(f"airspeed {u:g} m/s: must be within (0, 80] m/s")
@@ -224,36 +313,19 @@ def to_recording(data: CsvData, cond: Conditions, rig_cfg: dict):
     return Recording(data.dt, ch, cond_d, {}, source=data.path, t0=data.t0)
 
 
-def load_rig_file(path: str) -> dict:
-    """A rig file (published/chosen blocks) or run file, validated through the config schema."""
-    from .config import ConfigError, load_run, _read_yaml
-
-    raw = _read_yaml(path)
-    if "published" in raw:
-        import tempfile
-
-        with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
-            yaml.safe_dump({"rig": os.path.abspath(path)}, fh)
-            tmp = fh.name
-        try:
-            cfg = load_run(tmp)
-        except ConfigError as exc:
-            raise CsvError(f"{path}: {exc}") from None
-        finally:
-            os.unlink(tmp)
-        return cfg
-    return load_run(path)
-
-
 def import_csv(path: str, out: str, rig_file: str, airspeed=None, theta0=None, mode=None,
                overwrite: bool = False) -> dict:
     """Read, check and write ``path`` as a bag at ``out``; returns a short account."""
+    from . import csv_units
+    from .config import load_config
     from .mismatch.bagio import write_recording
 
     cond = conditions(path, airspeed, theta0, mode)
     data = read_csv(path)
-    cfg = load_rig_file(rig_file)
+    cfg = load_config(rig_file, {"run": {"airspeed": cond.airspeed, "theta0_deg": cond.theta0_deg,
+                                         "dof_mode": cond.dof_mode}})
     rec = to_recording(data, cond, cfg["rig"])
+    csv_units.check(data, cfg, CHANNEL_OF)
     write_recording(out, rec, run_name=os.path.basename(path), overwrite=overwrite)
     return {"rows": data.n, "dt": data.dt, "channels": sorted(rec.channels), "ignored": data.ignored,
             "conditions": {"airspeed": cond.airspeed, "theta0_deg": cond.theta0_deg, "mode": cond.mode},

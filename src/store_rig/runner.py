@@ -115,8 +115,6 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     from .config import ConfigError
     from .nodes.common import load_rig, n_blocks
 
-    if not os.path.isfile(run_file):
-        raise ConfigError("file", f"no such run file: {run_file}")
     overrides: dict = {}
     if duration is not None:
         if not duration > 0:

@@ -82,7 +82,7 @@ def check_settings(s: response.ResponseSettings, n_points: int) -> None:
                         f"more than {MAX_POINTS}")
     kept = n_points * 3 * 8 * (s.window / s.dt + s.duration * s.record_rate)
     if kept > MAX_RESULT_BYTES:
-        raise UserError(f"the sweep would keep {kept / 1024 ** 3:.3g} GiB of results ({n_points} points with "
+        raise UserError(f"the sweep would keep {kept / 1024 ** 3:,.1f} GiB of results ({n_points} points with "
                         f"--window {s.window:g} s at {1.0 / s.dt:g} Hz), more than "
                         f"{MAX_RESULT_BYTES / 1024 ** 3:g} GiB; use fewer points or a shorter --window")
 

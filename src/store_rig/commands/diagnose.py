@@ -28,6 +28,23 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def check_samples(rec, path: str) -> None:
+    """Every channel finite and within what the rig can produce (the import's limits),
+    naming the channel and the first sample beyond (a model cannot be fitted to 1e300)."""
+    import numpy as np
+
+    from ..csv_import import CHANNEL_OF, LIMITS
+    from ..errors import UserError
+
+    limit = {ch: LIMITS[col][0] for col, ch in CHANNEL_OF.items()}
+    for ch, y in rec.channels.items():
+        bad = np.flatnonzero(~np.isfinite(y) | (np.abs(y) > limit.get(ch, np.inf)))
+        if bad.size:
+            k = int(bad[0])
+            raise UserError(f"{path}: channel {ch}: sample {k} (t = {k * rec.dt:.6g} s) is {y[k]:.4g}, "
+                            f"not a reading of this rig" + (f" (|value| <= {limit[ch]:g})" if ch in limit else ""))
+
+
 def run(args) -> int:
     import os
 
@@ -41,6 +58,7 @@ def run(args) -> int:
         raise UserError(f"{args.bag}: no such bag")
     cfg = load_run(args.model)
     rec = read_recording(args.bag)
+    check_samples(rec, args.bag)
     d = diagnose(rec, cfg, progress=not args.quiet)
     print(d.summary)
     print(f"verdict: {d.verdict}")
