@@ -19,7 +19,8 @@ line (Hann-windowed FFT of the detrended column, the bin of the largest magnitud
 
 A ratio outside its tolerance is refused naming the column, the measured factor, the unit it
 matches (:data:`store_rig.csv_import.DECLARABLE`) and how to declare it in the header.
-A check is skipped when its line is not clear of the noise (:data:`LINE_SNR`).
+A check is skipped when its line is not clear of the noise (:data:`LINE_SNR`) or the record
+is too short to resolve it (:data:`MIN_CYCLES`).
 """
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ from .csv_import import DECLARABLE, CsvError
 ACCEL_TOL = 2.0        # factor allowed between |A| and w^2 |X|
 GUST_TOL = 3.0         # factor allowed between the measured and the modelled gust response
 LINE_SNR = 10.0        # a line must be this many times the median spectral magnitude
+MIN_CYCLES = 4         # periods of a line the record must hold for its ratio to be read
 TIME_FACTORS = {"ms": 1e3, "us": 1e6}
 DISPLACEMENT_OF = {"h_ddot": "h", "phi_ddot": "phi"}
 #: displacement columns of the DOFs that move in each mode (a locked DOF's column is noise)
@@ -51,12 +53,13 @@ def _spectrum(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _line(X: np.ndarray) -> int | None:
-    """Bin of the strongest line above DC if it stands :data:`LINE_SNR` above the median."""
-    mag = np.abs(X[2:])
+    """Bin of the strongest line above DC if it stands :data:`LINE_SNR` above the median
+    and the record holds at least :data:`MIN_CYCLES` of its periods (bin k = k cycles)."""
+    mag = np.abs(X[MIN_CYCLES:])
     if mag.size < 4:
         return None
     k = int(np.argmax(mag))
-    return k + 2 if mag[k] > LINE_SNR * np.median(mag) else None
+    return k + MIN_CYCLES if mag[k] > LINE_SNR * np.median(mag) else None
 
 
 def _declare(column: str, unit: str) -> str:
@@ -147,7 +150,7 @@ def check_gust_response(data, spec, lin, channel_of: dict, moving: tuple) -> Non
         if col not in data.columns:
             continue
         _, Y = _spectrum(data.columns[col], data.dt)
-        mag = np.abs(Y[2:])
+        mag = np.abs(Y[MIN_CYCLES:])
         if abs(Y[k]) <= LINE_SNR * np.median(mag):
             continue
         model = abs(gust_transfer(spec, lin, np.array([f[k]]), data.dt, [channel_of[col]])[channel_of[col]][0])
