@@ -502,6 +502,8 @@ def plot_root_locus(sweeps: list, path: str, title: str = "") -> None:
             ax.plot(col[ok].real, col[ok].imag, color=color, lw=1.5, label=f"{lab} branch")
             pts = np.where(ok)[0]
             for k in pts[:: max(1, len(pts) // 6)][1:]:
+                if not ok[k - 1]:
+                    continue        # the point before has no equilibrium: an arrow from NaN fails in matplotlib
                 ax.annotate("", xy=(col[k].real, col[k].imag),
                             xytext=(col[k - 1].real, col[k - 1].imag),
                             arrowprops=dict(arrowstyle="->", color=color, lw=1.2))
