@@ -36,8 +36,28 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+#: bounds of the options that size the recorder's buffers and timers
+CHUNK_BYTES = (1024, 64 * 1024 * 1024)
+FLUSH_PERIOD_S = (0.01, 3600.0)
+
+
+def check_args(args) -> None:
+    """Refuse option values the recorder cannot honour, before anything starts."""
+    import math
+
     from ..errors import UserError
+
+    if not (math.isfinite(args.duration) and args.duration >= 0):
+        raise UserError(f"--duration {args.duration}: must be a finite number >= 0")
+    lo, hi = CHUNK_BYTES
+    if not lo <= args.chunk_size <= hi:
+        raise UserError(f"--chunk-size {args.chunk_size}: must be within {lo}..{hi} bytes (a chunk is held in memory)")
+    lo, hi = FLUSH_PERIOD_S
+    if not lo <= args.flush_period <= hi:
+        raise UserError(f"--flush-period {args.flush_period}: must be within {lo:g}..{hi:g} s")
+
+
+def run(args) -> int:
 
     overrides: dict = {}
     mode, bag = args.mode, args.output
@@ -51,8 +71,7 @@ def run(args) -> int:
             "bags", f"{cfg['run']['name']}_{time.strftime('%Y%m%d_%H%M%S')}")
     mode = mode or "real_time"
     bag = bag or os.path.join("bags", time.strftime("recording_%Y%m%d_%H%M%S"))
-    if args.duration < 0:
-        raise UserError(f"--duration {args.duration}: must be >= 0")
+    check_args(args)
     overrides.update({"bag": bag, "mode": mode, "duration": float(args.duration),
                       "chunk_size": int(args.chunk_size), "flush_period": float(args.flush_period),
                       "compression": args.compression, "overwrite": bool(args.overwrite)})
