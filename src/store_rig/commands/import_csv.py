@@ -13,8 +13,9 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "import-csv", help="import a DAQ CSV export (t, h, phi, alpha_g, ...) as a bag",
         description="Check a CSV export (header row; t [s] strictly increasing and uniform; h [m], phi [rad], "
-                    "alpha_g [rad]; optional h_ddot [m/s^2], phi_ddot [rad/s^2]; other columns ignored) and "
-                    "write it as a bag with /sensors/* and /store_plant/conditions.")
+                    "alpha_g [rad]; optional h_ddot [m/s^2], phi_ddot [rad/s^2]; other columns ignored; a column in "
+                    "another unit declared in the header, e.g. phi[deg], h[mm], t[ms]; units checked against the "
+                    "rig's physics) and write it as a bag with /sensors/* and /store_plant/conditions.")
     p.add_argument("csv", help="CSV file")
     p.add_argument("--airspeed", type=float, help="tunnel airspeed u, m/s")
     p.add_argument("--theta0", type=float, help="initial pitch angle theta0, deg")
