@@ -10,22 +10,32 @@
   <maintainer email="store-rig@example.com">store_rig maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <depend>rclpy</depend>
-  <depend>std_msgs</depend>
-  <depend>sensor_msgs</depend>
-  <depend>rosgraph_msgs</depend>
-  <depend>diagnostic_msgs</depend>
-  <depend>store_rig_msgs</depend>
+  <!-- ROS packages imported by store_rig/ and launch/ (tests/test_package_xml.py keeps
+       this list equal to the imports) -->
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>store_rig_msgs</exec_depend>
 
+  <!-- Python libraries by their rosdep keys (rosdistro rosdep/python.yaml);
+       mcap-ros2-support and python3-rosbags-pip are pip keys, mcap-ros2-support brings
+       the mcap library with it -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-numba</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
-  <exec_depend>python3-mcap-ros2-support</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+
+  <!-- pip-only (no rosdep key), optional: pip install -r requirements-optional.txt
+       distributed: store-rig sweep (scheduler ADDRESS) on a Dask cluster
+       pysindy: store-rig diagnose, the sparse-regression baseline -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -3,6 +3,11 @@ from glob import glob
 from setuptools import find_packages, setup
 
 package_name = 'store_rig'
+share = 'share/' + package_name
+# the rig and run files (../config, outside this package's folder) keep their layout under
+# share/store_rig/config, so a run file's relative reference to its rig file still resolves
+config = [(share + '/config', sorted(glob('../config/*.yaml'))),
+          (share + '/config/runs', sorted(glob('../config/runs/*.yaml')))]
 
 setup(
     name=package_name,
@@ -10,9 +15,11 @@ setup(
     packages=find_packages(exclude=['tests', 'tests.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
-    ],
+        (share, ['package.xml']),
+        (share + '/launch', glob('launch/*.launch.py')),
+        # the CLI goes to bin (on PATH), not lib/store_rig with the node executables
+        ('bin', ['bin/store-rig']),
+    ] + config,
     install_requires=['setuptools'],
     zip_safe=False,
     maintainer='store_rig maintainers',
@@ -29,7 +36,6 @@ setup(
             'online_identifier = store_rig.nodes.online_identifier:main',
             'lco_detector = store_rig.nodes.lco_detector:main',
             'campaign = store_rig.nodes.campaign:main',
-            'store-rig = store_rig.cli:main',
         ],
     },
 )

@@ -1,5 +1,7 @@
 # Identified ONERA coefficients for one force (lift "L" or moment "M"), one estimator.
-std_msgs/Header header
+std_msgs/Header header         # stamp: the sample that closed the cycle; frame_id empty
+uint32 cycle                   # index of this cycle report in the run (0-based; a "no gust cycle" timeout
+                               # report counts too)
 string coefficient             # "L" or "M"
 string method                  # e.g. "lsp_seed000" (Eq. 14) or "output_error"
 bool valid                     # false: excitation insufficient or data missing; see reason

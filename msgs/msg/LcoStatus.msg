@@ -7,7 +7,9 @@ uint8 QUASI_PERIODIC = 4
 uint8 CHAOTIC = 5
 uint8 DIVERGED = 6
 uint8 FORCED = 7                # periodic and locked to the measured excitation (gust): not self-excited
-std_msgs/Header header
+std_msgs/Header header         # stamp: report time (run time); frame_id empty
+int32 cycle                    # index of the detected cycle since the run start; -1: a report without
+                               # a cycle (quiet interval, divergence)
 uint8 classification           # one of the constants above
 string label                   # the classification as text
 string channel                 # signal classified, e.g. "rvdt_pitch"

@@ -1595,6 +1595,12 @@ class LcoDetector:
                            noise_std=float(self._sigma), floor=float(self._floor()), reason=why)
 
 
+def channel_for_config(cfg: dict) -> str:
+    """The channel classified by default: the plunge RVDT in a plunge-only run (the pitch
+    is locked there), else the pitch RVDT."""
+    return "rvdt_plunge" if cfg["run"]["dof_mode"] == "plunge_only" else "rvdt_pitch"
+
+
 def thresholds_for_config(cfg: dict, channel: str = "rvdt_pitch") -> dict:
     """Detector thresholds that follow a run configuration: the stops the rig has.
 

@@ -7,8 +7,12 @@ stop it in order.
 2. :func:`launch` starts one process per node (``python -m store_rig.nodes.<node> --ros-args
    --params-file <run folder>/params.yaml``) in its own session, the recorder first and the
    time master last, or with ``composed`` all nodes in this process on one executor.
-   The lockstep participants the master waits for are the nodes started here (plus any
-   ``extra_participants``), so a sim-time run cannot lose a block.
+   Besides plant, sensor emulator and gust generator the suite holds, each switched on or
+   off, the live ``online_identifier`` and ``lco_detector`` (on by default) and the
+   ``campaign`` (off by default; its settings follow the run: theta0, DOF mode, aerodynamics,
+   the run's airspeed as u_start).  The lockstep participants the master waits for are the
+   nodes started here but the campaign (plus any ``extra_participants``), so a sim-time run
+   cannot lose a block.
 3. It prints what runs (node, pid, state), shows the run's progress (sim seconds done) and
    stops: at the end of the run (sim time: the master has published every block and every
    participant acknowledged it; real time: the master has published the run's duration), on
@@ -40,6 +44,9 @@ from .ros.host import STACK_SIGNAL, discovery_on_this_host
 MASTER = "gust_generator"
 #: the node modules of the suite, in start order (recorder first, time master last)
 SUITE = ("store_plant", "sensor_emulator")
+#: the live nodes a run may add, in start order: identification, LCO detection (participants)
+#: and the flutter campaign, which drives the airspeed and may end before the run
+IDENTIFIER, DETECTOR, CAMPAIGN = "online_identifier", "lco_detector", "campaign"
 RECORDER = "recorder"
 STOP_TIMEOUT_S = 10.0
 RECORDER_STOP_TIMEOUT_S = 60.0
@@ -55,7 +62,7 @@ class NodeSpec:
     name: str
     module: str
     params: dict
-    role: str            # "master", "participant" or "recorder"
+    role: str            # "master", "participant", "recorder" or "companion" (may exit 0 before the run ends)
 
 
 @dataclass
@@ -106,15 +113,19 @@ def _default_run_dir(name: str, stamp: str) -> Path:
 def plan_run(run_file: str, *, duration: float | None = None, mode: str | None = None,
              record: bool | None = None, bag: str | None = None, composed: bool = False,
              extra_participants=(), timing_log: str | None = None, run_dir: str | None = None,
-             realtime_priority: int = 0) -> RunPlan:
-    """Validate ``run_file`` (with the command-line overrides) and lay out the run.
+             realtime_priority: int = 0, identifier: bool = True, detector: bool = True,
+             campaign: bool = False) -> RunPlan:
+    """Validate ``run_file`` (a path or an installed run's name, with the command-line
+    overrides) and lay out the run: the suite plus the live nodes switched on.
 
     Raises :class:`ConfigError` (a key of the file is wrong) or :class:`UserError` (a
     command-line choice cannot be honoured); nothing has been started then.
     """
     from .config import ConfigError
     from .nodes.common import load_rig, n_blocks
+    from .run_files import resolve_run_file
 
+    run_file = resolve_run_file(run_file, "run file")
     if not os.path.isfile(run_file):
         raise ConfigError("file", f"no such run file: {run_file}")
     overrides: dict = {}
@@ -144,9 +155,13 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     nodes: list[NodeSpec] = []
     if record:
         nodes.append(NodeSpec(RECORDER, f"store_rig.nodes.{RECORDER}", dict(common, bag=bag_dir), "recorder"))
-    for name in SUITE:
+    for name in SUITE + tuple(n for n, on in ((IDENTIFIER, identifier), (DETECTOR, detector)) if on):
         nodes.append(NodeSpec(name, f"store_rig.nodes.{name}", dict(common), "participant"))
-    participants = [f"/{n.name}" for n in nodes] + [p if p.startswith("/") else "/" + p for p in extra_participants]
+    if campaign:
+        nodes.append(NodeSpec(CAMPAIGN, f"store_rig.nodes.{CAMPAIGN}",
+                              dict(common, settings=yaml.safe_dump(campaign_settings(cfg))), "companion"))
+    participants = [f"/{n.name}" for n in nodes if n.role != "companion"] + \
+        [p if p.startswith("/") else "/" + p for p in extra_participants]
     master = dict(common, lockstep_participants=participants, exit_on_complete=True)
     if timing_log:
         master["timing_log"] = os.path.abspath(timing_log)
@@ -157,6 +172,19 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     nodes.append(NodeSpec(MASTER, f"store_rig.nodes.{MASTER}", master, "master"))
     return RunPlan(os.path.abspath(run_file), cfg, overrides, bool(record), bag_dir, composed, nodes,
                    participants, rd, n_blocks(cfg, rig.n_samples))
+
+
+def campaign_settings(cfg: dict) -> dict:
+    """The campaign's settings for a run: its condition (theta0, DOF mode, aerodynamics) and
+    its airspeed as the start; the procedure's other settings keep their defaults
+    (:class:`store_rig.campaign.CampaignSettings`, checked here so a bad one stops the launch)."""
+    from .campaign import CampaignSettings
+
+    run = cfg["run"]
+    d = {"theta0_deg": float(run["theta0_deg"]), "dof_mode": run["dof_mode"], "aero_model": run["aero_model"],
+         "u_start": float(run["airspeed"])}
+    CampaignSettings.from_dict(d)
+    return d
 
 
 def write_params(plan: RunPlan) -> Path:
@@ -437,7 +465,8 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
             if blocks >= plan.n_blocks and t_end is None:
                 t_end = time.monotonic()
             prog.update(blocks)
-            bad = [c for c in children if c.proc.poll() not in (None, 0) or (c is not master and c.proc.poll() == 0)]
+            bad = [c for c in children if c.proc.poll() not in (None, 0)
+                   or (c is not master and c.spec.role != "companion" and c.proc.poll() == 0)]
             if bad:
                 failure = bad[0]
                 break
@@ -501,12 +530,16 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
 
 
 def _node_classes():
+    from .nodes.campaign import CampaignNode
     from .nodes.gust_generator import GustGeneratorNode
+    from .nodes.lco_detector import LcoDetectorNode
+    from .nodes.online_identifier import OnlineIdentifierNode
     from .nodes.sensor_emulator import SensorEmulatorNode
     from .nodes.store_plant import StorePlantNode
 
     classes = {"gust_generator": GustGeneratorNode, "store_plant": StorePlantNode,
-               "sensor_emulator": SensorEmulatorNode}
+               "sensor_emulator": SensorEmulatorNode, IDENTIFIER: OnlineIdentifierNode, DETECTOR: LcoDetectorNode,
+               CAMPAIGN: CampaignNode}
     if recorder_available():
         from .nodes import recorder
 
@@ -550,8 +583,10 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
         master = nodes[-1]
         from .nodes.common import poll_and_spin
 
+        # a companion (the campaign) may finish before the run: it does not end the loop
+        ends_run = [n for spec, n in zip(plan.nodes, nodes) if spec.role != "companion"]
         while rclpy.ok():
-            if poll_and_spin(ex, nodes):
+            if poll_and_spin(ex, ends_run):
                 break
             blocks = monitor.blocks_done()
             if blocks and t_run0 is None:

@@ -1,18 +1,29 @@
 """``store-rig launch <run.yaml>``: run the node suite for one run file (see :mod:`store_rig.runner`)."""
 from __future__ import annotations
 
+import argparse
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "launch", help="start the node suite for a run file, watch it, stop it cleanly",
         description="Validate the run file (nothing starts if it is wrong), start gust_generator, store_plant, "
-                    "sensor_emulator (and the recorder) as processes, show them and the run's progress, and "
-                    "stop everything at the end of the run or on Ctrl-C (the recorder last).")
-    p.add_argument("run_file", help="run configuration, e.g. config/runs/identification_lift.yaml")
+                    "sensor_emulator, the live online_identifier and lco_detector (and the recorder, the "
+                    "campaign) as processes, show them and the run's progress, and stop everything at the end "
+                    "of the run or on Ctrl-C (the recorder last).")
+    p.add_argument("run_file", help="run configuration, e.g. config/runs/identification_lift.yaml, or the name of "
+                                    "an installed run (share/store_rig/config/runs), e.g. identification_lift")
     p.add_argument("--composed", action="store_true", help="all nodes in this one process, on one executor")
     p.add_argument("--duration", type=float, metavar="S", help="override run.duration, s")
     p.add_argument("--mode", choices=("sim_time", "real_time"), help="override run.mode")
     p.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    p.add_argument("--identifier", action=argparse.BooleanOptionalAction, default=True,
+                   help="start the live online_identifier (default: yes)")
+    p.add_argument("--detector", action=argparse.BooleanOptionalAction, default=True,
+                   help="start the live lco_detector (default: yes)")
+    p.add_argument("--campaign", action=argparse.BooleanOptionalAction, default=False,
+                   help="start the flutter campaign, which climbs from the run's airspeed and backs off on an LCO alarm "
+                        "(default: no)")
     p.add_argument("--bag", metavar="DIR", help="bag folder to record to (default: run.bag or bags/<name>_<time>)")
     p.add_argument("--participant", action="append", default=[], metavar="NODE",
                    help="extra lockstep participant started elsewhere (fully qualified node name); repeatable")
@@ -30,5 +41,6 @@ def run(args) -> int:
     plan = runner.plan_run(args.run_file, duration=args.duration, mode=args.mode,
                            record=False if args.no_record else None, bag=args.bag, composed=args.composed,
                            extra_participants=args.participant, timing_log=args.timing_log, run_dir=args.run_dir,
-                           realtime_priority=args.realtime_priority)
+                           realtime_priority=args.realtime_priority, identifier=args.identifier,
+                           detector=args.detector, campaign=args.campaign)
     return runner.launch(plan, progress=not args.no_progress).exit_code

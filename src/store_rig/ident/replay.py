@@ -15,6 +15,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import re
 import struct
 import time
 from collections import deque
@@ -181,30 +182,53 @@ def decode_run_conditions(data: bytes) -> _Msg:
                 air_density=r.f64(), dof_mode=r.u8(), aero_model=r.string(), configuration=r.string())
 
 
-def decode_aero_coefficients(data: bytes) -> _Msg:
-    """store_rig_msgs/msg/AeroCoefficients from its CDR bytes."""
+def _cycle(r: CdrReader, h: _Header, legacy: bool) -> int:
+    """The ``cycle`` field, or in the layout before it existed (``legacy``) the counter the
+    node wrote into ``header.frame_id`` as ``"cycle N"`` (then cleared, as the new layout has it)."""
+    if not legacy:
+        return r.i32()
+    text = h.frame_id
+    h.frame_id = ""
+    try:
+        return int(text.split()[-1]) if text.startswith("cycle ") else -1
+    except ValueError:
+        raise ValueError(f"frame_id {text!r} is not a cycle counter") from None
+
+
+def decode_aero_coefficients(data: bytes, legacy: bool = False) -> _Msg:
+    """store_rig_msgs/msg/AeroCoefficients from its CDR bytes (``legacy``: without the cycle field)."""
     r = CdrReader(data)
     h = r.header()
-    m = _Msg(header=h, coefficient=r.string(), method=r.string(), valid=bool(r.u8()), reason=r.string(),
-             cycles=r.u32(), airspeed=r.f64(), theta0=r.f64(), frequency=r.f64(), names=r.string_seq(),
-             values=r.f64_seq(), stderr=r.f64_seq(), scatter=r.f64_seq(), condition_number=r.f64(),
-             snr=r.f64(), loop_alpha=r.f64_seq(), loop_measured=r.f64_seq(), loop_simulated=r.f64_seq())
+    m = _Msg(header=h, cycle=_cycle(r, h, legacy), coefficient=r.string(), method=r.string(), valid=bool(r.u8()),
+             reason=r.string(), cycles=r.u32(), airspeed=r.f64(), theta0=r.f64(), frequency=r.f64(),
+             names=r.string_seq(), values=r.f64_seq(), stderr=r.f64_seq(), scatter=r.f64_seq(),
+             condition_number=r.f64(), snr=r.f64(), loop_alpha=r.f64_seq(), loop_measured=r.f64_seq(),
+             loop_simulated=r.f64_seq())
     return m
 
 
-def decode_lco_status(data: bytes) -> _Msg:
-    """store_rig_msgs/msg/LcoStatus from its CDR bytes."""
+def decode_lco_status(data: bytes, legacy: bool = False) -> _Msg:
+    """store_rig_msgs/msg/LcoStatus from its CDR bytes (``legacy``: without the cycle field)."""
     r = CdrReader(data)
     h = r.header()
-    return _Msg(header=h, classification=r.u8(), label=r.string(), channel=r.string(), airspeed=r.f64(),
-                amplitude_peak=r.f64(), amplitude_rms=r.f64(), frequencies=r.f64_seq(), growth_rate=r.f64(),
-                onset_time=r.f64(), poincare_x=r.f64_seq(), poincare_y=r.f64_seq(),
+    return _Msg(header=h, cycle=_cycle(r, h, legacy), classification=r.u8(), label=r.string(), channel=r.string(),
+                airspeed=r.f64(), amplitude_peak=r.f64(), amplitude_rms=r.f64(), frequencies=r.f64_seq(),
+                growth_rate=r.f64(), onset_time=r.f64(), poincare_x=r.f64_seq(), poincare_y=r.f64_seq(),
                 flutter_speed_predicted=r.f64(), flutter_speed_stderr=r.f64())
 
 
 DECODERS = {"store_rig_msgs/msg/RunConditions": decode_run_conditions,
             "store_rig_msgs/msg/AeroCoefficients": decode_aero_coefficients,
             "store_rig_msgs/msg/LcoStatus": decode_lco_status}
+#: types that gained the ``cycle`` field (the counter was in header.frame_id before)
+CYCLE_TYPES = ("store_rig_msgs/msg/AeroCoefficients", "store_rig_msgs/msg/LcoStatus")
+_CYCLE_LINE = re.compile(r"^\s*u?int32\s+cycle\b", re.MULTILINE)
+
+
+def legacy_layout(schema_text: str) -> bool:
+    """Whether a bag's schema of a :data:`CYCLE_TYPES` message predates the ``cycle`` field
+    (bags recorded before it: the counter is read from ``header.frame_id``)."""
+    return _CYCLE_LINE.search(schema_text.split("=" * 80, 1)[0]) is None
 
 
 def _stamp_ns(msg) -> int:
@@ -277,7 +301,7 @@ def offline_message_fields(rep, res) -> dict:
         "values": res.values if valid else empty, "stderr": res.stderr if valid else empty,
         "scatter": res.scatter if valid else empty, "condition_number": res.condition_number, "snr": rep.snr,
         "loop_alpha": res.loop_alpha if valid else empty, "loop_measured": res.loop_measured if valid else empty,
-        "loop_simulated": res.loop_simulated if valid else empty, "frame_id": f"cycle {rep.index}",
+        "loop_simulated": res.loop_simulated if valid else empty, "cycle": int(rep.index),
     }
 
 
@@ -288,7 +312,7 @@ def live_message_fields(msg) -> dict:
         "names": list(msg.names), "values": np.asarray(msg.values, float), "stderr": np.asarray(msg.stderr, float),
         "scatter": np.asarray(msg.scatter, float), "condition_number": msg.condition_number, "snr": msg.snr,
         "loop_alpha": np.asarray(msg.loop_alpha, float), "loop_measured": np.asarray(msg.loop_measured, float),
-        "loop_simulated": np.asarray(msg.loop_simulated, float), "frame_id": msg.header.frame_id,
+        "loop_simulated": np.asarray(msg.loop_simulated, float), "cycle": int(msg.cycle),
     }
 
 
@@ -303,7 +327,7 @@ def compare_identification(live: list[tuple], offline: list[tuple], tol: float) 
             out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "problem": "no offline result"})
             continue
         out["matched"] += 1
-        for key in ("coefficient", "valid", "reason", "cycles", "names", "frame_id"):
+        for key in ("coefficient", "valid", "reason", "cycles", "names", "cycle"):
             if lf[key] != of[key]:
                 out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "field": key,
                                           "live": lf[key], "offline": of[key]})
@@ -530,12 +554,12 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
     lco_excitation = None
     if lco:
         try:
-            from ..lco import LcoDetector, excitation_for_config, thresholds_for_config
+            from ..lco import LcoDetector, channel_for_config, excitation_for_config, thresholds_for_config
         except ImportError:
             LcoDetector = None
             a.problems.append("LCO detection skipped: store_rig.lco is not available")
         if LcoDetector is not None:
-            ch = "rvdt_pitch" if cfg["run"]["dof_mode"] != "plunge_only" else "rvdt_plunge"
+            ch = channel_for_config(cfg)
             if LCO_STATUS in have:          # the channel the live detector watched
                 for bm in reader.messages([LCO_STATUS]):
                     m = reader_decode(reader, bm)
@@ -788,12 +812,15 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
 
 
 def reader_decode(reader, bm):
-    """Decode one sparse-topic message (RunConditions, AeroCoefficients, LcoStatus); None if
-    the type is unknown or the bytes do not parse."""
+    """Decode one sparse-topic message (RunConditions, AeroCoefficients, LcoStatus) in the
+    layout of the bag's schema; None if the type is unknown or the bytes do not parse."""
     dec = DECODERS.get(bm.type)
     if dec is None:
         return None
     try:
+        if bm.type in CYCLE_TYPES:
+            info = reader.topics.get(bm.topic)
+            return dec(bm.data, legacy_layout(info.schema_text) if info is not None and info.schema_text else False)
         return dec(bm.data)
     except (ValueError, struct.error, UnicodeDecodeError, IndexError):
         return None
@@ -817,6 +844,8 @@ def compare_lco(live: list, offline: list, base_ns: int, tol: float) -> dict:
         out["matched"] += 1
         if m.label != r.classification:
             out["mismatches"].append({"stamp_ns": st, "field": "label", "live": m.label, "offline": r.classification})
+        if m.cycle != r.cycle:
+            out["mismatches"].append({"stamp_ns": st, "field": "cycle", "live": m.cycle, "offline": r.cycle})
         for key, lv, ov in (("amplitude_peak", m.amplitude_peak, r.amplitude_peak),
                             ("amplitude_rms", m.amplitude_rms, r.amplitude_rms),
                             ("growth_rate", m.growth_rate, r.growth_rate),

@@ -94,7 +94,8 @@ def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rat
 def aero_cdr(f: dict, stamp_ns: int) -> bytes:
     """AeroCoefficients CDR from the fields of :func:`store_rig.ident.replay.offline_message_fields`."""
     w = CdrWriter()
-    w.header(stamp_ns, f["frame_id"])
+    w.header(stamp_ns)
+    w.prim("I", 4, int(f["cycle"]))
     w.string(f["coefficient"])
     w.string(f["method"])
     w.prim("?", 1, bool(f["valid"]))

@@ -1,10 +1,17 @@
 """Plumbing shared by the store_rig nodes: configuration, parameters, diagnostics, spin loop,
 block <-> message conversion.
 
-Every node reads the run file named by its parameter ``run_config`` (plus ``overrides``, a
-YAML mapping merged last, as :func:`store_rig.config.load_run` takes it), builds the core
-stages with :func:`store_rig.pipeline.build_rig` and keeps the one stage it runs, so the
-numbers it publishes are those of :func:`store_rig.pipeline.simulate_run`.
+Every node reads the run file named by its parameter ``run_config`` (a path, or the name of
+a run file installed in ``share/store_rig/config/runs``; plus ``overrides``, a YAML mapping
+merged over it, as :func:`store_rig.config.load_run` takes it).  The run's scalar settings
+are ROS parameters too (:func:`declare_run_parameters`: ``run.duration``, ``run.mode``,
+``gust.frequency``, ``sensors.rvdt_pitch.noise_std``, ..., with the schema's description and
+range), declared with the run file's values, so a ``--params-file`` (``/**: ros__parameters:``)
+or ``-p run.duration:=5.0`` sets them over the file.  The node builds the core stages with
+:func:`store_rig.pipeline.build_rig` and keeps the one stage it runs, so the numbers it
+publishes are those of :func:`store_rig.pipeline.simulate_run`.  Settings the stages are
+built from are read-only; set-points that may change during a run (gust, airspeed) are
+declared writable by the node that owns them.
 
 Time: sample k of a run is stamped ``base + k / sample_rate`` (integer nanoseconds); the base
 is 0 in the sim-time mode (the run's own clock, published on /clock by the gust generator)
@@ -13,6 +20,7 @@ chooses the base; the other nodes copy the stamp of the block they process.
 """
 from __future__ import annotations
 
+import copy
 import math
 import signal
 import struct
@@ -33,7 +41,8 @@ from rclpy.signals import SignalHandlerOptions
 from store_rig_msgs.msg import GustState, PlantState, SensorSamples
 
 from ..cdr import CdrWriter
-from ..config import ConfigError, load_run
+from ..config import ConfigError, Field, load_run, walk_schema
+from ..run_files import resolve_run_file
 from ..pipeline import build_rig
 from ..plant import OUTPUT_FIELDS
 from ..ros import topics
@@ -70,15 +79,20 @@ def parse_overrides(text: str) -> dict:
 
 
 def load_rig(path: str, overrides: dict | None = None):
-    """Validated configuration and built stages: ``(cfg, rig)``.
+    """Validated configuration and built stages: ``(cfg, rig)`` of the run file ``path`` (a
+    path or an installed run's name, :func:`store_rig.run_files.resolve_run_file`).
 
     Raises :class:`ConfigError` naming the offending key: schema errors, an unstable time
     step (``run.sample_rate``), a sensor filter above Nyquist.  Nothing is started here,
     so the runner calls this before it launches any process.
     """
-    if not path:
-        raise ConfigError("run_config", "no run file given (e.g. -p run_config:=config/runs/identification_lift.yaml)")
-    cfg = load_run(path, overrides)
+    cfg = load_run(resolve_run_file(path), overrides)
+    return cfg, build_stages(cfg, path)
+
+
+def build_stages(cfg: dict, path: str = ""):
+    """:func:`store_rig.pipeline.build_rig` of a validated ``cfg``; a stage's refusal as a
+    :class:`ConfigError` naming the key."""
     try:
         rig = build_rig(cfg, check=True)
     except ConfigError:
@@ -86,8 +100,8 @@ def load_rig(path: str, overrides: dict | None = None):
     except ValueError as exc:      # raised by a stage constructor; its text names the key
         msg = str(exc)
         key = msg.split(" ", 1)[0] if msg.startswith(("sensors.", "gust.", "run.", "rig.")) else "configuration"
-        raise ConfigError(key, msg.split(" ", 1)[1] if key != "configuration" else msg, path) from None
-    return cfg, rig
+        raise ConfigError(key, msg.split(" ", 1)[1] if key != "configuration" else msg, path or None) from None
+    return rig
 
 
 def stream_qos(deterministic: bool) -> QoSProfile:
@@ -115,9 +129,11 @@ def reader_qos(deterministic: bool) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
-#: RunConditions: reliable, transient local like topics.LATCHED, but keeping the last 100
-#: changes, so that a reader discovered late (e.g. the recorder) still gets every change of
-#: the run in order, the current one last
+#: Reading RunConditions.  The plant offers them latched (topics.LATCHED: transient local,
+#: depth 1, so a late joiner such as ``ros2 topic echo`` gets the conditions in force, not a
+#: history); a reader keeps up to 100, so changes that arrive together are all taken in order.
+#: Every participant of a run is matched before its first block (the lockstep gate), so the
+#: recorder and the live nodes receive every change as it is published.
 CONDITIONS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -136,23 +152,39 @@ def n_blocks(cfg: dict, n_samples: int) -> int:
 
 
 # -- parameters ----------------------------------------------------------------------------
+_INT64 = 2 ** 63 - 1
+
+
 def describe(description: str, *, low=None, high=None, step=None, read_only: bool = False,
              integer: bool = False, additional: str = "") -> ParameterDescriptor:
-    """ParameterDescriptor with an optional range (float or integer)."""
+    """ParameterDescriptor with an optional range (float or integer; one bound alone leaves the
+    other open)."""
     d = ParameterDescriptor(description=description, read_only=read_only,
                             additional_constraints=additional)
-    if low is not None and high is not None:
+    if low is not None or high is not None:
         if integer:
-            d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=int(step or 1))]
+            d.integer_range = [IntegerRange(from_value=-_INT64 if low is None else int(low),
+                                            to_value=_INT64 if high is None else int(high), step=int(step or 1))]
         else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
+            d.floating_point_range = [FloatingPointRange(from_value=-math.inf if low is None else float(low),
+                                                         to_value=math.inf if high is None else float(high),
                                                          step=float(step or 0.0))]
     return d
 
 
 def declare(node: Node, name: str, default, description: str, **kw):
-    """Declare ``name`` with ``default`` and a descriptor; return its (possibly overridden) value."""
-    return node.declare_parameter(name, default, describe(description, **kw)).value
+    """Declare ``name`` with ``default`` and a descriptor; return its (possibly overridden) value.
+
+    A value of the wrong type or out of range (from a params file or ``-p``) raises
+    :class:`ConfigError` naming the parameter."""
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+    try:
+        return node.declare_parameter(name, default, describe(description, **kw)).value
+    except InvalidParameterTypeException as exc:
+        raise ConfigError(name, f"expected {type(default).__name__} (like {default!r}): {exc}") from None
+    except InvalidParameterValueException as exc:
+        raise ConfigError(name, str(exc)) from None
 
 
 def declare_string_array(node: Node, name: str, default: list, description: str, read_only=True) -> list:
@@ -161,8 +193,77 @@ def declare_string_array(node: Node, name: str, default: list, description: str,
     return list(node.declare_parameter(name, list(default), d).value)
 
 
+#: sections of the run configuration whose scalar keys every node declares as parameters
+RUN_PARAMETER_SECTIONS = ("run", "plant", "gust", "sensors")
+#: the constraint text of a run parameter the stages are built from
+FIXED_AT_START = "fixed at start (the run is built from it): give it in a params file or with -p"
+
+
+def run_fields() -> list[tuple[str, Field]]:
+    """``(dotted key, Field)`` of the run configuration's scalar settings that are parameters
+    (lists such as ``run.airspeed_schedule`` stay in the run file or ``overrides``)."""
+    out: list[tuple[str, Field]] = []
+
+    def visit(key: str, f: Field) -> None:
+        if key.split(".", 1)[0] in RUN_PARAMETER_SECTIONS and f.kind in (str, float, int, bool):
+            out.append((key, f))
+
+    walk_schema(visit)
+    return out
+
+
+def _get(tree: dict, key: str):
+    for part in key.split("."):
+        tree = tree[part]
+    return tree
+
+
+def _put(tree: dict, key: str, value) -> None:
+    *parents, last = key.split(".")
+    for part in parents:
+        tree = tree.setdefault(part, {})
+    tree[last] = value
+
+
+def declare_run_parameters(node: Node, writable=()) -> dict:
+    """Declare ``run_config``, ``overrides`` and the run's settings (:func:`run_fields`) on
+    ``node``; return the validated configuration with the parameters' values applied.
+
+    Each setting is declared with the value of the run file (after ``overrides``) as its
+    default, so one that a params file or ``-p`` sets differently is merged over the file.
+    All are read-only except the names in ``writable`` (set-points the node changes during the
+    run; it installs their callbacks).  Raises :class:`ConfigError` naming the key."""
+    path = declare(node, "run_config", "", "run file (YAML), or the name of an installed one, e.g. "
+                   "identification_lift (share/store_rig/config/runs)", read_only=True)
+    text = declare(node, "overrides", "", "YAML mapping merged over the run file, e.g. '{run: {airspeed_schedule: "
+                   "[...]}}'; scalar settings are parameters of their own (run.duration, ...)", read_only=True)
+    return run_settings(node, path, parse_overrides(text), writable)
+
+
+def run_settings(node: Node, path: str, overrides: dict, writable=()) -> dict:
+    """The part of :func:`declare_run_parameters` after ``run_config`` and ``overrides``: declare
+    the run's settings with the values of the run file ``path`` (after ``overrides``), return
+    the validated configuration with the parameters' values applied."""
+    path = resolve_run_file(path)
+    base = load_run(path, overrides)
+    merged = copy.deepcopy(overrides)
+    changed = False
+    for key, f in run_fields():
+        value = _get(base, key)
+        extra = [c for c in ("> 0" if f.positive else "",
+                             f"one of {', '.join(map(str, f.choices))}" if f.choices else "") if c]
+        got = declare(node, key, value, f.doc or key, low=f.low, high=f.high, integer=f.kind is int,
+                      read_only=key not in writable,
+                      additional="; ".join(extra + ([] if key in writable else [FIXED_AT_START])))
+        if got != value:
+            _put(merged, key, got)
+            changed = True
+    return load_run(path, merged) if changed else base
+
+
 class RigNode(Node):
-    """A node of the suite: loads the run configuration and builds the core stages.
+    """A node of the suite: loads the run configuration (:func:`declare_run_parameters`) and
+    builds the core stages.
 
     Attributes: ``cfg`` (validated tree), ``rig`` (:class:`store_rig.pipeline.Rig`),
     ``deterministic`` (sim-time lockstep mode), ``dt`` (s), ``fs`` (Hz), ``n_samples`` and
@@ -171,14 +272,13 @@ class RigNode(Node):
 
     #: the node runs correctly on rclpy's EventsExecutor (see :func:`make_executor`)
     EVENTS_EXECUTOR_OK = False
+    #: run parameters (:func:`run_fields`) this node lets change during the run
+    SETPOINTS: tuple = ()
 
     def __init__(self, name: str, **kwargs):
         super().__init__(name, **kwargs)
-        path = declare(self, "run_config", "", "run file (YAML), e.g. config/runs/identification_lift.yaml",
-                       read_only=True)
-        text = declare(self, "overrides", "", "YAML mapping merged over the run file, e.g. '{run: {duration: 5.0}}'",
-                       read_only=True)
-        self.cfg, self.rig = load_rig(path, parse_overrides(text))
+        self.cfg = declare_run_parameters(self, self.SETPOINTS)
+        self.rig = build_stages(self.cfg, self.cfg["source"]["run_file"])
         run = self.cfg["run"]
         self.deterministic = run["mode"] == "sim_time"
         self.dt = self.rig.dt

@@ -20,11 +20,14 @@ Time modes (``run.mode``):
     skipped).  Stamps are t_start (ROS time) + k / f_s.  ``lateness`` = publish time minus
     deadline is reported on /diagnostics and, with ``timing_log``, written per block.
 
-Set-points change at run time through the parameters ``frequency`` (Hz), ``amplitude_deg``
-(deg) and ``enabled``, or a :class:`store_rig_msgs.msg.GustCommand` on
-``/gust_generator/command`` (amplitude in rad, NaN = unchanged); they take effect at the
-next block computed (sim time: the next block; real time, where a block is computed ahead of
-its deadline: the one after).
+Set-points change at run time through the parameters ``gust.frequency`` (Hz),
+``gust.amplitude_deg`` (deg) and ``gust.enabled``, or a :class:`store_rig_msgs.msg.GustCommand`
+on ``/gust_generator/command`` (amplitude in rad, NaN = unchanged).  A parameter change is
+published as that command and applied when the node receives it, as any other, so a bag
+records every change on the command topic; a command received is mirrored into the
+parameters.  A change takes effect at the next block computed (sim time: the next block;
+real time, where a block is computed ahead of its deadline: the one after).  The run's other
+settings (``run.*``, ``gust.*``, ...) are read-only parameters (:mod:`store_rig.nodes.common`).
 """
 from __future__ import annotations
 
@@ -46,11 +49,15 @@ from .common import Diagnostics, RigNode, StreamPublisher
 #: there, so that late endpoint discovery cannot swallow it
 SETTLE_S = 0.3
 MAX_FREQUENCY = 50.0   # Hz, vane drive limit
-MAX_AMPLITUDE_DEG = 10.0
+
+
+#: the run parameters that are set-points of this node (writable during the run)
+FREQUENCY, AMPLITUDE, ENABLED = "gust.frequency", "gust.amplitude_deg", "gust.enabled"
 
 
 class GustGeneratorNode(RigNode):
     EVENTS_EXECUTOR_OK = True
+    SETPOINTS = (FREQUENCY, AMPLITUDE, ENABLED)
 
     def __init__(self, **kwargs):
         super().__init__("gust_generator", **kwargs)
@@ -58,11 +65,6 @@ class GustGeneratorNode(RigNode):
         self.gen = self.rig.gust
         self.air = AirspeedSchedule(self.cfg["run"]["airspeed"], self.dt, self.cfg["run"]["airspeed_schedule"])
         self.max_frequency = max(MAX_FREQUENCY, float(g["frequency"]))
-        common.declare(self, "frequency", float(g["frequency"]), "vane (gust) frequency, Hz",
-                       low=0.01, high=self.max_frequency)
-        common.declare(self, "amplitude_deg", float(g["amplitude_deg"]), "gust-angle amplitude, deg",
-                       low=0.0, high=MAX_AMPLITUDE_DEG)
-        common.declare(self, "enabled", bool(g["enabled"]), "vanes running")
         self.participants = common.declare_string_array(
             self, "lockstep_participants", ["/store_plant", "/sensor_emulator"],
             "fully qualified names of the nodes that acknowledge blocks in sim_time mode")
@@ -78,14 +80,13 @@ class GustGeneratorNode(RigNode):
         self.exit_on_complete = common.declare(self, "exit_on_complete", True,
                                                "exit when the run's duration has been published", read_only=True)
         self._mirroring = False
-        self._apply_parameters({p.name: p.value for p in self.get_parameters(["frequency", "amplitude_deg", "enabled"])},
-                               initial=True)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._parameters_set)
 
         self.pub = StreamPublisher(self, GustState, topics.GUST, self.stream_qos)
         # /clock offered like the streams (transient local in lockstep; volatile readers match)
         self.clock_pub = self.create_publisher(Clock, topics.CLOCK, self.stream_qos) if self.deterministic else None
+        self.command_pub = self.create_publisher(GustCommand, topics.GUST_COMMAND, topics.RELIABLE)
         self.create_subscription(GustCommand, topics.GUST_COMMAND, self._on_command, topics.RELIABLE)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         self.master = LockstepMaster(self, self.participants, self.window)
@@ -114,32 +115,22 @@ class GustGeneratorNode(RigNode):
     # -- set-points ---------------------------------------------------------------------
     def _validate_parameters(self, params) -> SetParametersResult:
         for p in params:
-            if p.name == "frequency" and not (0 < p.value <= self.max_frequency):
+            if p.name == FREQUENCY and not (0 < p.value <= self.max_frequency):
                 return SetParametersResult(successful=False,
-                                           reason=f"frequency must be within (0, {self.max_frequency:g}] Hz")
-            if p.name == "amplitude_deg" and not (0 <= p.value <= MAX_AMPLITUDE_DEG):
-                return SetParametersResult(successful=False,
-                                           reason=f"amplitude_deg must be within 0..{MAX_AMPLITUDE_DEG} deg")
+                                           reason=f"{FREQUENCY} must be within (0, {self.max_frequency:g}] Hz "
+                                                  "(vane drive limit)")
         return SetParametersResult(successful=True)
 
     def _parameters_set(self, params) -> None:
-        if not self._mirroring:
-            self._apply_parameters({p.name: p.value for p in params})
-
-    def _apply_parameters(self, values: dict, initial: bool = False) -> None:
-        g = self.cfg["gust"]
-        f = values.get("frequency")
-        a = values.get("amplitude_deg")
-        e = values.get("enabled")
-        if initial:   # only what differs from the configuration (keeps a configured sweep)
-            f = None if f == g["frequency"] else f
-            a = None if a == g["amplitude_deg"] else a
-            e = None if e == g["enabled"] else e
-            if f is None and a is None and e is None:
-                return
-        self.gen.command(enabled=e, frequency=f, amplitude=None if a is None else math.radians(a))
-        if not initial:
-            self.get_logger().info(f"gust set-point: {values}")
+        """A set-point parameter changed: send it as a GustCommand (applied on receipt)."""
+        values = {p.name: p.value for p in params if p.name in self.SETPOINTS}
+        if self._mirroring or not values:
+            return
+        a = values.get(AMPLITUDE)
+        self.command_pub.publish(GustCommand(
+            enabled=bool(values.get(ENABLED, self.gen.enabled)), frequency=float(values.get(FREQUENCY, math.nan)),
+            amplitude=math.nan if a is None else math.radians(a)))
+        self.get_logger().info(f"gust set-point parameters {values}: sent on {topics.GUST_COMMAND}")
 
     def _on_command(self, msg: GustCommand) -> None:
         try:
@@ -152,11 +143,11 @@ class GustGeneratorNode(RigNode):
         # the parameters show the set-point in force (re-applying it is a no-op)
         from rclpy.parameter import Parameter
 
-        mirror = [Parameter("enabled", value=bool(msg.enabled))]
+        mirror = [Parameter(ENABLED, value=bool(msg.enabled))]
         if math.isfinite(msg.frequency):
-            mirror.append(Parameter("frequency", value=float(msg.frequency)))
+            mirror.append(Parameter(FREQUENCY, value=float(msg.frequency)))
         if math.isfinite(msg.amplitude):
-            mirror.append(Parameter("amplitude_deg", value=math.degrees(msg.amplitude)))
+            mirror.append(Parameter(AMPLITUDE, value=math.degrees(msg.amplitude)))
         self._mirroring = True
         try:
             self.set_parameters(mirror)

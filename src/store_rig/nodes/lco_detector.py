@@ -1,6 +1,6 @@
 """``lco_detector``: live classification of the aeroelastic response, one status per cycle.
 
-Subscribes ``/sensors/<channel>`` (default ``rvdt_pitch``; :class:`store_rig_msgs.msg.SensorSamples`),
+Subscribes ``/sensors/<channel>`` (default ``rvdt_pitch``, ``rvdt_plunge`` in a plunge-only run; :class:`store_rig_msgs.msg.SensorSamples`),
 ``/sensors/rvdt_plunge`` (for the flutter-margin modes), ``/sensors/gust_probe`` (the
 measured excitation: a periodic response locked to it is "forced", not a limit cycle) and
 ``/store_plant/conditions`` (airspeed, theta0); never the plant's state.  All computation is ROS-free:
@@ -40,7 +40,8 @@ from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
 from ..airspeed import ConditionsAirspeed
 from ..config import ConfigError
 from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
-from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, excitation_for_config, thresholds_for_config
+from ..lco import (CLASS_CODES, LcoDetector, LcoThresholds, channel_for_config, excitation_for_config,
+                   thresholds_for_config)
 from ..pairing import BlockPairer
 from ..ros import topics
 from ..ros.lockstep import ParticipantGate
@@ -66,7 +67,7 @@ def status_message(rep, channel: str, base_ns: int, prediction) -> LcoStatus:
     """LcoStatus for one :class:`store_rig.lco.CycleReport` (report time = run time, s)."""
     m = LcoStatus()
     m.header.stamp = common.to_time(base_ns + int(round(rep.t * 1e9)))
-    m.header.frame_id = f"cycle {rep.cycle}"
+    m.cycle = int(rep.cycle)
     m.classification = CLASS_CODES[rep.classification]
     m.label = rep.classification
     m.channel = channel
@@ -88,8 +89,9 @@ class LcoDetectorNode(RigNode):
     def __init__(self, **kwargs):
         super().__init__("lco_detector", **kwargs)
         d = common.declare
-        self.channel = d(self, "channel", "rvdt_pitch", "signal classified (a SensorSamples channel)",
-                         read_only=True, additional=f"one of {', '.join(CHANNELS)}")
+        self.channel = d(self, "channel", channel_for_config(self.cfg),
+                         "signal classified (a SensorSamples channel; default: rvdt_plunge in a plunge_only run, "
+                         "else rvdt_pitch)", read_only=True, additional=f"one of {', '.join(CHANNELS)}")
         if self.channel not in CHANNELS:
             raise ConfigError("channel", f"unknown channel {self.channel!r} (known: {', '.join(CHANNELS)})")
         th = thresholds_from_text(d(self, "thresholds", "",

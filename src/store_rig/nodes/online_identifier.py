@@ -40,8 +40,11 @@ TOPIC_FOR = {"L": topics.IDENT_LIFT, "M": topics.IDENT_MOMENT}
 
 
 def options_from_node(node) -> IdentOptions:
-    """Declare the identification parameters (with descriptors) and build the options."""
-    d = common.declare
+    """Declare the identification parameters (with descriptors; read-only, the identifier is
+    built from them at start) and build the options."""
+    def d(*args, **kw):
+        return common.declare(*args, read_only=True, **kw)
+
     lim = ExcitationLimits()
     base = IdentOptions()
     limits = ExcitationLimits(
@@ -63,10 +66,9 @@ def options_from_node(node) -> IdentOptions:
         cycles_moment=d(node, "cycles_moment", base.cycles_moment, "gust cycles averaged for the moment (seed: 6)",
                         low=1, high=1000, integer=True),
         lowpass_ratio=d(node, "lowpass_ratio", base.lowpass_ratio,
-                        "identification low-pass cut-off / natural frequency of the free DOF", low=1.0, high=50.0,
-                        read_only=True),
+                        "identification low-pass cut-off / natural frequency of the free DOF", low=1.0, high=50.0),
         frequency_response=d(node, "frequency_response", base.frequency_response,
-                             "C(k) from runs of cycles at one gust frequency (seed 001)", read_only=True),
+                             "C(k) from runs of cycles at one gust frequency (seed 001)"),
         limits=limits,
     )
 
@@ -99,7 +101,7 @@ class OnlineIdentifierNode(RigNode):
             streams.append(self.create_subscription(SensorSamples, topics.sensor_topic(ch),
                                                     lambda m, c=ch: self._on_samples(c, m), self.stream_qos))
             self.blocks_in[ch] = 0
-        cond = self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, topics.LATCHED)
+        cond = self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, common.CONDITIONS_QOS)
         self.lockstep = ParticipantGate(self, streams, [cond])   # ready once it hears its inputs
         self.pub = (self.create_publisher(AeroCoefficients, TOPIC_FOR[self.coefficient], topics.RELIABLE)
                     if self.coefficient else None)
@@ -195,7 +197,7 @@ def report_message(rep, res, base_ns: int, fs: float) -> AeroCoefficients:
     """AeroCoefficients for one estimator's result of one cycle report."""
     m = AeroCoefficients()
     m.header.stamp = common.to_time(base_ns + common.sample_ns(rep.k1, fs))
-    m.header.frame_id = f"cycle {rep.index}"
+    m.cycle = int(rep.index)
     m.coefficient = rep.coefficient
     m.method = res.method
     m.valid = bool(res.valid)

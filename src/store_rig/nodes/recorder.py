@@ -159,10 +159,11 @@ class RecorderNode(Node):
             p[k] = list(p[k] or [])
         cfg = None
         if p["run_config"]:
-            from ..config import dump_yaml, load_run
-            from .common import parse_overrides
+            from ..config import dump_yaml
+            from .common import parse_overrides, run_settings
 
-            cfg = load_run(p["run_config"], parse_overrides(p["overrides"]))
+            # the run's settings as parameters too (run.duration, ...), as the other nodes take them
+            cfg = run_settings(self, p["run_config"], parse_overrides(p["overrides"]))
             if run_config_text is None:
                 run_config_text = dump_yaml(cfg)
         if not p["mode"]:

@@ -14,6 +14,12 @@ airspeed set-point, its target or ramp rate changes.  In the sim-time mode a mis
 is an error (the node exits with code 1); in the real-time mode (best-effort stream) the
 last input sample is held over the gap and the gap is counted on /diagnostics.
 
+Set-points during the run: the parameters ``airspeed_target`` (m/s, the run's airspeed at
+the start) and ``airspeed_rate`` (m/s^2, 0 = step); a change is published as an
+AirspeedCommand, applied on receipt like any other (so the bag records it and the gust
+generator's u_y follows), and a command received is mirrored into them.  The run's settings
+(``run.*``, ...) are read-only parameters (:mod:`store_rig.nodes.common`).
+
 A configuration the model cannot run (negative mass, zero stiffness, unknown key, an RK4
 step too large for stability) is refused at start with the offending key and exit code 2.
 """
@@ -30,6 +36,9 @@ from ..ros import topics
 from ..ros.lockstep import ParticipantGate
 from . import common
 from .common import Diagnostics, RigNode, StreamPublisher
+
+TARGET, RATE = "airspeed_target", "airspeed_rate"
+MAX_AIRSPEED = 80.0     # m/s, as store_rig.airspeed.AirspeedSchedule.command accepts
 
 DOF_CODES = {"plunge_only": RunConditions.PLUNGE_ONLY, "pitch_only": RunConditions.PITCH_ONLY,
              "coupled": RunConditions.COUPLED}
@@ -51,9 +60,11 @@ class StorePlantNode(RigNode):
         self._cond_key = None
         self._last_input = None      # (alpha_g, alpha_g_dot) of the last sample, for gap hold
         self.state_pub = StreamPublisher(self, PlantState, topics.PLANT_STATE, self.stream_qos)
-        self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, common.CONDITIONS_QOS)
+        self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, topics.LATCHED)
         self.gust_sub = self.create_subscription(GustState, topics.GUST, self._on_gust, self.reader_qos, raw=True)
+        self.command_pub = self.create_publisher(AirspeedCommand, topics.AIRSPEED_COMMAND, topics.RELIABLE)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
+        self._declare_setpoints()
         start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
         self._publish_conditions(start, np.array([self.air.u]))
         self.lockstep = ParticipantGate(self, [self.gust_sub])   # ready once it hears the gust
@@ -61,6 +72,30 @@ class StorePlantNode(RigNode):
         self.get_logger().info(
             f"{self.cfg['run']['name']}: {self.rp.dof_mode}, {self.rp.aero_model} aerodynamics, "
             f"u = {self.air.u:g} m/s, theta0 = {math.degrees(self.rp.theta0):g} deg")
+
+    # -- set-points ---------------------------------------------------------------------
+    def _declare_setpoints(self) -> None:
+        u0 = float(self.cfg["run"]["airspeed"])
+        target = common.declare(self, TARGET, u0, "tunnel airspeed set-point, m/s (changes it during the run)",
+                                low=0.0, high=MAX_AIRSPEED,
+                                additional="at the start it must be run.airspeed (set that to start elsewhere)")
+        if target != u0:
+            from ..config import ConfigError
+
+            raise ConfigError(TARGET, f"{target:g} m/s at the start differs from run.airspeed = {u0:g} m/s: the run "
+                                      "starts at run.airspeed (set that), airspeed_target changes it during the run")
+        common.declare(self, RATE, 0.0, "ramp rate towards airspeed_target, m/s^2 (0: step)", low=0.0, high=100.0)
+        self._mirroring = False
+        self.add_post_set_parameters_callback(self._setpoints_set)
+
+    def _setpoints_set(self, params) -> None:
+        """airspeed_target / airspeed_rate changed: send them as an AirspeedCommand."""
+        if self._mirroring or not any(p.name in (TARGET, RATE) for p in params):
+            return
+        target, rate = (p.value for p in self.get_parameters([TARGET, RATE]))
+        self.command_pub.publish(AirspeedCommand(target=float(target), rate=float(rate)))
+        self.get_logger().info(f"airspeed set-point parameters: {target:g} m/s at {rate:g} m/s^2, sent on "
+                               f"{topics.AIRSPEED_COMMAND}")
 
     # -- inputs -------------------------------------------------------------------------
     def _on_airspeed(self, msg: AirspeedCommand) -> None:
@@ -70,6 +105,14 @@ class StorePlantNode(RigNode):
             self.get_logger().error(f"airspeed command refused: {exc}")
             return
         self.get_logger().info(f"airspeed command: target {msg.target:g} m/s at {msg.rate:g} m/s^2")
+        from rclpy.parameter import Parameter
+
+        self._mirroring = True      # the parameters show the set-point in force
+        try:
+            self.set_parameters([Parameter(TARGET, value=float(msg.target)),
+                                 Parameter(RATE, value=max(float(msg.rate), 0.0))])
+        finally:
+            self._mirroring = False
 
     def _on_gust(self, data: bytes) -> None:
         if self.finished:
