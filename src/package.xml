@@ -12,6 +12,7 @@
 
   <!-- ROS packages imported by store_rig/ and launch/ (tests/test_package_xml.py keeps
        this list equal to the imports) -->
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
@@ -33,9 +34,9 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
 
-  <!-- pip-only (no rosdep key), optional: pip install -r requirements-optional.txt
-       distributed: store-rig sweep (scheduler ADDRESS) on a Dask cluster
-       pysindy: store-rig diagnose, the sparse-regression baseline -->
+  <!-- pip-only (no rosdep key), optional: pip install -r requirements-pip-only.txt
+       distributed: store-rig sweep on a Dask cluster (its scheduler option)
+       pysindy: the sparse-regression baseline of store-rig diagnose -->
 
   <test_depend>python3-pytest</test_depend>
 
