@@ -392,16 +392,16 @@ def test_real_time_paced_and_setpoints(run_file, ros_env, tmp_path):
     def tick():
         n = len(col.raw[topics.GUST])
         if n >= 16 and "freq" not in futures and pc.services_are_ready():
-            futures["freq"] = pc.set_parameters([Parameter("frequency", value=5.5)])
-            futures["bad"] = pc.set_parameters([Parameter("amplitude_deg", value=20.0)])
-            futures["neg"] = pc.set_parameters([Parameter("frequency", value=-1.0)])
+            futures["freq"] = pc.set_parameters([Parameter("gust.frequency", value=5.5)])
+            futures["bad"] = pc.set_parameters([Parameter("gust.amplitude_deg", value=20.0)])
+            futures["neg"] = pc.set_parameters([Parameter("gust.frequency", value=-1.0)])
         if n >= 40 and "cmd" not in futures and gust_cmd.get_subscription_count() >= 1 \
                 and air_cmd.get_subscription_count() >= 2:
             futures["cmd"] = True
             gust_cmd.publish(GustCommand(enabled=True, frequency=float("nan"), amplitude=math.radians(0.5)))
             air_cmd.publish(AirspeedCommand(target=20.0, rate=20.0))
         if n >= 60 and "cmd" in futures and "get" not in futures:
-            futures["get"] = pc.get_parameters(["frequency", "amplitude_deg"])
+            futures["get"] = pc.get_parameters(["gust.frequency", "gust.amplitude_deg"])
 
     try:
         t0 = time.monotonic()
