@@ -1,9 +1,9 @@
 """Record the committed reference bags (``bags/reference/``) through the real node suite.
 
 Each bag is a sim-time lockstep run of ``store-rig launch`` (plant, sensor emulator, gust
-generator, recorder) with the live ``online_identifier`` and/or ``lco_detector`` started as
-extra lockstep participants, so the bag holds the sensor streams *and* the results the
-nodes published live.  ``tests/test_reference_bags.py`` re-reads them with the independent
+generator, recorder) with the live ``online_identifier`` and/or ``lco_detector`` switched on
+(``--identifier`` / ``--detector``), so the bag holds the sensor streams *and* the results
+the nodes published live.  ``tests/test_reference_bags.py`` re-reads them with the independent
 ``mcap`` reader and re-analyses them with ``store-rig analyze``.
 
 Re-record after a deliberate change of the identifier's or detector's numerics (the tests
@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -32,8 +31,8 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "bags" / "reference"
 
-#: node module -> the log line that says it is subscribed and ready
-READY = {"online_identifier": "identifying", "lco_detector": "classifying"}
+#: live node -> its store-rig launch switch
+SWITCH = {"online_identifier": "identifier", "lco_detector": "detector"}
 
 
 @dataclass
@@ -68,53 +67,17 @@ def _run_file(ref: Reference, folder: Path) -> Path:
     return path
 
 
-def _start(node: str, params: Path, log: Path, env: dict) -> subprocess.Popen:
-    out = open(log, "wb")
-    p = subprocess.Popen([sys.executable, "-m", f"store_rig.nodes.{node}", "--ros-args", "--params-file", str(params)],
-                         env=env, stdout=out, stderr=subprocess.STDOUT)
-    end = time.monotonic() + 120
-    while time.monotonic() < end:
-        if READY[node] in log.read_text(errors="replace"):
-            return p
-        if p.poll() is not None:
-            raise SystemExit(f"{node} exited with {p.returncode}:\n{log.read_text(errors='replace')}")
-        time.sleep(0.2)
-    p.kill()
-    raise SystemExit(f"{node} did not report ready within 120 s:\n{log.read_text(errors='replace')}")
-
-
-def _stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(30)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(10)
-
-
 def record(ref: Reference, env: dict) -> Path:
     bag = OUT / ref.name
     with tempfile.TemporaryDirectory(prefix=f"ref_{ref.name}_") as tmp:
         tmp = Path(tmp)
         run_file = _run_file(ref, tmp)
-        params = tmp / "nodes.yaml"
-        params.write_text(yaml.safe_dump({f"/{n}": {"ros__parameters": {"run_config": str(run_file),
-                                                                          "use_sim_time": True}}
-                                          for n in ref.nodes}))
         staged = tmp / ref.name          # the recorder names the .mcap after its folder
-        procs = []
-        try:
-            for n in ref.nodes:
-                procs.append(_start(n, params, tmp / f"{n}.log", env))
-            extra = sum((["--participant", f"/{n}"] for n in ref.nodes), [])
-            r = subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), *extra,
-                                "--bag", str(staged), "--run-dir", str(tmp / "rundir"), "--no-progress"], env=env)
-            if r.returncode != 0:
-                raise SystemExit(f"store-rig launch failed for {ref.name} (exit {r.returncode})")
-        finally:
-            for p in procs:
-                _stop(p)
+        switches = [f"--{s}" if n in ref.nodes else f"--no-{s}" for n, s in SWITCH.items()]
+        r = subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), *switches,
+                            "--bag", str(staged), "--run-dir", str(tmp / "rundir"), "--no-progress"], env=env)
+        if r.returncode != 0:
+            raise SystemExit(f"store-rig launch failed for {ref.name} (exit {r.returncode})")
         # replace the old bag only once the new one is complete
         if bag.exists():
             shutil.rmtree(bag)

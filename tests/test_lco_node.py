@@ -1,7 +1,7 @@
 """The ``lco_detector`` and ``campaign`` nodes as real processes in a sim-time lockstep run.
 
-``store-rig launch`` starts the suite and the recorder; the nodes under test are started
-here as extra processes (the lco_detector as a lockstep participant).  The recorded bag is
+``store-rig launch`` starts the suite, the lco_detector (``--detector``, a lockstep
+participant) and the recorder; the campaign, with settings of its own, is started here.  The recorded bag is
 read back by the project's independent replay (``store_rig.ident.replay.analyze_bag``,
 which reads the MCAP and runs the detector over the recorded sensor stream): every
 /lco/status published live must be reproduced exactly, and equal the detector run over
@@ -70,15 +70,14 @@ def _run_file(tmp_path: Path, duration: float, stops: float = 0.0, schedule=True
     return path
 
 
-def _launch(run_file, bag, tmp_path, env, participants):
-    extra = sum((["--participant", p] for p in participants), [])
-    return subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), *extra, "--bag", str(bag),
-                           "--run-dir", str(tmp_path / "rundir"), "--no-progress"],
+def _launch(run_file, bag, tmp_path, env):
+    """The suite with the runner's lco_detector (``--detector``), without the identifier."""
+    return subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), "--detector",
+                           "--no-identifier", "--bag", str(bag), "--run-dir", str(tmp_path / "rundir"), "--no-progress"],
                           env=env, capture_output=True, text=True, timeout=900)
 
 
 def test_live_status_equals_replay_and_offline_chain(tmp_path, lco_env):
-    from store_rig import runner
     from store_rig.config import load_run
     from store_rig.ident.replay import analyze_bag
     from store_rig.lco import detect_record
@@ -89,19 +88,10 @@ def test_live_status_equals_replay_and_offline_chain(tmp_path, lco_env):
     doc = yaml.safe_load(run_file.read_text())
     doc["run"]["airspeed"] = 28.5
     run_file.write_text(yaml.safe_dump(doc, sort_keys=False))
-    params = tmp_path / "lco.yaml"
-    params.write_text(yaml.safe_dump({"/lco_detector": {"ros__parameters": {
-        "run_config": str(run_file), "use_sim_time": True}}}))
-    own = "lco_detector" not in runner.SUITE
-    node = None
     bag = tmp_path / "bag"
-    try:
-        if own:
-            node = _start("store_rig.nodes.lco_detector", params, tmp_path / "lco.log", lco_env, "classifying rvdt_pitch")
-        r = _launch(run_file, bag, tmp_path, lco_env, ["/lco_detector"] if own else [])
-        assert r.returncode == 0, r.stdout + r.stderr
-    finally:
-        _stop(node)
+    r = _launch(run_file, bag, tmp_path, lco_env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "classifying rvdt_pitch" in (tmp_path / "rundir" / "lco_detector.log").read_text(errors="replace")
     a = analyze_bag(bag)
     c = a.lco_comparison
     assert c is not None and c["messages_live"] >= 40, c
@@ -123,7 +113,6 @@ def test_live_status_equals_replay_and_offline_chain(tmp_path, lco_env):
 
 
 def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
-    from store_rig import runner
     from store_rig.ident.replay import analyze_bag
 
     run_file = _run_file(tmp_path, 260.0, stops=10.0, schedule=False)
@@ -135,22 +124,19 @@ def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
                 "backoff_to": 20.0, "backoff_rate": 2.0, "recover_hold": 20.0}
     params = tmp_path / "nodes.yaml"
     params.write_text(yaml.safe_dump({
-        "/lco_detector": {"ros__parameters": {"run_config": str(run_file), "use_sim_time": True}},
         "/campaign": {"ros__parameters": {"run_config": str(run_file), "use_sim_time": True,
                                           "settings": yaml.safe_dump(settings), "summary_file": str(summary)}}}))
-    det = camp = None
+    camp = None
     bag = tmp_path / "bag"
     try:
-        if "lco_detector" not in runner.SUITE:
-            det = _start("store_rig.nodes.lco_detector", params, tmp_path / "lco.log", lco_env, "classifying")
+        # started here, with settings of its own (store-rig launch --campaign takes the run's)
         camp = _start("store_rig.nodes.campaign", params, tmp_path / "camp.log", lco_env, "campaign ramp")
-        r = _launch(run_file, bag, tmp_path, lco_env, ["/lco_detector"] if det is not None else [])
+        r = _launch(run_file, bag, tmp_path, lco_env)
         assert r.returncode == 0, r.stdout + r.stderr
         end = time.monotonic() + 30
         while camp.poll() is None and time.monotonic() < end:
             time.sleep(0.2)
     finally:
-        _stop(det)
         _stop(camp)
     from store_rig.bag.reader import BagReader
 
