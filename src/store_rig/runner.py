@@ -8,8 +8,8 @@ stop it in order.
    --params-file <run folder>/params.yaml``) in its own session, the recorder first and the
    time master last, or with ``composed`` all nodes in this process on one executor.
    Besides plant, sensor emulator and gust generator the suite holds, each switched on or
-   off, the live ``online_identifier`` and ``lco_detector`` (on by default) and the
-   ``campaign`` (off by default; its settings follow the run: theta0, DOF mode, aerodynamics,
+   off, the live ``online_identifier`` and ``lco_detector`` (on by default in ``store-rig
+   launch`` and the launch file) and the ``campaign`` (off by default; its settings follow the run: theta0, DOF mode, aerodynamics,
    the run's airspeed as u_start).  The lockstep participants the master waits for are the
    nodes started here but the campaign (plus any ``extra_participants``), so a sim-time run
    cannot lose a block.
@@ -113,10 +113,12 @@ def _default_run_dir(name: str, stamp: str) -> Path:
 def plan_run(run_file: str, *, duration: float | None = None, mode: str | None = None,
              record: bool | None = None, bag: str | None = None, composed: bool = False,
              extra_participants=(), timing_log: str | None = None, run_dir: str | None = None,
-             realtime_priority: int = 0, identifier: bool = True, detector: bool = True,
+             realtime_priority: int = 0, identifier: bool = False, detector: bool = False,
              campaign: bool = False) -> RunPlan:
     """Validate ``run_file`` (a path or an installed run's name, with the command-line
-    overrides) and lay out the run: the suite plus the live nodes switched on.
+    overrides) and lay out the run: the suite plus the live nodes switched on (here off by
+    default, so a caller such as the demo or a benchmark names them; ``store-rig launch``
+    and the launch file switch the identifier and the detector on).
 
     Raises :class:`ConfigError` (a key of the file is wrong) or :class:`UserError` (a
     command-line choice cannot be honoured); nothing has been started then.

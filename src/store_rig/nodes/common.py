@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import signal
 import struct
 import sys
@@ -182,7 +183,11 @@ def declare(node: Node, name: str, default, description: str, **kw):
     try:
         return node.declare_parameter(name, default, describe(description, **kw)).value
     except InvalidParameterTypeException as exc:
-        raise ConfigError(name, f"expected {type(default).__name__} (like {default!r}): {exc}") from None
+        m = re.search(r" to '(.*)' of type '(\w+)'", str(exc))
+        got = f"{m.group(1)} ({m.group(2).lower()})" if m else "another type"
+        hint = " (a float needs a decimal point, e.g. 5.0)" if isinstance(default, float) and m and \
+            m.group(2) == "INTEGER" else ""
+        raise ConfigError(name, f"expected {type(default).__name__} like {default!r}, got {got}{hint}") from None
     except InvalidParameterValueException as exc:
         raise ConfigError(name, str(exc)) from None
 
