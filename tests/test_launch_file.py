@@ -132,7 +132,7 @@ def test_launched_actions_run_the_suite_with_live_results(launch_file, ros_env, 
 
     monkeypatch.chdir(tmp_path)
     bag = tmp_path / "bag"
-    actions = _evaluate(launch_file, run="identification_moment", duration="3.0", bag=str(bag), record="true")
+    actions = _evaluate(launch_file, run="identification_lift", duration="3.0", bag=str(bag), record="true")
     nodes = [a for a in actions if type(a).__name__ == "Node"]
     assert [n.kwargs["name"] for n in nodes] == ["recorder", "store_plant", "sensor_emulator", "online_identifier",
                                                  "lco_detector", "gust_generator"]
@@ -156,6 +156,8 @@ def test_launched_actions_run_the_suite_with_live_results(launch_file, ros_env, 
     a = analyze_bag(bag)
     assert a.comparison["equal"] and a.comparison["messages_live"] > 0, a.comparison
     assert a.lco_comparison["equal"] and a.lco_comparison["messages_live"] > 0, a.lco_comparison
+    # plunge only: the detector classifies the free DOF's RVDT by default, not the locked pitch
+    assert {m.channel for m in a.live_lco} == {"rvdt_plunge"}
 
 
 def test_install_holds_the_config_and_lists_only_nodes_as_executables():
