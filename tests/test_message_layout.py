@@ -11,11 +11,12 @@ import math
 
 import numpy as np
 from rclpy.serialization import serialize_message
-from store_rig_msgs.msg import AeroCoefficients, LcoStatus
+from store_rig_msgs.msg import AeroCoefficients, LcoStatus, RunConditions
 
 from store_rig.bag.schema import msg_text
 from store_rig.cdr import CdrWriter
-from store_rig.ident.replay import decode_aero_coefficients, decode_lco_status, legacy_layout
+from store_rig.ident.replay import decode_aero_coefficients, decode_lco_status
+from store_rig.msg_layout import legacy_layout
 from store_rig.nodes.lco_detector import status_message
 from store_rig.nodes.online_identifier import report_message
 
@@ -81,3 +82,28 @@ def test_aero_coefficients_cycle_field():
     m = decode_aero_coefficients(serialize_message(msg))
     assert (m.cycle, m.method, list(m.names), m.snr) == (7, "output_error", ["lambda", "delta", "s"], 40.0)
     assert LcoStatus.get_fields_and_field_types()["cycle"] == "int32"     # -1: a report without a cycle
+
+
+def test_player_leaves_out_a_topic_of_the_old_layout(ros_env, tmp_path):
+    import rclpy
+
+    from store_rig.bag import BagWriter
+    from store_rig.nodes.player import Player
+
+    new = msg_text("store_rig_msgs/msg/LcoStatus")
+    old = "\n".join(ln for ln in new.splitlines() if not ln.startswith("int32 cycle"))
+    assert legacy_layout(old)
+    path = tmp_path / "old_bag"
+    w = BagWriter(path)
+    w.add_topic("/lco/status", "store_rig_msgs/msg/LcoStatus", schema_text=old)
+    w.add_topic("/store_plant/conditions", "store_rig_msgs/msg/RunConditions")
+    w.write("/lco/status", _old_lco(3), 1_000)
+    w.write("/store_plant/conditions", serialize_message(RunConditions()), 2_000)
+    w.close()
+    rclpy.init()
+    try:
+        node = Player({"bag": str(path)})
+        assert set(node.pubs) == {"/store_plant/conditions"}      # the old layout would be misread
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -15,7 +15,6 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-import re
 import struct
 import time
 from collections import deque
@@ -27,6 +26,7 @@ import yaml
 from ..airspeed import ConditionsAirspeed
 from ..config import ConfigError, validate
 from ..errors import UserError
+from ..msg_layout import CYCLE_TYPES, legacy_layout
 from ..pairing import BlockPairer
 from . import METHODS, IdentOptions, OnlineIdentifier
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
@@ -220,16 +220,6 @@ def decode_lco_status(data: bytes, legacy: bool = False) -> _Msg:
 DECODERS = {"store_rig_msgs/msg/RunConditions": decode_run_conditions,
             "store_rig_msgs/msg/AeroCoefficients": decode_aero_coefficients,
             "store_rig_msgs/msg/LcoStatus": decode_lco_status}
-#: types that gained the ``cycle`` field (the counter was in header.frame_id before)
-CYCLE_TYPES = ("store_rig_msgs/msg/AeroCoefficients", "store_rig_msgs/msg/LcoStatus")
-_CYCLE_LINE = re.compile(r"^\s*u?int32\s+cycle\b", re.MULTILINE)
-
-
-def legacy_layout(schema_text: str) -> bool:
-    """Whether a bag's schema of a :data:`CYCLE_TYPES` message predates the ``cycle`` field
-    (bags recorded before it: the counter is read from ``header.frame_id``)."""
-    return _CYCLE_LINE.search(schema_text.split("=" * 80, 1)[0]) is None
-
 
 def _stamp_ns(msg) -> int:
     return int(msg.header.stamp.sec) * 10 ** 9 + int(msg.header.stamp.nanosec)

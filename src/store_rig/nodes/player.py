@@ -47,6 +47,7 @@ from rosgraph_msgs.msg import Clock
 
 from ..bag import qos as qosmod
 from ..bag.reader import BagReader, ros_message_class
+from ..msg_layout import CYCLE_TYPES, legacy_layout
 from ..errors import UserError
 from ..ros import topics as T
 from ..ros.host import main_on_this_host
@@ -133,6 +134,11 @@ class Player(Node):
                 cls = ros_message_class(info.type)
             except UserError as exc:
                 self.get_logger().warn(f"{topic}: not replayed: {exc}")
+                continue
+            if info.type in CYCLE_TYPES and legacy_layout(info.schema_text):
+                self.get_logger().warn(f"{topic}: not replayed: recorded in the {info.type} layout before its cycle "
+                                       "field (counter in header.frame_id), which readers of the installed type "
+                                       "would misread; store-rig analyze still reads it")
                 continue
             pol = qosmod.playback_policies(info.offered_qos)
             qos = QoSProfile(
