@@ -94,14 +94,16 @@ def _stop(procs):
 
 def test_params_file_set_points_and_latched_conditions(ros_env, tmp_path):
     params = tmp_path / "params.yaml"
+    bag = tmp_path / "bag"
     params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
         "run_config": "identification_lift",                 # an installed run, by name
         "run": {"duration": 12.0, "mode": "real_time", "seed": 3},
-        "gust": {"frequency": 5.0}}}}))
+        "gust": {"frequency": 5.0}}},
+        "/recorder": {"ros__parameters": {"bag": str(bag)}}}))
     procs = []
     c = Client()
     try:
-        for exe in ("store_plant", "sensor_emulator", "gust_generator"):
+        for exe in ("recorder", "store_plant", "sensor_emulator", "gust_generator"):
             procs.append(_start(exe, params, ros_env, tmp_path / f"{exe}.log"))
         gen, plant = c.params("/gust_generator"), c.params("/store_plant")
         # the params file set the run: every node took it over the run file
@@ -143,6 +145,12 @@ def test_params_file_set_points_and_latched_conditions(ros_env, tmp_path):
     finally:
         c.close()
         _stop(procs)
+    # the recorder stored the configuration the nodes ran: the run file with the parameters over it
+    from store_rig.bag.reader import BagReader
+
+    stored = yaml.safe_load(BagReader(bag).run_config)
+    assert (stored["run"]["duration"], stored["run"]["mode"], stored["gust"]["frequency"]) == (12.0, "real_time", 5.0)
+    assert stored["run"]["name"] == "identification_lift"
 
 
 def test_bad_parameter_is_one_line_naming_it(ros_env, tmp_path):
