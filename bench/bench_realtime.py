@@ -82,6 +82,7 @@ def main() -> int:
     ex.add_node(node)
     cmd = [sys.executable, "-m", "store_rig.cli", "launch", a.run_file, "--mode", "real_time",
            "--duration", str(a.duration), "--no-progress", "--participant", "/bench_listener",
+           "--no-identifier", "--no-detector",          # the suite its results were measured with
            "--timing-log", str(timing), "--run-dir", str(tmp / "run")]
     cmd += ["--bag", str(tmp / "bag")] if a.record else ["--no-record"]
     if a.realtime_priority:
