@@ -9,10 +9,11 @@
 #   .venv python once with LD_LIBRARY_PATH = its entries + the entries already set here, so
 #   both sets are found. They are deliberately not put on the shell's LD_LIBRARY_PATH, where
 #   they would shadow system libraries for every other program.
-# - Puts ros_ws/install/store_rig/lib/store_rig on PATH: the console scripts of setup.py
-#   (`store-rig` and the node executables, the same files `ros2 run store_rig <exe>` would
-#   run). They start with #!<repo>/.venv/bin/python and import store_rig from the source tree,
-#   so edits need no rebuild; only a new entry point or launch file does (make build).
+# - Puts ros_ws/install/store_rig/lib/store_rig on PATH: the node executables of setup.py
+#   (the same files `ros2 run store_rig <exe>` would run). They start with
+#   #!<repo>/.venv/bin/python and import store_rig from the source tree, so edits need no
+#   rebuild; only a new entry point or launch file does (make build). `store-rig` itself is
+#   in ros_ws/install/store_rig/bin, which local_setup puts on PATH.
 # - DDS discovery stays on this host unless ROS_AUTOMATIC_DISCOVERY_RANGE is already set.
 #   For a rig spread over several hosts: export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
 #   (and the same ROS_DOMAIN_ID everywhere) before sourcing this file.
