@@ -9,10 +9,10 @@ stop it in order.
    time master last, or with ``composed`` all nodes in this process on one executor.
    Besides plant, sensor emulator and gust generator the suite holds, each switched on or
    off, the live ``online_identifier`` and ``lco_detector`` (on by default in ``store-rig
-   launch`` and the launch file) and the ``campaign`` (off by default; its settings follow the run: theta0, DOF mode, aerodynamics,
-   the run's airspeed as u_start).  The lockstep participants the master waits for are the
-   nodes started here but the campaign (plus any ``extra_participants``), so a sim-time run
-   cannot lose a block.
+   launch`` and the launch file) and the ``campaign`` (off by default; its settings follow
+   the run: theta0, DOF mode, aerodynamics, the run's airspeed as u_start).  The lockstep
+   participants the master waits for are the nodes started here but the campaign (plus any
+   ``extra_participants``), so a sim-time run cannot lose a block.
 3. It prints what runs (node, pid, state), shows the run's progress (sim seconds done) and
    stops: at the end of the run (sim time: the master has published every block and every
    participant acknowledged it; real time: the master has published the run's duration), on
