@@ -1,6 +1,7 @@
 """``lco_detector``: live classification of the aeroelastic response, one status per cycle.
 
-Subscribes ``/sensors/<channel>`` (default ``rvdt_pitch``, ``rvdt_plunge`` in a plunge-only run; :class:`store_rig_msgs.msg.SensorSamples`),
+Subscribes ``/sensors/<channel>`` (default ``rvdt_pitch``, ``rvdt_plunge`` in a plunge-only run;
+:class:`store_rig_msgs.msg.SensorSamples`),
 ``/sensors/rvdt_plunge`` (for the flutter-margin modes), ``/sensors/gust_probe`` (the
 measured excitation: a periodic response locked to it is "forced", not a limit cycle) and
 ``/store_plant/conditions`` (airspeed, theta0); never the plant's state.  All computation is ROS-free:
