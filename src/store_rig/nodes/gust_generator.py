@@ -49,8 +49,6 @@ from .common import Diagnostics, RigNode, StreamPublisher
 #: there, so that late endpoint discovery cannot swallow it
 SETTLE_S = 0.3
 MAX_FREQUENCY = 50.0   # Hz, vane drive limit
-
-
 #: the run parameters that are set-points of this node (writable during the run)
 FREQUENCY, AMPLITUDE, ENABLED = "gust.frequency", "gust.amplitude_deg", "gust.enabled"
 
