@@ -81,7 +81,7 @@ def main() -> int:
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     cmd = [sys.executable, "-m", "store_rig.cli", "launch", a.run_file, "--mode", "real_time",
-           "--duration", str(a.duration), "--no-progress", "--participant", "/bench_listener",
+           "--duration", str(a.duration), "--no-progress", "--namespace", "/", "--participant", "/bench_listener",
            "--timing-log", str(timing), "--run-dir", str(tmp / "run")]
     cmd += ["--bag", str(tmp / "bag")] if a.record else ["--no-record"]
     if a.realtime_priority:

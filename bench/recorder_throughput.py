@@ -103,7 +103,8 @@ def run_step(mult: float, seconds: float, mode: str, env: dict, work: Path) -> d
     if sent_blocks is None:
         return {"mult": mult, "error": "publisher found no subscriber"}
     r = BagReader(bag)
-    counts = {t: r.topics[t].count if t in r.topics else 0 for t in T.STREAM_TOPICS}
+    fq = ["/" + t for t in T.STREAM_TOPICS]       # the recorder in the root namespace
+    counts = {t: r.topics[t].count if t in r.topics else 0 for t in fq}
     recorded = sum(counts.values())
     sent = sent_blocks * len(T.STREAM_TOPICS)
     size = sum(len(m.data) for m in r.messages())

@@ -108,7 +108,8 @@ def record(ref: Reference, env: dict) -> Path:
             for n in ref.nodes:
                 procs.append(_start(n, params, tmp / f"{n}.log", env))
             extra = sum((["--participant", f"/{n}"] for n in ref.nodes), [])
-            r = subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), *extra,
+            # the root namespace, where the extra nodes above run (and the committed bags' topics are)
+            r = subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), "--namespace", "/", *extra,
                                 "--bag", str(staged), "--run-dir", str(tmp / "rundir"), "--no-progress"], env=env)
             if r.returncode != 0:
                 raise SystemExit(f"store-rig launch failed for {ref.name} (exit {r.returncode})")

@@ -12,3 +12,4 @@ float64 air_density            # kg/m^3, rho
 uint8 dof_mode                 # PLUNGE_ONLY, PITCH_ONLY or COUPLED
 string aero_model              # "unsteady" (ONERA Eqs. 7-10) or "quasi_steady"
 string configuration           # name of the run configuration
+string run_id                   # the run this message belongs to (store-rig launch: unique per run; empty in older bags)

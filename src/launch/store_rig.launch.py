@@ -29,7 +29,7 @@ def _suite(context, *args, **kwargs):
     actions = []
     master = None
     for spec in plan.nodes:
-        node = Node(package="store_rig", executable=spec.name, name=spec.name,
+        node = Node(package="store_rig", executable=spec.name, name=spec.name, ros_arguments=plan.ros_args,
                     parameters=[params_file], output="screen", emulate_tty=True)
         actions.append(node)
         if spec.role == "master":

@@ -232,10 +232,12 @@ def step_html(ctx: dict, out=print) -> None:
 def _time_history(ax, analysis, channel, scale, label):
     from .bag import BagReader
     from .ident.replay import decode_sensor_samples
+    from .ros.names import BagTopics
 
-    topic = f"/sensors/{channel}"
+    reader = BagReader(analysis.bag)
+    topic = BagTopics.of(reader.topics, analysis.bag).sensor(channel)
     t, y = [], []
-    for m in BagReader(analysis.bag).messages(topics=[topic]):
+    for m in reader.messages(topics=[topic]):
         b = decode_sensor_samples(m.data)
         t.append((b.first_sample + np.arange(len(b.samples))) * b.sample_period)
         y.append(np.asarray(b.samples))

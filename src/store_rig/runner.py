@@ -5,14 +5,20 @@ stop it in order.
    step, sensor filters) *before* anything starts: a bad file raises
    :class:`~store_rig.config.ConfigError` naming the key and no process is launched.
 2. :func:`launch` starts one process per node (``python -m store_rig.nodes.<node> --ros-args
-   --params-file <run folder>/params.yaml``) in its own session, the recorder first and the
-   time master last, or with ``composed`` all nodes in this process on one executor.
+   -r __ns:=<namespace> -r /clock:=<namespace>/clock --params-file <run folder>/params.yaml``)
+   in its own session, the recorder first and the time master last, or with ``composed`` all
+   nodes in this process on one executor.  Every run has a run id (run name, host, pid, start
+   time) and a namespace (``--namespace``, default ``/<run id>``): its topics, its /clock and
+   its lockstep live there, so any number of runs share one ROS domain without touching each
+   other's data (:mod:`store_rig.ros.names`).
    The lockstep participants the master waits for are the nodes started here (plus any
    ``extra_participants``), so a sim-time run cannot lose a block.
 3. It prints what runs (node, pid, state), shows the run's progress (sim seconds done) and
    stops: at the end of the run (sim time: the master has published every block and every
    participant acknowledged it; real time: the master has published the run's duration), on
-   Ctrl-C / SIGTERM, or when a node fails.  Stopping sends SIGINT to the suite, the recorder
+   Ctrl-C / SIGTERM, or when a node fails.  A node of the run that reports ERROR on
+   /diagnostics (another run's data on its inputs, a recorder that cannot write) is named at
+   the end and the run exits 1.  Stopping sends SIGINT to the suite, the recorder
    last so its bag is closed after everything it could receive, and escalates to SIGTERM /
    SIGKILL only after a timeout.
 
@@ -35,6 +41,7 @@ from pathlib import Path
 import yaml
 
 from .errors import UserError
+from .ros import names
 from .ros.host import STACK_SIGNAL, discovery_on_this_host
 
 MASTER = "gust_generator"
@@ -67,9 +74,23 @@ class RunPlan:
     bag: str | None
     composed: bool
     nodes: list[NodeSpec]
-    participants: list[str]
+    participants: list[str]       # fully qualified node names
     run_dir: Path
     n_blocks: int
+    namespace: str = "/"
+    run_id: str = ""
+
+    def fq(self, node: str) -> str:
+        """Fully qualified name of ``node`` of this run."""
+        return names.join(self.namespace, node)
+
+    @property
+    def ros_args(self) -> list[str]:
+        """Arguments after ``--ros-args`` that put a process's nodes into the run's namespace
+        with the run's own /clock."""
+        if self.namespace == "/":
+            return []
+        return ["-r", f"__ns:={self.namespace}", "-r", f"{names.CLOCK}:={self.fq('clock')}"]
 
     @property
     def deterministic(self) -> bool:
@@ -106,8 +127,11 @@ def _default_run_dir(name: str, stamp: str) -> Path:
 def plan_run(run_file: str, *, duration: float | None = None, mode: str | None = None,
              record: bool | None = None, bag: str | None = None, composed: bool = False,
              extra_participants=(), timing_log: str | None = None, run_dir: str | None = None,
-             realtime_priority: int = 0) -> RunPlan:
+             realtime_priority: int = 0, namespace: str | None = None) -> RunPlan:
     """Validate ``run_file`` (with the command-line overrides) and lay out the run.
+
+    ``namespace``: the run's ROS namespace (None: ``/<run id>``, unique on the domain);
+    ``extra_participants``: node names in it, or fully qualified.
 
     Raises :class:`ConfigError` (a key of the file is wrong) or :class:`UserError` (a
     command-line choice cannot be honoured); nothing has been started then.
@@ -138,15 +162,18 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
         if os.path.exists(bag_dir):
             raise UserError(f"bag {bag_dir} exists already; choose another --bag (nothing is overwritten)")
     sim = run["mode"] == "sim_time"
+    run_id = names.new_run_id(run["name"])
+    ns = names.namespace(namespace) if namespace is not None else "/" + run_id
     common = {"run_config": os.path.abspath(run_file), "overrides": yaml.safe_dump(overrides) if overrides else "",
-              "use_sim_time": sim}
+              "use_sim_time": sim, "run_id": run_id}
     rd = Path(run_dir) if run_dir else _default_run_dir(run["name"], stamp)
     nodes: list[NodeSpec] = []
     if record:
         nodes.append(NodeSpec(RECORDER, f"store_rig.nodes.{RECORDER}", dict(common, bag=bag_dir), "recorder"))
     for name in SUITE:
         nodes.append(NodeSpec(name, f"store_rig.nodes.{name}", dict(common), "participant"))
-    participants = [f"/{n.name}" for n in nodes] + [p if p.startswith("/") else "/" + p for p in extra_participants]
+    participants = [p if p.startswith("/") else names.join(ns, p)
+                    for p in [n.name for n in nodes] + list(extra_participants)]
     master = dict(common, lockstep_participants=participants, exit_on_complete=True)
     if timing_log:
         master["timing_log"] = os.path.abspath(timing_log)
@@ -156,13 +183,13 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
         master["realtime_priority"] = int(realtime_priority)
     nodes.append(NodeSpec(MASTER, f"store_rig.nodes.{MASTER}", master, "master"))
     return RunPlan(os.path.abspath(run_file), cfg, overrides, bool(record), bag_dir, composed, nodes,
-                   participants, rd, n_blocks(cfg, rig.n_samples))
+                   participants, rd, n_blocks(cfg, rig.n_samples), ns, run_id)
 
 
 def write_params(plan: RunPlan) -> Path:
     """The ROS parameters file of the run (one section per node), as ``ros2 run`` takes it."""
     plan.run_dir.mkdir(parents=True, exist_ok=True)
-    doc = {f"/{n.name}": {"ros__parameters": n.params} for n in plan.nodes}
+    doc = {plan.fq(n.name): {"ros__parameters": n.params} for n in plan.nodes}
     path = plan.run_dir / "params.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
     eff = {k: v for k, v in plan.cfg.items() if k != "source"}
@@ -195,11 +222,11 @@ def child_env() -> dict:
 
 
 class Child:
-    def __init__(self, spec: NodeSpec, params_file: Path, run_dir: Path):
+    def __init__(self, spec: NodeSpec, params_file: Path, run_dir: Path, ros_args=()):
         self.spec = spec
         self.log_path = run_dir / f"{spec.name}.log"
         self._log = open(self.log_path, "wb")
-        cmd = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(params_file)]
+        cmd = [sys.executable, "-m", spec.module, "--ros-args", *ros_args, "--params-file", str(params_file)]
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      env=child_env(), start_new_session=True, preexec_fn=_child_setup)
         self.state = "starting"
@@ -278,18 +305,22 @@ def format_table(rows) -> str:
 # -- progress --------------------------------------------------------------------------------
 def _make_monitor(plan: RunPlan, context=None):
     """A small node that follows the run: lockstep acks (sim time) or gust blocks (real time)."""
-    from diagnostic_msgs.msg import DiagnosticArray
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from rclpy.node import Node
     from store_rig_msgs.msg import GustState, LockstepAck
 
     from .ros import topics
 
+    started = {plan.fq(n.name) for n in plan.nodes}      # the nodes this runner started
+
     class RunMonitor(Node):
         def __init__(self):
-            super().__init__("store_rig_runner", context=context, start_parameter_services=False)
+            super().__init__("store_rig_runner", context=context, start_parameter_services=False,
+                             namespace=plan.namespace)
             self.acks: dict[str, int] = {}
             self.gust_blocks = 0
             self.master_status: dict[str, str] = {}
+            self.errors: dict[str, str] = {}     # node started here -> its latest ERROR status
             self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._diag, topics.RELIABLE)
             if plan.deterministic:
                 from .nodes.common import ACK_QOS
@@ -302,8 +333,10 @@ def _make_monitor(plan: RunPlan, context=None):
 
         def _diag(self, m):
             for st in m.status:
-                if st.name == f"/{MASTER}":
+                if st.name == plan.fq(MASTER):
                     self.master_status = {kv.key: kv.value for kv in st.values}
+                if st.level == DiagnosticStatus.ERROR and st.name.split(":")[0] in started:
+                    self.errors[st.name] = st.message
 
         def master_run_wall(self) -> float | None:
             """Wall time from the first block to the end of the run, as the master measured it."""
@@ -389,7 +422,14 @@ def _header(plan: RunPlan) -> str:
     run = plan.cfg["run"]
     return (f"store-rig launch: {run['name']} ({run['mode']}, {plan.duration:g} s, {plan.n_blocks} blocks of "
             f"{run['block_size']} samples at {run['sample_rate']:g} Hz, ROS_DOMAIN_ID="
-            f"{os.environ.get('ROS_DOMAIN_ID', '0')})")
+            f"{os.environ.get('ROS_DOMAIN_ID', '0')}, namespace {plan.namespace}, run id {plan.run_id})")
+
+
+def _report_errors(errors: dict, out) -> bool:
+    """Print the ERROR statuses the run's nodes reported; True if there were any."""
+    for name, message in sorted(errors.items()):
+        print(f"store-rig launch: {name} reported ERROR: {message}", file=out)
+    return bool(errors)
 
 
 def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
@@ -410,7 +450,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
     context = None
     try:
         for spec in plan.nodes:
-            children.append(Child(spec, params, plan.run_dir))
+            children.append(Child(spec, params, plan.run_dir, plan.ros_args))
         context = rclpy.Context()
         rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
         monitor = _make_monitor(plan, context)
@@ -422,7 +462,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
             ex.spin_once(timeout_sec=0.1)
             seen = monitor.seen()
             for c in children:
-                if c.poll() is None and c.state == "starting" and f"/{c.spec.name}" in seen:
+                if c.poll() is None and c.state == "starting" and plan.fq(c.spec.name) in seen:
                     c.state = "running"
             if not shown and all(c.state != "starting" for c in children):
                 print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
@@ -467,9 +507,10 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
             if monitor is not None:
                 blocks = monitor.blocks_done()
                 master_wall = monitor.master_run_wall()
+                errors = dict(monitor.errors)
                 monitor.destroy_node()
             else:
-                blocks, master_wall = 0, None
+                blocks, master_wall, errors = 0, None, {}
             if context is not None:
                 rclpy.try_shutdown(context=context)
     codes = {c.spec.name: c.proc.returncode for c in children}
@@ -482,10 +523,11 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
             print(f"store-rig launch: {failure}", file=sys.stderr)
     print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
     bad_stop = [n for n, rc in codes.items() if rc not in (0, -2, 130)]
+    reported = _report_errors(errors, sys.stderr)
     if interrupted:
         code = 130
         print("store-rig launch: interrupted; suite stopped", file=out)
-    elif failure is not None or bad_stop or not completed:
+    elif failure is not None or bad_stop or not completed or reported:
         code = 1
     else:
         code = 0
@@ -537,9 +579,10 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
     t_run0 = t_end = None
     monitor = None
     try:
+        cli = ["--ros-args", *plan.ros_args] if plan.ros_args else None
         for spec in plan.nodes:
             ov = [Parameter(k, value=v) for k, v in spec.params.items()]
-            nodes.append(classes[spec.name](parameter_overrides=ov))
+            nodes.append(classes[spec.name](parameter_overrides=ov, cli_args=cli))
         monitor = _make_monitor(plan)
         from .nodes.common import events_executor_ok, make_executor
 
@@ -573,6 +616,7 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
     finally:
         prog.close()
         blocks = monitor.blocks_done() if monitor is not None else 0
+        errors = dict(monitor.errors) if monitor is not None else {}
         if nodes and getattr(nodes[-1], "t_last", None) is not None:
             t_run0, t_end = nodes[-1].t_first, nodes[-1].t_last
         # recorder last: destroy the others first
@@ -585,7 +629,8 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
             monitor.destroy_node()
         rclpy.try_shutdown()
         _restore_signals(old_signals)
-    code = 130 if interrupted else (0 if completed and not failed else 1)
+    reported = _report_errors(errors, sys.stderr)
+    code = 130 if interrupted else (0 if completed and not failed and not reported else 1)
     wall = time.monotonic() - t_start
     run_wall = (t_end - t_run0) if (t_end and t_run0) else None
     if code == 0:

@@ -9,7 +9,8 @@ compression, chunk count) and an integrity verdict:
 - ``truncated``: no valid footer/summary (e.g. the recorder was killed); the messages of
   every complete chunk are recovered and ``truncated_at`` gives the byte offset where the
   first incomplete or corrupt record starts;
-- ``inconsistent``: indexed, but the summary disagrees with the chunks.
+- ``inconsistent``: indexed, but the summary disagrees with the chunks;
+- ``mixed``: intact, but holding more than one run (:func:`store_rig.bag.runs.check`).
 
 Rates are per topic, ``(count - 1) / (last - first)`` in Hz on the recorder's clock (sim
 time for a sim-time run), i.e. the mean message rate over the topic's own span.
@@ -19,6 +20,7 @@ from __future__ import annotations
 import datetime as _dt
 from dataclasses import asdict, dataclass, field
 
+from . import runs
 from .reader import BagReader, ScanResult
 from .schema import nested_names
 from .writer import STATUS_KEY
@@ -116,6 +118,11 @@ def bag_info(path, progress: bool = False) -> BagInfo:
         detail = (f"no valid footer/summary ({res.problem}); recovered {res.message_count} messages "
                   f"from {len(res.chunks)} complete chunks; {lost} bytes after byte "
                   f"{res.valid_end} unreadable")
+
+    mixed = runs.check(reader)
+    if mixed:
+        integrity = "mixed" if integrity == "ok" else integrity
+        detail = "more than one run in the bag: " + "; ".join(mixed) + f" ({detail})"
 
     meta = reader.metadata
     if meta is None:

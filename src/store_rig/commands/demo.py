@@ -80,14 +80,16 @@ def step_read(ctx: dict) -> None:
 
     from ..bag import BagReader
     from ..bag.info import bag_info
-    from ..ros import topics
+    from ..ros import names, topics
 
     info = bag_info(ctx["bag"])
     reader = BagReader(ctx["bag"])
+    bag_topics = names.BagTopics.of(reader.topics, ctx["bag"])
     want = {topics.PLANT_STATE: PlantState, topics.GUST: GustState, topics.sensor_topic("gust_probe"): SensorSamples}
-    msgs: dict[str, list] = {t: [] for t in want}
-    for m in reader.messages(list(want)):
-        msgs[m.topic].append(deserialize_message(m.data, want[m.topic]))
+    msgs: dict[str, list] = {t: [] for t in want}         # by relative name
+    in_bag = {bag_topics.name(t): t for t in want}
+    for m in reader.messages(list(in_bag)):
+        msgs[in_bag[m.topic]].append(deserialize_message(m.data, want[in_bag[m.topic]]))
     ctx.update(info=info, msgs=msgs)
 
 

@@ -27,15 +27,12 @@ from ..airspeed import ConditionsAirspeed
 from ..config import ConfigError, validate
 from ..errors import UserError
 from ..pairing import BlockPairer
+from ..ros import names
 from . import METHODS, IdentOptions, OnlineIdentifier
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
 from .freqresp import onera_ck, theodorsen
 from .. import yamlio
 
-SENSOR_PREFIX = "/sensors/"
-CONDITIONS = "/store_plant/conditions"
-IDENT_TOPICS = {"L": "/identification/lift", "M": "/identification/moment"}
-LCO_STATUS = "/lco/status"
 #: s of log time a sensor block waits for RunConditions recorded after it but stamped before it
 REORDER_S = 1.0
 DOF_NAMES = {0: "plunge_only", 1: "pitch_only", 2: "coupled"}
@@ -178,7 +175,8 @@ def decode_run_conditions(data: bytes) -> _Msg:
     r = CdrReader(data)
     h = r.header()
     return _Msg(header=h, airspeed=r.f64(), airspeed_target=r.f64(), airspeed_rate=r.f64(), theta0=r.f64(),
-                air_density=r.f64(), dof_mode=r.u8(), aero_model=r.string(), configuration=r.string())
+                air_density=r.f64(), dof_mode=r.u8(), aero_model=r.string(), configuration=r.string(),
+                run_id=r.string() if r.o + (-(r.o - 4)) % 4 + 4 <= len(r.b) else "")   # absent in older bags
 
 
 def decode_aero_coefficients(data: bytes) -> _Msg:
@@ -509,10 +507,14 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         a.problems.append(f"bag truncated at byte {reader.truncated_at} ({reader.problem}); "
                           "the complete part was analysed")
     have = {t for t, info in topics.items() if info.count > 0}
+    bag_topics = names.BagTopics.of(topics, path)        # the run's topics under its namespace
+    sensor_prefix, conditions_topic = bag_topics.sensor_prefix, bag_topics.name(names.CONDITIONS)
+    lco_topic = bag_topics.name(names.LCO_STATUS)
+    ident_topics = {"L": bag_topics.name(names.IDENT_LIFT), "M": bag_topics.name(names.IDENT_MOMENT)}
     ident = None
     wanted: set = set()
     if a.coefficient is not None:
-        need = [SENSOR_PREFIX + c for c in CHANNELS[a.coefficient]]
+        need = [sensor_prefix + c for c in CHANNELS[a.coefficient]]
         missing = [t for t in need if t not in have]
         if missing:
             a.problems.append(f"identification of the {NAMES[a.coefficient]} skipped: the bag has no messages on "
@@ -521,8 +523,8 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         else:
             ident = OnlineIdentifier(cfg, a.coefficient, options)
             wanted.update(need)
-            if IDENT_TOPICS[a.coefficient] in have:
-                wanted.add(IDENT_TOPICS[a.coefficient])
+            if ident_topics[a.coefficient] in have:
+                wanted.add(ident_topics[a.coefficient])
     else:
         a.problems.append(f"no identification: DOF mode {cfg['run']['dof_mode']} (the lift needs plunge_only, "
                           "the moment pitch_only)")
@@ -536,26 +538,26 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             a.problems.append("LCO detection skipped: store_rig.lco is not available")
         if LcoDetector is not None:
             ch = "rvdt_pitch" if cfg["run"]["dof_mode"] != "plunge_only" else "rvdt_plunge"
-            if LCO_STATUS in have:          # the channel the live detector watched
-                for bm in reader.messages([LCO_STATUS]):
+            if lco_topic in have:          # the channel the live detector watched
+                for bm in reader.messages([lco_topic]):
                     m = reader_decode(reader, bm)
                     if m is not None and m.channel:
                         ch = m.channel
                         break
-            if SENSOR_PREFIX + ch in have:
+            if sensor_prefix + ch in have:
                 det = LcoDetector(1.0 / fs, channel=ch, **thresholds_for_config(cfg, ch))   # as the node does
                 # the excitation partner, as the node takes it
                 lco_excitation = excitation_for_config(cfg, ch, excitation)
-                if lco_excitation is not None and SENSOR_PREFIX + lco_excitation not in have:
+                if lco_excitation is not None and sensor_prefix + lco_excitation not in have:
                     lco_excitation = None
                 if lco_excitation is not None:
-                    wanted.add(SENSOR_PREFIX + lco_excitation)
+                    wanted.add(sensor_prefix + lco_excitation)
                 a.lco_channel = ch
-                wanted.add(SENSOR_PREFIX + ch)
+                wanted.add(sensor_prefix + ch)
             else:
-                a.problems.append(f"LCO detection skipped: the bag has no messages on {SENSOR_PREFIX + ch}")
-        if LCO_STATUS in have:
-            wanted.add(LCO_STATUS)
+                a.problems.append(f"LCO detection skipped: the bag has no messages on {sensor_prefix + ch}")
+        if lco_topic in have:
+            wanted.add(lco_topic)
     margin = None
     if det is not None:
         try:
@@ -569,10 +571,10 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             margin = MarginMonitor(1.0 / fs, rho=rho, settle=30.0, min_duration=120.0, max_duration=600.0,
                                    tracker=FlutterMarginTracker(rho=rho, settings=IdentSettings(f_band=(0.9, 3.0))))
             margin_plunge = (cfg["sensors"]["rvdt_plunge"]["enabled"] and a.lco_channel != "rvdt_plunge"
-                             and SENSOR_PREFIX + "rvdt_plunge" in have)
+                             and sensor_prefix + "rvdt_plunge" in have)
             # a record shorter than one usable step (settle + min_duration) cannot give a
             # prediction: the monitor is then not fed, and its extra channel not read
-            topic = SENSOR_PREFIX + a.lco_channel
+            topic = sensor_prefix + a.lco_channel
             first = next(iter(reader.messages([topic])), None)
             try:
                 per_block = decode_sensor_samples(first.data).samples.size if first is not None else 0
@@ -581,11 +583,11 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
             n_max = reader.topics[topic].count * per_block
             m_useful = n_max >= margin.settle_n + margin.min_n
             if margin_plunge and m_useful:
-                wanted.add(SENSOR_PREFIX + "rvdt_plunge")
-    if CONDITIONS in have:
-        wanted.add(CONDITIONS)
+                wanted.add(sensor_prefix + "rvdt_plunge")
+    if conditions_topic in have:
+        wanted.add(conditions_topic)
     elif ident is not None:
-        a.problems.append(f"the bag has no {CONDITIONS}: the run file's airspeed and theta0 are used throughout")
+        a.problems.append(f"the bag has no {conditions_topic}: the run file's airspeed and theta0 are used throughout")
     if ident is None and det is None:
         raise UserError(f"{path}: nothing to analyse: " + "; ".join(a.problems))
 
@@ -717,7 +719,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         k = int(round((_stamp_ns(msg) - base_ns) * fs / 1e9))
         heapq.heappush(cond_due, (k, next(arrival), msg))
 
-    sensor_topics = {t for t in wanted if t.startswith(SENSOR_PREFIX)}
+    sensor_topics = {t for t in wanted if t.startswith(sensor_prefix)}
     n_msgs = 0
     for bm in reader.messages(sorted(wanted)):
         n_msgs += 1
@@ -741,14 +743,14 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True, 
         msg = reader_decode(reader, bm)
         if msg is None:
             continue
-        if bm.topic == CONDITIONS:
+        if bm.topic == conditions_topic:
             if base_ns is None:
                 pending_cond.append(msg)
             else:
                 due(msg)
-        elif bm.topic in IDENT_TOPICS.values():
+        elif bm.topic in ident_topics.values():
             live_ident.append((_stamp_ns(msg), live_message_fields(msg)))
-        elif bm.topic == LCO_STATUS:
+        elif bm.topic == lco_topic:
             a.live_lco.append(msg)
     release(math.inf)
     while cond_due:                       # conditions after the last block (run end)

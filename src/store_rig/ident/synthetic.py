@@ -80,7 +80,7 @@ def sensor_cdr(b: Block, dt: float, stamp_ns: int) -> bytes:
 
 
 def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rate: float = 0.0,
-                   target: float | None = None) -> bytes:
+                   target: float | None = None, run_id: str = "synthetic") -> bytes:
     w = CdrWriter()
     w.header(stamp_ns)
     for v in (airspeed, airspeed if target is None else target, rate, theta0, cfg["rig"]["chosen"]["air_density"]):
@@ -88,6 +88,7 @@ def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rat
     w.prim("B", 1, DOF_CODES[cfg["run"]["dof_mode"]])
     w.string(cfg["run"]["aero_model"])
     w.string(cfg["run"]["name"])
+    w.string(run_id)
     return w.data()
 
 

@@ -6,7 +6,8 @@ with ``first_sample`` and ``sample_period``) and one ``/store_plant/conditions``
 import or a suite case looks like a recorded run.  Messages are serialized with ``rosbags``
 from the installed ``.msg`` definitions.
 
-Read: only those topics.  The run configuration a bag carries (metadata record) is not read:
+Read: only those topics, under whatever namespace the run was recorded in
+(:class:`store_rig.ros.names.BagTopics`).  The run configuration a bag carries (metadata record) is not read:
 the diagnosis must not see how a recording was made.
 """
 from __future__ import annotations
@@ -18,12 +19,13 @@ import numpy as np
 
 from ..bag import BagReader, BagWriter
 from ..errors import UserError
+from ..ros import names
 from ..sensors import CHANNELS
 from .recording import Recording
 
-#: topic names as in store_rig.ros.topics (kept literal here: that module needs rclpy)
-SENSOR_PREFIX = "/sensors/"
-CONDITIONS = "/store_plant/conditions"
+#: the topics written (root namespace)
+SENSOR_PREFIX = names.join("/", names.SENSOR_PREFIX)
+CONDITIONS = names.join("/", names.CONDITIONS)
 SENSOR_TYPE = "store_rig_msgs/msg/SensorSamples"
 CONDITIONS_TYPE = "store_rig_msgs/msg/RunConditions"
 DOF_CODES = {"plunge_only": 0, "pitch_only": 1, "coupled": 2}
@@ -69,7 +71,7 @@ def write_recording(path, rec: Recording, block: int = 40, run_name: str = "reco
         msg = Cond(header=_header(ts, 0), airspeed=u, airspeed_target=u, airspeed_rate=0.0,
                    theta0=float(c.get("theta0", math.nan)), air_density=float(c.get("air_density", math.nan)),
                    dof_mode=DOF_CODES.get(c.get("dof_mode"), 255), aero_model=str(aero_model),
-                   configuration=str(run_name))
+                   configuration=str(run_name), run_id=str(run_name))
         w.write(CONDITIONS, bytes(ts.serialize_cdr(msg, CONDITIONS_TYPE)), 0)
         for ch in rec.channels:
             w.add_topic(SENSOR_PREFIX + ch, SENSOR_TYPE, RELIABLE_QOS)
@@ -91,23 +93,25 @@ def read_recording(path) -> Recording:
     """The sensor streams and run conditions of a bag folder (or .mcap) as a Recording."""
     reader = BagReader(path)
     topics = reader.topics
-    sensor_topics = [t for t in topics if t.startswith(SENSOR_PREFIX)]
+    bag_topics = names.BagTopics.of(topics, path)
+    prefix, conditions = bag_topics.sensor_prefix, bag_topics.name(names.CONDITIONS)
+    sensor_topics = [t for t in topics if t.startswith(prefix)]
     if not sensor_topics:
-        raise UserError(f"{path}: no {SENSOR_PREFIX}* topics in the bag (topics: {', '.join(sorted(topics)) or 'none'})")
+        raise UserError(f"{path}: no {prefix}* topics in the bag (topics: {', '.join(sorted(topics)) or 'none'})")
     blocks: dict[str, list] = {}
     periods: dict[str, float] = {}
     noise: dict[str, float] = {}
     cond: dict = {}
-    wanted = sensor_topics + ([CONDITIONS] if CONDITIONS in topics else [])
+    wanted = sensor_topics + ([conditions] if conditions in topics else [])
     for m in reader.messages(wanted, decode=True):
-        if m.topic == CONDITIONS:
+        if m.topic == conditions:
             c = m.msg
             cond = {"airspeed": float(c.airspeed), "theta0": float(c.theta0),
                     "dof_mode": DOF_NAMES.get(int(c.dof_mode)), "air_density": float(c.air_density)}
             cond = {k: v for k, v in cond.items() if v is not None and not (isinstance(v, float) and math.isnan(v))}
             continue
         s = m.msg
-        ch = str(s.channel) or m.topic[len(SENSOR_PREFIX):]
+        ch = str(s.channel) or m.topic[len(prefix):]
         blocks.setdefault(ch, []).append((int(s.first_sample), np.asarray(s.samples, dtype=float)))
         periods.setdefault(ch, float(s.sample_period))
         noise[ch] = float(s.noise_std)

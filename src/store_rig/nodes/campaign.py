@@ -2,10 +2,10 @@
 
 Runs :class:`store_rig.campaign.Campaign` (ROS-free state machine): hold ``u_start``, then
 ramp at a constant rate or climb in held steps, and back the airspeed off fast as soon as
-``/lco/status`` (the ``lco_detector`` node) reports growth, a limit cycle, quasi-periodic or
+``lco/status`` (the ``lco_detector`` node) reports growth, a limit cycle, quasi-periodic or
 chaotic motion, or divergence (which includes the model reaching its +-10 deg amplitude
 stops).  Commands go out as :class:`store_rig_msgs.msg.AirspeedCommand` on
-``/store_plant/airspeed_command`` (reliable); every transition is logged, put on
+``store_plant/airspeed_command`` (reliable); every transition is logged, put on
 ``/diagnostics`` (so the recorder keeps it) and, with ``summary_file``, written as JSON when
 the campaign ends (state, alarm, events, last flutter-speed prediction).
 
@@ -16,7 +16,7 @@ model must be those of the campaign, else the node refuses to start, exit code 2
 ``tick`` s advances the state machine.  The campaign starts once the plant's command
 subscription is matched (a reliable, volatile command sent earlier would be lost).  The
 airspeed it acts on is the tunnel's at the node's time: the latest
-``/store_plant/conditions`` followed along a running ramp at its rate
+``store_plant/conditions`` followed along a running ramp at its rate
 (:class:`store_rig.airspeed.ConditionsAirspeed`, as the lco_detector), so ``u_alarm`` is the
 airspeed reached when the alarm came, not the speed at which the ramp began.
 
@@ -127,7 +127,7 @@ class CampaignNode(RigNode):
 
     def _plant_listens(self) -> bool:
         """The plant's command subscription is matched (a command sent before would be lost)."""
-        subs = self.get_subscriptions_info_by_topic(topics.AIRSPEED_COMMAND)
+        subs = self.get_subscriptions_info_by_topic(self.pub.topic_name)
         return (any(i.node_name == "store_plant" for i in subs)
                 and self.pub.get_subscription_count() >= len(subs))
 
@@ -163,7 +163,7 @@ class CampaignNode(RigNode):
         if not self.started and not self._plant_listens():
             if not self._waiting:
                 self._waiting = True
-                self.get_logger().info(f"waiting for store_plant to subscribe to {topics.AIRSPEED_COMMAND}")
+                self.get_logger().info(f"waiting for store_plant to subscribe to {self.pub.topic_name}")
             return
         t = self._now()
         if not self.started:

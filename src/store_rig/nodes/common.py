@@ -37,6 +37,7 @@ from ..config import ConfigError, load_run
 from ..pipeline import build_rig
 from ..plant import OUTPUT_FIELDS
 from ..ros import topics
+from ..ros.clock import follow_run_mode
 from ..ros.host import process_setup
 from .. import yamlio
 
@@ -166,7 +167,9 @@ class RigNode(Node):
 
     Attributes: ``cfg`` (validated tree), ``rig`` (:class:`store_rig.pipeline.Rig`),
     ``deterministic`` (sim-time lockstep mode), ``dt`` (s), ``fs`` (Hz), ``n_samples`` and
-    ``n_blocks`` of the run, ``stream_qos`` (offer) and ``reader_qos`` (read) of the streams.  ``finished`` / ``exit_code`` end :func:`spin`.
+    ``n_blocks`` of the run, ``stream_qos`` (offer) and ``reader_qos`` (read) of the streams,
+    ``run_id``.  ``finished`` / ``exit_code`` end :func:`spin`.  ``use_sim_time`` follows
+    ``run.mode`` unless given (:func:`store_rig.ros.clock.follow_run_mode`).
     """
 
     #: the node runs correctly on rclpy's EventsExecutor (see :func:`make_executor`)
@@ -181,6 +184,9 @@ class RigNode(Node):
         self.cfg, self.rig = load_rig(path, parse_overrides(text))
         run = self.cfg["run"]
         self.deterministic = run["mode"] == "sim_time"
+        follow_run_mode(self, self.deterministic)
+        self.run_id = declare(self, "run_id", "", "id of the run this node belongs to (store-rig launch sets it; "
+                              "empty: the plant makes one, the others take the first heard)", read_only=True)
         self.dt = self.rig.dt
         self.fs = float(run["sample_rate"])
         self.block_size = int(run["block_size"])
@@ -336,14 +342,13 @@ class StreamPublisher:
 
     def __init__(self, node: Node, msg_type, topic: str, qos):
         self.node = node
-        self.topic = topic
         self.pub = node.create_publisher(msg_type, topic, qos)
         self.held: list = []
         self.open = False
         self.count = 0
 
     def matched(self) -> bool:
-        return self.pub.get_subscription_count() >= self.node.count_subscribers(self.topic)
+        return self.pub.get_subscription_count() >= self.node.count_subscribers(self.pub.topic_name)
 
     def publish(self, msg) -> None:
         if not self.open:
@@ -367,20 +372,25 @@ class StreamPublisher:
 # -- diagnostics ---------------------------------------------------------------------------
 class Diagnostics:
     """DiagnosticArray on /diagnostics about once a second (steady clock, so also while a
-    sim-time run stands still).  ``status()`` returns ``(level, message, {key: value})``."""
+    sim-time run stands still).  ``status()`` returns ``(level, message, {key: value})``;
+    ``guard`` (:class:`store_rig.ros.crosstalk.InputGuard`) raises it to ERROR while another
+    run's data reaches the node's inputs."""
 
     OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
-    def __init__(self, node: Node, status, period: float = 1.0):
+    def __init__(self, node: Node, status, period: float = 1.0, guard=None):
         from rclpy.clock import Clock, ClockType
 
         self.node = node
         self.status = status
+        self.guard = guard
         self.pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.RELIABLE)
         self.timer = node.create_timer(period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def publish(self) -> None:
         level, message, values = self.status()
+        if self.guard is not None:
+            level, message = self.guard.status(level, message)
         st = DiagnosticStatus(level=level, name=self.node.get_fully_qualified_name(),
                               message=message, hardware_id="store_rig")
         st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]

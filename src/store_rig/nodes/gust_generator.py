@@ -1,6 +1,6 @@
 """``gust_generator``: the vane-driven lateral gust, and the time master of the suite.
 
-Publishes :class:`store_rig_msgs.msg.GustState` blocks on ``/gust_generator/gust`` from
+Publishes :class:`store_rig_msgs.msg.GustState` blocks on ``~/gust`` (``<ns>/gust_generator/gust``) from
 :class:`store_rig.gust.GustGenerator` (alpha_G of seed 000 Sec. II / III.D, rad; the
 lateral velocity u_y = alpha_G u of Eq. 5 with u the tunnel airspeed of the run's schedule
 and of the airspeed commands this node also hears).
@@ -22,7 +22,7 @@ Time modes (``run.mode``):
 
 Set-points change at run time through the parameters ``frequency`` (Hz), ``amplitude_deg``
 (deg) and ``enabled``, or a :class:`store_rig_msgs.msg.GustCommand` on
-``/gust_generator/command`` (amplitude in rad, NaN = unchanged); they take effect at the
+``~/command`` (amplitude in rad, NaN = unchanged); they take effect at the
 next block computed (sim time: the next block; real time, where a block is computed ahead of
 its deadline: the one after).
 """
@@ -64,8 +64,8 @@ class GustGeneratorNode(RigNode):
                        low=0.0, high=MAX_AMPLITUDE_DEG)
         common.declare(self, "enabled", bool(g["enabled"]), "vanes running")
         self.participants = common.declare_string_array(
-            self, "lockstep_participants", ["/store_plant", "/sensor_emulator"],
-            "fully qualified names of the nodes that acknowledge blocks in sim_time mode")
+            self, "lockstep_participants", ["store_plant", "sensor_emulator"],
+            "nodes that acknowledge blocks in sim_time mode: names in this node's namespace, or fully qualified")
         self.participants = [p for p in self.participants if p]
         self.window = common.declare(self, "lockstep_window", 8, "blocks ahead of the slowest participant",
                                      low=1, high=topics.LOCKSTEP_DEPTH // 2, integer=True, read_only=True)
@@ -83,10 +83,10 @@ class GustGeneratorNode(RigNode):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._parameters_set)
 
-        self.pub = StreamPublisher(self, GustState, topics.GUST, self.stream_qos)
+        self.pub = StreamPublisher(self, GustState, topics.private(topics.GUST), self.stream_qos)
         # /clock offered like the streams (transient local in lockstep; volatile readers match)
         self.clock_pub = self.create_publisher(Clock, topics.CLOCK, self.stream_qos) if self.deterministic else None
-        self.create_subscription(GustCommand, topics.GUST_COMMAND, self._on_command, topics.RELIABLE)
+        self.create_subscription(GustCommand, topics.private(topics.GUST_COMMAND), self._on_command, topics.RELIABLE)
         self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
         self.master = LockstepMaster(self, self.participants, self.window)
         # every acknowledgement, not only the latest of all participants (see common.ACK_QOS)
@@ -197,12 +197,14 @@ class GustGeneratorNode(RigNode):
         # readers have matched the stream writers; in real time that only gates the start
         why = [f"participant {p}" for p in self.master.missing()]
         if not self.pub.matched():
-            why.append(f"{topics.GUST} readers ({self.pub.pub.get_subscription_count()} matched of "
-                       f"{self.count_subscribers(topics.GUST)})")
+            name = self.pub.pub.topic_name
+            why.append(f"{name} readers ({self.pub.pub.get_subscription_count()} matched of "
+                       f"{self.count_subscribers(name)})")
         if self.clock_pub is not None:
-            n, m = self.clock_pub.get_subscription_count(), self.count_subscribers(topics.CLOCK)
+            name = self.clock_pub.topic_name       # /clock, or where the run remapped it
+            n, m = self.clock_pub.get_subscription_count(), self.count_subscribers(name)
             if n < m:
-                why.append(f"{topics.CLOCK} readers ({n} matched of {m})")
+                why.append(f"{name} readers ({n} matched of {m})")
         return why
 
     def _can_start(self) -> bool:

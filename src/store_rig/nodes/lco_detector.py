@@ -1,14 +1,14 @@
 """``lco_detector``: live classification of the aeroelastic response, one status per cycle.
 
-Subscribes ``/sensors/<channel>`` (default ``rvdt_pitch``; :class:`store_rig_msgs.msg.SensorSamples`),
-``/sensors/rvdt_plunge`` (for the flutter-margin modes), ``/sensors/gust_probe`` (the
+Subscribes ``sensors/<channel>`` (default ``rvdt_pitch``; :class:`store_rig_msgs.msg.SensorSamples`),
+``sensors/rvdt_plunge`` (for the flutter-margin modes), ``sensors/gust_probe`` (the
 measured excitation: a periodic response locked to it is "forced", not a limit cycle) and
-``/store_plant/conditions`` (airspeed, theta0); never the plant's state.  All computation is ROS-free:
+``store_plant/conditions`` (airspeed, theta0); never the plant's state.  All computation is ROS-free:
 :class:`store_rig.lco.LcoDetector` (the object ``store-rig analyze`` and the airspeed sweep
 run offline) and :class:`store_rig.flutter_margin.MarginMonitor` (sub-critical steps ->
 Zimmerman-Weissenburger flutter speed).
 
-Publishes :class:`store_rig_msgs.msg.LcoStatus` on ``/lco/status`` (reliable) after every
+Publishes :class:`store_rig_msgs.msg.LcoStatus` on ``lco/status`` (reliable) after every
 detected cycle (and every quiet interval), with the classification, amplitude (peak and
 rms), dominant frequencies, envelope growth rate, onset time (run time, s), Poincare-section
 points (return map of successive cycle maxima, rad) and the latest predicted flutter speed
@@ -43,6 +43,7 @@ from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
 from ..lco import CLASS_CODES, LcoDetector, LcoThresholds, excitation_for_config, thresholds_for_config
 from ..pairing import BlockPairer
 from ..ros import topics
+from ..ros.crosstalk import InputGuard
 from ..ros.lockstep import ParticipantGate
 from ..sensors import CHANNELS
 from . import common
@@ -148,13 +149,17 @@ class LcoDetectorNode(RigNode):
         # the master starts only when this node hears its streams and the conditions, so that
         # a ramp's conditions do not arrive after the blocks they govern
         self.lockstep = ParticipantGate(self, streams, [cond])
-        self.diag = Diagnostics(self, self._status)
+        self.guard = InputGuard(self, self.run_id)
+        self.guard.watch(*streams)
+        self._cond_topic = cond.topic_name
+        self.diag = Diagnostics(self, self._status, guard=self.guard)
         self.get_logger().info(f"classifying {self.channel}" + (" (flutter margin from "
                                f"{self.channel} + {PLUNGE})" if self.use_plunge else "")
                                + (f", excitation {self.excitation}" if self.use_probe else ""))
 
     # -- inputs ----------------------------------------------------------------------------
     def _on_conditions(self, msg: RunConditions) -> None:
+        self.guard.conditions(self._cond_topic, msg.run_id)
         self.airspeed = float(msg.airspeed)
         self.steady = float(msg.airspeed_rate) == 0.0
         self.tunnel.update(msg.airspeed, common.from_time(msg.header.stamp), msg.airspeed_target,
@@ -168,7 +173,7 @@ class LcoDetectorNode(RigNode):
             self.base_ns = common.from_time(msg.header.stamp) - common.sample_ns(k0, self.fs)
         if k0 < self.k_next:
             self.refused += 1
-            self.get_logger().warn(f"{channel} block at sample {k0} is behind sample {self.k_next}: ignored")
+            self.guard.out_of_sequence(topics.sensor_topic(channel), k0, self.k_next)
             return
         for k, blk in self.pairs.add(k0, channel, np.array(msg.samples, dtype=float)):
             self._process(k, blk)

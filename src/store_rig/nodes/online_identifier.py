@@ -1,12 +1,12 @@
 """``online_identifier``: unsteady aerodynamic coefficients per gust cycle, live.
 
-Subscribes the sensor streams ``/sensors/<channel>`` (:class:`store_rig_msgs.msg.SensorSamples`;
+Subscribes the sensor streams ``sensors/<channel>`` (:class:`store_rig_msgs.msg.SensorSamples`;
 RVDT, accelerometer and gust probe of the free DOF) and the run conditions
-``/store_plant/conditions``; never the plant's state.  All computation is
+``store_plant/conditions``; never the plant's state.  All computation is
 :class:`store_rig.ident.OnlineIdentifier`, the object ``store-rig analyze`` runs offline.
 
 Per completed gust cycle it publishes one :class:`store_rig_msgs.msg.AeroCoefficients` per
-estimator on ``/identification/lift`` (plunge-only runs) or ``/identification/moment``
+estimator on ``identification/lift`` (plunge-only runs) or ``identification/moment``
 (pitch-only runs), reliable: method ``lsp_seed000`` (seed 000 Eqs. 11-18, averaged over the
 last 4 / 6 cycles) and ``output_error`` (Eqs. 7-9 integrated, fitted over the same window).
 A cycle without sufficient excitation or with missing data gives ``valid = false``, the reason
@@ -30,6 +30,7 @@ from ..ident import IdentOptions, OnlineIdentifier
 from ..ident.excitation import ExcitationLimits
 from ..ident.force_coefficients import CHANNELS
 from ..ros import topics
+from ..ros.crosstalk import InputGuard
 from ..ros.lockstep import ParticipantGate
 from . import common
 from .common import Diagnostics, RigNode
@@ -101,9 +102,12 @@ class OnlineIdentifierNode(RigNode):
             self.blocks_in[ch] = 0
         cond = self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, topics.LATCHED)
         self.lockstep = ParticipantGate(self, streams, [cond])   # ready once it hears its inputs
+        self.guard = InputGuard(self, self.run_id)
+        self.guard.watch(*streams)
+        self._cond_topic = cond.topic_name
         self.pub = (self.create_publisher(AeroCoefficients, TOPIC_FOR[self.coefficient], topics.RELIABLE)
                     if self.coefficient else None)
-        self.diag = Diagnostics(self, self._status)
+        self.diag = Diagnostics(self, self._status, guard=self.guard)
         what = {"L": "lift (plunge only)", "M": "moment (pitch only)", None: "nothing (coupled DOF mode)"}
         self.get_logger().info(f"identifying {what[self.coefficient]}, channels {', '.join(self.channels) or '-'}")
 
@@ -112,6 +116,7 @@ class OnlineIdentifierNode(RigNode):
 
     # -- inputs ----------------------------------------------------------------------------
     def _on_conditions(self, msg: RunConditions) -> None:
+        self.guard.conditions(self._cond_topic, msg.run_id)
         if self.base_ns is None:
             self._pending_conditions.append(msg)
             return

@@ -48,10 +48,11 @@ from rosgraph_msgs.msg import Clock
 from ..bag import qos as qosmod
 from ..bag.reader import BagReader, ros_message_class
 from ..errors import UserError
+from ..ros import names
 from ..ros import topics as T
 from ..ros.host import main_on_this_host
 
-DEFAULT_EXCLUDE = [T.CLOCK, T.LOCKSTEP_ACK, "/rosout", "/parameter_events"]
+DEFAULT_EXCLUDE = [T.CLOCK, names.join("/", T.LOCKSTEP_ACK), "/rosout", "/parameter_events"]
 
 
 def _descr(text, ptype, *, fmin=None, fmax=None, imin=None, imax=None):
@@ -118,13 +119,14 @@ class Player(Node):
             self.get_logger().warn(f"{p['bag']} is truncated ({self.reader.problem}); replaying the "
                                    f"{self.reader.message_count} messages of its complete chunks")
         recorded = self.reader.topics
+        bag_ns = names.bag_namespace(recorded, p["bag"])     # relative names: under the run's namespace
         if p["topics"]:
             missing = [t for t in p["topics"] if t not in recorded]
             if missing:
                 raise UserError(f"player parameter topics: not in {p['bag']}: {', '.join(missing)}")
             chosen = list(p["topics"])
         else:
-            chosen = [t for t in recorded if t not in p["exclude_topics"]]
+            chosen = [t for t in recorded if t not in p["exclude_topics"] and t[len(bag_ns):] not in p["exclude_topics"]]
         self.pubs: dict = {}
         self.totals: dict = {}
         for topic in chosen:
@@ -147,7 +149,8 @@ class Player(Node):
             raise UserError(f"{p['bag']}: nothing to replay (topics {chosen or 'none'})")
         self.clock_pub = self.create_publisher(Clock, T.CLOCK, T.CLOCK_QOS) if p["clock"] else None
         self.master = None
-        self.gated = [t for t in p["lockstep_topics"] if t in self.pubs]
+        self.gated = [g for g in (names.join(bag_ns, t) if not t.startswith("/") else t for t in p["lockstep_topics"])
+                      if g in self.pubs]
         if p["lockstep_participants"]:
             from ..ros.lockstep import LockstepMaster
 

@@ -2,7 +2,10 @@
 
 Generic: it subscribes with ``raw=True`` and stores the CDR bytes exactly as received (never
 re-serialized), to the configured topics or, when ``topics`` is empty, to every topic it
-discovers (minus ``exclude_topics``), polling the graph every ``discovery_period``.
+discovers (minus ``exclude_topics``; a recorder in a namespace other than the root: only the
+topics under its namespace, i.e. its own run's), polling the graph every ``discovery_period``.
+A bag that receives more than one run's data (:mod:`store_rig.bag.runs`) is reported ERROR on
+/diagnostics and in the closing line.
 The offered QoS of every publisher is recorded (MCAP channel user data and metadata.yaml).
 
 Timing: ``log_time`` is, with ``log_time: receive`` (default in real time), the node clock
@@ -52,11 +55,13 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..bag import qos as qosmod
+from ..bag.runs import RunCheck
 from ..bag.reader import ros_message_class
 from ..bag.schema import cdr_stamp_ns, msg_text, starts_with_stamp
 from ..bag.writer import COMPRESSION, BagWriter
 from ..errors import UserError
 from ..ros import topics as T
+from ..ros.clock import follow_run_mode
 from ..ros.host import main_on_this_host
 
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
@@ -180,8 +185,14 @@ class RecorderNode(Node):
         if p["compression"] not in COMPRESSION:
             raise UserError(f"recorder parameter compression: {p['compression']!r} is not one of "
                             f"{sorted(COMPRESSION)}")
+        for k in ("topics", "lockstep_topics"):        # relative names: in this node's namespace
+            p[k] = [self.resolve_topic_name(t) for t in p[k]]
         self.p = p
         self.deterministic = p["mode"] == "sim_time"
+        follow_run_mode(self, self.deterministic)
+        self._streams = {self.resolve_topic_name(t) for t in T.STREAM_TOPICS} | set(p["lockstep_topics"])
+        self._ns = self.get_namespace().rstrip("/") + "/"
+        self.runs = RunCheck()
         bag = p["bag"]
         if not bag and cfg and cfg["run"]["bag"]:
             bag = cfg["run"]["bag"]
@@ -221,7 +232,7 @@ class RecorderNode(Node):
     def _wanted(self, topic: str) -> bool:
         if self.p["topics"]:
             return topic in self.p["topics"]
-        return topic not in self.p["exclude_topics"]
+        return topic not in self.p["exclude_topics"] and topic.startswith(self._ns)
 
     def _offers(self, topic: str) -> list:
         return [qosmod.from_profile(e.qos_profile) for e in self.get_publishers_info_by_topic(topic)]
@@ -260,7 +271,7 @@ class RecorderNode(Node):
             durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
 
     def _is_stream(self, topic: str) -> bool:
-        return topic in T.STREAM_TOPICS or topic in self.p["lockstep_topics"]
+        return topic in self._streams
 
     def _discover(self) -> None:
         if self.failed:
@@ -357,6 +368,7 @@ class RecorderNode(Node):
             self._fail(f"writing {topic} to {self.bag_path}: {exc}")
             return
         self._counts[topic] += 1
+        self.runs.add(topic, self._types[topic], data)
         if self._participant is not None and topic in self._lockstep_present:
             self._ack()
 
@@ -387,6 +399,8 @@ class RecorderNode(Node):
         st.hardware_id = self.bag_path
         if self.failed:
             st.level, st.message = DiagnosticStatus.ERROR, self.failed
+        elif self.runs.problems:
+            st.level, st.message = DiagnosticStatus.ERROR, "; ".join(self.runs.problems)
         elif self.gaps:
             st.level, st.message = DiagnosticStatus.WARN, f"{self.gaps} messages lost upstream (sequence gaps)"
         else:
@@ -423,7 +437,8 @@ class RecorderNode(Node):
             # one parseable line on stdout, also for tests and the launcher
             print(f"recorder: closed {self.bag_path}: {self.received} messages received and written"
                   f" ({per_topic}); sequence gaps {self.gaps}; {self.discarded} published after the "
-                  "stop request not written", flush=True)
+                  "stop request not written" + "".join(f"; MIXED RUNS: {p}" for p in self.runs.problems),
+                  flush=True)
 
 
 def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> str:

@@ -1,12 +1,14 @@
 """``sensor_emulator``: the rig's transducers as a DAQ would record them (seed 000 Sec. II).
 
-From each :class:`store_rig_msgs.msg.PlantState` block on ``/store_plant/state`` it computes
+From each :class:`store_rig_msgs.msg.PlantState` block on ``store_plant/state`` it computes
 the samples of its channels with :class:`store_rig.sensors.SensorBank`
 (y = Q(gain F(x(t - delay)) + offset + n); RVDT plunge h in m, RVDT pitch phi in rad,
 accelerometers h'' in m/s^2 and phi'' in rad/s^2 through their analog low-pass, the two-tube
 gust probe Delta p = probe_gain q alpha_G in Pa through its pneumatic lag) and publishes one
-:class:`store_rig_msgs.msg.SensorSamples` per channel on ``/sensors/<channel>``, with the
-stamp of the state block.
+:class:`store_rig_msgs.msg.SensorSamples` per channel on ``sensors/<channel>`` (in the node's
+namespace), with the stamp of the state block.  A state block behind the stream, or a second
+plant publishing, is another run's data: ERROR on /diagnostics, the block ignored (in
+lockstep the run fails).
 
 Parameter ``channels`` (read-only) selects the channels, so one instance can run per
 transducer (``-r __node:=rvdt_pitch -p channels:="[rvdt_pitch]"``); every channel draws its
@@ -18,6 +20,7 @@ from store_rig_msgs.msg import PlantState, SensorSamples
 
 from ..config import ConfigError
 from ..ros import topics
+from ..ros.crosstalk import InputGuard
 from ..ros.lockstep import ParticipantGate
 from ..sensors import CHANNELS, SensorBank
 from . import common
@@ -47,7 +50,9 @@ class SensorEmulatorNode(RigNode):
         self.gaps = 0
         self.state_sub = self.create_subscription(PlantState, topics.PLANT_STATE, self._on_state, self.reader_qos, raw=True)
         self.lockstep = ParticipantGate(self, [self.state_sub])   # ready once it hears the plant
-        self.diag = Diagnostics(self, self._status)
+        self.guard = InputGuard(self, self.run_id)
+        self.guard.watch(self.state_sub)
+        self.diag = Diagnostics(self, self._status, guard=self.guard)
         self.get_logger().info(f"channels: {', '.join(chosen)}")
 
     def _on_state(self, data: bytes) -> None:
@@ -56,6 +61,8 @@ class SensorEmulatorNode(RigNode):
         msg = common.deserialize(PlantState, data)
         k0 = int(msg["first_sample"])
         if k0 != self.k:
+            if k0 < self.k:
+                self.guard.out_of_sequence(self.state_sub.topic_name, k0, self.k)
             if self.deterministic:
                 self.fail(f"state block at sample {k0}, expected {self.k} in lockstep mode")
                 return

@@ -1,16 +1,19 @@
 """``store_plant``: the store model integrated at the sample rate (seed 000 Eqs. 1-2, 7-10).
 
-For each gust block b from ``/gust_generator/gust`` it advances
+For each gust block b from ``gust_generator/gust`` (in the node's namespace) it advances
 :class:`store_rig.plant.Plant` over the block's samples (RK4, ``plant.substeps`` steps per
 sample, alpha_G and alpha_G' interpolated by cubic Hermite) with the tunnel airspeed of its
 :class:`store_rig.airspeed.AirspeedSchedule` (the run's ``airspeed_schedule`` plus
-:class:`store_rig_msgs.msg.AirspeedCommand` on ``/store_plant/airspeed_command``, applied from
+:class:`store_rig_msgs.msg.AirspeedCommand` on ``~/airspeed_command``, applied from
 the next block), and publishes the true state as :class:`store_rig_msgs.msg.PlantState`
-block b (same samples, same stamp) on ``/store_plant/state``.  The static equilibrium
+block b (same samples, same stamp) on ``~/state``.  The static equilibrium
 (h_bar, phi_bar) at the block's final airspeed is included.
 
 :class:`store_rig_msgs.msg.RunConditions` is published latched at start and whenever the
-airspeed set-point, its target or ramp rate changes.  In the sim-time mode a missing block
+airspeed set-point, its target or ramp rate changes (on ``~/conditions``), with the run id
+(parameter ``run_id``; made here when not given).  A gust block that does not continue the
+stream, or a second gust publisher, is another run's data: ERROR on /diagnostics
+(:class:`store_rig.ros.crosstalk.InputGuard`), the block ignored.  In the sim-time mode a missing block
 is an error (the node exits with code 1); in the real-time mode (best-effort stream) the
 last input sample is held over the gap and the gap is counted on /diagnostics.
 
@@ -27,7 +30,9 @@ from store_rig_msgs.msg import AirspeedCommand, GustState, PlantState, RunCondit
 from ..pipeline import rows_to_dict
 from ..plant import X_H, X_PHI, static_equilibrium
 from ..ros import topics
+from ..ros.crosstalk import InputGuard
 from ..ros.lockstep import ParticipantGate
+from ..ros.names import new_run_id
 from . import common
 from .common import Diagnostics, RigNode, StreamPublisher
 
@@ -50,16 +55,20 @@ class StorePlantNode(RigNode):
         self._eq_cache: dict[float, tuple[float, float]] = {}
         self._cond_key = None
         self._last_input = None      # (alpha_g, alpha_g_dot) of the last sample, for gap hold
-        self.state_pub = StreamPublisher(self, PlantState, topics.PLANT_STATE, self.stream_qos)
-        self.cond_pub = self.create_publisher(RunConditions, topics.CONDITIONS, common.CONDITIONS_QOS)
+        self.run_id = self.run_id or new_run_id(self.cfg["run"]["name"])
+        self.state_pub = StreamPublisher(self, PlantState, topics.private(topics.PLANT_STATE), self.stream_qos)
+        self.cond_pub = self.create_publisher(RunConditions, topics.private(topics.CONDITIONS), common.CONDITIONS_QOS)
         self.gust_sub = self.create_subscription(GustState, topics.GUST, self._on_gust, self.reader_qos, raw=True)
-        self.create_subscription(AirspeedCommand, topics.AIRSPEED_COMMAND, self._on_airspeed, topics.RELIABLE)
+        self.create_subscription(AirspeedCommand, topics.private(topics.AIRSPEED_COMMAND), self._on_airspeed,
+                                 topics.RELIABLE)
+        self.guard = InputGuard(self, self.run_id)
+        self.guard.watch(self.gust_sub)
         start = common.to_time(0) if self.deterministic else self.get_clock().now().to_msg()
         self._publish_conditions(start, np.array([self.air.u]))
         self.lockstep = ParticipantGate(self, [self.gust_sub])   # ready once it hears the gust
-        self.diag = Diagnostics(self, self._status)
+        self.diag = Diagnostics(self, self._status, guard=self.guard)
         self.get_logger().info(
-            f"{self.cfg['run']['name']}: {self.rp.dof_mode}, {self.rp.aero_model} aerodynamics, "
+            f"{self.cfg['run']['name']} (run {self.run_id}): {self.rp.dof_mode}, {self.rp.aero_model} aerodynamics, "
             f"u = {self.air.u:g} m/s, theta0 = {math.degrees(self.rp.theta0):g} deg")
 
     # -- inputs -------------------------------------------------------------------------
@@ -77,7 +86,7 @@ class StorePlantNode(RigNode):
         msg = common.deserialize(GustState, data)
         k0 = int(msg["first_sample"])
         if k0 < self.k:
-            self.get_logger().warn(f"gust block at sample {k0} is behind sample {self.k}: ignored")
+            self.guard.out_of_sequence(self.gust_sub.topic_name, k0, self.k)
             return
         if k0 > self.k:
             if self.deterministic:
@@ -134,7 +143,7 @@ class StorePlantNode(RigNode):
             "header": common.from_time(stamp), "airspeed": float(u[-1] if steady else u[0]), "airspeed_target": float(self.air.target),
             "airspeed_rate": 0.0 if steady else float(self.air.rate), "theta0": float(self.rp.theta0),
             "air_density": float(self.rp.rho), "dof_mode": DOF_CODES[self.rp.dof_mode],
-            "aero_model": self.rp.aero_model, "configuration": self.cfg["run"]["name"]}))
+            "aero_model": self.rp.aero_model, "configuration": self.cfg["run"]["name"], "run_id": self.run_id}))
 
     def poll(self) -> float | None:
         ready = self.lockstep.ready(self.blocks > 0)

@@ -6,6 +6,10 @@ queue ever holds more than ``window`` blocks and nothing is dropped however slow
 participant is.  Participants publish :class:`store_rig_msgs.msg.LockstepAck` after each
 block they have fully processed, and re-send the latest one periodically (the topic is
 transient-local as well, so a master that joins late still hears it).
+
+Participants are named relative to the master's namespace (``store_plant`` is
+``<ns>/store_plant``) or fully qualified, and acknowledge on ``lockstep/ack`` in their own
+namespace, so a run in ``/rig1`` waits only for the nodes of ``/rig1``.
 """
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ import time
 from store_rig_msgs.msg import LockstepAck
 
 from . import topics
+from .names import join
 
 
 class LockstepParticipant:
@@ -90,7 +95,7 @@ class LockstepMaster:
 
     def __init__(self, node, participants, window: int = 8):
         self.node = node
-        self.participants = {_fq(p): None for p in participants}
+        self.participants = {_fq(p, node.get_namespace()): None for p in participants}
         self.window = int(window)
         # transient-local, so acks sent before we joined arrive too; a deep queue, because all
         # participants share this one reader and simultaneous acks must not displace each other
@@ -123,8 +128,9 @@ class LockstepMaster:
         return self.ready and self.min_done() >= blocks
 
 
-def _fq(name: str) -> str:
-    return name if name.startswith("/") else "/" + name
+def _fq(name: str, namespace: str) -> str:
+    """Fully qualified node name: ``name`` as given if absolute, else in ``namespace``."""
+    return name if name.startswith("/") else join(namespace, name)
 
 
 def _steady_clock():

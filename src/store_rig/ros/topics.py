@@ -5,24 +5,16 @@ the sensor-data profile (best effort, shallow), as a DAQ stream would; in the de
 sim-time mode nothing may be lost, so they are reliable with a queue deeper than the
 lockstep window.  Commands and results are always reliable; run conditions and lockstep
 acknowledgements are transient-local so a late joiner gets the latest value.
+
+Names are relative, resolved in each node's namespace (:mod:`store_rig.ros.names`).
 """
 from __future__ import annotations
 
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 
-CLOCK = "/clock"
-DIAGNOSTICS = "/diagnostics"
-GUST = "/gust_generator/gust"
-GUST_COMMAND = "/gust_generator/command"
-PLANT_STATE = "/store_plant/state"
-CONDITIONS = "/store_plant/conditions"
-AIRSPEED_COMMAND = "/store_plant/airspeed_command"
-SENSOR_PREFIX = "/sensors/"
-LOCKSTEP_ACK = "/lockstep/ack"
-IDENT_LIFT = "/identification/lift"
-IDENT_MOMENT = "/identification/moment"
-LCO_STATUS = "/lco/status"
+from .names import (AIRSPEED_COMMAND, CLOCK, CONDITIONS, DIAGNOSTICS, GUST, GUST_COMMAND,  # noqa: F401
+                    IDENT_LIFT, IDENT_MOMENT, LCO_STATUS, LOCKSTEP_ACK, PLANT_STATE, SENSOR_PREFIX, private)
 
 SENSOR_CHANNELS = ("rvdt_plunge", "rvdt_pitch", "accel_plunge", "accel_pitch", "gust_probe")
 
@@ -31,7 +23,7 @@ def sensor_topic(channel: str) -> str:
     return SENSOR_PREFIX + channel
 
 
-#: Stream topics of the suite (those a lockstep recorder counts blocks on).
+#: Stream topics of the suite (those a lockstep recorder counts blocks on), relative names.
 STREAM_TOPICS = (GUST, PLANT_STATE) + tuple(sensor_topic(c) for c in SENSOR_CHANNELS)
 
 LOCKSTEP_DEPTH = 1000
