@@ -63,7 +63,7 @@ def test_live_identification_equals_analyze_of_the_recorded_bag(tmp_path, ident_
                                         stderr=subprocess.STDOUT)
             _wait_for(log, "identifying lift", node, 60)
         r = subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), "--duration", str(duration),
-                            *extra, "--bag", str(bag), "--run-dir", str(tmp_path / "run"), "--no-progress"],
+                            "--namespace", "/", *extra, "--bag", str(bag), "--run-dir", str(tmp_path / "run"), "--no-progress"],
                            env=ident_env, capture_output=True, text=True, timeout=400)
         assert r.returncode == 0, r.stdout + r.stderr
     finally:

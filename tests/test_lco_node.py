@@ -72,7 +72,8 @@ def _run_file(tmp_path: Path, duration: float, stops: float = 0.0, schedule=True
 
 def _launch(run_file, bag, tmp_path, env, participants):
     extra = sum((["--participant", p] for p in participants), [])
-    return subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), *extra, "--bag", str(bag),
+    return subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), "--namespace", "/", *extra,
+                           "--bag", str(bag),
                            "--run-dir", str(tmp_path / "rundir"), "--no-progress"],
                           env=env, capture_output=True, text=True, timeout=900)
 

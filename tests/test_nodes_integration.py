@@ -38,11 +38,17 @@ from store_rig_msgs.msg import (AirspeedCommand, GustCommand, GustState, PlantSt
 from store_rig.config import load_run  # noqa: E402
 from store_rig.nodes.common import CONDITIONS_QOS, STATE_FIELDS, from_time, reader_qos, sample_ns  # noqa: E402
 from store_rig.pipeline import simulate_run  # noqa: E402
+from store_rig.bag import runs  # noqa: E402
 from store_rig.ros import topics  # noqa: E402
 from store_rig.ros.lockstep import ParticipantGate  # noqa: E402
 
 STREAMS = {topics.GUST: GustState, topics.PLANT_STATE: PlantState,
            **{topics.sensor_topic(c): SensorSamples for c in topics.SENSOR_CHANNELS}}
+
+
+def in_bag(topic: str) -> str:
+    """A topic's name in the bags of these runs (the root namespace: ``--namespace /``)."""
+    return topic if topic.startswith("/") else "/" + topic
 DURATION = 1.51          # s: 1208 samples = 30 blocks of 40 and a last one of 8
 
 
@@ -178,7 +184,7 @@ def _where_stuck(pids, run_dir, lines, wait_s: float = 1.0) -> str:
 
 
 def _launch(run_path, env, tmp_path, *extra, tag="run"):
-    cmd = [sys.executable, "-m", "store_rig.cli", "launch", str(run_path), "--no-progress",
+    cmd = [sys.executable, "-m", "store_rig.cli", "launch", str(run_path), "--no-progress", "--namespace", "/",
            "--run-dir", str(tmp_path / f"rundir_{tag}"), *extra]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -291,8 +297,18 @@ def test_sim_time_lockstep_exact_and_deterministic(run_file, ros_env, tmp_path):
     raw3, _, out3 = _run_sim(path, ros_env, tmp_path, "c", "--no-record", "--composed")
     assert "[composed]" in out3
     for topic in raw1:
+        if topic == topics.CONDITIONS:      # equal but for the run id, which every run has its own
+            ids = [{runs.run_id(b) for b in r[topic]} for r in (raw1, raw2, raw3)]
+            assert all(len(i) == 1 for i in ids) and len(set.union(*ids)) == 3, ids
+            raw1[topic], raw2[topic], raw3[topic] = ([runs_fields(b) for b in r[topic]] for r in (raw1, raw2, raw3))
         assert raw2[topic] == raw1[topic], f"{topic}: second run differs"
         assert raw3[topic] == raw1[topic], f"{topic}: composed run differs"
+
+
+def runs_fields(data: bytes) -> list:
+    """A RunConditions message's fields but its run id."""
+    m = deserialize_message(data, RunConditions)
+    return [getattr(m, f) for f in m.get_fields_and_field_types() if f != "run_id"]
 
 
 def test_record_and_replay(run_file, ros_env, tmp_path):
@@ -321,7 +337,7 @@ def test_record_and_replay(run_file, ros_env, tmp_path):
             recorded.setdefault(channel.topic, []).append(message.data)
             decoded.setdefault(channel.topic, []).append(ros_msg)
     for topic in STREAMS:
-        assert recorded[topic] == raw[topic], f"{topic}: bag differs from what was published"
+        assert recorded[in_bag(topic)] == raw[topic], f"{topic}: bag differs from what was published"
     assert len(recorded[topics.CLOCK]) == len(raw[topics.GUST])
     # independent reader 2: rosbags on the bag folder (metadata.yaml)
     from rosbags.highlevel import AnyReader
@@ -330,8 +346,8 @@ def test_record_and_replay(run_file, ros_env, tmp_path):
     with AnyReader([Path(bag)]) as rb:
         counts = {c.topic: c.msgcount for c in rb.connections}
         for topic in STREAMS:
-            assert counts[topic] == len(raw[topic])
-        conn = [c for c in rb.connections if c.topic == topics.PLANT_STATE]
+            assert counts[in_bag(topic)] == len(raw[topic])
+        conn = [c for c in rb.connections if c.topic == in_bag(topics.PLANT_STATE)]
         first = next(rb.messages(connections=conn))
         h0 = rb.deserialize(first[2], conn[0].msgtype).h
         assert np.array_equal(np.asarray(h0), np.asarray(deserialize_message(raw[topics.PLANT_STATE][0], PlantState).h))
@@ -345,7 +361,8 @@ def test_record_and_replay(run_file, ros_env, tmp_path):
     r2 = BagReader(str(bag2))
     assert r2.indexed and not r2.truncated
     for topic in STREAMS:
-        assert [m.data for m in r2.messages([topic])] == recorded[topic], f"{topic}: composed recording differs"
+        assert [m.data for m in r2.messages([in_bag(topic)])] == recorded[in_bag(topic)], \
+            f"{topic}: composed recording differs"
     assert all(raw2[t] == raw[t] for t in STREAMS)
 
     # replay as fast as possible, lockstep with a fresh collector: same messages back
@@ -358,10 +375,10 @@ def test_record_and_replay(run_file, ros_env, tmp_path):
         out = proc.stdout.read()
         assert proc.returncode == 0, out
         for topic, cls in STREAMS.items():
-            assert col.raw[topic] == recorded[topic], f"{topic}: replay differs"
+            assert col.raw[topic] == recorded[in_bag(topic)], f"{topic}: replay differs"
             replayed = col.decoded(topic)
-            assert len(replayed) == len(decoded[topic])
-            for a, b in zip(replayed, decoded[topic]):
+            assert len(replayed) == len(decoded[in_bag(topic)])
+            for a, b in zip(replayed, decoded[in_bag(topic)]):
                 for field in a.get_fields_and_field_types():
                     va, vb = getattr(a, field), getattr(b, field)
                     if field == "header":
@@ -463,7 +480,7 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(mode, run_file, ros_env, tmp_p
     # started with SIGINT ignored, as a background job of a script starts it: the
     # runner must still stop on an explicit SIGINT (it once inherited the SIG_IGN)
     proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "launch", str(path), "--no-progress",
-                             "--run-dir", str(tmp_path / "rd"), *extra], env=ros_env,
+                             "--namespace", "/", "--run-dir", str(tmp_path / "rd"), *extra], env=ros_env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
@@ -521,11 +538,11 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(mode, run_file, ros_env, tmp_p
     m = re.search(r"recorder: closed .*?: (\d+) messages received and written", log)
     assert m, log[-2000:]
     assert r.message_count == int(m.group(1)), "the bag lacks messages the recorder received"
-    assert set(STREAMS) <= set(r.topics), f"streams missing from the bag: {set(STREAMS) - set(r.topics)}"
-    counts = {t: r.topics[t].count for t in STREAMS}
+    assert set(map(in_bag, STREAMS)) <= set(r.topics), f"streams missing from the bag: {sorted(r.topics)}"
+    counts = {t: r.topics[in_bag(t)].count for t in STREAMS}
     assert counts[topics.GUST] >= 5, counts       # it was streaming when interrupted
     for t, cls in STREAMS.items():
-        firsts = [int(deserialize_message(msg.data, cls).first_sample) for msg in r.messages([t])]
+        firsts = [int(deserialize_message(msg.data, cls).first_sample) for msg in r.messages([in_bag(t)])]
         assert firsts == sorted(set(firsts)), f"{t}: out of order or repeated"
         if mode == "sim_time":
             assert firsts == [i * 40 for i in range(len(firsts))], f"{t}: gap in a lockstep recording"

@@ -37,7 +37,8 @@ def _make_bag(path):
     times = []
     ts_clock = []
     c = cdr("store_rig_msgs/msg/RunConditions", header=header(0, T0), airspeed=25.7, airspeed_target=25.7,
-            theta0=0.0, air_density=1.2, dof_mode=0, aero_model="unsteady", configuration="player_test")
+            theta0=0.0, air_density=1.2, dof_mode=0, aero_model="unsteady", configuration="player_test",
+            run_id="player_test")
     w.write("/store_plant/conditions", c, T0)
     recorded["/store_plant/conditions"].append(c)
     times.append(T0)

@@ -239,6 +239,7 @@ def test_records_every_block_of_a_launched_sim_time_run(bag_env, tmp_path):
     from rosbags.highlevel import AnyReader
 
     from store_rig.ros import topics as T
+    from store_rig.ros.names import BagTopics
 
     bag = tmp_path / "launched"
     run = store_rig("launch", REPO / "config" / "runs" / "identification_lift.yaml", "--duration", "0.5",
@@ -248,8 +249,10 @@ def test_records_every_block_of_a_launched_sim_time_run(bag_env, tmp_path):
     n_blocks = 10                                   # 0.5 s at 800 Hz in blocks of 40
     r = BagReader(bag)
     assert r.indexed
-    streams = [t for t in T.STREAM_TOPICS if t in r.topics]
-    assert T.GUST in streams and T.PLANT_STATE in streams and len(streams) >= 3
+    bt = BagTopics.of(r.topics)               # the run's own namespace (default: unique per run)
+    assert bt.ns.startswith("/identification_lift_")
+    streams = [bt.name(t) for t in T.STREAM_TOPICS if bt.name(t) in r.topics]
+    assert bt.name(T.GUST) in streams and bt.name(T.PLANT_STATE) in streams and len(streams) >= 3
     for topic in streams:
         msgs = list(r.messages(topics=[topic], decode=True))
         assert [m.msg.first_sample for m in msgs] == [40 * k for k in range(n_blocks)], topic

@@ -25,6 +25,7 @@ from pathlib import Path
 import pytest
 
 from store_rig.ident.replay import analyze_bag
+from store_rig.ros import names
 
 from conftest import REPO
 
@@ -49,13 +50,14 @@ def test_independent_reader_sees_every_topic_and_gap_free_blocks(name):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     expected = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     (mcap_name,) = meta["relative_file_paths"]
+    sensors = names.BagTopics.of(expected).sensor_prefix      # under the namespace the run had
     counts: dict = {}
     first_samples: dict = {}
     with open(bag / mcap_name, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _, channel, _, msg in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            if channel.topic.startswith("/sensors/"):
+            if channel.topic.startswith(sensors):
                 first_samples.setdefault(channel.topic, []).append((msg.first_sample, len(msg.samples)))
     assert counts == expected
     assert meta["message_count"] == sum(expected.values())
