@@ -41,6 +41,7 @@ from ..config import ConfigError
 from ..flutter_margin import FlutterPrediction
 from ..lco import CLASSES, CycleReport
 from ..ros import topics
+from ..ros.crosstalk import InputGuard
 from . import common
 from .common import Diagnostics, RigNode
 from .. import yamlio
@@ -107,15 +108,18 @@ class CampaignNode(RigNode):
         self.commands = 0
         self.pub = self.create_publisher(AirspeedCommand, topics.AIRSPEED_COMMAND, topics.RELIABLE)
         self.create_subscription(LcoStatus, topics.LCO_STATUS, self._on_status, topics.RELIABLE)
-        self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, common.CONDITIONS_QOS)
+        cond = self.create_subscription(RunConditions, topics.CONDITIONS, self._on_conditions, common.CONDITIONS_QOS)
+        self.guard = InputGuard(self, self.run_id)      # another run's conditions would steer its commands
+        self._cond_topic = cond.topic_name
         self.timer = self.create_timer(tick, self._tick)
-        self.diag = Diagnostics(self, self._status)
+        self.diag = Diagnostics(self, self._status, guard=self.guard)
         s = self.settings
         self.get_logger().info(f"campaign {s.mode}: theta0 = {s.theta0_deg:g} deg, {s.dof_mode}, from {s.u_start:g} "
                                f"to at most {s.u_max:g} m/s; back-off to {s.backoff_to:g} m/s on "
                                f"{', '.join(s.alarm_classes)}")
 
     def _on_conditions(self, msg: RunConditions) -> None:
+        self.guard.conditions(self._cond_topic, msg.run_id)
         self.tunnel.update(msg.airspeed, common.from_time(msg.header.stamp), msg.airspeed_target,
                            msg.airspeed_rate)
 
