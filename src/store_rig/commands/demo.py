@@ -90,7 +90,7 @@ def step_read(ctx: dict) -> None:
     in_bag = {bag_topics.name(t): t for t in want}
     for m in reader.messages(list(in_bag)):
         msgs[in_bag[m.topic]].append(deserialize_message(m.data, want[in_bag[m.topic]]))
-    ctx.update(info=info, msgs=msgs)
+    ctx.update(info=info, msgs=msgs, namespace=bag_topics.ns)
 
 
 def _harmonic_fit(t: np.ndarray, y: np.ndarray, f: float) -> tuple[float, float, float]:
@@ -137,12 +137,15 @@ def step_report(ctx: dict, out=None) -> None:
     w(f"  {plan.duration:g} s of samples at {run['sample_rate']:g} Hz in blocks of {run['block_size']} "
       f"({run['mode']}, lockstep; {res_ok.wall_s:.1f} s wall"
       + (f", {plan.duration / res_ok.run_wall_s:.1f}x real time once running" if res_ok.run_wall_s else "") + ")\n\n")
+    ns = ctx["namespace"]
+    w(f"  topics in the run's namespace {ns or '/'}:\n")
     w(f"  {'topic':32s} {'type':36s} {'count':>6s} {'rate Hz':>8s}\n")
     for tp in info.topics:
         if tp.count == 0:
             continue
         rate = f"{tp.rate_hz:8.2f}" if tp.rate_hz else f"{'-':>8s}"
-        w(f"  {tp.name:32s} {tp.type:36s} {tp.count:6d} {rate}\n")
+        name = tp.name[len(ns) + 1:] if ns and tp.name.startswith(ns + "/") else tp.name
+        w(f"  {name:32s} {tp.type:36s} {tp.count:6d} {rate}\n")
     w(f"  {'total':32s} {'':36s} {info.message_count:6d}\n\n")
     w(f"  plunge h:   rms {np.sqrt(np.mean(h_hat ** 2)) * 1e3:8.4f} mm about h_bar = {state[-1].h_bar * 1e3:.4f} mm "
       f"(peak {np.max(np.abs(h_hat)) * 1e3:.4f} mm)\n")
