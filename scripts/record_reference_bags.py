@@ -81,6 +81,7 @@ def record(ref: Reference, env: dict, out: Path = OUT, duration: float | None = 
         staged = tmp / ref.name          # the recorder names the .mcap after its folder
         switches = [f"--{s}" if n in ref.nodes else f"--no-{s}" for n, s in SWITCH.items()]
         r = subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), *switches,
+                            "--namespace", "/",   # the committed bags' topics are in the root namespace
                             "--bag", str(staged), "--run-dir", str(tmp / "rundir"), "--no-progress"], env=env)
         if r.returncode != 0:
             raise SystemExit(f"store-rig launch failed for {ref.name} (exit {r.returncode})")

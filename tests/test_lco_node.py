@@ -71,8 +71,9 @@ def _run_file(tmp_path: Path, duration: float, stops: float = 0.0, schedule=True
 
 
 def _launch(run_file, bag, tmp_path, env):
-    """The suite with the runner's lco_detector (``--detector``), without the identifier."""
-    return subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), "--detector",
+    """The suite with the runner's lco_detector (``--detector``), without the identifier, in the
+    root namespace, where the test's own campaign node runs."""
+    return subprocess.run([sys.executable, "-m", "store_rig.cli", "launch", str(run_file), "--namespace", "/", "--detector",
                            "--no-identifier", "--bag", str(bag), "--run-dir", str(tmp_path / "rundir"), "--no-progress"],
                           env=env, capture_output=True, text=True, timeout=900)
 

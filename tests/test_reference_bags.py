@@ -36,6 +36,7 @@ import pytest
 
 from store_rig.ident.live_tolerance import CROSS_MACHINE, EXACT
 from store_rig.ident.replay import analyze_bag, live_tolerance_for
+from store_rig.ros import names
 
 from conftest import REPO, domain_env
 from test_log_order import assert_ordered
@@ -61,13 +62,14 @@ def test_independent_reader_sees_every_topic_and_gap_free_blocks(name):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     expected = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     (mcap_name,) = meta["relative_file_paths"]
+    sensors = names.BagTopics.of(expected).sensor_prefix      # under the namespace the run had
     counts: dict = {}
     first_samples: dict = {}
     with open(bag / mcap_name, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _, channel, _, msg in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            if channel.topic.startswith("/sensors/"):
+            if channel.topic.startswith(sensors):
                 first_samples.setdefault(channel.topic, []).append((msg.first_sample, len(msg.samples)))
     assert counts == expected
     assert meta["message_count"] == sum(expected.values())

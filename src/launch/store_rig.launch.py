@@ -27,7 +27,7 @@ ARGUMENTS = {
     "identifier": ("true", "start the live online_identifier"),
     "detector": ("true", "start the live lco_detector"),
     "campaign": ("false", "start the flutter campaign (climbs from the run's airspeed, backs off on an LCO alarm)"),
-    "namespace": ("", "namespace of every node of the run (empty: none)"),
+    "namespace": ("", "namespace of the run's nodes, topics and /clock (empty: a unique /<run id>; / for the root)"),
     "record": ("", "start the recorder: true or false (empty: the run file's run.record)"),
     "bag": ("", "bag folder (default: run.bag or bags/<name>_<time>)"),
     "duration": ("", "override run.duration, s"),
@@ -67,12 +67,12 @@ def _suite(context, *args, **kwargs):
                            duration=float(duration) if duration else None, record=_flag(context, "record"),
                            bag=LaunchConfiguration("bag").perform(context) or None,
                            identifier=_flag(context, "identifier") is not False,
-                           detector=_flag(context, "detector") is not False, campaign=bool(_flag(context, "campaign")))
+                           detector=_flag(context, "detector") is not False, campaign=bool(_flag(context, "campaign")),
+                           namespace=LaunchConfiguration("namespace").perform(context).strip() or None)
     params_file = str(runner.write_params(plan))
-    namespace = LaunchConfiguration("namespace").perform(context).strip("/")
     actions = []
     for spec in plan.nodes:
-        node = Node(package="store_rig", executable=spec.name, name=spec.name, namespace=namespace or None,
+        node = Node(package="store_rig", executable=spec.name, name=spec.name, ros_arguments=plan.ros_args,
                     parameters=[params_file], output="screen", emulate_tty=True)
         actions.append(node)
         actions.append(RegisterEventHandler(OnProcessExit(

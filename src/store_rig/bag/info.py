@@ -15,7 +15,8 @@ verdict, the worst over the files:
   every complete chunk are readable and ``truncated_at`` gives the byte offset where the
   first incomplete record starts.  Independent readers (mcap ``make_reader``, rosbags)
   cannot open such a file until it is recovered: the report says so and gives the command;
-- ``damaged``: a chunk fails its CRC check or does not decompress (listed with what it held).
+- ``damaged``: a chunk fails its CRC check or does not decompress (listed with what it held);
+- ``mixed``: intact, but holding more than one run (:func:`store_rig.bag.runs.check`).
 
 Rates are per topic, ``(count - 1) / (last - first)`` in Hz on the recorder's clock (sim
 time for a sim-time run), i.e. the mean message rate over the topic's own span.
@@ -27,6 +28,7 @@ import shlex
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from . import runs
 from .reader import BagReader, ScanResult
 from .recover import RECOVERY_RECORD
 from .schema import SchemaError, msg_text, nested_names
@@ -188,6 +190,10 @@ def bag_info(path, progress: bool = False) -> BagInfo:
         detail = (f"a recovered copy of {recovery.get('source')} that lost: "
                   + "; ".join((recovery.get("lost") or "?").splitlines())
                   + " (the copy itself is intact)")
+    mixed = runs.check(reader)
+    if mixed:
+        integrity = "mixed" if integrity == "ok" else integrity
+        detail = "more than one run in the bag: " + "; ".join(mixed) + f" ({detail})"
     topics = _topics(reader, scans)
     firsts = [t.first_time for t in topics if t.first_time is not None]
     lasts = [t.last_time for t in topics if t.last_time is not None]

@@ -30,8 +30,12 @@ def add_parser(subparsers) -> None:
                    help="start the flutter campaign, which climbs from the run's airspeed and backs off on an LCO alarm "
                         "(default: no)")
     p.add_argument("--bag", metavar="DIR", help="bag folder to record to (default: run.bag or bags/<name>_<time>)")
+    p.add_argument("--namespace", metavar="NS",
+                   help="ROS namespace of the run's nodes, topics and /clock (default: /<run id>, unique per run, "
+                        "so runs on one ROS_DOMAIN_ID never meet; '/' for the root namespace)")
     p.add_argument("--participant", action="append", default=[], metavar="NODE",
-                   help="extra lockstep participant started elsewhere (fully qualified node name); repeatable")
+                   help="extra lockstep participant started elsewhere (a node name in the run's namespace, or "
+                        "fully qualified); repeatable")
     p.add_argument("--timing-log", metavar="CSV", help="real_time: write per-block deadline/publish times here")
     p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                    help="real_time: SCHED_FIFO priority N (1-99) for the gust generator's pacing, if permitted")
@@ -60,5 +64,5 @@ def run(args) -> int:
                            record=False if args.no_record else None, bag=args.bag, composed=args.composed,
                            extra_participants=args.participant, timing_log=args.timing_log, run_dir=args.run_dir,
                            realtime_priority=args.realtime_priority, identifier=args.identifier,
-                           detector=args.detector, campaign=args.campaign)
+                           detector=args.detector, campaign=args.campaign, namespace=args.namespace)
     return runner.launch(plan, progress=not args.no_progress).exit_code
