@@ -155,6 +155,10 @@ if [ "$FORCE" = 1 ] || [ "$(cat "$STAMPS/build" 2>/dev/null)" != "$build_hash" ]
     [ -f "$WS/src/$link/package.xml" ] || die "ros_ws/src/$link does not lead to a package (broken symlink?)"
   done
   if [ "$FORCE" = 1 ]; then rm -rf "$WS/build" "$WS/install"; fi
+  # store_rig (ament_python, about 2 s to build) is built afresh whenever it is rebuilt, so that
+  # an entry point or data file dropped from setup.py does not stay installed (a stale
+  # lib/store_rig/store-rig would shadow the console script on PATH)
+  rm -rf "$WS/build/store_rig" "$WS/install/store_rig"
   say "colcon build of ros_ws (store_rig_msgs, store_rig); its warning that .venv has no local_setup files is expected"
   (
     # Build against the venv prefix only, not whatever ROS a caller has sourced.
