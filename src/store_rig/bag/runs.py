@@ -81,6 +81,6 @@ def check(reader) -> list[str]:
     """Problems of a :class:`store_rig.bag.BagReader`'s bag (empty: it holds one run)."""
     wanted = [n for n, t in reader.topics.items() if t.type in STREAM_TYPES or t.type == CONDITIONS_TYPE]
     rc = RunCheck()
-    for m in reader.messages(wanted):
+    for m in reader.messages(wanted, damage=[]):    # damaged chunks: named by info's scan
         rc.add(m.topic, m.type, m.data)
     return rc.problems
