@@ -381,3 +381,21 @@ def test_node_refuses_duplicate_key(module, tmp_path, ros_env):
     assert "Traceback" not in p.stderr
     assert "duplicate key 'duration' (first on line 3)" in p.stderr, p.stderr
     assert _hashes(tmp_path / "in") == before
+
+
+def test_diagnose_says_the_bag_is_truncated(tmp_path, capsys):
+    """A bag cut in half (a killed recorder) is diagnosed on what can be read, and says so."""
+    import shutil
+
+    from store_rig.commands.diagnose import note_integrity
+    from store_rig.mismatch.bagio import read_recording
+
+    bag = tmp_path / "cut"
+    shutil.copytree(REPO / "bags" / "reference" / "identification_moment", bag)
+    mcap = next(bag.glob("*.mcap"))
+    os.truncate(mcap, mcap.stat().st_size // 2)
+    rec = read_recording(str(bag))
+    note_integrity(str(bag), rec)
+    out = capsys.readouterr().out
+    assert out.startswith(f"note: {bag} is truncated (") and f"diagnosing the {rec.n * rec.dt:.2f} s" in out, out
+    assert rec.n * rec.dt < 6.0          # of the 10 s recorded

@@ -45,6 +45,16 @@ def check_samples(rec, path: str) -> None:
                             f"not a reading of this rig" + (f" (|value| <= {limit[ch]:g})" if ch in limit else ""))
 
 
+def note_integrity(path: str, rec) -> None:
+    """Say so when the bag is not intact: the diagnosis then uses what could be read."""
+    from ..bag.info import bag_info
+
+    info = bag_info(path)
+    if info.integrity != "ok":
+        print(f"note: {path} is {info.integrity} ({info.integrity_detail}); diagnosing the {rec.n * rec.dt:.2f} s "
+              f"of samples that could be read")
+
+
 def run(args) -> int:
     import os
 
@@ -59,6 +69,7 @@ def run(args) -> int:
     cfg = load_run(args.model)
     rec = read_recording(args.bag)
     check_samples(rec, args.bag)
+    note_integrity(args.bag, rec)
     d = diagnose(rec, cfg, progress=not args.quiet)
     print(d.summary)
     print(f"verdict: {d.verdict}")
