@@ -399,3 +399,14 @@ def test_diagnose_says_the_bag_is_truncated(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.startswith(f"note: {bag} is truncated (") and f"diagnosing the {rec.n * rec.dt:.2f} s" in out, out
     assert rec.n * rec.dt < 6.0          # of the 10 s recorded
+
+
+def test_negative_values_reach_their_option():
+    """argparse takes '-10:-5:1' or '-1e-9' for an option ('expected one argument'); they are
+    joined to the option before parsing, while '-5' (which argparse reads) and '-' are left."""
+    from store_rig.cli import join_negative_values
+
+    argv = ["sweep", "c", "--u", "-10:-5:1", "--theta0", "-5", "-3", "--tol", "-1e-9", "--f", "-", "--g", "-abc",
+            "--w", "-5,-3"]
+    assert join_negative_values(argv) == ["sweep", "c", "--u=-10:-5:1", "--theta0", "-5", "-3", "--tol=-1e-9",
+                                          "--f", "-", "--g", "-abc", "--w=-5,-3"]

@@ -45,16 +45,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: a value that starts with '-' but is a number range or list (``-10:-5:1``, ``-5,-3``), which
-#: argparse would take for an option; a lone negative number (``-5``) it already accepts
-_NEGATIVE_RANGE = re.compile(r"^-\.?[0-9][0-9.eE+\-]*[:,][0-9.eE+\-:,]*$")
+#: what argparse itself reads as a negative number (``-5``, ``-.5``); other values that start
+#: with '-' it takes for an option
+_ARGPARSE_NEGATIVE = re.compile(r"^-\d+$|^-\d*\.\d+$")
+
+
+def _negative_value(tok: str) -> bool:
+    """A number, range or list that starts with '-' (``-1e-9``, ``-10:-5:1``, ``-5,-3``) and
+    that argparse would not read as a value."""
+    if not tok.startswith("-") or tok.startswith("--") or _ARGPARSE_NEGATIVE.match(tok):
+        return False
+    parts = [p for p in re.split("[:,]", tok) if p]
+    try:
+        return bool(parts) and all(isinstance(float(p), float) for p in parts)
+    except ValueError:
+        return False
 
 
 def join_negative_values(argv: list[str]) -> list[str]:
     """``--opt -10:-5:1`` as ``--opt=-10:-5:1``, so that argparse reads it as the option's value."""
     out: list[str] = []
     for tok in argv:
-        if out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE_RANGE.match(tok):
+        if out and out[-1].startswith("--") and "=" not in out[-1] and _negative_value(tok):
             out[-1] = f"{out[-1]}={tok}"
         else:
             out.append(tok)
