@@ -28,6 +28,8 @@ NOT_RUN = {
     "source /opt/ros/": "needs a ROS 2 Jazzy install in /opt/ros",
     "cd ros_ws && colcon build": "needs a ROS 2 Jazzy install (colcon of the distribution)",
     "ros2 ": "needs a ROS 2 install with the ros2 command line",
+    "rosdep ": "needs a ROS 2 install with rosdep",
+    "pip install -r requirements-pip-only.txt": "the ROS-install route's Python packages; make build put them in .venv",
     "store-rig report-stability": "about 6 min on 2 cores (2 min with --quick); its figures are committed",
 }
 #: command prefix -> arguments appended so that it runs in seconds
@@ -44,7 +46,8 @@ def blocks() -> list:
     out = []
     for doc in DOCS:
         for i, m in enumerate(_FENCE.finditer(doc.read_text(encoding="utf-8"))):
-            lines = [ln for ln in m.group(1).splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+            text = m.group(1).replace("\\\n", " ")          # continuation lines joined
+            lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
             out.append((f"{doc.relative_to(REPO)}:{i + 1}", lines))
     return out
 
@@ -83,7 +86,8 @@ def script(lines: list) -> tuple[list, list]:
 
 @pytest.fixture(scope="module")
 def checkout(tmp_path_factory):
-    """A copy of the tracked files (as in the work tree), with .venv and ros_ws/install linked."""
+    """A copy of the tracked files (as in the work tree), with the built environment linked:
+    .venv, ros_ws/install and ros_ws/build (the symlink install's develop hook points there)."""
     root = tmp_path_factory.mktemp("checkout") / "store_rig"
     files = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout
     for rel in filter(None, files.decode().split("\0")):
@@ -94,7 +98,8 @@ def checkout(tmp_path_factory):
         elif src.is_file():
             shutil.copy2(src, dst)
     os.symlink(REPO / ".venv", root / ".venv")
-    os.symlink(REPO / "ros_ws" / "install", root / "ros_ws" / "install")
+    for built in ("install", "build"):
+        os.symlink(REPO / "ros_ws" / built, root / "ros_ws" / built)
     with domain_env(root.parent) as env:
         yield root, env
 
