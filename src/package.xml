@@ -24,7 +24,7 @@
 
   <!-- Python libraries by their rosdep keys (rosdistro rosdep/python.yaml);
        mcap-ros2-support and python3-rosbags-pip are pip keys, mcap-ros2-support brings
-       the mcap library with it -->
+       the mcap library with it, and mcap zstandard -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -5,7 +5,7 @@ launch file is imported here with a stand-in for the few launch classes it uses,
 records what it is given.  Its description is checked (arguments and defaults), its
 ``OpaqueFunction`` is evaluated as ``ros2 launch`` would with given arguments, and the Node
 actions it returns are started as launch_ros starts them (the installed executable of
-``lib/store_rig``, ``--ros-args -r __node:=<name> --params-file <file>``): a real run that
+``lib/store_rig``, ``--ros-args -r __node:=<name> <ros_arguments> --params-file <file>``): a real run that
 must complete, record, and hold live results equal to ``store-rig analyze``.
 """
 from __future__ import annotations
@@ -92,13 +92,13 @@ def test_run_by_name_from_any_folder_starts_the_switched_nodes(launch_file, ros_
     nodes = [a for a in actions if type(a).__name__ == "Node"]
     assert [n.kwargs["executable"] for n in nodes] == ["store_plant", "sensor_emulator", "online_identifier",
                                                       "campaign", "gust_generator"]
-    assert {n.kwargs["namespace"] for n in nodes} == {"rig1"}
+    assert all(n.kwargs["ros_arguments"][:2] == ["-r", "__ns:=/rig1"] for n in nodes)
     assert all(n.kwargs["name"] == n.kwargs["executable"] and n.kwargs["package"] == "store_rig" for n in nodes)
     params = yaml.safe_load(Path(nodes[0].kwargs["parameters"][0]).read_text())
-    run_config = params["/store_plant"]["ros__parameters"]["run_config"]
+    run_config = params["/rig1/store_plant"]["ros__parameters"]["run_config"]
     assert run_config == str(SHARE / "config" / "runs" / "flutter_ramp_theta10.yaml")
-    assert yaml.safe_load(params["/store_plant"]["ros__parameters"]["overrides"]) == {"run": {"duration": 2.0}}
-    camp = yaml.safe_load(params["/campaign"]["ros__parameters"]["settings"])
+    assert yaml.safe_load(params["/rig1/store_plant"]["ros__parameters"]["overrides"]) == {"run": {"duration": 2.0}}
+    camp = yaml.safe_load(params["/rig1/campaign"]["ros__parameters"]["settings"])
     assert camp == {"theta0_deg": 10.0, "dof_mode": "coupled", "aero_model": "unsteady", "u_start": 22.0}
     # one exit handler per node: the master's exit ends the launch, the campaign's own end does not
     handlers = {a.args[0].kwargs["target_action"].kwargs["name"]: a.args[0].kwargs["on_exit"]
@@ -123,7 +123,8 @@ def test_bad_argument_is_named(launch_file, ros_env):
 def _start(node, env, log):
     """The process launch_ros starts for a Node action (as ``ros2 run`` would find it)."""
     cmd = [str(INSTALL / "lib" / "store_rig" / node.kwargs["executable"]), "--ros-args",
-           "-r", f"__node:={node.kwargs['name']}", "--params-file", node.kwargs["parameters"][0]]
+           "-r", f"__node:={node.kwargs['name']}", *node.kwargs["ros_arguments"],
+           "--params-file", node.kwargs["parameters"][0]]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 

@@ -20,11 +20,12 @@ SRC = REPO / "src"
 SOURCES = sorted((SRC / "store_rig").rglob("*.py")) + sorted((SRC / "launch").glob("*.py")) + [SRC / "bin" / "store-rig"]
 
 #: Python module -> rosdep key (rosdistro rosdep/python.yaml: python3-* are distribution
-#: packages; mcap-ros2-support and python3-rosbags-pip are pip keys, and the mcap library comes
-#: with mcap-ros2-support)
+#: packages; mcap-ros2-support and python3-rosbags-pip are pip keys; the mcap library comes
+#: with mcap-ros2-support, and zstandard with mcap, which requires it)
 ROSDEP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm", "numba": "python3-numba",
-               "mcap": "mcap-ros2-support", "mcap_ros2": "mcap-ros2-support", "rosbags": "python3-rosbags-pip"}
+               "mcap": "mcap-ros2-support", "mcap_ros2": "mcap-ros2-support", "zstandard": "mcap-ros2-support",
+               "rosbags": "python3-rosbags-pip"}
 #: Python module -> distribution in requirements-pip-only.txt (no rosdep key)
 PIP_ONLY = {"distributed": "dask[distributed]", "pysindy": "pysindy"}
 #: ROS packages imported but not in the PyPI wheels of this environment (the launch file's)
