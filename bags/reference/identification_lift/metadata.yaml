@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 9950000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 2532
+  message_count: 2491
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 19
+    message_count: 23
   - topic_metadata:
       name: /identification/lift
       type: store_rig_msgs/msg/AeroCoefficients
@@ -49,7 +49,7 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_4e868de10cb8883504d08e6e962227e185e81dd9aad6865da2f2aac512c6d8aa
+      type_description_hash: RIHS01_7acddc84d3880a0afce31d08a2f4c7a7596618c51804eee9a1917cf6f348dbf4
     message_count: 78
   - topic_metadata:
       name: /lockstep/ack
@@ -72,95 +72,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_16f500eecf1bab32f83f8fbcd4747e56fd88c47e19ce56286f9e2a65888b6fbf
-    message_count: 834
-  - topic_metadata:
-      name: /store_plant/conditions
-      type: store_rig_msgs/msg/RunConditions
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_f081e2dbe0ee6de03cae212bd77556d9735d2e3cc5f6437f1534072320c0b986
-    message_count: 1
-  - topic_metadata:
-      name: /store_plant/state
-      type: store_rig_msgs/msg/PlantState
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_2dce6c30626893edc26abbe6aa6104b47b49529fd5e1eb2fae8704c08e18eda1
-    message_count: 200
-  - topic_metadata:
-      name: /clock
-      type: rosgraph_msgs/msg/Clock
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 200
-  - topic_metadata:
-      name: /gust_generator/gust
-      type: store_rig_msgs/msg/GustState
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_0b8eab0b4f6507ceebf9bfda565ed8acac50ba3fa49ee49e740e9853d78a2040
-    message_count: 200
+    message_count: 789
   - topic_metadata:
       name: /sensors/accel_pitch
       type: store_rig_msgs/msg/SensorSamples
@@ -271,6 +183,138 @@ rosbag2_bagfile_information:
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_734168138d2e18db91f5a20bfafeb9032724774e9c10b235298cdbf0c190d165
     message_count: 200
+  - topic_metadata:
+      name: /clock
+      type: rosgraph_msgs/msg/Clock
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+    message_count: 200
+  - topic_metadata:
+      name: /gust_generator/command
+      type: store_rig_msgs/msg/GustCommand
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_c7f2446372da0ee0d3f8739c8aa92819fd96c6473f6151bfd1d9bab02ce084ac
+    message_count: 0
+  - topic_metadata:
+      name: /gust_generator/gust
+      type: store_rig_msgs/msg/GustState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_0b8eab0b4f6507ceebf9bfda565ed8acac50ba3fa49ee49e740e9853d78a2040
+    message_count: 200
+  - topic_metadata:
+      name: /store_plant/airspeed_command
+      type: store_rig_msgs/msg/AirspeedCommand
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_b69089d28a85573f861f577eb34500e170ee39437a596ce0ef83b0d454dd8784
+    message_count: 0
+  - topic_metadata:
+      name: /store_plant/conditions
+      type: store_rig_msgs/msg/RunConditions
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_f8f28e43a803b236d2cbe56f5b96e8a0cbf6e4f2b13d0d3b25a0c30a0a30f082
+    message_count: 1
+  - topic_metadata:
+      name: /store_plant/state
+      type: store_rig_msgs/msg/PlantState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_2dce6c30626893edc26abbe6aa6104b47b49529fd5e1eb2fae8704c08e18eda1
+    message_count: 200
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -281,8 +325,8 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 9950000000
-    message_count: 2532
+    message_count: 2491
   custom_data:
     store_rig.status: closed
-    store_rig.updated_unix_ns: '1797314688217877497'
+    store_rig.updated_unix_ns: '1797458958685748792'
   ros_distro: jazzy
