@@ -179,7 +179,11 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     rd = Path(run_dir) if run_dir else _default_run_dir(run["name"], stamp)
     nodes: list[NodeSpec] = []
     if record:
-        nodes.append(NodeSpec(RECORDER, f"store_rig.nodes.{RECORDER}", dict(common, bag=bag_dir), "recorder"))
+        rec = dict(common, bag=bag_dir)
+        results = result_topics(cfg, identifier, detector)
+        if results:                       # (an empty list has no type in a parameters file)
+            rec["start_topics"] = results
+        nodes.append(NodeSpec(RECORDER, f"store_rig.nodes.{RECORDER}", rec, "recorder"))
     for name in SUITE + tuple(n for n, on in ((IDENTIFIER, identifier), (DETECTOR, detector)) if on):
         nodes.append(NodeSpec(name, f"store_rig.nodes.{name}", dict(common), "participant"))
     if campaign:
@@ -197,6 +201,17 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     nodes.append(NodeSpec(MASTER, f"store_rig.nodes.{MASTER}", master, "master"))
     return RunPlan(os.path.abspath(run_file), cfg, overrides, bool(record), bag_dir, composed, nodes,
                    participants, rd, n_blocks(cfg, rig.n_samples), ns, run_id)
+
+
+def result_topics(cfg: dict, identifier: bool, detector: bool) -> list[str]:
+    """The topics (relative) the live nodes switched on publish their results on: the recorder
+    subscribes to them before it lets the run start, as these volatile topics lose whatever is
+    published before a reader matched (the identifier publishes only for a one-DOF run)."""
+    from .ident.force_coefficients import COEFFICIENT_FOR_DOF
+
+    coefficient = COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"])
+    out = [{"L": names.IDENT_LIFT, "M": names.IDENT_MOMENT}[coefficient]] if identifier and coefficient else []
+    return out + ([names.LCO_STATUS] if detector else [])
 
 
 def campaign_settings(cfg: dict) -> dict:
@@ -479,7 +494,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
     failure = None
     t_run0 = t_end = None
     prog = _Progress(plan, progress)
-    monitor = None
+    monitor = ex = None
     context = None
     try:
         for spec in plan.nodes:
@@ -545,6 +560,8 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
                 monitor.destroy_node()
             else:
                 blocks, master_wall, errors = 0, None, {}
+            if ex is not None:        # before the context: a collected executor would use it
+                ex.shutdown()
             if context is not None:
                 rclpy.try_shutdown(context=context)
     codes = {c.spec.name: c.proc.returncode for c in children}
@@ -615,7 +632,7 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
     interrupted = completed = False
     prog = _Progress(plan, progress)
     t_run0 = t_end = None
-    monitor = None
+    monitor = ex = None
     try:
         cli = ["--ros-args", *plan.ros_args] if plan.ros_args else None
         for spec in plan.nodes:
@@ -667,6 +684,8 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
             n.destroy_node()
         if monitor is not None:
             monitor.destroy_node()
+        if ex is not None:
+            ex.shutdown()
         rclpy.try_shutdown()
         _restore_signals(old_signals)
     reported = _report_errors(errors, sys.stderr)

@@ -586,6 +586,7 @@ def spin(nodes, executor=None) -> int:
     :meth:`RigNode.poll` (a deadline-driven node is woken on time; callbacks run between).
     Returns the largest ``exit_code`` of the nodes.
     """
+    own = executor is None
     executor = executor or make_executor(events_executor_ok(nodes))
     for n in nodes:
         executor.add_node(n)
@@ -597,6 +598,8 @@ def spin(nodes, executor=None) -> int:
         pass
     for n in nodes:
         executor.remove_node(n)
+    if own:         # now, not when collected after rclpy's shutdown (a traceback on stderr then)
+        executor.shutdown()
     return max((getattr(n, "exit_code", 0) for n in nodes), default=0)
 
 

@@ -120,6 +120,10 @@ PARAMETERS = {
         "stream topics whose minimum message count is acknowledged as blocks_done (sim_time); "
         "empty: the streams the run publishes (gust, plant state, enabled sensors) when run_config "
         "is given, else all the suite's stream topics", ParameterType.PARAMETER_STRING_ARRAY)),
+    "start_topics": ([], _descr(
+        "topics that must have a publisher, and a subscription here, before the recorder lets the run "
+        "start (the live nodes' results, volatile: what is published before would be lost); waited for "
+        "as long as lockstep_start_timeout", ParameterType.PARAMETER_STRING_ARRAY)),
     "lockstep_start_timeout": (5.0, _descr(
         "s (wall): after the first lockstep topic is matched, how long to wait for the others "
         "before acknowledging with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
@@ -195,7 +199,7 @@ class RecorderNode(Node):
                 self.declare_parameter(pname, default, descr)
         p = {pname: self.get_parameter_or(pname, Parameter(pname, Parameter.Type.STRING_ARRAY, [])).value
              for pname in PARAMETERS}
-        for k in ("topics", "exclude_topics", "lockstep_topics"):
+        for k in ("topics", "exclude_topics", "lockstep_topics", "start_topics"):
             p[k] = list(p[k] or [])
         cfg = None
         if p["run_config"]:
@@ -223,7 +227,7 @@ class RecorderNode(Node):
         if p["compression"] not in COMPRESSION:
             raise UserError(f"recorder parameter compression: {p['compression']!r} is not one of "
                             f"{sorted(COMPRESSION)}")
-        for k in ("topics", "lockstep_topics"):        # relative names: in this node's namespace
+        for k in ("topics", "lockstep_topics", "start_topics"):   # relative names: in this node's namespace
             p[k] = [self.resolve_topic_name(t) for t in p[k]]
         self.p = p
         self.deterministic = p["mode"] == "sim_time"
@@ -361,15 +365,20 @@ class RecorderNode(Node):
         if self._t_first_stream is None:
             self._t_first_stream = time.monotonic()
         waited = time.monotonic() - self._t_first_stream
-        if len(present) < len(wanted) and waited < float(self.p["lockstep_start_timeout"]):
+        unheard = [t for t in self.p["start_topics"] if self._wanted(t)
+                   and (t not in self._subs or self._subs[t].get_publisher_count() == 0)]
+        missing = sorted(set(wanted) - set(present)) + unheard
+        if missing and waited < float(self.p["lockstep_start_timeout"]):
             return
-        if len(present) < len(wanted):
-            self.get_logger().warn("lockstep without " + ", ".join(sorted(set(wanted) - set(present)))
+        if missing:
+            self.get_logger().warn("lockstep without " + ", ".join(missing)
                                    + f" (no publisher after {waited:.1f} s)")
         self._lockstep_present = present
         self._participant = LockstepParticipant(self)
         self._ack()
-        self.get_logger().info("lockstep participant on " + ", ".join(present))
+        heard = [t for t in self.p["start_topics"] if t not in missing]
+        self.get_logger().info("lockstep participant on " + ", ".join(present)
+                               + ("; results subscribed: " + ", ".join(heard) if heard else ""))
 
     # --------------------------------------------------------------- messages
     def _callback_for(self, topic: str):
