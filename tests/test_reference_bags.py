@@ -31,7 +31,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from store_rig.ident.live_tolerance import CROSS_MACHINE, EXACT
@@ -67,11 +66,14 @@ def test_independent_reader_sees_every_topic_and_gap_free_blocks(name):
     first_samples: dict = {}
     with open(bag / mcap_name, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        channels = {c.topic for c in reader.get_summary().channels.values()}
         for _, channel, _, msg in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic.startswith(sensors):
                 first_samples.setdefault(channel.topic, []).append((msg.first_sample, len(msg.samples)))
-    assert counts == expected
+    # a topic listed with no message (a command topic nobody used) is a channel without messages
+    assert counts == {t: n for t, n in expected.items() if n}
+    assert channels == set(expected)
     assert meta["message_count"] == sum(expected.values())
     assert len(first_samples) >= 3
     for topic, blocks in first_samples.items():
@@ -176,6 +178,10 @@ def test_recorded_here_live_equals_analyze_bit_for_bit(fresh_moment, tmp_path):
     assert ident["tolerance_policy"]["name"] == "exact", ident["tolerance_policy"]   # auto: same machine
     assert ident["equal"] and ident["max_rel_diff"] == 0.0 and ident["matched"] == ident["messages_live"] >= 20
     assert lco["equal"] and lco["max_rel_diff"] == 0.0 and lco["matched"] == lco["messages_live"] > 0
+    # every result the nodes published is in the bag, the first ones included (the recorder
+    # subscribes to the result topics before it lets the run start)
+    assert ident["offline_only"] == 0 and ident["messages_live"] == ident["messages_offline"], ident
+    assert lco["messages_live"] == lco["reports_offline"], lco
     assert_ordered(fresh_moment)
 
 
