@@ -279,3 +279,23 @@ def test_data_section_crc_names_a_damaged_metadata_record(tmp_path):
     rec = store_rig("info", bag, "--recover", tmp_path / "copy", env=None)
     assert "PARTIAL: lost no message, but a record outside the chunks is damaged" in rec.stdout, rec.stdout
     assert "Integrity:      PARTIAL" in store_rig("info", tmp_path / "copy", env=None).stdout
+
+
+def test_our_writer_checksums_the_data_section(tmp_path):
+    """Bags the project writes (BagWriter: recorder, import-csv, recovery) carry the data
+    section's CRC, so a flipped byte in the stored run configuration is DAMAGED, not OK."""
+    from store_rig.bag import BagWriter
+
+    bag = tmp_path / "ours"
+    w = BagWriter(bag, run_config="run:\n  seed: 7\n")
+    w.add_topic("/note", "std_msgs/msg/String", [])
+    for i in range(20):
+        w.write("/note", b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00", i * 1_000_000)
+    w.close()
+    (mcap,) = bag.glob("*.mcap")
+    assert "Integrity:      OK" in store_rig("info", bag, env=None).stdout
+    data = bytearray(mcap.read_bytes())
+    data[data.index(b"seed: 7") + 6] ^= 0x01
+    mcap.write_bytes(bytes(data))
+    out = store_rig("info", bag, env=None)
+    assert "Integrity:      DAMAGED: data section CRC mismatch" in out.stdout, out.stdout

@@ -118,7 +118,7 @@ class BagWriter:
         # chunks are closed here (_close_chunk), never by the mcap writer behind our back, so
         # the counts of what is on disk stay exact
         self._writer = Writer(self._stream, chunk_size=2 ** 62,
-                              compression=COMPRESSION[compression], enable_crcs=True)
+                              compression=COMPRESSION[compression], enable_crcs=True, enable_data_crcs=True)
         self._writer.start(profile="ros2", library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
