@@ -10,6 +10,8 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -87,3 +89,18 @@ def write_run(folder: Path, name: str = "test_run", rig: str = "rig_identificati
 def run_file(tmp_path):
     """Factory: ``run_file(**kwargs)`` -> path of a run file written by :func:`write_run`."""
     return lambda **kw: write_run(tmp_path, **kw)
+
+
+def stop_processes(procs, timeout: float = 30.0) -> None:
+    """SIGINT every process of ``procs`` still running (None entries skipped), then wait up to
+    ``timeout`` s for each; one that does not stop by then is killed."""
+    procs = [p for p in procs if p is not None]
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(10)

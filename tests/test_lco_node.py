@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import subprocess
 import sys
 import time
@@ -20,7 +19,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import CONFIG, domain_env
+from conftest import CONFIG, domain_env, stop_processes
 
 DOMAIN_IDS = range(120, 140)
 
@@ -44,17 +43,6 @@ def _start(module: str, params: Path, log: Path, env: dict, ready: str) -> subpr
         time.sleep(0.2)
     p.kill()
     pytest.fail(f"{module} did not start:\n{log.read_text(errors='replace')}")
-
-
-def _stop(p: subprocess.Popen | None) -> None:
-    if p is None or p.poll() is not None:
-        return
-    p.send_signal(signal.SIGINT)
-    try:
-        p.wait(30)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait(10)
 
 
 def _run_file(tmp_path: Path, duration: float, stops: float = 0.0, schedule=True) -> Path:
@@ -138,7 +126,7 @@ def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
         while camp.poll() is None and time.monotonic() < end:
             time.sleep(0.2)
     finally:
-        _stop(camp)
+        stop_processes([camp])
     from store_rig.bag.reader import BagReader
 
     log = (tmp_path / "camp.log").read_text(errors="replace")

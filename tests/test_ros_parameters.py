@@ -8,14 +8,13 @@ parameter client and plain subscriptions, as ``ros2 param`` and ``ros2 topic ech
 from __future__ import annotations
 
 import math
-import signal
 import subprocess
 import time
 
 import pytest
 import yaml
 
-from conftest import REPO
+from conftest import REPO, stop_processes
 
 import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -80,18 +79,6 @@ def _start(exe, params, env, log):
                             stdout=open(log, "wb"), stderr=subprocess.STDOUT, start_new_session=True)
 
 
-def _stop(procs):
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(30)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(10)
-
-
 def test_params_file_set_points_and_latched_conditions(ros_env, tmp_path):
     params = tmp_path / "params.yaml"
     bag = tmp_path / "bag"
@@ -144,7 +131,7 @@ def test_params_file_set_points_and_latched_conditions(ros_env, tmp_path):
         assert procs[-1].returncode == 0, (tmp_path / "gust_generator.log").read_text()
     finally:
         c.close()
-        _stop(procs)
+        stop_processes(procs)
     # the recorder stored the configuration the nodes ran: the run file with the parameters over it
     from store_rig.bag.reader import BagReader
 

@@ -24,7 +24,6 @@ reader.
 from __future__ import annotations
 
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -42,7 +41,7 @@ from store_rig.bag.info import bag_info  # noqa: E402
 from store_rig.ident.replay import analyze_bag  # noqa: E402
 from store_rig.ros import names  # noqa: E402
 
-from conftest import CONFIG, domain_env, write_run  # noqa: E402
+from conftest import CONFIG, domain_env, stop_processes  # noqa: E402
 
 BLOCK = 40                      # samples per block in the run files used here
 DURATION = 3.0                  # s
@@ -153,18 +152,6 @@ def _node(module: str, log: Path, env: dict, *ros_args) -> subprocess.Popen:
                             env=env, stdout=open(log, "wb"), stderr=subprocess.STDOUT, cwd=log.parent)
 
 
-def _stop(procs) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(60)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(10)
-
-
 def _suite_by_hand(tmp_path: Path, env: dict, run_file: Path, ros_args=(), master_args=(), bag_args=()):
     """recorder, store_plant, sensor_emulator, then gust_generator as ``ros2 run`` starts them;
     returns the master's exit code once it is done (the others then stopped)."""
@@ -182,8 +169,8 @@ def _suite_by_hand(tmp_path: Path, env: dict, run_file: Path, ros_args=(), maste
             return None
     finally:
         time.sleep(1.0)                 # the last blocks reach the recorder
-        _stop(others[1:])
-        _stop(others[:1])               # the recorder last
+        stop_processes(others[1:], 60)
+        stop_processes(others[:1], 60)               # the recorder last
 
 
 def test_ns_remapping_moves_every_topic_and_lockstep_completes(tmp_path):
@@ -200,7 +187,7 @@ def test_ns_remapping_moves_every_topic_and_lockstep_completes(tmp_path):
         try:
             topics = _graph_topics(env, "plant_a", "/rig2", plant)
         finally:
-            _stop([plant])
+            stop_processes([plant], 60)
     assert {"/rig2/plant_a/state", "/rig2/plant_a/conditions"} <= topics["pub"], topics
     assert {"/rig2/gust_generator/gust", "/rig2/plant_a/airspeed_command"} <= topics["sub"], topics
     r = BagReader(bag)
