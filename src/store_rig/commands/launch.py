@@ -2,11 +2,8 @@
 from __future__ import annotations
 
 import argparse
-import re
 
-#: a fully qualified ROS node name: '/'-separated tokens of letters, digits and '_', none
-#: starting with a digit (the leading '/' may be left out)
-_NODE_NAME = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
+from ..ros.names import is_node_name
 
 
 def add_parser(subparsers) -> None:
@@ -50,7 +47,7 @@ def check_participants(names) -> None:
     from ..errors import UserError
 
     for name in names:
-        if not _NODE_NAME.match(name):
+        if not is_node_name(name):
             raise UserError(f"--participant {name!r}: not a ROS node name (letters, digits and '_', "
                             f"not starting with a digit, namespaces separated by '/', e.g. /my_ns/my_node)")
 

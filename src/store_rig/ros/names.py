@@ -61,6 +61,13 @@ def namespace(text: str) -> str:
     return "/" + "/".join(tokens)
 
 
+def is_node_name(text: str) -> bool:
+    """Whether ``text`` is a ROS node name, relative or fully qualified: '/'-separated valid
+    tokens (letters, digits and _, not starting with a digit), one leading '/' at most."""
+    body = text[1:] if text.startswith("/") else text
+    return bool(body) and all(_TOKEN.match(t) for t in body.split("/"))
+
+
 def new_run_id(run_name: str) -> str:
     """A run id unique on this domain: run name, host, process id and start time (a valid ROS
     name token, so it can be the run's namespace)."""
