@@ -63,6 +63,15 @@ BLOCK_SHARE = 0.01
 BLOCK_MARGIN = 10.0
 #: refinement of the frequency grid of that sum (grid step = bin spacing / R)
 BLOCK_REFINE_MIN, BLOCK_REFINE_MAX = 4, 64
+#: rows (bins x channels) of a joint block computed, factored and applied as one exact dense
+#: matrix (cost rows^2 x grid points; the suite's blocks have at most 584 rows); a larger
+#: block is narrowed to the bins near unresolved modes and cut into tiles of this size
+#: (see :meth:`NoiseModel._joint_bins`)
+DENSE_ROWS = 640
+#: a mode is unresolved while its half-power band zeta f spans fewer bins than this
+UNRESOLVED_BINS = 4.0
+#: complex elements of one column chunk of the leakage matrix (bounds its memory to 64 MB)
+CHUNK_ELEMENTS = 1 << 22
 
 
 class NoiseModel:
@@ -75,6 +84,7 @@ class NoiseModel:
         self.levels = levels
         self.dt = dt
         self._cache = {}
+        self._parts = {}
 
     def gust_gain(self, f: np.ndarray) -> np.ndarray:
         """(n_f, C) transfer g_c(f) from gust angle at the model to each channel."""
@@ -100,32 +110,65 @@ class NoiseModel:
         common = self.probe_noise_power(fk) + s_w / (2 * self.dt)
         S = w2 * (np.einsum("kc,kd->kcd", g, np.conj(g)) * common[:, None, None]
                   + np.diag(sig ** 2)[None, :, :])
-        block = self._joint_block(n, window, k, g, sig, s_w)
-        if block is not None:                      # per-bin marginals of the joint covariance
-            nc = len(self.channels)
+        blocks = self._joint_blocks(n, window, k, g, sig, s_w)
+        nc = len(self.channels)
+        for block in blocks:                       # per-bin marginals of the joint covariance
             for j, p in enumerate(block.pos):
                 S[p] = block.C[j * nc:(j + 1) * nc, j * nc:(j + 1) * nc]
         L = np.linalg.cholesky(S)
         Linv = np.linalg.inv(L)
-        wh = Whitener(n, window, k, fk, Linv, self.channels, g, S, block)
+        wh = Whitener(n, window, k, fk, Linv, self.channels, g, S, tuple(blocks))
         self._cache[key] = wh
         return wh
 
-    def _joint_block(self, n: int, window: np.ndarray, k: np.ndarray, g: np.ndarray, sig: np.ndarray,
-                     s_w: float) -> "Block | None":
-        """The bins whitened jointly: where the probe noise carries more than
-        :data:`BLOCK_SHARE` of some channel's variance (chosen without the unmeasured-gust PSD,
-        which would spread the block over the whole structural band)."""
-        gp = np.abs(g) ** 2 * self.probe_noise_power(k / (n * self.dt))[:, None]
+    def _joint_blocks(self, n: int, window: np.ndarray, k: np.ndarray, g: np.ndarray, sig: np.ndarray,
+                      s_w: float) -> list:
+        """The jointly whitened tiles of bins, each with C = C0 + s_w G factored (C0 and G are
+        computed once per segment and kept: a new unmeasured-gust PSD only refactors)."""
+        key = (n, float(window.sum()), float((window ** 2).sum()))
+        if key not in self._parts:
+            tiles = self._joint_bins(n, k, g, sig)
+            self._parts[key] = [(pos, *self.block_covariance(n, window, k[pos], 0.0, local=len(tiles) > 1))
+                                for pos in tiles]
+        out = []
+        for pos, C0, G in self._parts[key]:
+            C = C0 + s_w * G if s_w else C0
+            out.append(Block(pos, linalg.cholesky(C, lower=True), C, G))
+        return out
+
+    def _joint_bins(self, n: int, k: np.ndarray, g: np.ndarray, sig: np.ndarray) -> list:
+        """Positions (into the used bins) of the tiles whitened jointly: the bins where the
+        probe noise carries more than :data:`BLOCK_SHARE` of some channel's variance (chosen
+        without the unmeasured-gust PSD, which would spread the block over the whole
+        structural band) -- one tile, exact, while it has at most :data:`DENSE_ROWS` rows.
+
+        A larger block (a channel whose own noise is far below the probe noise it sees, over
+        a wide band; long records) keeps only the bins within :data:`BLOCK_MARGIN` of a mode
+        the bins do not resolve (half-power band below :data:`UNRESOLVED_BINS` bins): the
+        leakage that correlates bins comes from such peaks and the window's kernel carries it
+        over a few Hz (normalized correlation 1e-2 at 5 Hz, below 1e-3 beyond 10 Hz, measured
+        on 7.2 s and 36 s segments); elsewhere the gust-borne spectrum is smooth over the bins
+        and the per-bin form holds.  What is left is cut into consecutive tiles of at most
+        :data:`DENSE_ROWS` rows; the correlation between tiles is dropped, and so is the leakage
+        into a tile from beyond :data:`BLOCK_MARGIN` of it."""
+        nc = len(self.channels)
+        df = 1.0 / (n * self.dt)
+        fk = k * df
+        gp = np.abs(g) ** 2 * self.probe_noise_power(fk)[:, None]
         share = np.max(gp / (gp + sig[None, :] ** 2), axis=1)
         pos = np.flatnonzero(share > BLOCK_SHARE)
-        if not pos.size:
-            return None
-        C, G = self.block_covariance(n, window, k[pos], s_w)
-        return Block(pos, linalg.cholesky(C, lower=True), C, G)
+        if pos.size * nc <= DENSE_ROWS:
+            return [pos] if pos.size else []
+        near = np.zeros(pos.size, dtype=bool)
+        for fm, z in M.modes(self.lin):
+            if fm > 0 and 0 < z < 0.3 and z * fm < UNRESOLVED_BINS * df:
+                near |= np.abs(fk[pos] - fm) <= BLOCK_MARGIN
+        pos = pos[near]
+        per = max(1, DENSE_ROWS // nc)
+        return [pos[i:i + per] for i in range(0, pos.size, per)]
 
     def block_covariance(self, n: int, window: np.ndarray, bins: np.ndarray,
-                         s_w: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                         s_w: float = 0.0, local: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Joint covariance of the windowed DFT (bins ``bins`` of an ``n``-sample segment, all
         channels, bin-major) of the residual of a correct model, and its derivative with
         respect to the unmeasured-gust PSD S_w (rad^2/Hz).
@@ -133,8 +176,10 @@ class NoiseModel:
         Gust-borne part: Phi_cd(f) = (sigma_a^2 P_a(f) + S_w fs/2) g_c(f) g_d(f)^* through the
         window's spectrum W, summed on a grid R times finer than the bins (R puts 2 grid steps
         in the narrowest mode's half-power band; the sum of a Lorentzian on a grid of step h
-        errs by ~exp(-2 pi zeta f / h)) over |f| <= f_max + :data:`BLOCK_MARGIN`.  Sensors:
-        sigma_c^2 sum_t w_t^2 e^{-2 pi i (k - l) t / n}, exactly."""
+        errs by ~exp(-2 pi zeta f / h)) over |f| <= f_max + :data:`BLOCK_MARGIN` (``local``:
+        over f_min - margin <= f <= f_max + margin only, for a tile of a narrowed block).
+        Sensors: sigma_c^2 sum_t w_t^2 e^{-2 pi i (k - l) t / n}, exactly.  The grid is taken
+        in column chunks of :data:`CHUNK_ELEMENTS`, so memory is rows^2, not rows x grid."""
         dt = self.dt
         df = 1.0 / (n * dt)
         bw = [z * fm for fm, z in M.modes(self.lin) if fm > 0 and 0 < z < 0.3]
@@ -143,18 +188,26 @@ class NoiseModel:
         w = np.asarray(window, dtype=float)
         W = np.fft.fft(w, nf)
         q_max = int(math.ceil((bins.max() * df + BLOCK_MARGIN) * R / df))
-        q = np.arange(-q_max, q_max + 1)
+        q_min = int(math.floor((bins.min() * df - BLOCK_MARGIN) * R / df)) if local else -q_max
+        q = np.arange(q_min, q_max + 1)
         fa = np.abs(q) * df / R
         g = self.gust_gain(np.where(fa > 0, fa, df / R))
         g = np.where((q < 0)[:, None], np.conj(g), g)
-        nc = len(self.channels)
-        B = np.empty((bins.size * nc, q.size), dtype=complex)
-        for j, kb in enumerate(bins):
-            Wk = W[(kb * R - q) % nf]                  # W(f_k - f_q)
-            B[j * nc:(j + 1) * nc] = (Wk[:, None] * g).T / math.sqrt(nf)
         probe = self.probe_noise_power(fa)
-        C = (B * probe[None, :]) @ B.conj().T
-        G = (B @ B.conj().T) / (2 * dt)
+        nc = len(self.channels)
+        rows = bins.size * nc
+        step = max(1, CHUNK_ELEMENTS // rows)       # columns of B held at a time
+        C = np.zeros((rows, rows), dtype=complex)
+        G = np.zeros((rows, rows), dtype=complex)
+        for a in range(0, q.size, step):
+            sl = slice(a, a + step)
+            B = np.empty((rows, q[sl].size), dtype=complex)
+            for j, kb in enumerate(bins):
+                Wk = W[(kb * R - q[sl]) % nf]          # W(f_k - f_q)
+                B[j * nc:(j + 1) * nc] = (Wk[:, None] * g[sl]).T / math.sqrt(nf)
+            C += (B * probe[None, sl]) @ B.conj().T
+            G += B @ B.conj().T
+        G /= 2 * dt
         C += s_w * G
         Ew = np.fft.fft(w ** 2)
         Wd = Ew[(bins[:, None] - bins[None, :]) % n]
@@ -174,8 +227,8 @@ class Whitener:
     Linv: np.ndarray          # (n_f, C, C)
     channels: tuple
     g: np.ndarray             # (n_f, C) gust transfer
-    S: np.ndarray             # (n_f, C, C) covariance (per bin; the joint block's marginals there)
-    block: "Block" = None     # the jointly whitened bins near narrow modes
+    S: np.ndarray             # (n_f, C, C) covariance (per bin; the joint blocks' marginals there)
+    blocks: tuple = ()        # the jointly whitened tiles of bins near narrow modes (Block)
 
     def spectra(self, series: dict) -> np.ndarray:
         """(n_f, C) DFT of the tapered series at the used bins."""
@@ -183,12 +236,11 @@ class Whitener:
         return X
 
     def whiten_spectra(self, X: np.ndarray) -> np.ndarray:
-        """L^-1 X: per bin, and jointly over the block of bins near narrow modes."""
+        """L^-1 X: per bin, and jointly over each tile of bins near narrow modes."""
         z = np.einsum("kcd,kd->kc", self.Linv, X)
-        if self.block is not None:
-            pos, Lb = self.block.pos, self.block.L
-            zb = linalg.solve_triangular(Lb, X[pos].ravel(), lower=True, check_finite=False)
-            z[pos] = zb.reshape(pos.size, X.shape[1])
+        for b in self.blocks:
+            zb = linalg.solve_triangular(b.L, X[b.pos].ravel(), lower=True, check_finite=False)
+            z[b.pos] = zb.reshape(b.pos.size, X.shape[1])
         return z
 
     def __call__(self, series: dict) -> np.ndarray:
@@ -209,11 +261,11 @@ class Whitener:
         L0^-1 G L0^-H = U diag(lambda) U^H, b = lambda and r = lambda |U^H z|^2."""
         per = sel.copy()
         bs, rs = [], []
-        if self.block is not None:
-            inb = sel[self.block.pos]
-            per[self.block.pos] = False
+        for block in self.blocks:
+            inb = sel[block.pos]
+            per[block.pos] = False
             if np.any(inb):
-                b, r = self.block.turbulence_terms(X, inb)
+                b, r = block.turbulence_terms(X, inb)
                 bs.append(b)
                 rs.append(r)
         Sinv = np.linalg.inv(self.S[per])
