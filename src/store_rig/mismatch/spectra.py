@@ -110,7 +110,8 @@ class NoiseModel:
         common = self.probe_noise_power(fk) + s_w / (2 * self.dt)
         S = w2 * (np.einsum("kc,kd->kcd", g, np.conj(g)) * common[:, None, None]
                   + np.diag(sig ** 2)[None, :, :])
-        blocks = self._joint_blocks(n, window, k, g, sig, s_w)
+        blocks, (rest, M0, Gm) = self._joint_blocks(n, window, k, g, sig, s_w)
+        S[rest] = M0 + s_w * Gm                    # narrowed away: the exact per-bin marginals
         nc = len(self.channels)
         for block in blocks:                       # per-bin marginals of the joint covariance
             for j, p in enumerate(block.pos):
@@ -123,21 +124,26 @@ class NoiseModel:
 
     def _joint_blocks(self, n: int, window: np.ndarray, k: np.ndarray, g: np.ndarray, sig: np.ndarray,
                       s_w: float) -> list:
-        """The jointly whitened tiles of bins, each with C = C0 + s_w G factored (C0 and G are
-        computed once per segment and kept: a new unmeasured-gust PSD only refactors)."""
+        """The jointly whitened tiles of bins, each with C = C0 + s_w G factored, and the
+        bins narrowed away from a large block with their exact marginals (C0 and G are computed
+        once per segment and kept: a new unmeasured-gust PSD only refactors)."""
         key = (n, float(window.sum()), float((window ** 2).sum()))
         if key not in self._parts:
-            tiles = self._joint_bins(n, k, g, sig)
-            self._parts[key] = [(pos, *self.block_covariance(n, window, k[pos], 0.0, local=len(tiles) > 1))
-                                for pos in tiles]
+            tiles, rest = self._joint_bins(n, k, g, sig)
+            parts = [(pos, *self.block_covariance(n, window, k[pos], 0.0, local=len(tiles) > 1))
+                     for pos in tiles]
+            self._parts[key] = (parts, (rest, *self.marginal_covariance(n, window, k[rest])))
+        parts, rest = self._parts[key]
         out = []
-        for pos, C0, G in self._parts[key]:
+        for pos, C0, G in parts:
             C = C0 + s_w * G if s_w else C0
             out.append(Block(pos, linalg.cholesky(C, lower=True), C, G))
-        return out
+        return out, rest
 
-    def _joint_bins(self, n: int, k: np.ndarray, g: np.ndarray, sig: np.ndarray) -> list:
-        """Positions (into the used bins) of the tiles whitened jointly: the bins where the
+    def _joint_bins(self, n: int, k: np.ndarray, g: np.ndarray, sig: np.ndarray) -> tuple[list, np.ndarray]:
+        """Positions (into the used bins) of the tiles whitened jointly, and of the bins
+        narrowed away from the block (whitened per bin with their exact marginal covariance,
+        :meth:`marginal_covariance`).  The block: the bins where the
         probe noise carries more than :data:`BLOCK_SHARE` of some channel's variance (chosen
         without the unmeasured-gust PSD, which would spread the block over the whole
         structural band) -- one tile, exact, while it has at most :data:`DENSE_ROWS` rows.
@@ -148,7 +154,7 @@ class NoiseModel:
         leakage that correlates bins comes from such peaks and the window's kernel carries it
         over a few Hz (normalized correlation 1e-2 at 5 Hz, below 1e-3 beyond 10 Hz, measured
         on 7.2 s and 36 s segments); elsewhere the gust-borne spectrum is smooth over the bins
-        and the per-bin form holds.  What is left is cut into consecutive tiles of at most
+        and each bin is whitened alone with the exact marginal.  What is left is cut into consecutive tiles of at most
         :data:`DENSE_ROWS` rows; the correlation between tiles is dropped, and so is the leakage
         into a tile from beyond :data:`BLOCK_MARGIN` of it."""
         nc = len(self.channels)
@@ -158,14 +164,57 @@ class NoiseModel:
         share = np.max(gp / (gp + sig[None, :] ** 2), axis=1)
         pos = np.flatnonzero(share > BLOCK_SHARE)
         if pos.size * nc <= DENSE_ROWS:
-            return [pos] if pos.size else []
+            return ([pos] if pos.size else []), pos[:0]
         near = np.zeros(pos.size, dtype=bool)
         for fm, z in M.modes(self.lin):
             if fm > 0 and 0 < z < 0.3 and z * fm < UNRESOLVED_BINS * df:
                 near |= np.abs(fk[pos] - fm) <= BLOCK_MARGIN
-        pos = pos[near]
+        kept = pos[near]
         per = max(1, DENSE_ROWS // nc)
-        return [pos[i:i + per] for i in range(0, pos.size, per)]
+        return [kept[i:i + per] for i in range(0, kept.size, per)], pos[~near]
+
+    def _grid(self, n: int, window: np.ndarray, bins: np.ndarray, local: bool = False) -> tuple:
+        """The refined grid of :meth:`block_covariance`: refinement R, its length N_f = n R,
+        the zero-padded window DFT W (N_f), the grid indices q, the gust gain g(f_q) (conjugate
+        at negative f) and the probe-noise power sigma_a^2 P_a(|f_q|)."""
+        df = 1.0 / (n * self.dt)
+        bw = [z * fm for fm, z in M.modes(self.lin) if fm > 0 and 0 < z < 0.3]
+        R = BLOCK_REFINE_MIN if not bw else int(np.clip(math.ceil(2.0 * df / min(bw)), BLOCK_REFINE_MIN, BLOCK_REFINE_MAX))
+        nf = n * R
+        W = np.fft.fft(np.asarray(window, dtype=float), nf)
+        q_max = int(math.ceil((bins.max() * df + BLOCK_MARGIN) * R / df))
+        q_min = int(math.floor((bins.min() * df - BLOCK_MARGIN) * R / df)) if local else -q_max
+        q = np.arange(q_min, q_max + 1)
+        fa = np.abs(q) * df / R
+        g = self.gust_gain(np.where(fa > 0, fa, df / R))
+        g = np.where((q < 0)[:, None], np.conj(g), g)
+        return R, nf, W, q, g, self.probe_noise_power(fa)
+
+    def marginal_covariance(self, n: int, window: np.ndarray, bins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The per-bin (channels x channels) blocks of :meth:`block_covariance` and of its
+        derivative, (n_bins, C, C) each, at a cost independent of the number of bins:
+        sum_q |W(f_k - f_q)|^2 Phi_cd(f_q) / N_f is one circular convolution on the grid (an
+        FFT of length N_f per channel pair), plus sigma_c^2 sum_t w_t^2."""
+        nc = len(self.channels)
+        M0 = np.zeros((bins.size, nc, nc), dtype=complex)
+        Gm = np.zeros_like(M0)
+        if not bins.size:
+            return M0, Gm
+        R, nf, W, q, g, probe = self._grid(n, window, bins)
+        K = np.fft.fft(np.abs(W) ** 2)
+        at = (bins * R) % nf
+        w2 = float(np.sum(np.asarray(window, dtype=float) ** 2))
+        for c in range(nc):
+            for d in range(c, nc):
+                phi = np.zeros(nf, dtype=complex)
+                phi[q % nf] = g[:, c] * np.conj(g[:, d])
+                Gm[:, c, d] = np.fft.ifft(K * np.fft.fft(phi))[at] / (nf * 2 * self.dt)
+                phi[q % nf] *= probe
+                M0[:, c, d] = np.fft.ifft(K * np.fft.fft(phi))[at] / nf
+                M0[:, d, c], Gm[:, d, c] = np.conj(M0[:, c, d]), np.conj(Gm[:, c, d])
+            M0[:, c, c] = M0[:, c, c].real + self.levels.sigma[self.channels[c]] ** 2 * w2
+            Gm[:, c, c] = Gm[:, c, c].real
+        return M0, Gm
 
     def block_covariance(self, n: int, window: np.ndarray, bins: np.ndarray,
                          s_w: float = 0.0, local: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -181,19 +230,7 @@ class NoiseModel:
         Sensors: sigma_c^2 sum_t w_t^2 e^{-2 pi i (k - l) t / n}, exactly.  The grid is taken
         in column chunks of :data:`CHUNK_ELEMENTS`, so memory is rows^2, not rows x grid."""
         dt = self.dt
-        df = 1.0 / (n * dt)
-        bw = [z * fm for fm, z in M.modes(self.lin) if fm > 0 and 0 < z < 0.3]
-        R = BLOCK_REFINE_MIN if not bw else int(np.clip(math.ceil(2.0 * df / min(bw)), BLOCK_REFINE_MIN, BLOCK_REFINE_MAX))
-        nf = n * R
-        w = np.asarray(window, dtype=float)
-        W = np.fft.fft(w, nf)
-        q_max = int(math.ceil((bins.max() * df + BLOCK_MARGIN) * R / df))
-        q_min = int(math.floor((bins.min() * df - BLOCK_MARGIN) * R / df)) if local else -q_max
-        q = np.arange(q_min, q_max + 1)
-        fa = np.abs(q) * df / R
-        g = self.gust_gain(np.where(fa > 0, fa, df / R))
-        g = np.where((q < 0)[:, None], np.conj(g), g)
-        probe = self.probe_noise_power(fa)
+        R, nf, W, q, g, probe = self._grid(n, window, bins, local)
         nc = len(self.channels)
         rows = bins.size * nc
         step = max(1, CHUNK_ELEMENTS // rows)       # columns of B held at a time
@@ -209,7 +246,7 @@ class NoiseModel:
             G += B @ B.conj().T
         G /= 2 * dt
         C += s_w * G
-        Ew = np.fft.fft(w ** 2)
+        Ew = np.fft.fft(np.asarray(window, dtype=float) ** 2)
         Wd = Ew[(bins[:, None] - bins[None, :]) % n]
         for ci, c in enumerate(self.channels):
             C[ci::nc, ci::nc] += self.levels.sigma[c] ** 2 * Wd
