@@ -59,6 +59,24 @@ def test_block_covariance_in_chunks_is_the_whole_sum(noise, monkeypatch):
         assert np.all(np.abs(A - B) <= 2 * q * np.finfo(float).eps * np.outer(d, d))
 
 
+def test_marginals_are_the_diagonal_blocks_of_the_joint_covariance(noise):
+    """The bins narrowed away from a large block are whitened with their exact marginal
+    covariance, computed by one circular convolution per channel pair; it must equal the
+    diagonal (channels x channels) blocks of the joint covariance.  Tolerance: FFT rounding,
+    of order eps log2(N_f) relative to the l2 norm of the inputs; 1e-9 of sqrt(C_kk C_ll)
+    leaves a factor > 1e4 over that on this grid and is far below any statistical effect."""
+    n = int(3.0 / noise.dt)
+    w = signals.tukey(n, TAPER)
+    bins = np.arange(3, 40)                                    # 1-13 Hz, the 4.3 Hz mode inside
+    C, G = noise.block_covariance(n, w, bins)
+    M0, Gm = noise.marginal_covariance(n, w, bins)
+    nc = len(CHANNELS)
+    for A, Mb in ((C, M0), (G, Gm)):
+        diag = np.stack([A[j * nc:(j + 1) * nc, j * nc:(j + 1) * nc] for j in range(bins.size)])
+        d = np.sqrt(np.real(np.einsum("kcc->kc", diag)))
+        assert np.all(np.abs(diag - Mb) <= 1e-9 * d[:, :, None] * d[:, None, :])
+
+
 def test_tiled_block_keeps_chi2_statistics(noise):
     """A block cut into tiles drops the correlation between tiles.  With the whitening of the
     tiles applied to a residual of the exact covariance C, chi^2 = sum lambda_i |u_i|^2 over
@@ -70,7 +88,7 @@ def test_tiled_block_keeps_chi2_statistics(noise):
     n = int(36.0 / noise.dt)
     w = signals.tukey(n, TAPER)
     k, g, sig = _bins(noise, n)
-    tiles = noise._joint_bins(n, k, g, sig)
+    tiles, _ = noise._joint_bins(n, k, g, sig)
     assert len(tiles) > 1
     pos = np.concatenate(tiles)
     C, _ = noise.block_covariance(n, w, k[pos])
@@ -90,7 +108,7 @@ def test_block_memory_grows_linearly_with_the_record(noise):
     def cost(seconds):
         n = int(seconds / noise.dt)
         k, g, sig = _bins(noise, n)
-        tiles = noise._joint_bins(n, k, g, sig)
+        tiles, _ = noise._joint_bins(n, k, g, sig)
         rows = [t.size * len(CHANNELS) for t in tiles]
         assert all(r <= SP.DENSE_ROWS for r in rows)
         gp = np.abs(g) ** 2 * noise.probe_noise_power(k / (n * noise.dt))[:, None]
