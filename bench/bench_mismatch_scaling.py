@@ -140,6 +140,8 @@ def main() -> None:
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile of the 60 s quiet diagnosis")
     ap.add_argument("--timeout", type=float, default=900.0, help="s per diagnosis")
     ap.add_argument("--out", default="bench/results/mismatch_scaling", help="output path without extension")
+    ap.add_argument("--from-log", default="", help="write the tables from the JSON lines a run printed "
+                    "(rows of a run stopped before its end; profile not included)")
     ap.add_argument("--child", default="", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
@@ -147,7 +149,9 @@ def main() -> None:
         print(json.dumps(child(float(length), chain, prof == "1")))
         return
     rows = []
-    for length in [float(x) for x in a.lengths.split(",")]:
+    if a.from_log:
+        rows = [json.loads(l) for l in open(a.from_log) if l.startswith("{")]
+    for length in [] if a.from_log else [float(x) for x in a.lengths.split(",")]:
         for chain in a.chains.split(","):
             prof = not a.no_profile and chain == "quiet" and length == 60
             r = run_child(length, chain, prof, a.timeout)

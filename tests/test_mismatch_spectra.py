@@ -119,3 +119,33 @@ def test_block_memory_grows_linearly_with_the_record(noise):
     assert b60 <= 4 * b15, (b15, b60)
     assert w60 > 12 * w15                      # the old block: quadratic, the test can tell
     assert b60 < 1e9
+
+
+def test_narrowed_block_keeps_chi2_statistics(noise):
+    """A wide block narrowed to the bins within BLOCK_MARGIN of an unresolved mode: the bins
+    dropped are whitened alone with their exact marginals.  Against the exact joint block of
+    all the bins the probe noise dominates (here the held-out part of a 12 s record, 4.8 s:
+    748 bins to 191 Hz, narrowed to 55): the mean of chi^2 per dimension stays 1 (exact
+    marginals) and its variance grows by at most 10 % (the tolerance of the tiled test)."""
+    n = int(4.8 / noise.dt)
+    w = signals.tukey(n, TAPER)
+    k, g, sig = _bins(noise, n)
+    tiles, rest = noise._joint_bins(n, k, g, sig)
+    assert rest.size > 10 * sum(t.size for t in tiles)
+    pos = np.sort(np.concatenate(tiles + [rest]))
+    C, _ = noise.block_covariance(n, w, k[pos])
+    nc = len(CHANNELS)
+    at = {p: i for i, p in enumerate(pos)}
+    parts = [noise.block_covariance(n, w, k[t])[0] for t in tiles]
+    M0, _ = noise.marginal_covariance(n, w, k[rest])
+    Ca = np.zeros_like(C)
+    for t, Ct in zip(tiles, parts):
+        r = (np.array([at[p] for p in t])[:, None] * nc + np.arange(nc)).ravel()
+        Ca[np.ix_(r, r)] = Ct
+    for p, Mp in zip(rest, M0):
+        Ca[at[p] * nc:(at[p] + 1) * nc, at[p] * nc:(at[p] + 1) * nc] = Mp
+    L = linalg.cholesky(Ca, lower=True)
+    A = linalg.solve_triangular(L, linalg.solve_triangular(L, C, lower=True).conj().T, lower=True)
+    lam = np.linalg.eigvalsh(0.5 * (A + A.conj().T))
+    assert abs(lam.mean() - 1) < 1e-6
+    assert np.mean(lam ** 2) < 1.10, (lam.min(), lam.max(), np.mean(lam ** 2))
