@@ -118,17 +118,17 @@ def run_child(length: float, chain: str, profile: bool, timeout: float) -> dict:
 
 
 def table(rows: list) -> list:
-    out = ["| length s | chain | gust | wall s | CPU s | wall / length | peak RSS of diagnose MB | joint-block rows (fit / held / all) | status | named | rel. error |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| length s | chain | gust | wall s | CPU s | wall / length | CPU / length | peak RSS of diagnose MB | joint-block rows (fit / held / all) | status | named | rel. error |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "error" in r:
-            out.append(f"| {r['length_s']:g} | {r['chain']} | | | | | | | {r['error']} | | |")
+            out.append(f"| {r['length_s']:g} | {r['chain']} | | | | | | | | {r['error']} | | |")
             continue
         b = r["block_rows"]
         bl = " / ".join("+".join(str(x) for x in b[k]) or "0" for k in ("fit", "held", "all"))
         re = "-" if r["relative_error"] is None else f"{100 * r['relative_error']:.1f} %"
         out.append(f"| {r['length_s']:g} | {r['chain']} | {r['gust']} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | "
-                   f"{r['wall_s'] / r['length_s']:.2f} | {r['diag_peak_rss_mb']:.0f} | {bl} | {r['status']} | "
+                   f"{r['wall_s'] / r['length_s']:.2f} | {r['cpu_s'] / r['length_s']:.3f} | {r['diag_peak_rss_mb']:.0f} | {bl} | {r['status']} | "
                    f"{r['named']} | {re} |")
     return out
 
@@ -162,7 +162,8 @@ def main() -> None:
           f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, shared with other "
           f"work while it ran (load average at the end {os.getloadavg()[0]:.1f}); Python {platform.python_version()}.",
           "", "Case `plunge_damping` of the suite at each length; *wall / length* below 1 is faster than the tunnel "
-          "records. Peak RSS: the diagnosis alone (the child's VmHWM after generating the recording and resetting "
+          "records; on a shared machine the CPU time (all threads of the diagnosing process) is the figure that "
+          "does not depend on the other jobs. Peak RSS: the diagnosis alone (the child's VmHWM after generating the recording and resetting "
           "the mark); the child's whole peak (generation included) is in the JSON.", ""]
     md += table(rows)
     for r in rows:
