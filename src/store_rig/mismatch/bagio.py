@@ -1,8 +1,9 @@
 """Recordings to and from bags (rosbag2 MCAP via :mod:`store_rig.bag`), without rclpy.
 
 Written: ``/sensors/<channel>`` (``store_rig_msgs/msg/SensorSamples``, blocks of samples
-with ``first_sample`` and ``sample_period``) and one ``/store_plant/conditions``
-(``store_rig_msgs/msg/RunConditions``) -- the topics the suite's recorder writes, so a CSV
+with ``first_sample`` and ``sample_period``) and ``/store_plant/conditions``
+(``store_rig_msgs/msg/RunConditions``: one message, or one per airspeed step and ramp as the
+plant node publishes them when the recording's airspeed changes) -- the topics the suite's recorder writes, so a CSV
 import or a suite case looks like a recorded run.  Messages are serialized with ``rosbags``
 from the installed ``.msg`` definitions.
 
@@ -17,6 +18,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..airspeed import ConditionsAirspeed
 from ..bag import BagReader, BagWriter
 from ..errors import UserError
 from ..ros import names
@@ -57,6 +59,43 @@ def _header(ts, ns: int):
     return Header(stamp=Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000)), frame_id="")
 
 
+def airspeed_messages(rec: Recording) -> list[tuple]:
+    """(sample, airspeed, target, rate) of the RunConditions that carry the recording's
+    airspeed: one steady message at sample 0, or for a varying series one per piece of
+    constant slope -- a steady value, or a ramp from its first sample towards its last at
+    its rate (m/s^2) -- which :class:`store_rig.airspeed.ConditionsAirspeed` replays exactly."""
+    if rec.airspeed is None:
+        u = float(rec.conditions.get("airspeed", math.nan))
+        return [(0, u, u, 0.0)]
+    u = np.asarray(rec.airspeed, dtype=float)
+    d = np.diff(u, prepend=u[0])
+    brk = [0] + [k for k in range(1, len(u)) if abs(d[k] - d[k - 1]) > 1e-9 * max(1.0, abs(u[k]))]
+    out = []
+    for b, e in zip(brk, brk[1:] + [len(u)]):
+        if e - b > 1 and abs(u[e - 1] - u[b]) > 1e-12:
+            out.append((b, float(u[b]), float(u[e - 1]), abs(float(d[b + 1])) / rec.dt))
+        else:
+            out.append((b, float(u[b]), float(u[b]), 0.0))
+    return out
+
+
+def _airspeed_series(msgs: list, n: int, dt: float, base_ns: int):
+    """Per-sample airspeed (m/s) from the RunConditions (stamp ns, airspeed, target, rate) of a
+    bag, None when it never changes (a run at constant airspeed)."""
+    if not msgs or all(m[3] <= 0 and m[1] == msgs[0][1] for m in msgs):
+        return None
+    msgs = sorted(msgs)
+    tunnel = ConditionsAirspeed(msgs[0][1], 1.0 / dt)
+    u = np.empty(n)
+    ks = [max(0, min(n, int(round((m[0] - base_ns) * 1e-9 / dt)))) for m in msgs] + [n]
+    u[:ks[0]] = msgs[0][1]
+    for m, k0, k1 in zip(msgs, ks, ks[1:]):
+        tunnel.update(m[1], m[0], m[2], m[3])
+        if k1 > k0:
+            u[k0:k1] = tunnel.block(k0, k1 - k0, base_ns)
+    return u
+
+
 def write_recording(path, rec: Recording, block: int = 40, run_name: str = "recording",
                     aero_model: str = "", overwrite: bool = False) -> None:
     """Write ``rec`` as a bag folder at ``path`` (sensor streams + run conditions only)."""
@@ -67,12 +106,13 @@ def write_recording(path, rec: Recording, block: int = 40, run_name: str = "reco
     with BagWriter(path, overwrite=overwrite) as w:
         w.add_topic(CONDITIONS, CONDITIONS_TYPE, RELIABLE_QOS)
         c = rec.conditions
-        u = float(c.get("airspeed", math.nan))
-        msg = Cond(header=_header(ts, 0), airspeed=u, airspeed_target=u, airspeed_rate=0.0,
-                   theta0=float(c.get("theta0", math.nan)), air_density=float(c.get("air_density", math.nan)),
-                   dof_mode=DOF_CODES.get(c.get("dof_mode"), 255), aero_model=str(aero_model),
-                   configuration=str(run_name), run_id=str(run_name))
-        w.write(CONDITIONS, bytes(ts.serialize_cdr(msg, CONDITIONS_TYPE)), 0)
+        for k, u, target, rate in airspeed_messages(rec):
+            t_ns = int(round(k * fs_ns))
+            msg = Cond(header=_header(ts, t_ns), airspeed=u, airspeed_target=target, airspeed_rate=rate,
+                       theta0=float(c.get("theta0", math.nan)), air_density=float(c.get("air_density", math.nan)),
+                       dof_mode=DOF_CODES.get(c.get("dof_mode"), 255), aero_model=str(aero_model),
+                       configuration=str(run_name), run_id=str(run_name))
+            w.write(CONDITIONS, bytes(ts.serialize_cdr(msg, CONDITIONS_TYPE)), t_ns)
         for ch in rec.channels:
             w.add_topic(SENSOR_PREFIX + ch, SENSOR_TYPE, RELIABLE_QOS)
         n = rec.n
@@ -102,6 +142,8 @@ def read_recording(path) -> Recording:
     periods: dict[str, float] = {}
     noise: dict[str, float] = {}
     cond: dict = {}
+    air: list = []                 # (stamp ns, airspeed, target, rate) of every RunConditions
+    base_ns = None                 # stamp of sample 0 (first sensor message)
     wanted = sensor_topics + ([conditions] if conditions in topics else [])
     for m in reader.messages(wanted, decode=True):
         if m.topic == conditions:
@@ -109,8 +151,14 @@ def read_recording(path) -> Recording:
             cond = {"airspeed": float(c.airspeed), "theta0": float(c.theta0),
                     "dof_mode": DOF_NAMES.get(int(c.dof_mode)), "air_density": float(c.air_density)}
             cond = {k: v for k, v in cond.items() if v is not None and not (isinstance(v, float) and math.isnan(v))}
+            st = c.header.stamp
+            air.append((int(st.sec) * 1_000_000_000 + int(st.nanosec), float(c.airspeed),
+                        float(c.airspeed_target), float(c.airspeed_rate)))
             continue
         s = m.msg
+        if base_ns is None:
+            st = s.header.stamp
+            base_ns = int(st.sec) * 1_000_000_000 + int(st.nanosec) - int(round(int(s.first_sample) * float(s.sample_period) * 1e9))
         ch = str(s.channel) or m.topic[len(prefix):]
         blocks.setdefault(ch, []).append((int(s.first_sample), np.asarray(s.samples, dtype=float)))
         periods.setdefault(ch, float(s.sample_period))
@@ -138,4 +186,8 @@ def read_recording(path) -> Recording:
     src = str(path)
     if reader.truncated:
         src += f" (truncated at byte {reader.truncated_at}; {n_common} complete samples used)"
-    return Recording(dts.pop(), channels, cond, noise, src)
+    dt = dts.pop()
+    u = _airspeed_series(air, n_common, dt, base_ns or 0)
+    if u is not None:
+        cond["airspeed"] = float(u[0])       # the run's initial airspeed (what the model states)
+    return Recording(dt, channels, cond, noise, src, airspeed=u)

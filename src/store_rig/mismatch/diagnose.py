@@ -18,6 +18,7 @@ import numpy as np
 from . import detect as DL
 from . import effects as E
 from . import locate as L
+from . import limit_cycle as LC
 from . import rank as RK
 from .fit import FinalModel, FitResult, Problem, final_fit
 from .recording import Recording
@@ -155,6 +156,7 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
         det = [a for a in accepted if not a.effect.stochastic]
         values = np.concatenate([a.result.params_of(len(a.result.effects) - 1)[0] for a in det]) if det else []
         final = final_fit(pb, [a.effect for a in det], values) if det else None
+        final = LC.widen(pb, final)         # a limit cycle: probe-noise scatter in the errors
         spec_f = final.result.spec if final else base.spec
         final_loc = L.locate(pb, pb.evaluate(spec_f, "all"), spec=spec_f)
         findings = _findings(pb, nom, accepted, final, ranking, loc0)
@@ -194,6 +196,8 @@ PHRASES = {
     "damping_error": "structural damping different from the nominal",
     "aero_added_mass": "apparent-mass term of the aerodynamics larger than modelled",
     "aero_lag_state": "aerodynamic lag state missing from the quasi-steady model",
+    "lift_stall": "lift stall (Eq. 10 static curve with its Eq. 9 lag) different from the model's",
+    "moment_stall": "moment stall (Eq. 10 static curve with its Eq. 9 lag) different from the model's",
 }
 
 PATTERN_WORDS = {

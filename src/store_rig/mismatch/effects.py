@@ -24,6 +24,11 @@ aero_added_mass             pitch/plunge  apparent-mass coefficient of Eq. (7): 
                                        gust-rate force, seed 001 Eq. 1-3)
 aero_lag_state              pitch/plunge  quasi-steady C_z = C_z0(alpha) -> first-order lag
                                        tau C_z' + C_z = C_z0(alpha) (Eq. 8, delta = s = 0)
+lift_stall                  plunge     stall of Eq. (10), Delta C_L = k (|alpha| - alpha_s)^2 sign(alpha)
+                                       beyond alpha_s (params.StallCurve), k and alpha_s
+                                       changed by dk, da (nominal without stall: k = 0); it
+                                       drives the Eq. (9) C_L2 lag (w, d, e nominal)
+moment_stall                pitch      the same for the moment, Delta C_M
 sensor_delay                sensor:<c>  channel c reads x(t - d)
 sensor_gain                 sensor:<c>  channel c reads (1 + g) x
 gust_harmonic               gust       unmeasured 2-omega gust at the model,
@@ -40,7 +45,7 @@ from __future__ import annotations
 
 import cmath
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -254,6 +259,40 @@ def _has_qs(spec: ModelSpec) -> bool:
     return spec.rp.aero_model == "quasi_steady"
 
 
+#: rad: stall terms are candidates when the nominal equilibrium angle of attack theta0 + phi_bar
+#: comes within this of the nominal alpha_s (a motion of a few degrees then reaches stall); at
+#: theta0 = 0 (identification runs, alpha_s >= 5 deg) they are not
+STALL_REACH = math.radians(5.0)
+
+
+def _stall(coef: str):
+    """Eq. (10) stall of C_L (``coef`` "L") or C_M ("M") with its slope k_stall (1/rad^2) and
+    onset alpha_s (rad) changed by the parameters (zero: the nominal curve; a nominal without
+    stall has k_stall = 0): the plant's own :class:`store_rig.params.StallCurve`, whose
+    Delta C_z also drives the Eq. (9) C_z2 state (w, d, e of the nominal configuration)."""
+    field_name = "stall_" + coef
+
+    def apply(spec: ModelSpec, v):
+        st = getattr(spec.rp, field_name)
+        st = replace(st, k_stall=max(st.k_stall + float(v[0]), 0.0), alpha_s=max(st.alpha_s + float(v[1]), 0.0))
+        return spec.with_(rp=spec.rp.with_(**{field_name: st}))
+    return apply
+
+
+def _near_stall(coef: str):
+    def needs(spec: ModelSpec) -> bool:
+        alpha_bar = abs(spec.rp.theta0 + spec.rp.phi_stop_center)
+        return spec.rp.aero_model == "unsteady" and \
+            alpha_bar >= getattr(spec.rp, "stall_" + coef).alpha_s - STALL_REACH
+    return needs
+
+
+def _stall_starts(dks):
+    def starts(ctx: Context):
+        return [np.array([dk, math.radians(da)]) for dk in dks for da in (-1.5, 0.0, 1.5)]
+    return starts
+
+
 def _library() -> list[Effect]:
     lib = [
         Effect("pitch_coulomb_friction", "pitch",
@@ -312,6 +351,15 @@ def _library() -> list[Effect]:
                       "first-order lag state of the aerodynamic coefficients, tau C' + C = C_0(alpha), "
                       "where the nominal model is quasi-steady (Eq. 8 with delta = s = 0)",
                       _aero_lag, _grid([(5e-4,), (1e-3,), (2e-3,), (5e-3,)]), needs=_has_qs))
+    for coef, eq, dks, what in (("L", "plunge", (-10.0, 0.0, 10.0, 25.0), "lift"),
+                                ("M", "pitch", (-0.1, 0.0, 0.3, 1.0), "moment")):
+        lib.append(Effect(f"{what}_stall", eq,
+                          (Param("k_stall_change", "1/rad^2", 1.0 if coef == "L" else 0.1),
+                           Param("alpha_s_change", "rad", 0.01)),
+                          f"static {what} stall of Eq. (10), Delta C_{coef} = k_stall (|alpha| - alpha_s)^2 sign(alpha) "
+                          f"beyond alpha_s, acting through C_{coef}0 and the Eq. (9) C_{coef}2 lag (dynamic stall): "
+                          f"k_stall and alpha_s changed from the nominal curve's",
+                          _stall(coef), _stall_starts(dks), needs=_near_stall(coef)))
     for c in RESPONSE_CHANNELS:
         dofs = tuple(d for d in ("plunge_only", "pitch_only", "coupled")
                      if not (d == "plunge_only" and c in PITCH_CHANNELS)

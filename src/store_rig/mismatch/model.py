@@ -65,6 +65,9 @@ class ModelSpec:
         fundamental of the measured gust.
     cfg : dict
         The validated nominal configuration (not changed by candidate terms).
+    release : Release or None
+        Set when the recording starts from a release (a held deflection let go): every model
+        then starts from the measured displacement instead of its equilibrium.
     """
 
     rp: RigParams
@@ -73,6 +76,7 @@ class ModelSpec:
     cfg: dict
     gust_h2: complex = 0.0
     notes: tuple = field(default_factory=tuple)
+    release: "Release | None" = None
 
     def with_(self, **kw) -> "ModelSpec":
         return replace(self, **kw)
@@ -94,6 +98,50 @@ def nominal_spec(cfg: dict) -> ModelSpec:
     rp = rp.with_(phi_stop_center=float(x_eq[X_PHI]))
     sens = {n: SensorModel.from_cfg(cfg["sensors"][n]) for n in CHANNELS}
     return ModelSpec(rp=rp, sensors=sens, substeps=cfg["plant"]["substeps"], cfg=cfg)
+
+
+#: mechanical states [h, h', phi, phi'] in the plant's state vector
+_MECH = (X_H, X_HD, X_PHI, X_PD)
+#: a measured start farther than this from the nominal equilibrium (m, rad) is a release, far
+#: beyond the range where the initial-state nuisance (steps of 1e-5 m, 1e-4 rad, linear
+#: sensitivities) describes a start correction
+RELEASE_MIN = (1.0e-3, math.radians(1.0))
+#: s at the record's start over which the released displacement is fitted
+_RELEASE_FIT = 0.05
+
+
+@dataclass(frozen=True)
+class Release:
+    """A run that starts from a held deflection: the measured mechanical state at sample 0
+    (m, m/s, rad, rad/s) and the nominal model's equilibrium of the same states."""
+
+    start: tuple
+    nominal_eq: tuple
+
+
+def measured_release(rec: Recording, spec: ModelSpec, u0: float) -> "Release | None":
+    """The recording's start as a :class:`Release` when its displacement departs from the
+    nominal equilibrium by more than :data:`RELEASE_MIN` (a run let go from a held
+    deflection, e.g. to reach a limit cycle in seconds instead of minutes), else None (the
+    start is the equilibrium, corrected by the initial-state nuisance).  A release is from
+    rest: the displacement at t = 0 is x0 of the fit x0 + c2 t^2 + c3 t^3 (zero initial rate)
+    to the first :data:`_RELEASE_FIT` s; the rates start at zero (the nuisance corrects both)."""
+    x_eq = static_equilibrium(spec.rp, u0)
+    start = [float(x_eq[i]) for i in _MECH]
+    k = max(8, int(round(_RELEASE_FIT / rec.dt)))
+    t = np.arange(k) * rec.dt
+    basis = np.stack([np.ones(k), t ** 2, t ** 3], axis=1)
+    far = False
+    for j, ch in ((0, "rvdt_plunge"), (2, "rvdt_pitch")):
+        locked = spec.dof_mode == ("pitch_only" if j == 0 else "plunge_only")
+        if ch not in rec.channels or locked:
+            continue
+        y = rec.channels[ch][:k] / spec.sensors[ch].gain
+        start[j], start[j + 1] = float(np.linalg.lstsq(basis, y, rcond=None)[0][0]), 0.0
+        far |= abs(start[j] - x_eq[_MECH[j]]) > RELEASE_MIN[j // 2]
+    if not far:
+        return None
+    return Release(tuple(start), tuple(float(x_eq[i]) for i in _MECH))
 
 
 @dataclass
@@ -120,11 +168,13 @@ def airspeed_series(cfg: dict, n: int, dt: float) -> np.ndarray:
 
 def make_drive(rec: Recording, spec: ModelSpec, cutoff: float = signals.GUST_CUTOFF,
                probe_shift: float = 0.0) -> Drive:
-    """The measured gust (probe inverted through the nominal probe model) and airspeed.
+    """The measured gust (probe inverted through the nominal probe model) and airspeed: the
+    airspeed the recording carries when it changes during the run (the conditions topic's
+    steps and ramps, :attr:`.recording.Recording.airspeed`), else the model's conditions.
 
     ``probe_shift`` (s) moves the probe record later in time (an alignment correction)."""
     rec.require([PROBE])
-    u = airspeed_series(spec.cfg, rec.n, rec.dt)
+    u = rec.airspeed if rec.airspeed is not None else airspeed_series(spec.cfg, rec.n, rec.dt)
     pm = spec.sensors[PROBE]
     dp = rec.channels[PROBE] / pm.gain
     if pm.delay > 0 or probe_shift:
@@ -192,8 +242,21 @@ def sensor_output(sm: SensorModel, x: np.ndarray, dt: float) -> np.ndarray:
 
 
 def simulate_states(spec: ModelSpec, drive: Drive, x0: np.ndarray) -> np.ndarray:
-    """Plant output rows (:data:`store_rig.plant.OUTPUT_FIELDS`) for the whole drive."""
+    """Plant output rows (:data:`store_rig.plant.OUTPUT_FIELDS`) for the whole drive.
+
+    After a release (``spec.release``) the model starts from the measured displacement plus
+    the nuisance correction ``x0 - nominal equilibrium``, its aerodynamic states at its own
+    equilibrium (as the rig's run starts: :func:`store_rig.pipeline.initial_state`; a model
+    without a static equilibrium keeps the nominal one's)."""
     ag, agd = gust_at_model(spec, drive)
+    if spec.release is not None:
+        try:
+            x = static_equilibrium(spec.rp, float(drive.u[0]))
+        except RuntimeError:        # a candidate without an equilibrium: the nominal's aero states
+            x = np.array(x0, dtype=float)
+        for i, s0, e0 in zip(_MECH, spec.release.start, spec.release.nominal_eq):
+            x[i] = s0 + (x0[i] - e0)
+        x0 = x
     return simulate(spec.rp, ag, agd, drive.u, drive.dt, spec.substeps, x0)
 
 

@@ -50,6 +50,9 @@ class Recording:
         ``{channel: noise_std}`` as declared by the DAQ (sensor messages), if known.
     source : str
         Where the data came from (for messages).
+    airspeed : ndarray or None
+        Airspeed per sample (m/s) when it changes during the run (steps, ramps), as the
+        conditions topic records it; None for a run at constant airspeed.
     """
 
     dt: float
@@ -58,6 +61,7 @@ class Recording:
     declared_noise: dict = field(default_factory=dict)
     source: str = "recording"
     t0: float = 0.0
+    airspeed: np.ndarray | None = None
 
     def __post_init__(self):
         lens = {k: len(v) for k, v in self.channels.items()}
@@ -72,6 +76,9 @@ class Recording:
                 raise UserError(f"{self.source}: channel {k} has {bad.size} non-finite samples "
                                 f"(first at sample {bad[0]})")
             self.channels[k] = v
+        if self.airspeed is not None and len(self.airspeed) != self.n:
+            raise UserError(f"{self.source}: airspeed series has {len(self.airspeed)} samples, "
+                            f"the channels {self.n}")
 
     @property
     def n(self) -> int:
@@ -94,7 +101,8 @@ class Recording:
     def segment(self, k0: int, k1: int) -> "Recording":
         return Recording(self.dt, {k: v[k0:k1].copy() for k, v in self.channels.items()},
                          dict(self.conditions), dict(self.declared_noise), self.source,
-                         self.t0 + k0 * self.dt)
+                         self.t0 + k0 * self.dt,
+                         None if self.airspeed is None else self.airspeed[k0:k1].copy())
 
 
 def from_run(run: dict, conditions: dict | None = None, source: str = "offline run") -> Recording:

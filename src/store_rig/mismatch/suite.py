@@ -43,6 +43,7 @@ from ..config import load_run
 from ..gust import GustGenerator
 from ..noise import SmoothNoise, rng_for
 from ..params import rig_params
+from ..pipeline import initial_state
 from ..sensors import CHANNELS, SensorBank
 from .recording import Recording
 from .. import yamlio
@@ -301,12 +302,14 @@ def integrate_dop853(rp, ag, agd, u, dt, x0, rtol: float = 1e-10) -> np.ndarray:
 
 
 def _plant_rows(cfg: dict, ag, agd, u, dt, integrator: str) -> tuple[np.ndarray, object]:
+    """Plant rows of the run from its start (equilibrium + run.initial_perturbation)."""
     rp = rig_params(cfg)
     x_eq = PL.static_equilibrium(rp, cfg["run"]["airspeed"])
     rp = rp.with_(phi_stop_center=float(x_eq[PL.X_PHI]))
+    x0 = initial_state(cfg, rp)
     if integrator == "dop853":
-        return integrate_dop853(rp, ag, agd, u, dt, x_eq), rp
-    return PL.simulate(rp, ag, agd, u, dt, cfg["plant"]["substeps"], x_eq), rp
+        return integrate_dop853(rp, ag, agd, u, dt, x0), rp
+    return PL.simulate(rp, ag, agd, u, dt, cfg["plant"]["substeps"], x0), rp
 
 
 def _sensors(cfg: dict, rows: np.ndarray, ag_probe: np.ndarray, u: np.ndarray, dt: float, rp,

@@ -1,0 +1,88 @@
+"""Dynamic stall, reduced (the full suite is bench/bench_mismatch_stall.py).
+
+Limit-cycle recordings of the flutter configuration (coupled, theta0 = 12.5 deg above its
+critical speed, released from a 12 deg pitch deflection, the ONERA non-linear part on),
+written as real MCAP bags and diagnosed from the bag and a nominal model with the stall
+removed (linear aerodynamics).  The tool must name the lift stall, estimate its slope, and
+its fitted model must reproduce the recorded limit cycle; an airspeed ramp recorded on the
+conditions topic must reach the model.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from store_rig.airspeed import AirspeedSchedule
+from store_rig.config import load_run
+from store_rig.mismatch import suite_stall as SS
+from store_rig.mismatch.bagio import read_recording, write_recording
+from store_rig.mismatch.diagnose import diagnose
+from store_rig.mismatch.recording import Recording
+
+
+def test_airspeed_steps_and_ramps_survive_the_bag(tmp_path):
+    """A step, a ramp up and a ramp down written as RunConditions and read back sample by
+    sample (ConditionsAirspeed, as the live nodes replay them)."""
+    dt, n = 1.0 / 800, 4000
+    u = AirspeedSchedule(25.0, dt, [{"t": 0.5, "target": 26.0, "rate": 0.0},
+                                    {"t": 1.0, "target": 28.3, "rate": 1.7},
+                                    {"t": 3.5, "target": 27.1, "rate": 0.9}]).block(n)
+    rng = np.random.default_rng(3)
+    rec = Recording(dt, {"gust_probe": rng.standard_normal(n), "rvdt_pitch": rng.standard_normal(n)},
+                    {"airspeed": 25.0, "theta0": 0.0, "dof_mode": "pitch_only"}, airspeed=u)
+    write_recording(str(tmp_path / "bag"), rec)
+    back = read_recording(str(tmp_path / "bag"))
+    # rounding only: the ramp is replayed from its first sample at its rate
+    np.testing.assert_allclose(back.airspeed, u, rtol=0, atol=1e-9)
+    assert back.conditions["airspeed"] == 25.0
+    # a constant run carries no series
+    const = Recording(dt, dict(rec.channels), dict(rec.conditions))
+    write_recording(str(tmp_path / "const"), const)
+    assert read_recording(str(tmp_path / "const")).airspeed is None
+
+
+@pytest.fixture(scope="module")
+def lco(tmp_path_factory):
+    folder = str(tmp_path_factory.mktemp("lco"))
+    case = SS.REDUCED[0]
+    bag, model, gen = SS.write_case(case, folder)
+    rec = read_recording(bag)
+    d = diagnose(rec, load_run(model))
+    return case, gen, rec, d
+
+
+def test_the_recorded_ramp_drives_the_model(lco):
+    """The airspeed the model is driven with is the bag's ramp, not the model file's constant
+    airspeed (its run section has no schedule)."""
+    case, gen, rec, d = lco
+    assert load_run(gen.model_path)["run"]["airspeed_schedule"] == []
+    np.testing.assert_allclose(d.problem.drive.u, gen.recording.airspeed, rtol=0, atol=1e-9)
+    t, target, _ = case.schedule[0]
+    assert d.problem.drive.u[0] == case.airspeed and d.problem.drive.u[-1] == pytest.approx(target)
+    assert d.problem.spec0.release is not None          # started from the measured deflection
+
+
+def test_the_lift_stall_is_named_and_estimated(lco):
+    case, gen, rec, d = lco
+    assert d.findings and d.findings[0].effect.name == "lift_stall", d.verdict
+    s = SS.score(gen, d)
+    lift = next(p for p in s["parameters"] if p["coef"] == "L")
+    k, ek = lift["k_stall"]
+    # the suite's criterion (25 %); the error must also be within 4 standard errors (the
+    # Monte-Carlo scatter is part of them on a limit cycle, limit_cycle.py)
+    assert abs(k / lift["truth_k_stall"] - 1) <= 0.25, lift
+    assert 0 < ek and abs(k - lift["truth_k_stall"]) < 4 * ek, lift
+
+
+def test_the_fitted_model_reaches_the_recorded_limit_cycle(lco):
+    case, gen, rec, d = lco
+    t = SS.lco_table(gen, d)["record"]
+    rec_a, rec_f = t["recorded"]["amplitude_deg"], t["recorded"]["frequency_hz"]
+    # the linear model cannot oscillate at that amplitude (its equilibrium is stable)
+    assert t["nominal"]["amplitude_deg"] < 0.5 * rec_a
+    # the fitted model: amplitude within 3 % and frequency within 1 % -- the right model's
+    # own prediction differs from the record by the probe-noise phase diffusion only
+    # (0.01-0.03 deg rms on ~12 deg), while a k_stall off by the 25 % criterion moves the
+    # amplitude by several percent
+    assert abs(t["fitted"]["amplitude_deg"] / rec_a - 1) < 0.03, t
+    assert abs(t["fitted"]["frequency_hz"] / rec_f - 1) < 0.01, t
