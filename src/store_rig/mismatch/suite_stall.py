@@ -189,7 +189,7 @@ FULL = [
     StallCase("lco10_linear", 10.0, 28.5, "linear", seed=71),
     StallCase("lco12p5_linear", 12.5, 26.6, "linear", seed=72, integrator="dop853"),
     StallCase("lco10_lift_off", 10.0, 28.5, "off", (("L", 9.5, 15.0), ("M", 8.5, 0.25)), seed=73),
-    StallCase("lco12p5_ramp_lift_off", 12.5, 26.3, "off", (("L", 7.5, 30.0), ("M", 8.5, 0.25)),
+    StallCase("lco12p5_ramp_lift_off", 12.5, 26.3, "off", (("L", 8.0, 28.0), ("M", 8.5, 0.25)),
               schedule=((4.0, 27.3, 0.25),), seed=74),
 ]
 
