@@ -50,14 +50,17 @@ def markdown(rows, cmd, elapsed) -> str:
                    f"{', '.join(r['findings'])} | {'yes' if r['correct'] else 'NO'} | {r['time']:.0f} s |")
     out += ["", "## Stall parameters (nominal curve + estimated change)", "",
             "| case | coefficient | k_stall truth | k_stall nominal | k_stall estimate | alpha_s truth [deg] | "
-            "alpha_s nominal | alpha_s estimate [deg] | k error |", "|---|---|---|---|---|---|---|---|---|"]
+            "alpha_s nominal | alpha_s estimate [deg] | k error | error / stderr (k, alpha_s) |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         for p in r["parameters"]:
             kn, an = r["nominal_curve"][p["coef"]]
             out.append(f"| {r['case']} | {p['coef']} | {p['truth_k_stall']:g} | {kn:g} | {_pm(*p['k_stall'])} | "
                        f"{math.degrees(p['truth_alpha_s']):.3g} | {math.degrees(an):.3g} | "
                        f"{_pm(*p['alpha_s'], scale=180 / math.pi)} | "
-                       f"{100 * abs(p['k_stall'][0] / p['truth_k_stall'] - 1):.1f} % |")
+                       f"{100 * abs(p['k_stall'][0] / p['truth_k_stall'] - 1):.1f} % | "
+                       f"{abs(p['k_stall'][0] - p['truth_k_stall']) / p['k_stall'][1]:.1f}, "
+                       f"{abs(p['alpha_s'][0] - p['truth_alpha_s']) / p['alpha_s'][1]:.1f} |")
     out += ["", "## Pitch limit cycle: amplitude (half peak-to-peak) / frequency", "",
             "| case | on the record: nominal | fitted | recorded | steady (gust off): nominal | fitted | rig |",
             "|---|---|---|---|---|---|---|"]

@@ -146,8 +146,8 @@ def measured_release(rec: Recording, spec: ModelSpec, u0: float) -> "Release | N
 
 @dataclass
 class Drive:
-    """Inputs of a simulation, from the recording: gust (measured), airspeed (from the model's
-    conditions), the analytic fundamental of the gust, sample period."""
+    """Inputs of a simulation, from the recording: gust (measured), airspeed (the recording's
+    when it varies, else the model's conditions), the analytic fundamental of the gust, sample period."""
 
     dt: float
     alpha_g: np.ndarray
