@@ -86,3 +86,14 @@ def test_the_fitted_model_reaches_the_recorded_limit_cycle(lco):
     # amplitude by several percent
     assert abs(t["fitted"]["amplitude_deg"] / rec_a - 1) < 0.03, t
     assert abs(t["fitted"]["frequency_hz"] / rec_f - 1) < 0.01, t
+
+
+def test_a_nominal_that_diverges_is_one_clear_error(tmp_path):
+    """A lift stall much harder than the rig's (alpha_s 7.5 deg, k 30 /rad^2) makes the nominal
+    model run away on the theta0 = 12.5 deg record: one line naming the problem, no traceback."""
+    from store_rig.mismatch.simulate import ConditionMismatch, simulate_nominal
+
+    case = SS.StallCase("diverging", 12.5, 26.3, "off", (("L", 7.5, 30.0),), duration=6.0, seed=74)
+    gen = SS.generate(case, str(tmp_path))
+    with pytest.raises(ConditionMismatch, match="diverges on this recording"):
+        simulate_nominal(gen.recording, load_run(gen.model_path))

@@ -7,8 +7,8 @@ from that equilibrium, which the model itself finds unstable.  Linearising about
 cycle instead gives a periodic Jacobian (Floquet) with a neutral multiplier along the orbit:
 the probe noise the model is driven with diffuses the oscillation's phase, a random walk whose
 variance grows with time, so the residual of a right model is not stationary and no per-bin
-covariance describes it (on the suite's theta0 = 12.5 deg record the right model leaves
-chi^2/dof = 8.5 on the fit part and 18 on the held-out part).  The tool therefore keeps the
+covariance describes it (on the reduced suite's 8 s theta0 = 12.5 deg record the right model
+leaves chi^2/dof = 6.9 on the fit part and 15.4 on the held-out part).  The tool therefore keeps the
 equilibrium linearisation's covariance as a fixed weighting of the residual (the estimates stay
 the weighted least-squares ones) and measures the uncertainty by Monte Carlo: the chosen terms
 are re-fitted with the model driven by the measured gust plus synthetic probe noise of the

@@ -140,6 +140,10 @@ def simulate_nominal(rec: Recording, cfg: dict, fit_share: float | None = None) 
         applied = lag
         pb = Problem(rec, spec, probe_shift=lag, **kw)
     nominal = pb.nominal()
+    if not math.isfinite(nominal.fit.chi2 + nominal.held.chi2):
+        raise ConditionMismatch(f"{rec.source}: the nominal model diverges on this recording (its simulation "
+                                f"driven by the measured gust is not finite); a model that stays bounded "
+                                f"is needed to compare with")
     C = len(pb.channels)
     beta = nominal.fit.beta
     offsets = {c: float(beta[i]) for i, c in enumerate(pb.channels)}
