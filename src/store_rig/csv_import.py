@@ -53,8 +53,10 @@ UNITS = {"t": "s", "h": "m", "phi": "rad", "alpha_g": "rad", "h_ddot": "m/s^2", 
 
 #: |value| (SI) beyond which a column is not a reading of this rig, with the unit it then
 #: likely is in (the rig's motion is far smaller: amplitude stops at 10 deg, leaf-spring
-#: plunge of a few mm, gust angle about 1 deg; accelerometers of a few g)
-LIMITS = {"phi": (0.6, "deg"), "alpha_g": (0.3, "deg"), "h": (0.05, "mm"),
+#: plunge of a few mm in the identification runs and up to 6.2 cm in the flutter
+#: configuration's limit cycles (docs/mismatch.md, dynamic stall), gust angle about 1 deg;
+#: accelerometers of a few g)
+LIMITS = {"phi": (0.6, "deg"), "alpha_g": (0.3, "deg"), "h": (0.1, "mm"),
           "h_ddot": (1.0e3, ""), "phi_ddot": (1.0e4, "")}
 #: units a header may declare, ``name[unit]`` (e.g. ``phi[deg]``), with their factor to SI
 DECLARABLE = {

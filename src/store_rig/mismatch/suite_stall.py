@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,7 +118,8 @@ def generate(c: StallCase, workdir: str) -> StallGenerated:
         yaml.safe_dump(_rig_doc(_nominal_curve(c)), fh, sort_keys=False)
     model_path = os.path.join(workdir, f"{tag}.model.yaml")
     nominal = S.load_yaml_config(_run_doc(c, rig_path, False), model_path)
-    truth = S.load_yaml_config(_run_doc(c, RIG, True), os.path.join(workdir, f"{tag}.truth.yaml"))
+    with tempfile.TemporaryDirectory() as td:      # the truth is kept, not written beside the bag
+        truth = S.load_yaml_config(_run_doc(c, RIG, True), os.path.join(td, "truth.yaml"))
     dt = 1.0 / truth["run"]["sample_rate"]
     n = int(round(truth["run"]["duration"] / dt))
     u = AirspeedSchedule(truth["run"]["airspeed"], dt, truth["run"]["airspeed_schedule"]).block(n)
