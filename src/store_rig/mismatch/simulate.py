@@ -35,7 +35,8 @@ from .recording import DOF_CHANNELS, LOCKED_CHANNELS, PROBE, Recording
 
 LAG_LIMIT = 0.010          # s
 #: mean correlation (over the displacement channels) of measured and nominal motion below
-#: which no time shift is estimated; the suite's records reach 0.99 and more
+#: which no time shift is estimated (the suite's records: 0.997-1.000; a limit cycle against
+#: a linear nominal: far lower)
 LAG_MIN_CORRELATION = 0.9
 MIN_DURATION = 4.0         # s: the fit / held-out split needs a few structural periods
 AIRSPEED_TOL = 0.02        # relative
