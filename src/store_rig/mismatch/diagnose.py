@@ -7,6 +7,16 @@ first adequate candidate is taken; if none is, the best one is taken when it exp
 least :data:`MIN_SHARE` of the residual's excess chi^2 and the search continues for a second
 term on top of it.  A residual that no term explains that well is reported as *unexplained*,
 with where it lives, instead of being given a wrong name.
+
+Compound mismatches (:func:`complete`): an adequate residual is not proof that nothing is
+left -- the locate tests look at whole channels, bands and windows, a fitted term at one
+direction -- so after the forward search the candidates significant on the nominal model are
+fitted again on top of the chosen terms and the best still significant one is added (while
+fewer than ``max_terms`` are chosen); then every chosen term is removed from the joint model in
+turn and one whose removal is not significant by the same rule is dropped (backward
+elimination: a describing-function equivalent taken first gives way to the term it stood in
+for).  A term's *contribution* is the chi^2 drop (fit, held out) it makes in the joint model;
+the findings are ranked by it.
 """
 from __future__ import annotations
 
@@ -43,6 +53,7 @@ class Finding:
     heldout_nrmse_before: float = math.nan
     heldout_nrmse_after: float = math.nan
     phrase: str = ""
+    contribution: tuple | None = None    # (fit, held-out) chi^2 drop the term makes in the joint model
 
 
 @dataclass
@@ -148,16 +159,27 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
         cur = RK.rank(pb, base, exclude={a.key for a in accepted}, progress=progress, prior_effects=prior)
         steps.append(cur)
 
+    joint = None
+    if accepted and accepted[-1].effect.stochastic:
+        joint, alt_loc = _deterministic_alternative(pb, accepted[:-1], ranking, max_terms, progress)
+        if joint is not None:
+            last_loc, adequate_reached = alt_loc, True
+    elif accepted:
+        joint = complete(pb, accepted, base, ranking, max_terms, progress)
+    if joint is not None:
+        accepted, base = joint.accepted, joint.base
+        steps += joint.steps
+
     findings = []
     final = None
     final_loc = None
     if accepted:
         det = [a for a in accepted if not a.effect.stochastic]
-        values = np.concatenate([a.result.params_of(len(a.result.effects) - 1)[0] for a in det]) if det else []
+        values = _joint_values(base, det) if det else []
         final = final_fit(pb, [a.effect for a in det], values) if det else None
         spec_f = final.result.spec if final else base.spec
         final_loc = L.locate(pb, pb.evaluate(spec_f, "all"), spec=spec_f)
-        findings = _findings(pb, nom, accepted, final, ranking, loc0)
+        findings = _findings(pb, nom, accepted, final, ranking, loc0, joint)
         status = "found" if adequate_reached else "found+unexplained"
     elif loc0.significant or any(c.significant for c in ranking):
         status = "unexplained"
@@ -174,6 +196,93 @@ def _refit_base(pb: Problem, prior, base: FitResult) -> FitResult:
     if not effs:
         return pb.nominal()
     return pb.fit(effs, starts=[base.values])
+
+
+# -- compound mismatches: forward completion, backward elimination, contributions -----------------
+
+@dataclass
+class Joint:
+    """The chosen deterministic terms after :func:`complete`, ranked by contribution."""
+
+    accepted: list                        # Candidate, largest contribution first
+    base: FitResult                       # the terms fitted jointly (nominal parameters)
+    without: dict                         # key -> FitResult of the joint model without that term
+    contribution: dict                    # key -> (d_fit, d_held) when the term is removed
+    steps: list = field(default_factory=list)
+
+
+def _joint_values(base: FitResult, det) -> np.ndarray:
+    """The jointly fitted values of ``det`` (in that order) out of ``base``."""
+    i = {e.key: k for k, e in enumerate(base.effects)}
+    return np.concatenate([base.params_of(i[a.key])[0] for a in det])
+
+
+def _removals(pb: Problem, accepted, base: FitResult, nom: FitResult) -> tuple[dict, dict]:
+    """Each term of the joint model ``base`` judged by removing it: (key -> model without it,
+    key -> Candidate of its re-addition, whose gains are its contribution)."""
+    without, judged = {}, {}
+    for a in accepted:
+        rest = [b for b in accepted if b.key != a.key]
+        if rest:
+            r = pb.fit(tuple(b.effect for b in rest), starts=[_joint_values(base, rest)])
+        else:
+            r = nom
+        without[a.key] = r
+        judged[a.key] = RK.judge(pb, r, a.effect, base)
+    return without, judged
+
+
+def complete(pb: Problem, accepted, base: FitResult, ranking, max_terms: int = MAX_TERMS,
+             progress: bool = False) -> Joint:
+    """Add the candidates still significant on top of ``accepted`` (those significant on the
+    nominal model, best first, up to ``max_terms``), then drop every term whose removal from
+    the joint model is not significant (:func:`.rank.judge`, the rule of the ranking), and
+    rank what is left by its contribution d_fit + d_held in the joint model."""
+    nom = pb.nominal()
+    accepted = list(accepted)
+    pool = {c.key for c in ranking if c.significant and not c.effect.stochastic}
+    steps = []
+    while len(accepted) < max_terms and pool - {a.key for a in accepted}:
+        cur = RK.rank(pb, base, exclude={a.key for a in accepted}, progress=progress,
+                      prior_effects=tuple(a.effect for a in accepted), only=pool)
+        steps.append(cur)
+        nxt = next((c for c in cur if c.significant), None)
+        if nxt is None:
+            break
+        accepted.append(nxt)
+        base = nxt.result
+    while True:
+        without, judged = _removals(pb, accepted, base, nom)
+        weak = [a for a in accepted if not judged[a.key].significant]
+        if not weak or len(accepted) == 1:
+            break
+        drop = min(weak, key=lambda a: judged[a.key].score)
+        accepted = [a for a in accepted if a.key != drop.key]
+        base = without[drop.key]
+    accepted.sort(key=lambda a: -judged[a.key].score)
+    contrib = {k: (c.d_fit, c.d_held) for k, c in judged.items()}
+    return Joint(accepted, base, without, contrib, steps)
+
+
+def _deterministic_alternative(pb: Problem, det, ranking, max_terms: int, progress: bool):
+    """When the unmeasured-gust variance was taken (last): the deterministic terms chosen
+    before it (or else the best significant one) completed by :func:`complete`, adopted --
+    (Joint, its location) -- when they leave an adequate residual without it, since a variance
+    term absorbs part of any excess (two deterministic terms leave each other's share to it).
+    (None, None) otherwise, with the variance term's covariance restored."""
+    start = list(det) or [c for c in ranking if c.significant and not c.effect.stochastic][:1]
+    if not start:
+        return None, None
+    s_w = pb.s_w
+    pb.set_turbulence(0.0)
+    # the last deterministic candidate was fitted jointly with those before it, without S_w
+    joint = complete(pb, start, start[-1].result, ranking, max_terms, progress)
+    spec = joint.base.spec
+    loc = L.locate(pb, pb.evaluate(spec, "all"), detail=False)
+    if loc.significant:
+        pb.set_turbulence(s_w)
+        return None, None
+    return joint, loc
 
 
 # -- findings, verdict, summary -------------------------------------------------------------------
@@ -277,7 +386,10 @@ def _primary_channel(pb: Problem, eq: str) -> str:
     return next(c for c in pb.channels if c.startswith("rvdt"))
 
 
-def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, ranking, loc0) -> list:
+def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, ranking, loc0,
+              joint: Joint | None = None) -> list:
+    """One :class:`Finding` per chosen term.  With ``joint`` (several deterministic terms) a
+    term's NRMSE before/after are of the joint model without and with it."""
     out = []
     det = [a for a in accepted if not a.effect.stochastic]
     offsets = {}
@@ -300,6 +412,8 @@ def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, r
             vals = res.values[k0:k0 + k]
             cov = res.cov[k0:k0 + k, k0:k0 + k]
             after = final.result if (i == len(accepted) - 1 or all(b.effect.stochastic for b in accepted[i + 1:])) else a.result
+            if joint is not None and len(accepted) > 1:
+                before, after = joint.without[a.key], final.result
         params = e.reported(vals, cov)
         if eq in ("gust",) or e.equation == "aero":
             ch = _best_channel(pb, before, after)
@@ -307,7 +421,8 @@ def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, r
             ch = _primary_channel(pb, eq)
         nb, na = pb.nrmse(before.fit, "fit")[ch], pb.nrmse(after.fit, "fit")[ch]
         hb, ha = pb.nrmse(before.held, "held")[ch], pb.nrmse(after.held, "held")[ch]
-        runner = next((c for c in ranking if c.key != a.key), None)
+        taken = {b.key for b in accepted}
+        runner = next((c for c in ranking if c.key not in taken), None) if len(accepted) == 1 else None
         ev = (f"chi2 drop {a.d_fit:.0f} on the fit part (BIC gain {a.bic:.0f}), {a.d_held:.0f} on the held-out part")
         if a.held_power < RK.INACTIVE:
             ev += " (the term does not act in the held-out part)"
@@ -319,9 +434,13 @@ def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, r
         pat = _pattern_phrase(loc0, eq, e.name) if eq in ("pitch", "plunge") else ""
         if pat:
             ev += f"; {pat}"
+        contrib = joint.contribution.get(a.key) if joint is not None else None
+        if contrib is not None and len(accepted) > 1:
+            ev += (f"; in the joint model of {len(accepted)} terms its removal costs chi2 {contrib[0]:.0f} "
+                   f"(fit) and {contrib[1]:.0f} (held out)")
         if final is not None and not e.stochastic:
             ev += f"; {final.note}"
-        f = Finding(e, eq, a, params, ev, ch, nb, na, hb, ha)
+        f = Finding(e, eq, a, params, ev, ch, nb, na, hb, ha, contribution=contrib)
         f.phrase = _location_phrase(f, loc0, pb)
         out.append(f)
         before = after

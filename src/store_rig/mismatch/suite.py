@@ -202,7 +202,16 @@ def _truth_config(case: Case, nominal: dict) -> dict:
     if e == "aero_lag_state":
         dt = 1.0 / t["run"]["sample_rate"]
         t["plant"]["substeps"] = max(t["plant"]["substeps"], int(math.ceil(2 * dt / v)))
+    for eff, eq, val in case.opts.get("also", ()):
+        # further effects of a compound case (:mod:`.suite_compound`), applied the same way
+        if eff in GUST_BORNE:
+            raise ValueError(f"suite: {eff} enters through the gust; only a case's first effect can")
+        t = _truth_config(Case(case.name, case.run, eff, eq, float(val)), t)
     return t
+
+
+#: effects made in the gust the model sees (:func:`_gusts`), not in the rig configuration
+GUST_BORNE = ("gust_harmonic", "turbulence", "out_of_library")
 
 
 def _gusts(case: Case, cfg: dict, n: int, dt: float):
