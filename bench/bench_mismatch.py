@@ -17,8 +17,14 @@ it comes out significant and named first is counted.
 Writes ``<out>.md`` (tables: per case, confusion matrix, parameter errors, baseline comparison)
 and ``<out>.json``, headed by the command that produced them.
 
+``--compound`` runs the compound suite instead (``store_rig.mismatch.suite_compound``: two or
+three terms per recording, small nominal offsets beside a non-linearity or a sensor term) and
+writes its section at the end of ``<out>.md`` (replacing an earlier compound section, keeping
+the single-effect part) and ``<out>_compound.json``.
+
     python bench/bench_mismatch.py                 # fixed seeds + one more seed per case
     python bench/bench_mismatch.py --seeds 1 --cases pitch_friction,pitch_control
+    python bench/bench_mismatch.py --compound      # the compound suite, two seeds per case
 """
 from __future__ import annotations
 
@@ -38,6 +44,7 @@ from tqdm import tqdm
 
 from store_rig.config import load_run
 from store_rig.mismatch import suite as SU
+from store_rig.mismatch import suite_compound as SC
 from store_rig.mismatch.baseline import sindy_baseline
 from store_rig.mismatch.detect import detection_limits
 from store_rig.mismatch.diagnose import diagnose
@@ -305,6 +312,94 @@ def _removed(r, key) -> float:
     return (b - a) / ex if ex > 1e-12 else 0.0
 
 
+# -- the compound suite ---------------------------------------------------------------------------
+
+COMPOUND_HEADING = "## Compound mismatches"
+
+
+def one_compound(c: SC.CompoundCase, wd: str) -> dict:
+    t0 = time.time()
+    gen, d, s = SC.run_case(c, wd)
+    s["time_s"] = time.time() - t0
+    return s
+
+
+def _fmt_param(p) -> str:
+    if p["estimate"] is None:
+        return f"{p['key']}: not found (true {p['true']:.3g})"
+    return (f"{p['key']} {p['parameter']} {p['estimate']:.4g} +- {p['stderr']:.2g} "
+            f"(true {p['true']:.3g}, {p['z']:+.1f} se, {100 * p['relative_error']:.1f} %)")
+
+
+def compound_markdown(rows, cmd, elapsed) -> str:
+    """The compound section: per recording, per-term confusion, parameter errors in standard errors."""
+    n = len(rows)
+    L = [COMPOUND_HEADING, "", f"Command: `{cmd}`  ",
+         f"Host: {platform.node()}, Python {platform.python_version()}; wall time {elapsed / 60:.1f} min.", "",
+         "Each recording carries two or three terms at once. *names*: every true term named and nothing "
+         "else; *params*: every parameter of the joint fit within K = "
+         f"{SC.K_SIGMA:.2f} standard errors of its truth; *floor*: held-out whitened chi^2/dof of the final "
+         "model within K sqrt(2/dof) of 1 (*truth*: the true model on the same recording). *conceal*: "
+         "largest contribution RMS of all the terms together / noise RMS.", "",
+         "| | |", "|---|---|",
+         f"| recordings judged correct (names + params + floor) | {sum(r['correct'] for r in rows)}/{n} |",
+         f"| every term named, nothing else | {sum(r['names_right'] for r in rows)}/{n} |",
+         f"| every parameter within K se | {sum(r['params_right'] for r in rows)}/{n} |",
+         f"| held-out fit at the noise floor | {sum(r['at_noise_floor'] for r in rows)}/{n} |",
+         f"| concealed (all terms together < noise RMS on every channel) | {sum(r['concealed'] for r in rows)}/{n} |",
+         "", "| case | seed | named (ranked by contribution) | names | params | held chi2/dof nominal -> final (truth) | "
+         "+- scatter | floor | conceal | time |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        conceal = max((x["ratio"] for x in r["concealment"].values()), default=0.0)
+        named = ", ".join(f"{k} ({v[0]:.0f}/{v[1]:.0f})" for k, v in r["contributions"].items()) or r["status"]
+        L.append(f"| {r['case']} | {r['seed']} | {named} | {'yes' if r['names_right'] else 'NO'} | "
+                 f"{'yes' if r['params_right'] else 'NO'} | {r['held_reduced_nominal']:.3f} -> "
+                 f"{r['held_reduced_final']:.4f} ({r['held_reduced_truth']:.4f}) | {r['held_scatter']:.4f} | "
+                 f"{'yes' if r['at_noise_floor'] else 'NO'} | {conceal:.2f} | {r['time_s']:.0f} s |")
+    L += ["", "(x/y after a name: chi^2 drop on the fit / held-out part when that term is removed from the joint model.)",
+          "", "### Terms present against terms named", "",
+          "| term present | recordings | named | missed | named where absent |", "|---|---|---|---|---|"]
+    keys = sorted({k for r in rows for k in r["truth"]} | {k for r in rows for k in r["named"]})
+    for k in keys:
+        pres = [r for r in rows if k in r["truth"]]
+        L.append(f"| {k} | {len(pres)} | {sum(k in r['named'] for r in pres)} | "
+                 f"{sum(k not in r['named'] for r in pres)} | {sum(k in r['named'] and k not in r['truth'] for r in rows)} |")
+    L += ["", "### Parameters of the joint fit", "", "| case | seed | term parameter: estimate +- stderr (truth, error in se, relative error) |",
+          "|---|---|---|"]
+    for r in rows:
+        L.append(f"| {r['case']} | {r['seed']} | " + "; ".join(_fmt_param(p) for p in r["parameters"]) + " |")
+    zs = [abs(p["z"]) for r in rows for p in r["parameters"] if p["z"] is not None]
+    if zs:
+        L += ["", f"|error| / stderr over {len(zs)} parameters: median {float(np.median(zs)):.2f}, "
+              f"largest {max(zs):.2f} (K = {SC.K_SIGMA:.2f})."]
+    return "\n".join(L) + "\n"
+
+
+def splice_section(path: str, section: str, heading: str = COMPOUND_HEADING) -> None:
+    """Write ``section`` at the end of ``path`` in place of an earlier one under ``heading``."""
+    old = open(path).read() if os.path.exists(path) else ""
+    keep = old.split("\n" + heading + "\n", 1)[0].rstrip("\n")
+    with open(path, "w") as fh:
+        fh.write((keep + "\n\n" if keep else "") + section)
+
+
+def main_compound(a, cmd: str) -> int:
+    cases = [SC.compound_case(n) for n in a.cases.split(",")] if a.cases else list(SC.COMPOUND)
+    jobs = [SC.variant(c, seed=c.seed + 1000 * k) if k else c for c in cases for k in range(a.seeds)]
+    wd = tempfile.mkdtemp(prefix="bench_mismatch_compound_")
+    t0 = time.time()
+    rows = [one_compound(c, wd) for c in tqdm(jobs, desc="compound recordings")]
+    elapsed = time.time() - t0
+    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+    splice_section(a.out + ".md", compound_markdown(rows, cmd, elapsed))
+    with open(a.out + "_compound.json", "w") as fh:
+        json.dump({"command": cmd, "elapsed_s": elapsed, "rows": rows}, fh, indent=1,
+                  default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    print(f"{sum(r['correct'] for r in rows)}/{len(rows)} compound recordings correct; written {a.out}.md, "
+          f"{a.out}_compound.json")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=2, help="seeds per case: the fixed one, then +1000, +2000 ...")
@@ -313,8 +408,11 @@ def main(argv=None) -> int:
     ap.add_argument("--calibration-seeds", type=int, default=4,
                     help="seeds per term of the detection-limit calibration (0: skip it)")
     ap.add_argument("--out", default="bench/results/mismatch", help="output path without extension")
+    ap.add_argument("--compound", action="store_true", help="run the compound suite (suite_compound) instead")
     a = ap.parse_args(argv)
     cmd = "python " + " ".join([os.path.relpath(sys.argv[0])] + (argv if argv is not None else sys.argv[1:]))
+    if a.compound:
+        return main_compound(a, cmd)
     cases = [SU.case(n) for n in a.cases.split(",")] if a.cases else list(SU.FULL)
     jobs = [SU.variant(c, seed=c.seed + 1000 * k) if k else c for c in cases for k in range(a.seeds)]
     wd = tempfile.mkdtemp(prefix="bench_mismatch_")

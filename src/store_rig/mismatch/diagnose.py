@@ -10,12 +10,12 @@ with where it lives, instead of being given a wrong name.
 
 Compound mismatches (:func:`complete`): an adequate residual is not proof that nothing is
 left -- the locate tests look at whole channels, bands and windows, a fitted term at one
-direction -- so after the forward search the candidates significant on the nominal model are
-fitted again on top of the chosen terms and the best still significant one is added (while
-fewer than ``max_terms`` are chosen); then every chosen term is removed from the joint model in
-turn and one whose removal is not significant by the same rule is dropped (backward
-elimination: a describing-function equivalent taken first gives way to the term it stood in
-for).  A term's *contribution* is the chi^2 drop (fit, held out) it makes in the joint model;
+direction -- so after the forward search every deterministic candidate is fitted again on
+top of the chosen terms and the best still significant one is added (while
+fewer than ``max_terms`` are chosen); after each addition every chosen term is removed from
+the joint model in turn and one whose removal is not significant by the same rule is dropped
+(backward elimination: a describing-function equivalent taken first gives way to the term it
+stood in for).  A term's *contribution* is the chi^2 drop (fit, held out) it makes in the joint model;
 the findings are ranked by it.
 """
 from __future__ import annotations
@@ -234,31 +234,36 @@ def _removals(pb: Problem, accepted, base: FitResult, nom: FitResult) -> tuple[d
 
 def complete(pb: Problem, accepted, base: FitResult, ranking, max_terms: int = MAX_TERMS,
              progress: bool = False) -> Joint:
-    """Add the candidates still significant on top of ``accepted`` (those significant on the
-    nominal model, best first, up to ``max_terms``), then drop every term whose removal from
-    the joint model is not significant (:func:`.rank.judge`, the rule of the ranking), and
-    rank what is left by its contribution d_fit + d_held in the joint model."""
+    """Stepwise completion of the chosen terms: drop a term whose removal from the joint model
+    is not significant (:func:`.rank.judge`, the rule of the ranking; it is not taken again),
+    else add the best candidate still significant on top of the others (up to ``max_terms``),
+    until neither happens; the terms left are ranked by their contribution d_fit + d_held.
+    Every deterministic candidate is tried at each step, not only those significant on the
+    nominal model: a term can be masked there by another of the opposite sign (a stiffness
+    offset beside freeplay) or by a larger one (a weak cubic spring beside a damping error)."""
     nom = pb.nominal()
     accepted = list(accepted)
-    pool = {c.key for c in ranking if c.significant and not c.effect.stochastic}
-    steps = []
-    while len(accepted) < max_terms and pool - {a.key for a in accepted}:
-        cur = RK.rank(pb, base, exclude={a.key for a in accepted}, progress=progress,
-                      prior_effects=tuple(a.effect for a in accepted), only=pool)
+    stochastic = {c.key for c in ranking if c.effect.stochastic}
+    dropped, steps = set(), []
+    while True:
+        without, judged = _removals(pb, accepted, base, nom)
+        weak = [a for a in accepted if not judged[a.key].significant]
+        if weak and len(accepted) > 1:
+            drop = min(weak, key=lambda a: judged[a.key].score)
+            dropped.add(drop.key)
+            accepted = [a for a in accepted if a.key != drop.key]
+            base = without[drop.key]
+            continue
+        if len(accepted) >= max_terms:
+            break
+        cur = RK.rank(pb, base, exclude={a.key for a in accepted} | dropped | stochastic, progress=progress,
+                      prior_effects=tuple(a.effect for a in accepted))
         steps.append(cur)
         nxt = next((c for c in cur if c.significant), None)
         if nxt is None:
             break
         accepted.append(nxt)
         base = nxt.result
-    while True:
-        without, judged = _removals(pb, accepted, base, nom)
-        weak = [a for a in accepted if not judged[a.key].significant]
-        if not weak or len(accepted) == 1:
-            break
-        drop = min(weak, key=lambda a: judged[a.key].score)
-        accepted = [a for a in accepted if a.key != drop.key]
-        base = without[drop.key]
     accepted.sort(key=lambda a: -judged[a.key].score)
     contrib = {k: (c.d_fit, c.d_held) for k, c in judged.items()}
     return Joint(accepted, base, without, contrib, steps)
@@ -431,7 +436,12 @@ def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, r
             ev += f"; next best {runner.key} (drops {runner.d_fit:.0f} / {runner.d_held:.0f}, {margin:.0f} less)"
             if margin < RK.AMBIGUITY:
                 ev += " -- ambiguous"
-        pat = _pattern_phrase(loc0, eq, e.name) if eq in ("pitch", "plunge") else ""
+        where = loc0
+        if joint is not None and len(accepted) > 1 and eq in ("pitch", "plunge"):
+            # what the others leave: the joint model's residual without this term
+            spec_w = joint.without[a.key].spec
+            where = L.locate(pb, pb.evaluate(spec_w, "all"), spec=spec_w)
+        pat = _pattern_phrase(where, eq, e.name) if eq in ("pitch", "plunge") else ""
         if pat:
             ev += f"; {pat}"
         contrib = joint.contribution.get(a.key) if joint is not None else None
@@ -441,7 +451,7 @@ def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, r
         if final is not None and not e.stochastic:
             ev += f"; {final.note}"
         f = Finding(e, eq, a, params, ev, ch, nb, na, hb, ha, contribution=contrib)
-        f.phrase = _location_phrase(f, loc0, pb)
+        f.phrase = _location_phrase(f, where, pb)
         out.append(f)
         before = after
     return out

@@ -164,12 +164,11 @@ def turbulence_candidate(problem: Problem, base: FitResult) -> Candidate:
 
 
 def rank(problem: Problem, base: FitResult, exclude=(), progress: bool = False,
-         prior_effects: tuple = (), only=None) -> list[Candidate]:
-    """All applicable candidates added to ``base`` (already holding ``prior_effects``), best
-    first; ``only``: a set of keys to restrict the candidates to."""
+         prior_effects: tuple = ()) -> list[Candidate]:
+    """All applicable candidates added to ``base`` (already holding ``prior_effects``), best first."""
     n = problem.segments["fit"].whitener.dof
     cands = []
-    pool = [e for e in E.candidates(problem.spec0) if e.key not in exclude and (only is None or e.key in only)]
+    pool = [e for e in E.candidates(problem.spec0) if e.key not in exclude]
     it = tqdm(pool, desc="candidate terms", leave=False, disable=not progress)
     for e in it:
         if e.stochastic:

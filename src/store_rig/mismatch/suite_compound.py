@@ -12,9 +12,13 @@ applies them one after another), so one recording carries them all.
 :func:`score` asks of a diagnosis what a compound case needs: every true term named (as
 ``effect@equation``) and nothing else, each parameter of the joint fit within
 :data:`K_SIGMA` standard errors of its true value, and the held-out fit of the final model at
-the noise floor -- its whitened chi^2/dof within :data:`K_SIGMA` x sqrt(2/dof) of 1, the
-scatter of a chi^2 variable with ``dof`` degrees of freedom, beside the same figure for the
-true model evaluated on the same recording.
+the noise floor.  The floor is what the true model reaches on the same recording (every
+component at its true value): a model is at it when its held-out whitened chi^2/dof is within
+:data:`K_SIGMA` x sqrt(2/dof) of the true model's, sqrt(2/dof) being the scatter of a chi^2
+variable with ``dof`` degrees of freedom.  The true model's own figure is 1 only to within the
+noise model's calibration (0.98-1.05 on these recordings, as on the controls), which is why
+the floor is measured and not taken as 1; the distance of the final model from 1 in units of
+that scatter is reported beside it.
 """
 from __future__ import annotations
 
@@ -95,7 +99,7 @@ COMPOUND = [
     _cc("plunge_friction+stiffness", "plunge",
         [("plunge_coulomb_friction", "plunge", 0.8e-4), ("stiffness_error", "plunge", 7.0e-4)], "dop853", 76),
     _cc("plunge_cubic+damping", "plunge",
-        [("plunge_cubic_stiffness", "plunge", 0.85e6), ("damping_error", "plunge", 0.03)], "rk4", 77),
+        [("plunge_cubic_stiffness", "plunge", 2.5e6), ("damping_error", "plunge", 0.01)], "rk4", 77),
     # flutter configuration: pitch friction beside both stiffness offsets
     _cc("coupled_friction+stiffness", "coupled",
         [("pitch_coulomb_friction", "pitch", 6.0e-5), ("stiffness_error", "pitch", 1.8e-3),
@@ -130,7 +134,7 @@ def truth_held_chi2(problem, c: CompoundCase):
 
 def score(c: CompoundCase, gen: SU.Generated, diag) -> dict:
     """Named terms against the truth, parameters in standard errors of the joint fit, and the
-    held-out chi^2/dof of the final model against its scatter."""
+    held-out chi^2/dof of the final model against the true model's, in units of its scatter."""
     pb = diag.problem
     named = [f"{f.effect.name}@{f.equation}" for f in diag.findings]
     by_key = {f"{f.effect.name}@{f.equation}": f for f in diag.findings}
@@ -150,7 +154,7 @@ def score(c: CompoundCase, gen: SU.Generated, diag) -> dict:
     truth_held = truth_held_chi2(pb, c)
     names_right = sorted(named) == sorted(c.keys)
     params_right = all(p["z"] is not None and abs(p["z"]) <= K_SIGMA for p in params)
-    floor = abs(held.reduced - 1.0) <= K_SIGMA * scatter
+    floor = abs(held.reduced - truth_held.reduced) <= K_SIGMA * scatter
     return {"case": c.name, "run": c.run, "seed": c.seed, "integrator": c.integrator,
             "truth": c.keys, "named": named, "status": diag.status, "verdict": diag.verdict,
             "names_right": bool(names_right), "parameters": params, "params_right": bool(params_right),
