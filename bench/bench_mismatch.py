@@ -339,7 +339,7 @@ def compound_markdown(rows, cmd, elapsed) -> str:
          "Each recording carries two or three terms at once. *names*: every true term named and nothing "
          "else; *params*: every parameter of the joint fit within K = "
          f"{SC.K_SIGMA:.2f} standard errors of its truth; *floor*: held-out whitened chi^2/dof of the final "
-         "model within K sqrt(2/dof) of 1 (*truth*: the true model on the same recording). *conceal*: "
+         "model within K sqrt(2/dof) (*scatter*) of the true model's on the same recording (*truth*). *conceal*: "
          "largest contribution RMS of all the terms together / noise RMS.", "",
          "| | |", "|---|---|",
          f"| recordings judged correct (names + params + floor) | {sum(r['correct'] for r in rows)}/{n} |",

@@ -270,22 +270,25 @@ def complete(pb: Problem, accepted, base: FitResult, ranking, max_terms: int = M
 
 
 def _deterministic_alternative(pb: Problem, det, ranking, max_terms: int, progress: bool):
-    """When the unmeasured-gust variance was taken (last): the deterministic terms chosen
-    before it (or else the best significant one) completed by :func:`complete`, adopted --
-    (Joint, its location) -- when they leave an adequate residual without it, since a variance
-    term absorbs part of any excess (two deterministic terms leave each other's share to it).
-    (None, None) otherwise, with the variance term's covariance restored."""
+    """When the unmeasured-gust variance was taken (last): the deterministic
+    terms chosen before it (or else the best significant one) completed by :func:`complete`,
+    adopted -- (Joint, its location) -- when they leave an adequate residual (without the
+    variance term, which absorbs part of any excess: two deterministic terms leave each
+    other's share to it).  (None, None) otherwise, with the variance term's covariance
+    restored."""
     start = list(det) or [c for c in ranking if c.significant and not c.effect.stochastic][:1]
     if not start:
         return None, None
     s_w = pb.s_w
-    pb.set_turbulence(0.0)
+    if s_w:
+        pb.set_turbulence(0.0)
     # the last deterministic candidate was fitted jointly with those before it, without S_w
     joint = complete(pb, start, start[-1].result, ranking, max_terms, progress)
     spec = joint.base.spec
     loc = L.locate(pb, pb.evaluate(spec, "all"), detail=False)
     if loc.significant:
-        pb.set_turbulence(s_w)
+        if s_w:
+            pb.set_turbulence(s_w)
         return None, None
     return joint, loc
 
