@@ -36,6 +36,7 @@ setup(
             'online_identifier = store_rig.nodes.online_identifier:main',
             'lco_detector = store_rig.nodes.lco_detector:main',
             'campaign = store_rig.nodes.campaign:main',
+            'live_view = store_rig.nodes.live_view:main',
         ],
     },
 )

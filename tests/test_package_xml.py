@@ -27,7 +27,7 @@ ROSDEP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "pyth
                "mcap": "mcap-ros2-support", "mcap_ros2": "mcap-ros2-support", "zstandard": "mcap-ros2-support",
                "rosbags": "python3-rosbags-pip"}
 #: Python module -> distribution in requirements-pip-only.txt (no rosdep key)
-PIP_ONLY = {"distributed": "dask[distributed]", "pysindy": "pysindy"}
+PIP_ONLY = {"distributed": "dask[distributed]", "pysindy": "pysindy", "foxglove": "foxglove-sdk"}
 #: ROS packages imported but not in the PyPI wheels of this environment (the launch file's)
 ROS_NOT_IN_WHEELS = {"launch", "launch_ros"}
 

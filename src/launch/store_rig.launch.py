@@ -9,7 +9,8 @@ e.g. identification_lift) or a path.  The run file is validated first (a wrong k
 the launch before any node starts) by :func:`store_rig.runner.plan_run`, which lays out the
 nodes as ``store-rig launch`` does: plant, sensor emulator and gust generator, the live
 ``online_identifier`` (``identifier``) and ``lco_detector`` (``detector``), the ``campaign``
-(``campaign``) and the recorder (``record``: empty = the run file's ``run.record``).  The
+(``campaign``), the ``live_view`` (``live``: a Foxglove WebSocket server, ``live_host``,
+``live_port``) and the recorder (``record``: empty = the run file's ``run.record``).  The
 parameters file is the one ``store-rig launch`` writes (one section per node) and every node
 gets it as ``--params-file``.  The launch ends when the gust generator has published the
 run's duration (in sim_time once every block is acknowledged), or when a node fails.
@@ -31,6 +32,9 @@ ARGUMENTS = {
     "record": ("", "start the recorder: true or false (empty: the run file's run.record)"),
     "bag": ("", "bag folder (default: run.bag or bags/<name>_<time>)"),
     "duration": ("", "override run.duration, s"),
+    "live": ("false", "start the live_view node: a Foxglove WebSocket server of the run (steering included)"),
+    "live_host": ("", "address the live view listens on (empty: 127.0.0.1)"),
+    "live_port": ("", "port of the live view (empty: 8765)"),
 }
 _BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
 
@@ -68,7 +72,11 @@ def _suite(context, *args, **kwargs):
                            bag=LaunchConfiguration("bag").perform(context) or None,
                            identifier=_flag(context, "identifier") is not False,
                            detector=_flag(context, "detector") is not False, campaign=bool(_flag(context, "campaign")),
-                           namespace=LaunchConfiguration("namespace").perform(context).strip() or None)
+                           namespace=LaunchConfiguration("namespace").perform(context).strip() or None,
+                           live=bool(_flag(context, "live")),
+                           live_host=LaunchConfiguration("live_host").perform(context).strip() or None,
+                           live_port=int(port) if (port := LaunchConfiguration("live_port").perform(context).strip())
+                           else None)
     params_file = str(runner.write_params(plan))
     actions = []
     for spec in plan.nodes:

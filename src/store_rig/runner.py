@@ -54,6 +54,8 @@ SUITE = ("store_plant", "sensor_emulator")
 #: the live nodes a run may add, in start order: identification, LCO detection (participants)
 #: and the flutter campaign, which drives the airspeed and may end before the run
 IDENTIFIER, DETECTOR, CAMPAIGN = "online_identifier", "lco_detector", "campaign"
+#: the Foxglove WebSocket view of the run (not a participant: a viewer never slows the run)
+LIVE_VIEW = "live_view"
 RECORDER = "recorder"
 STOP_TIMEOUT_S = 10.0
 RECORDER_STOP_TIMEOUT_S = 60.0
@@ -135,14 +137,16 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
              record: bool | None = None, bag: str | None = None, composed: bool = False,
              extra_participants=(), timing_log: str | None = None, run_dir: str | None = None,
              realtime_priority: int = 0, identifier: bool = False, detector: bool = False,
-             campaign: bool = False, namespace: str | None = None) -> RunPlan:
+             campaign: bool = False, namespace: str | None = None, live: bool = False,
+             live_host: str | None = None, live_port: int | None = None) -> RunPlan:
     """Validate ``run_file`` (a path or an installed run's name, with the command-line
     overrides) and lay out the run: the suite plus the live nodes switched on (here off by
     default, so a caller such as the demo or a benchmark names them; ``store-rig launch``
     and the launch file switch the identifier and the detector on).
 
     ``namespace``: the run's ROS namespace (None: ``/<run id>``, unique on the domain);
-    ``extra_participants``: node names in it, or fully qualified.
+    ``extra_participants``: node names in it, or fully qualified; ``live``: the ``live_view``
+    node, a Foxglove WebSocket server on ``live_host``:``live_port`` (None: 127.0.0.1:8765).
 
     Raises :class:`ConfigError` (a key of the file is wrong) or :class:`UserError` (a
     command-line choice cannot be honoured); nothing has been started then.
@@ -189,6 +193,10 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     if campaign:
         nodes.append(NodeSpec(CAMPAIGN, f"store_rig.nodes.{CAMPAIGN}",
                               dict(common, settings=yaml.safe_dump(campaign_settings(cfg))), "companion"))
+    if live:
+        view = dict(common, **({"host": live_host} if live_host else {}),
+                    **({"port": int(live_port)} if live_port is not None else {}))
+        nodes.append(NodeSpec(LIVE_VIEW, f"store_rig.nodes.{LIVE_VIEW}", view, "companion"))
     participants = [p if p.startswith("/") else names.join(ns, p)
                     for p in [n.name for n in nodes if n.role != "companion"] + list(extra_participants)]
     master = dict(common, lockstep_participants=participants, exit_on_complete=True)
@@ -595,6 +603,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
 
 def _node_classes():
     from .nodes.campaign import CampaignNode
+    from .nodes.live_view import LiveViewNode
     from .nodes.gust_generator import GustGeneratorNode
     from .nodes.lco_detector import LcoDetectorNode
     from .nodes.online_identifier import OnlineIdentifierNode
@@ -603,7 +612,7 @@ def _node_classes():
 
     classes = {"gust_generator": GustGeneratorNode, "store_plant": StorePlantNode,
                "sensor_emulator": SensorEmulatorNode, IDENTIFIER: OnlineIdentifierNode, DETECTOR: LcoDetectorNode,
-               CAMPAIGN: CampaignNode}
+               CAMPAIGN: CampaignNode, LIVE_VIEW: LiveViewNode}
     if recorder_available():
         from .nodes import recorder
 

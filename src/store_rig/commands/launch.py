@@ -26,6 +26,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("--campaign", action=argparse.BooleanOptionalAction, default=False,
                    help="start the flutter campaign, which climbs from the run's airspeed and backs off on an LCO alarm "
                         "(default: no)")
+    p.add_argument("--live", action="store_true",
+                   help="serve the run to Foxglove / Lichtblick (Foxglove WebSocket protocol): its topics, plots of "
+                        "the response, LCO status, coefficients and flutter margin, and steering (gust, airspeed, "
+                        "back-off); layout: config/foxglove/store_rig.json")
+    p.add_argument("--live-host", metavar="ADDR", help="address the live view listens on (default 127.0.0.1; "
+                                                      "0.0.0.0 for every interface)")
+    p.add_argument("--live-port", type=int, metavar="PORT", help="port of the live view (default 8765)")
     p.add_argument("--bag", metavar="DIR", help="bag folder to record to (default: run.bag or bags/<name>_<time>)")
     p.add_argument("--namespace", metavar="NS",
                    help="ROS namespace of the run's nodes, topics and /clock (default: /<run id>, unique per run, "
@@ -61,5 +68,6 @@ def run(args) -> int:
                            record=False if args.no_record else None, bag=args.bag, composed=args.composed,
                            extra_participants=args.participant, timing_log=args.timing_log, run_dir=args.run_dir,
                            realtime_priority=args.realtime_priority, identifier=args.identifier,
-                           detector=args.detector, campaign=args.campaign, namespace=args.namespace)
+                           detector=args.detector, campaign=args.campaign, namespace=args.namespace,
+                           live=args.live, live_host=args.live_host, live_port=args.live_port)
     return runner.launch(plan, progress=not args.no_progress).exit_code

@@ -29,6 +29,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S")
     p.add_argument("--delay", type=float, default=0.0, metavar="S", help="wait S seconds before playing")
     p.add_argument("--qos-depth", type=int, default=1000)
+    p.add_argument("--live", action="store_true",
+                   help="serve the bag to Foxglove / Lichtblick (Foxglove WebSocket protocol) as store-rig launch "
+                        "--live serves a run, at the recorded timing (--rate, --fast) instead of replaying it on "
+                        "ROS topics; --wait-subscribers N waits for N client subscriptions first")
+    p.add_argument("--live-host", default="127.0.0.1", metavar="ADDR", help="address of the live view "
+                                                                             "(default 127.0.0.1)")
+    p.add_argument("--live-port", type=int, default=8765, metavar="PORT", help="port of the live view (default 8765)")
     p.set_defaults(func=run)
 
 
@@ -38,7 +45,9 @@ def run(args) -> int:
 
     if args.rate < 0:
         raise UserError(f"--rate {args.rate}: must be >= 0 (0: as fast as possible)")
-    BagReader(args.bag)  # a missing path or non-bag stops here with a clear message
+    reader = BagReader(args.bag)  # a missing path or non-bag stops here with a clear message
+    if args.live:
+        return _serve_live(reader, args)
     overrides = {
         "bag": args.bag, "rate": 0.0 if args.fast else float(args.rate),
         "clock": not args.no_clock, "lockstep_window": int(args.window),
@@ -57,3 +66,26 @@ def run(args) -> int:
     from ..nodes.player import run as run_player
 
     return run_player(overrides, args=[])
+
+
+def _serve_live(reader, args) -> int:
+    import time
+
+    from ..live_replay import advertise_bag, serve_bag, wait_for_clients
+    from ..live_view import LiveServer
+
+    live = LiveServer(args.live_host, args.live_port, name=f"store_rig play {args.bag}")
+    try:
+        advertise_bag(reader, live)
+        print(f"store-rig play: serving {args.bag} on {live.url}", flush=True)
+        if args.wait_subscribers:
+            wait_for_clients(live, args.wait_subscribers, args.wait_timeout)
+        if args.delay:
+            time.sleep(args.delay)
+        n = serve_bag(reader, live, 0.0 if args.fast else float(args.rate))
+        print(f"store-rig play: {n} messages served", flush=True)
+        return 0
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        live.stop()

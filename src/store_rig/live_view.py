@@ -1,0 +1,404 @@
+"""The live view of a run: what a Foxglove WebSocket client sees, and how it steers (no ROS).
+
+A :class:`LiveServer` (the ``foxglove-sdk`` server, Foxglove WebSocket protocol) is fed
+messages by the ``live_view`` node (live run) or by ``store-rig play --live`` (a bag):
+
+- the run's topics, under their names relative to the run's namespace made absolute
+  (``/<run id>/store_plant/state`` is served as ``/store_plant/state``, so one layout fits
+  every run), each with its full ``ros2msg`` schema and the CDR bytes unchanged;
+- derived JSON channels that plot directly (:class:`Derived`): ``/live/response`` (h, phi,
+  gust angle and probe decimated to about ``SERIES_RATE`` Hz, one message per kept sample),
+  ``/live/lco`` (class, amplitude, frequency per cycle), ``/live/coefficients`` (identified
+  coefficients per cycle beside the configured ones) and ``/live/flutter`` (the predicted
+  flutter speed with its 2-sigma band against the airspeed).
+
+Steering (:class:`Steering`) maps the parameters a client sets (Foxglove parameter
+protocol) to the commands of the run's command topics: gust set-points (frequency in Hz,
+amplitude in deg, on/off) as GustCommand, the airspeed target/rate as AirspeedCommand, and
+``back_off`` as the airspeed command the campaign sends on an alarm (to ``backoff_to`` at
+``backoff_rate``, :class:`store_rig.campaign.CampaignSettings`).  The node publishes them,
+so the bag records what the viewer did.
+
+A slow client is the server's problem, not the run's: the SDK keeps a bounded queue per
+client (``backlog`` messages; the oldest data message is dropped when it is full, a client
+whose control queue fills is disconnected) and logging never waits for a client.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import foxglove
+import numpy as np
+from foxglove.websocket import Capability, Parameter, ServerListener, StatusLevel
+
+from .errors import UserError
+from .ident.replay import CdrReader, decode_aero_coefficients, decode_lco_status, decode_sensor_samples
+from .ros import names
+
+SERIES_RATE = 200.0      # Hz, rate of the decimated time series
+#: blocks a response row waits for a missing signal before it goes out without it: in sim time
+#: the gust blocks run up to the lockstep window (8) ahead of the sensors, so more than that;
+#: in real time (20 blocks/s) a lost block delays the rows by 1 s
+HOLD_BLOCKS = 20
+DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
+DEFAULT_BACKLOG = 1024   # messages queued per client (the SDK's default)
+
+RESPONSE, LCO, COEFFICIENTS, FLUTTER = "/live/response", "/live/lco", "/live/coefficients", "/live/flutter"
+
+#: relative topic -> field of /live/response (h, phi and the probe as measured, the gust angle as generated)
+SERIES_SOURCES = {names.SENSOR_PREFIX + "rvdt_plunge": "h", names.SENSOR_PREFIX + "rvdt_pitch": "phi",
+                  names.GUST: "gust", names.SENSOR_PREFIX + "gust_probe": "probe"}
+
+_NUM = {"type": ["number", "null"]}
+SCHEMAS = {
+    RESPONSE: {"type": "object", "title": "store_rig.LiveResponse", "properties": {
+        "t": {"type": "number", "description": "s, run time of the sample"},
+        "h": {**_NUM, "description": "m, plunge (rvdt_plunge)"},
+        "phi": {**_NUM, "description": "rad, pitch (rvdt_pitch)"},
+        "gust": {**_NUM, "description": "rad, gust angle alpha_G (gust_generator)"},
+        "probe": {**_NUM, "description": "Pa, gust probe (gust_probe)"}}},
+    LCO: {"type": "object", "title": "store_rig.LiveLco", "properties": {
+        "t": {"type": "number"}, "cycle": {"type": "integer"}, "label": {"type": "string"},
+        "classification": {"type": "integer"}, "alarm": {"type": "boolean"},
+        "amplitude_peak": _NUM, "amplitude_rms": _NUM, "frequency": {**_NUM, "description": "Hz, dominant"},
+        "growth_rate": _NUM, "airspeed": _NUM}},
+    COEFFICIENTS: {"type": "object", "title": "store_rig.LiveCoefficients", "properties": {
+        "t": {"type": "number"}, "cycle": {"type": "integer"}, "coefficient": {"type": "string"},
+        "method": {"type": "string"}, "valid": {"type": "boolean"}, "airspeed": _NUM,
+        "identified": {"type": "object"}, "stderr": {"type": "object"}, "configured": {"type": "object"}}},
+    FLUTTER: {"type": "object", "title": "store_rig.LiveFlutter", "properties": {
+        "t": {"type": "number"}, "airspeed": {**_NUM, "description": "m/s, tunnel"},
+        "flutter_speed": {**_NUM, "description": "m/s, predicted (Zimmerman-Weissenburger)"},
+        "band_low": _NUM, "band_high": _NUM}},
+}
+
+#: LcoStatus classes that the campaign treats as an alarm (store_rig.campaign.CampaignSettings.alarm_classes)
+_ALARM_LABELS = ("growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged")
+
+
+def relative(topic: str, namespace: str) -> str:
+    """``topic`` with the run's ``namespace`` stripped ("/rig1/lco/status" -> "/lco/status");
+    topics outside it (``/diagnostics``) stay as they are."""
+    ns = namespace.rstrip("/")
+    return topic[len(ns):] if ns and topic.startswith(ns + "/") else topic
+
+
+def _num(v):
+    """JSON-safe number: NaN and infinities become null (JSON has no NaN)."""
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def decode_gust_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
+    """(stamp ns, first sample, sample period s, alpha_G rad) of a GustState's CDR bytes."""
+    r = CdrReader(data)
+    h = r.header()
+    k0, dt = r.u64(), r.f64()
+    return h.stamp.sec * 10 ** 9 + h.stamp.nanosec, k0, dt, r.f64_seq()
+
+
+class ResponseSeries:
+    """Joins the decimated h, phi, gust and probe blocks into rows of ``/live/response``.
+
+    Sample k is kept when k is a multiple of ``round(fs / rate)`` (800 Hz -> every 4th, 200 Hz),
+    so the kept samples of all signals coincide.  ``fields``: the signals the run has.  A
+    block's rows go out once each of them delivered that block, or, when one is missing (a
+    lost real-time block), once ``HOLD_BLOCKS`` later blocks wait: then with null for it.  A
+    block older than rows already out is dropped (each sample time goes out once)."""
+
+    FIELDS = ("h", "phi", "gust", "probe")
+
+    def __init__(self, fields=FIELDS, rate: float = SERIES_RATE):
+        self.rate = float(rate)
+        self.fields = set(fields)
+        self.pending: dict[int, dict] = {}     # first sample -> {"t": ns array, field: values}
+        self.next_k = 0                        # blocks before this first sample are out
+
+    def add(self, field: str, stamp_ns: int, k0: int, dt: float, samples) -> list[tuple[int, dict]]:
+        """One block of ``field``; returns the rows now complete as (log time ns, row)."""
+        if k0 < self.next_k:
+            return []
+        step = max(1, int(round(1.0 / (dt * self.rate))))
+        i0 = (-k0) % step
+        kept = np.asarray(samples, dtype=float)[i0::step]
+        row = self.pending.setdefault(k0, {"t": stamp_ns + np.round((np.arange(kept.size) * step + i0) * dt * 1e9),
+                                           "n": len(samples)})
+        row[field] = kept
+        out = []
+        for k in sorted(self.pending):
+            entry = self.pending[k]
+            if not self.fields.issubset(entry) and len(self.pending) <= HOLD_BLOCKS:
+                break
+            del self.pending[k]
+            self.next_k = k + entry["n"]
+            out.extend(self._rows(entry))
+        return out
+
+    def _rows(self, entry: dict) -> list[tuple[int, dict]]:
+        t = entry["t"]
+        cols = {f: entry[f] if f in entry and entry[f].size == t.size else None for f in self.FIELDS}
+        rows = []
+        for i, ns in enumerate(t):
+            row = {"t": float(ns) * 1e-9}
+            row.update({f: None if v is None else _num(v[i]) for f, v in cols.items()})
+            rows.append((int(ns), row))
+        return rows
+
+
+def lco_row(m) -> dict:
+    """``/live/lco`` from a decoded LcoStatus."""
+    f = np.asarray(m.frequencies, dtype=float)
+    return {"t": _stamp_s(m), "cycle": int(m.cycle), "label": m.label, "classification": int(m.classification),
+            "alarm": m.label in _ALARM_LABELS, "amplitude_peak": _num(m.amplitude_peak),
+            "amplitude_rms": _num(m.amplitude_rms), "frequency": _num(f[0]) if f.size else None,
+            "growth_rate": _num(m.growth_rate), "airspeed": _num(m.airspeed)}
+
+
+def flutter_row(m) -> dict:
+    """``/live/flutter`` from a decoded LcoStatus: the prediction and its band of two standard
+    deviations (about 95 %) beside the airspeed of the report."""
+    u, s = float(m.flutter_speed_predicted), float(m.flutter_speed_stderr)
+    return {"t": _stamp_s(m), "airspeed": _num(m.airspeed), "flutter_speed": _num(u),
+            "band_low": _num(u - 2 * s), "band_high": _num(u + 2 * s)}
+
+
+def coefficient_row(m, configured: dict) -> dict:
+    """``/live/coefficients`` from a decoded AeroCoefficients; ``configured``: coefficient
+    ("L"/"M") -> {name: value of the run's rig}."""
+    ident = dict(zip(m.names, map(_num, m.values))) if m.valid else {}
+    err = dict(zip(m.names, map(_num, m.stderr))) if m.valid else {}
+    conf = configured.get(m.coefficient, {})
+    return {"t": _stamp_s(m), "cycle": int(m.cycle), "coefficient": m.coefficient, "method": m.method,
+            "valid": bool(m.valid), "airspeed": _num(m.airspeed), "identified": ident, "stderr": err,
+            "configured": dict(conf)}
+
+
+def configured_coefficients(cfg: dict | None) -> dict:
+    """The run's ONERA coefficients (lambda, delta, s of lift and moment), as the rig is built
+    with them: {"L": {...}, "M": {...}}; empty without a configuration."""
+    if not cfg:
+        return {}
+    from .params import rig_params
+
+    rp = rig_params(cfg)
+    return {z: {n: float(getattr(rp, f"{n}_{z}")) for n in ("lambda", "delta", "s")} for z in ("L", "M")}
+
+
+def _stamp_s(m) -> float:
+    return (int(m.header.stamp.sec) * 10 ** 9 + int(m.header.stamp.nanosec)) * 1e-9
+
+
+def series_fields(topics) -> list[str]:
+    """The /live/response fields whose source topics (relative names) the run has."""
+    have = {t.lstrip("/") for t in topics}
+    return [f for src, f in SERIES_SOURCES.items() if src in have]
+
+
+class Derived:
+    """The derived channels of one run: fed (relative topic, type, CDR bytes), returns
+    ``[(channel, log time ns, row)]``; ``fields``: :func:`series_fields` of the run.  ``wanted(channel)`` says whether any client listens,
+    so nothing is decoded for channels no one subscribed to."""
+
+    def __init__(self, fields, cfg: dict | None = None, rate: float = SERIES_RATE, wanted=lambda ch: True):
+        self.series = ResponseSeries(fields, rate)
+        self.configured = configured_coefficients(cfg)
+        self.wanted = wanted
+
+    def feed(self, rel: str, type_name: str, data: bytes) -> list[tuple[str, int, dict]]:
+        field = SERIES_SOURCES.get(rel.lstrip("/"))
+        if field is not None:
+            if not self.wanted(RESPONSE):
+                return []
+            if field == "gust":
+                stamp, k0, dt, x = decode_gust_block(data)
+            else:
+                b = decode_sensor_samples(data)
+                stamp, k0, dt, x = b.stamp_ns, b.first_sample, b.sample_period, b.samples
+            return [(RESPONSE, ns, row) for ns, row in self.series.add(field, stamp, k0, dt, x)]
+        if type_name == "store_rig_msgs/msg/LcoStatus" and (self.wanted(LCO) or self.wanted(FLUTTER)):
+            m = decode_lco_status(data)
+            ns = int(round(_stamp_s(m) * 1e9))
+            return [(LCO, ns, lco_row(m)), (FLUTTER, ns, flutter_row(m))]
+        if type_name == "store_rig_msgs/msg/AeroCoefficients" and self.wanted(COEFFICIENTS):
+            m = decode_aero_coefficients(data)
+            return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), coefficient_row(m, self.configured))]
+        return []
+
+
+# -- steering ------------------------------------------------------------------------------
+GUST_FREQUENCY, GUST_AMPLITUDE, GUST_ENABLED = "gust.frequency", "gust.amplitude_deg", "gust.enabled"
+AIRSPEED_TARGET, AIRSPEED_RATE, BACK_OFF = "airspeed_target", "airspeed_rate", "back_off"
+MAX_FREQUENCY = 50.0     # Hz, the vane drive limit the gust generator enforces
+MAX_AIRSPEED = 80.0      # m/s, as store_rig.airspeed.AirspeedSchedule.command accepts
+
+
+class Steering:
+    """The set-points a client may set, and the commands each change sends.
+
+    ``send_gust(enabled, frequency Hz, amplitude rad)`` and ``send_airspeed(target m/s, rate
+    m/s^2)`` publish on the run's command topics (NaN leaves a gust value unchanged, as
+    GustCommand defines).  ``back_off`` set to true sends the campaign's back-off (airspeed to
+    ``backoff_to`` at ``backoff_rate``) and reads false again (an action, not a state)."""
+
+    def __init__(self, cfg: dict, send_gust, send_airspeed, backoff_to: float, backoff_rate: float):
+        g = cfg["gust"]
+        self.values = {GUST_FREQUENCY: float(g["frequency"]), GUST_AMPLITUDE: float(g["amplitude_deg"]),
+                       GUST_ENABLED: bool(g.get("enabled", True)), AIRSPEED_TARGET: float(cfg["run"]["airspeed"]),
+                       AIRSPEED_RATE: 0.0, BACK_OFF: False}
+        self.send_gust, self.send_airspeed = send_gust, send_airspeed
+        self.backoff = (float(backoff_to), float(backoff_rate))
+
+    def check(self, name: str, value) -> str | None:
+        """Why ``value`` cannot be set on ``name`` (None if it can)."""
+        if name not in self.values:
+            return f"unknown parameter {name!r} (known: {', '.join(self.values)})"
+        want = type(self.values[name])
+        if want is bool and not isinstance(value, bool):
+            return f"{name} must be true or false, got {value!r}"
+        if want is float and (isinstance(value, bool) or not isinstance(value, (int, float))
+                              or not math.isfinite(value)):
+            return f"{name} must be a number, got {value!r}"
+        limits = {GUST_FREQUENCY: (0.0, MAX_FREQUENCY, "Hz"), GUST_AMPLITUDE: (0.0, 10.0, "deg"),
+                  AIRSPEED_TARGET: (0.0, MAX_AIRSPEED, "m/s"), AIRSPEED_RATE: (0.0, 100.0, "m/s^2")}
+        if name in limits:
+            lo, hi, unit = limits[name]
+            if not (lo < value <= hi if name == GUST_FREQUENCY else lo <= value <= hi):
+                return f"{name} = {value} outside {'(' if name == GUST_FREQUENCY else '['}{lo:g}, {hi:g}] {unit}"
+        return None
+
+    def set(self, changes: dict) -> list[str]:
+        """Apply ``changes`` ({name: value}); sends the commands; returns the refusals (one line each)."""
+        errors = [e for e in (self.check(n, v) for n, v in changes.items()) if e]
+        if errors:
+            return errors
+        gust = {n: changes[n] for n in (GUST_FREQUENCY, GUST_AMPLITUDE, GUST_ENABLED) if n in changes}
+        if gust:
+            self.values.update(gust)
+            a = gust.get(GUST_AMPLITUDE)
+            self.send_gust(bool(self.values[GUST_ENABLED]), float(gust.get(GUST_FREQUENCY, math.nan)),
+                           math.nan if a is None else math.radians(a))
+        if changes.get(BACK_OFF):
+            self.values[AIRSPEED_TARGET], self.values[AIRSPEED_RATE] = self.backoff
+            self.send_airspeed(*self.backoff)
+        elif AIRSPEED_TARGET in changes or AIRSPEED_RATE in changes:
+            self.values.update({n: float(changes[n]) for n in (AIRSPEED_TARGET, AIRSPEED_RATE) if n in changes})
+            self.send_airspeed(self.values[AIRSPEED_TARGET], self.values[AIRSPEED_RATE])
+        return []
+
+    def observe(self, type_name: str, data: bytes) -> bool:
+        """Follow the command topics (another client, ``ros2 param set``, the campaign): the
+        parameters show the set-points in force.  True when a value changed."""
+        if type_name == "store_rig_msgs/msg/GustCommand":
+            r = CdrReader(data)
+            r.header()
+            enabled = bool(r.u8())
+            f, a = r.f64(), r.f64()
+            new = {GUST_ENABLED: enabled, **({GUST_FREQUENCY: f} if math.isfinite(f) else {}),
+                   **({GUST_AMPLITUDE: math.degrees(a)} if math.isfinite(a) else {})}
+        elif type_name == "store_rig_msgs/msg/AirspeedCommand":
+            r = CdrReader(data)
+            r.header()
+            new = {AIRSPEED_TARGET: r.f64(), AIRSPEED_RATE: max(r.f64(), 0.0)}
+        else:
+            return False
+        changed = any(self.values.get(k) != v for k, v in new.items())
+        self.values.update(new)
+        return changed
+
+
+# -- the server ----------------------------------------------------------------------------
+class LiveServer:
+    """A Foxglove WebSocket server (own SDK context, so several can live in one process).
+
+    ``steering``: a :class:`Steering` whose values are the server's parameters (capability
+    Parameters); None for a replay.  ``host``/``port``: where it listens (port 0: any free
+    port, see :attr:`port`).  Raises :class:`store_rig.errors.UserError` when it cannot listen."""
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, name: str = "store_rig",
+                 steering: Steering | None = None, backlog: int = DEFAULT_BACKLOG, on_status=None):
+        self.ctx = foxglove.Context()
+        self.steering = steering
+        self.subscribers = 0                  # subscriptions made by clients so far
+        self.channels: dict[str, object] = {}
+        caps = [Capability.Time] + ([Capability.Parameters] if steering is not None else [])
+        try:
+            self.server = foxglove.start_server(name=name, host=host, port=int(port), capabilities=caps,
+                                                server_listener=_Listener(self, on_status), context=self.ctx,
+                                                message_backlog_size=int(backlog))
+        except Exception as exc:      # the SDK raises its own error type for a busy or bad address
+            raise UserError(f"live view: cannot listen on {host}:{port}: {exc}") from None
+        self.host = host
+        self.derived_channels = {t: foxglove.Channel(t, schema=s, context=self.ctx) for t, s in SCHEMAS.items()}
+
+    @property
+    def port(self) -> int:
+        return self.server.port
+
+    @property
+    def url(self) -> str:
+        return f"ws://{self.host}:{self.port}"
+
+    def wanted(self, topic: str) -> bool:
+        return self.derived_channels[topic].has_sinks()
+
+    def advertise(self, topic: str, type_name: str, schema_text: str):
+        """The channel of ``topic`` (made on first use; advertised to clients from then on)."""
+        ch = self.channels.get(topic)
+        if ch is None:
+            schema = foxglove.Schema(name=type_name, encoding="ros2msg", data=schema_text.encode("utf-8"))
+            ch = self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr",
+                                                         context=self.ctx)
+        return ch
+
+    def forward(self, topic: str, type_name: str, schema_text: str, data: bytes, log_time: int) -> None:
+        """Log one ROS message (CDR bytes, unchanged) on ``topic`` with its ros2msg schema."""
+        self.advertise(topic, type_name, schema_text).log(bytes(data), log_time=int(log_time))
+
+    def emit(self, rows) -> None:
+        """Log derived rows ``[(channel, log time ns, row)]`` (JSON)."""
+        for topic, ns, row in rows:
+            self.derived_channels[topic].log(json.dumps(row, allow_nan=False).encode("utf-8"), log_time=int(ns))
+
+    def time(self, ns: int) -> None:
+        """The run's time (ns) for the clients' clock."""
+        self.server.broadcast_time(int(ns))
+
+    def publish_parameters(self) -> None:
+        if self.steering is not None:
+            self.server.publish_parameter_values(self._parameters())
+
+    def _parameters(self, only=None) -> list:
+        return [Parameter(n, value=v) for n, v in self.steering.values.items() if not only or n in only]
+
+    def stop(self) -> None:
+        self.server.stop()
+
+
+class _Listener(ServerListener):
+    """The SDK's callbacks (from its own thread): subscriptions counted, parameters get/set."""
+
+    def __init__(self, live: LiveServer, on_status):
+        self.live = live
+        self.on_status = on_status or (lambda text: None)
+
+    def on_subscribe(self, client, channel) -> None:
+        self.live.subscribers += 1
+
+    def on_get_parameters(self, client, param_names, request_id=None) -> list:
+        if self.live.steering is None:
+            return []
+        return self.live._parameters(set(param_names))
+
+    def on_set_parameters(self, client, parameters, request_id=None) -> list:
+        st = self.live.steering
+        if st is None:
+            return []
+        changes = {p.name: p.get_value() for p in parameters}
+        errors = st.set(changes)
+        for e in errors:
+            self.on_status(f"parameter refused: {e}")
+            self.live.server.publish_status(f"parameter refused: {e}", StatusLevel.Warning)
+        if not errors and changes.get(BACK_OFF):
+            self.on_status(f"back-off: airspeed to {st.backoff[0]:g} m/s at {st.backoff[1]:g} m/s^2")
+        return self.live._parameters()

@@ -1,0 +1,138 @@
+"""``live_view``: a Foxglove WebSocket view of the run, and steering from it.
+
+Serves :class:`store_rig.live_view.LiveServer` on ``host``:``port`` (default 127.0.0.1:8765;
+``host: 0.0.0.0`` widens it, ``port: 0`` takes a free one, logged).  It subscribes, with
+``raw=True``, to the run's topics in its namespace (the streams, conditions, commands and the
+live results) and forwards each message's CDR bytes unchanged with the type's full ros2msg
+schema (:func:`store_rig.bag.schema.msg_definition`, as the recorder stores it), log time =
+the message's header stamp (the run's time); the gust blocks also set the clients' clock.
+The derived channels (``/live/response``, ``/live/lco``, ``/live/coefficients``,
+``/live/flutter``: :class:`store_rig.live_view.Derived`) are computed from the same
+blocks, only while a client subscribes to them.  No per-sample subscriber: one callback per
+block (40 samples).
+
+Steering: the server's parameters (Foxglove parameter protocol) ``gust.frequency`` (Hz),
+``gust.amplitude_deg`` (deg), ``gust.enabled``, ``airspeed_target`` (m/s), ``airspeed_rate``
+(m/s^2) and ``back_off`` (true: the airspeed goes to the campaign's ``backoff_to`` at
+``backoff_rate``).  Each change is published as a GustCommand on ``gust_generator/command``
+or an AirspeedCommand on ``store_plant/airspeed_command``, the topics ``ros2 param set`` and
+the campaign use, so the bag records it; commands from elsewhere update the parameters.
+
+The node is not a lockstep participant: a viewer never slows a run.  In sim time the streams
+are read reliable and transient-local with the lockstep depth (a viewer that keeps up loses
+nothing; one more than ``LOCKSTEP_DEPTH`` blocks behind would skip), in real time with the
+readers' best-effort profile.
+"""
+from __future__ import annotations
+
+from store_rig_msgs.msg import (AeroCoefficients, AirspeedCommand, GustCommand, GustState, LcoStatus, PlantState,
+                                RunConditions, SensorSamples)
+
+from ..bag.schema import cdr_stamp_ns, msg_definition
+from ..campaign import CampaignSettings
+from ..config import ConfigError
+from ..errors import UserError
+from .. import live_view as core
+from ..ros import topics
+from . import common
+from .common import Diagnostics, RigNode
+
+_TYPES = {GustState: "store_rig_msgs/msg/GustState", PlantState: "store_rig_msgs/msg/PlantState",
+          SensorSamples: "store_rig_msgs/msg/SensorSamples", RunConditions: "store_rig_msgs/msg/RunConditions",
+          GustCommand: "store_rig_msgs/msg/GustCommand", AirspeedCommand: "store_rig_msgs/msg/AirspeedCommand",
+          AeroCoefficients: "store_rig_msgs/msg/AeroCoefficients", LcoStatus: "store_rig_msgs/msg/LcoStatus"}
+
+
+class LiveViewNode(RigNode):
+    def __init__(self, **kwargs):
+        super().__init__("live_view", **kwargs)
+        d = common.declare
+        host = d(self, "host", core.DEFAULT_HOST, "address the WebSocket server listens on (0.0.0.0: every "
+                 "interface)", read_only=True)
+        port = d(self, "port", core.DEFAULT_PORT, "TCP port (0: any free port, logged)", low=0, high=65535,
+                 integer=True, read_only=True)
+        rate = d(self, "series_rate", core.SERIES_RATE, "Hz, rate of the decimated /live/response series",
+                 low=1.0, high=self.fs, read_only=True)
+        backlog = d(self, "backlog", core.DEFAULT_BACKLOG, "messages queued per client; beyond, a slow client's "
+                    "oldest messages are dropped", low=16, high=1_000_000, integer=True, read_only=True)
+        back = CampaignSettings.from_dict({})
+        self.gust_pub = self.create_publisher(GustCommand, topics.GUST_COMMAND, topics.RELIABLE)
+        self.air_pub = self.create_publisher(AirspeedCommand, topics.AIRSPEED_COMMAND, topics.RELIABLE)
+        self.steering = core.Steering(self.cfg, self._send_gust, self._send_airspeed, back.backoff_to,
+                                      back.backoff_rate)
+        try:
+            self.live = core.LiveServer(host, port, name=f"store_rig {self.get_namespace()}", steering=self.steering,
+                                        backlog=backlog, on_status=self.get_logger().info)
+        except UserError as exc:
+            raise ConfigError("port", str(exc)) from None
+        self.ns = self.get_namespace()
+        self.forwarded = 0
+        inputs = self._inputs()
+        self.derived = core.Derived(core.series_fields(t for t, _, _ in inputs), self.cfg, rate, self.live.wanted)
+        self.subs = [self._subscribe(t, cls, q) for t, cls, q in inputs]
+        self.diag = Diagnostics(self, self._status)
+        self.get_logger().info(f"live view on {self.live.url} ({len(self.subs)} topics)")
+        print(f"live_view: serving {self.live.url}", flush=True)     # one parseable line for the launcher's log
+
+    def _inputs(self):
+        sensors = self.cfg["sensors"]
+        out = [(topics.GUST, GustState, self.reader_qos), (topics.PLANT_STATE, PlantState, self.reader_qos)]
+        out += [(topics.sensor_topic(c), SensorSamples, self.reader_qos) for c in topics.SENSOR_CHANNELS
+                if sensors.get(c, {}).get("enabled", True)]
+        out += [(topics.CONDITIONS, RunConditions, common.CONDITIONS_QOS),
+                (topics.GUST_COMMAND, GustCommand, topics.RELIABLE),
+                (topics.AIRSPEED_COMMAND, AirspeedCommand, topics.RELIABLE),
+                (topics.IDENT_LIFT, AeroCoefficients, topics.RELIABLE),
+                (topics.IDENT_MOMENT, AeroCoefficients, topics.RELIABLE),
+                (topics.LCO_STATUS, LcoStatus, topics.RELIABLE)]
+        return out
+
+    def _subscribe(self, topic: str, cls, qos):
+        type_name = _TYPES[cls]
+        schema = msg_definition(type_name)
+        rel = core.relative(self.resolve_topic_name(topic), self.ns)
+        self.live.advertise(rel, type_name, schema)       # before the first message: clients subscribe first
+        clock = rel.lstrip("/") == topics.GUST
+
+        def callback(data):
+            stamp = cdr_stamp_ns(data)
+            self.live.forward(rel, type_name, schema, data, stamp)
+            self.forwarded += 1
+            if clock:
+                self.live.time(stamp)
+            self.live.emit(self.derived.feed(rel, type_name, data))
+            if self.steering.observe(type_name, data):
+                self.live.publish_parameters()
+
+        return self.create_subscription(cls, topic, callback, qos, raw=True)
+
+    # -- steering (called from the server's thread) -------------------------------------
+    def _send_gust(self, enabled: bool, frequency: float, amplitude: float) -> None:
+        m = GustCommand(enabled=enabled, frequency=frequency, amplitude=amplitude)
+        m.header.stamp = self.get_clock().now().to_msg()    # the run's time (sim time: /clock)
+        self.gust_pub.publish(m)
+        self.get_logger().info(f"viewer: gust command enabled={enabled} f={frequency} Hz A={amplitude} rad")
+
+    def _send_airspeed(self, target: float, rate: float) -> None:
+        m = AirspeedCommand(target=float(target), rate=float(rate))
+        m.header.stamp = self.get_clock().now().to_msg()
+        self.air_pub.publish(m)
+        self.get_logger().info(f"viewer: airspeed command {target:g} m/s at {rate:g} m/s^2")
+
+    def _status(self):
+        values = {"url": self.live.url, "forwarded": self.forwarded, "client_subscriptions": self.live.subscribers}
+        return Diagnostics.OK, "serving", values
+
+    def destroy_node(self):
+        self.live.stop()
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    import sys
+
+    sys.exit(common.run_node(LiveViewNode, "live_view", args))
+
+
+if __name__ == "__main__":
+    main()

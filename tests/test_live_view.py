@@ -1,0 +1,420 @@
+"""The live view (``store-rig launch --live``, ``store-rig play --live``) seen by a real
+Foxglove-protocol WebSocket client (the ``websockets`` package, speaking the protocol's JSON
+and binary frames itself):
+
+- during a sim-time run the client receives every message of the channels it subscribed
+  to, byte for byte what DDS carried, with the type's full ros2msg schema (decoded here by
+  the independent ``mcap_ros2`` decoder from the advertised schema text alone);
+- a parameter set from the client changes the gust frequency at the next blocks, the bag
+  records the command; ``back_off`` reaches the plant (its airspeed ramps down);
+- bad clients (a malformed frame, an unknown channel id, a client that stops reading) are
+  answered or dropped by the server while the good client and the run lose nothing;
+- ``play --live`` serves a reference bag: every message, in order, with the bag's schemas;
+- the core pieces (decimation, steering limits) and the committed layout.
+"""
+from __future__ import annotations
+
+import json
+import math
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+websockets = pytest.importorskip("websockets")
+pytest.importorskip("foxglove")
+from websockets.sync.client import connect  # noqa: E402
+
+from store_rig import live_view as core  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+LAYOUT = REPO / "config" / "foxglove" / "store_rig.json"
+SUBPROTOCOL = "foxglove.sdk.v1"
+STREAMS = ("/gust_generator/gust", "/store_plant/state", "/sensors/rvdt_plunge", "/sensors/gust_probe")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Client:
+    """A Foxglove WebSocket client: a thread takes every frame into ``data[topic]`` (payload
+    bytes, log time), ``status`` and ``params``; ``rcvbuf`` shrinks the socket's receive
+    buffer and ``read=False`` never reads (a client that stops reading)."""
+
+    def __init__(self, port: int, timeout: float = 120.0, rcvbuf: int | None = None):
+        end = time.monotonic() + timeout
+        while True:
+            sock = socket.socket()
+            if rcvbuf:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+            try:
+                sock.connect(("127.0.0.1", port))
+                break
+            except OSError:
+                sock.close()
+                if time.monotonic() > end:
+                    raise
+                time.sleep(0.1)
+        self.ws = connect(f"ws://127.0.0.1:{port}", sock=sock, subprotocols=[SUBPROTOCOL], max_size=None)
+        self.info = json.loads(self.ws.recv(timeout=10))
+        self.channels: dict[int, dict] = {}
+        self.subs: dict[int, dict] = {}
+        self.data: dict[str, list] = {}
+        self.status: list[dict] = []
+        self.params: dict[str, list] = {}
+        self.closed = False
+        self.lock = threading.Lock()
+        self.thread = None
+
+    def advertised(self, topics, timeout: float = 60.0) -> None:
+        """Read until every topic of ``topics`` is advertised."""
+        end = time.monotonic() + timeout
+        while not set(topics) <= {c["topic"] for c in self.channels.values()}:
+            self._take(self.ws.recv(timeout=max(end - time.monotonic(), 0.01)))
+
+    def subscribe(self, topics) -> None:
+        subs = [{"id": cid, "channelId": cid} for cid, c in self.channels.items() if c["topic"] in topics]
+        for s in subs:
+            self.subs[s["id"]] = self.channels[s["channelId"]]
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+        self.request_parameters("sync")          # answered after the subscription is in force
+
+    def request_parameters(self, rid: str) -> None:
+        self.ws.send(json.dumps({"op": "getParameters", "parameterNames": [], "id": rid}))
+
+    def set_parameters(self, rid: str, **values) -> None:
+        params = [{"name": k.replace("__", "."), "value": v} for k, v in values.items()]
+        self.ws.send(json.dumps({"op": "setParameters", "parameters": params, "id": rid}))
+
+    def wait_reply(self, rid: str, timeout: float = 30.0) -> list:
+        end = time.monotonic() + timeout
+        while rid not in self.params:
+            if self.thread is None:
+                self._take(self.ws.recv(timeout=max(end - time.monotonic(), 0.01)))
+            elif time.monotonic() > end:
+                raise TimeoutError(rid)
+            else:
+                time.sleep(0.01)
+        return self.params[rid]
+
+    def start(self) -> None:
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.thread.start()
+
+    def _loop(self) -> None:
+        try:
+            for frame in self.ws:
+                self._take(frame)
+        except websockets.ConnectionClosed:
+            pass
+        self.closed = True
+
+    def _take(self, frame) -> None:
+        if isinstance(frame, bytes):
+            if frame[0] == 0x01:                     # message data: sub id, log time, payload
+                sid, log_time = struct.unpack_from("<IQ", frame, 1)
+                with self.lock:
+                    self.data.setdefault(self.subs[sid]["topic"], []).append((frame[13:], log_time))
+            return
+        m = json.loads(frame)
+        if m["op"] == "advertise":
+            self.channels.update({c["id"]: c for c in m["channels"]})
+        elif m["op"] == "status":
+            self.status.append(m)
+        elif m["op"] == "parameterValues":
+            self.params[m.get("id", "")] = m["parameters"]
+
+    def payloads(self, topic: str) -> list[bytes]:
+        with self.lock:
+            return [d for d, _ in self.data.get(topic, [])]
+
+    def rows(self, topic: str) -> list[dict]:
+        return [json.loads(d) for d in self.payloads(topic)]
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+# -- a sim-time run with the live view --------------------------------------------------
+def _run(run_file, ros_env, tmp_path, port: int, duration: float, extra=()):
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_nodes_integration import Collector      # the DDS reference: a lockstep participant
+
+    path = run_file(name="lv_sim", run={"duration": duration, "mode": "sim_time", "seed": 3, "dof_mode": "plunge_only"},
+                    gust={"frequency": 4.29, "amplitude_deg": 1.0})
+    bag = tmp_path / "bag"
+    col = Collector("test_viewer", deterministic=True)
+    cmd = [sys.executable, "-m", "store_rig.cli", "launch", str(path), "--no-progress", "--namespace", "/",
+           "--run-dir", str(tmp_path / "rundir"), "--bag", str(bag), "--live", "--live-port", str(port),
+           "--participant", "/test_viewer", *extra]
+    proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return col, proc, bag
+
+
+def _spin(col, proc, ready, tick, timeout: float = 300.0) -> str:
+    """Spin the DDS reference until the run ends; it joins the lockstep (so the master starts)
+    only once ``ready()``: the WebSocket clients are subscribed."""
+    end = time.monotonic() + timeout
+    while proc.poll() is None:
+        assert time.monotonic() < end, "the run did not finish"
+        col.ex.spin_once(timeout_sec=0.02)
+        if ready():
+            col.gate.ready()
+        tick()
+    for _ in range(15):
+        col.ex.spin_once(timeout_sec=0.02)
+    return proc.stdout.read()
+
+
+def test_live_run_every_message_schema_steering_and_bad_clients(run_file, ros_env, tmp_path):
+    from mcap_ros2._dynamic import generate_dynamic
+
+    from store_rig.bag.schema import msg_definition
+
+    port = free_port()
+    col, proc, bag = _run(run_file, ros_env, tmp_path, port, duration=4.0)
+    clients = []
+    try:
+        good = Client(port)
+        clients.append(good)
+        everything = list(STREAMS) + ["/store_plant/conditions", "/gust_generator/command",
+                                      "/store_plant/airspeed_command", core.RESPONSE]
+        good.advertised(everything)
+        good.subscribe(everything)
+        good.wait_reply("sync")
+        good.start()
+        # bad clients: malformed frames, an unknown channel id, one that stops reading
+        bad = Client(port)
+        clients.append(bad)
+        bad.ws.send("{not json")
+        bad.ws.send(b"\xff\x00\x01")
+        bad.ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 987654}]}))
+        bad.request_parameters("after")
+        bad.wait_reply("after")
+        stalled = Client(port, rcvbuf=2048)
+        clients.append(stalled)
+        stalled.advertised(everything)
+        stalled.subscribe(everything)
+        stalled.wait_reply("sync")          # from here on it never reads
+        sent = {}
+
+        def tick():
+            n = len(good.payloads("/gust_generator/gust"))
+            if n >= 20 and "freq" not in sent:
+                sent["freq"] = n
+                good.set_parameters("freq", gust__frequency=5.5)
+            if n >= 40 and "back" not in sent:
+                sent["back"] = n
+                good.set_parameters("back", back_off=True)
+
+        out = _spin(col, proc, lambda: True, tick)
+        assert proc.returncode == 0, out
+        time.sleep(0.5)                      # the last frames in flight
+    finally:
+        col.close()
+        for c in clients:
+            c.close()
+
+    # every message of the subscribed streams, unchanged, in order, as DDS delivered it
+    for topic in STREAMS:
+        assert good.payloads(topic) == col.raw[topic.lstrip("/")], f"{topic}: differs from DDS"
+    assert len(good.payloads("/gust_generator/gust")) == 80          # 4 s at 800 Hz in blocks of 40
+    # the schema: full ros2msg text; the mcap_ros2 decoder reads the payloads with it alone
+    chans = {c["topic"]: c for c in good.channels.values()}
+    for topic, type_name in (("/store_plant/state", "store_rig_msgs/msg/PlantState"),
+                             ("/gust_generator/gust", "store_rig_msgs/msg/GustState")):
+        c = chans[topic]
+        assert (c["encoding"], c["schemaEncoding"], c["schemaName"]) == ("cdr", "ros2msg", type_name)
+        assert c["schema"] == msg_definition(type_name) and "MSG: std_msgs/Header" in c["schema"]
+        decode = generate_dynamic(type_name, c["schema"])[type_name]
+        first = decode(good.payloads(topic)[0])
+        assert first.first_sample == 0 and len(first.alpha_g) == 40
+    # /live/response: every 4th sample (200 Hz of 800 Hz) of h and the gust, at its sample time
+    rows = good.rows(core.RESPONSE)
+    h = np.concatenate([np.asarray(generate_dynamic("store_rig_msgs/msg/SensorSamples",
+                        chans["/sensors/rvdt_plunge"]["schema"])["store_rig_msgs/msg/SensorSamples"](b).samples)
+                        for b in good.payloads("/sensors/rvdt_plunge")])
+    assert len(rows) == h.size // 4
+    assert [r["h"] for r in rows] == h[::4].tolist()
+    assert [r["t"] for r in rows] == pytest.approx(np.arange(0, 4.0, 1 / 200.0).tolist(), abs=1e-9)
+
+    # steering: the frequency changed at one block boundary, soon after the command
+    gust = [generate_dynamic("store_rig_msgs/msg/GustState", chans["/gust_generator/gust"]["schema"])
+            ["store_rig_msgs/msg/GustState"](b) for b in good.payloads("/gust_generator/gust")]
+    fcmd = [g.frequency_cmd for g in gust]
+    switch = fcmd.index(5.5)
+    assert set(fcmd[:switch]) == {4.29} and set(fcmd[switch:]) == {5.5}
+    # sent when the client had 20 blocks; the master runs at most lockstep_window (8) blocks
+    # ahead of the slowest participant, so the next block computed is at most 8 + 1 later
+    assert sent["freq"] <= switch <= sent["freq"] + 9
+    assert any(p["name"] == core.GUST_FREQUENCY and p["value"] == 5.5 for p in good.params["freq"])
+    # back-off: the plant's airspeed ramps to the campaign's back-off at its rate
+    from store_rig.campaign import CampaignSettings
+
+    back = CampaignSettings.from_dict({})
+    decode = generate_dynamic("store_rig_msgs/msg/RunConditions", chans["/store_plant/conditions"]["schema"])
+    cond = [decode["store_rig_msgs/msg/RunConditions"](b) for b in good.payloads("/store_plant/conditions")]
+    assert any(c.airspeed_target == back.backoff_to and c.airspeed_rate == back.backoff_rate for c in cond)
+    state = [generate_dynamic("store_rig_msgs/msg/PlantState", chans["/store_plant/state"]["schema"])
+             ["store_rig_msgs/msg/PlantState"](b) for b in good.payloads("/store_plant/state")]
+    u = np.concatenate([s.airspeed for s in state])
+    assert u[0] == 25.7 and u[-1] < 25.7
+    down = np.diff(u)[np.diff(u) < 0]
+    assert np.allclose(down, -back.backoff_rate / 800.0)          # the ramp rate, per sample
+
+    # the bag records what the viewer did, on the command topics
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    cmds = {}
+    with open(next(bag.glob("*.mcap")), "rb") as fh:
+        for _, channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/gust_generator/command", "/store_plant/airspeed_command"]):
+            cmds.setdefault(channel.topic, []).append(msg)
+    assert [m.frequency for m in cmds["/gust_generator/command"]] == [5.5]
+    assert [(m.target, m.rate) for m in cmds["/store_plant/airspeed_command"]] == \
+        [(back.backoff_to, back.backoff_rate)]
+    from store_rig.bag import BagReader
+
+    counts = {t: i.count for t, i in BagReader(str(bag)).topics.items()}
+    assert all(counts[t] == 80 for t in STREAMS), counts              # the run lost nothing
+    assert "sequence gaps 0" in (tmp_path / "rundir" / "recorder.log").read_text()
+
+    # bad clients: each malformed frame and the unknown channel answered with an error status
+    errors = [s["message"] for s in bad.status if s["level"] == 2]
+    assert any("Invalid message" in e for e in errors) and any("987654" in e for e in errors), errors
+    # the stalled client: dropped messages (or the connection) instead of holding anything up
+    stalled.start()
+    time.sleep(2.0)
+    total = sum(len(good.payloads(t)) for t in everything)
+    got = sum(len(stalled.payloads(t)) for t in everything)
+    print(f"stalled client: {got} of {total} messages, closed={stalled.closed}")
+    assert stalled.closed or got < total
+
+
+def test_play_live_serves_every_bag_message(ros_env, tmp_path):
+    from store_rig.bag import BagReader
+
+    bag = REPO / "bags" / "reference" / "identification_lift"
+    reader = BagReader(str(bag))
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "play", str(bag), "--live", "--live-port", str(port),
+                             "--fast", "--wait-subscribers", "1"], env=ros_env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        client = Client(port)
+        served = [t for t in reader.topics if t not in ("/clock", "/lockstep/ack")]
+        client.advertised(served + [core.RESPONSE])
+        client.subscribe(served + [core.RESPONSE])
+        client.start()
+        out = proc.communicate(timeout=120)[0]
+        time.sleep(0.5)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        client.close()
+    assert proc.returncode == 0, out
+    chans = {c["topic"]: c for c in client.channels.values()}
+    for topic in served:
+        assert client.payloads(topic) == [m.data for m in reader.messages([topic])], topic
+        assert chans[topic]["schema"] == reader.topics[topic].schema_text
+    n_gust = sum(len(m.data) > 0 for m in reader.messages(["/gust_generator/gust"]))
+    assert len(client.rows(core.RESPONSE)) == n_gust * 40 // 4
+
+
+def test_play_live_refuses_a_busy_port(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        r = subprocess.run([sys.executable, "-m", "store_rig.cli", "play", str(REPO / "bags/reference/identification_lift"),
+                            "--live", "--live-port", str(port)], capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert f"cannot listen on 127.0.0.1:{port}" in r.stderr
+
+
+# -- the core pieces ------------------------------------------------------------------------
+def test_response_series_decimates_and_joins():
+    s = core.ResponseSeries(("h", "gust"), rate=200.0)
+    dt = 1 / 800.0
+    x = np.arange(30, dtype=float)
+    t10 = round(10 * dt * 1e9)
+    # blocks of 10 samples: the kept samples are the run's multiples of 4, across blocks
+    assert s.add("h", 0, 0, dt, x[:10]) == []                          # waits for the gust block
+    rows = s.add("gust", 0, 0, dt, -x[:10])
+    assert [(r["h"], r["gust"], r["phi"]) for _, r in rows] == [(0.0, -0.0, None), (4.0, -4.0, None), (8.0, -8.0, None)]
+    assert s.add("gust", t10, 10, dt, -x[10:20]) == []
+    rows = s.add("h", t10, 10, dt, x[10:20])
+    assert [(r["h"], r["gust"]) for _, r in rows] == [(12.0, -12.0), (16.0, -16.0)]
+    assert [ns for ns, _ in rows] == [round(12 * dt * 1e9), round(16 * dt * 1e9)]
+    assert s.add("h", 0, 0, dt, x[:10]) == []                          # a block already out: dropped
+    # a lost gust block: the h rows go out once HOLD_BLOCKS later blocks wait, with null
+    late = []
+    for b in range(2, 3 + core.HOLD_BLOCKS):
+        late += s.add("h", round(b * 10 * dt * 1e9), b * 10, dt, np.ones(10))
+    assert late and [r["gust"] for _, r in late] == [None] * len(late)
+    assert late[0][1]["t"] == pytest.approx(20 * dt)
+
+
+def test_steering_commands_and_refusals():
+    sent = []
+    cfg = {"gust": {"frequency": 4.29, "amplitude_deg": 1.0, "enabled": True}, "run": {"airspeed": 25.7}}
+    st = core.Steering(cfg, lambda *a: sent.append(("gust",) + a), lambda *a: sent.append(("air",) + a), 15.0, 2.0)
+    assert st.set({core.GUST_FREQUENCY: 6.2}) == []
+    assert sent[-1][:3] == ("gust", True, 6.2) and math.isnan(sent[-1][3])
+    assert st.set({core.GUST_AMPLITUDE: 0.5}) == [] and sent[-1][3] == pytest.approx(math.radians(0.5))
+    assert st.set({core.BACK_OFF: True}) == [] and sent[-1] == ("air", 15.0, 2.0)
+    n = len(sent)
+    for bad in ({core.GUST_FREQUENCY: 0.0}, {core.GUST_FREQUENCY: 51.0}, {core.AIRSPEED_TARGET: -1.0},
+                {core.GUST_ENABLED: 1}, {"gust.phase": 1.0}, {core.AIRSPEED_RATE: math.nan}):
+        errors = st.set(bad)
+        assert len(errors) == 1 and "\n" not in errors[0], bad
+    assert len(sent) == n                         # nothing refused was sent
+
+
+def test_relative_names():
+    assert core.relative("/rig1/lco/status", "/rig1") == "/lco/status"
+    assert core.relative("/lco/status", "/") == "/lco/status"
+    assert core.relative("/diagnostics", "/rig1") == "/diagnostics"
+    assert core.relative("/rig10/lco/status", "/rig1") == "/rig10/lco/status"
+
+
+def test_layout_paths_exist_live_and_in_the_bags():
+    """Every message path of the committed layout names a derived channel field or a field of
+    a topic the reference bags hold (so the layout opens a recorded bag too)."""
+    from store_rig.bag import BagReader
+
+    layout = json.loads(LAYOUT.read_text())
+    assert {"configById", "layout", "globalVariables", "userNodes"} <= set(layout)
+    schemas = {}
+    for b in sorted((REPO / "bags" / "reference").iterdir()):
+        for name, info in BagReader(str(b)).topics.items():
+            schemas[name] = info.schema_text
+    paths = []
+    for cfg in layout["configById"].values():
+        paths += [p["value"] for p in cfg.get("paths", [])]
+        if "topicPath" in cfg:
+            paths.append(cfg["topicPath"])
+    assert len(paths) > 20
+    for path in paths:
+        topic = path.split("{")[0].split(".")[0]
+        field = path[len(topic):].lstrip(".").split("{")[-1].split("}")[-1].lstrip(".").split(".")[0].split("[")[0]
+        if topic in core.SCHEMAS:
+            assert not field or field in core.SCHEMAS[topic]["properties"], path
+        else:
+            assert topic in schemas, path
+            fields = {line.split()[1] for line in schemas[topic].split("=" * 80)[0].splitlines()
+                      if line.strip() and not line.startswith("#") and len(line.split()) > 1}
+            assert not field or field in fields, path
+    # the layout's panels sit in its tree, each once
+    text = json.dumps(layout["layout"])
+    assert all(text.count(f'"{k}"') == 1 for k in layout["configById"])
