@@ -340,7 +340,13 @@ class LiveServer:
         return f"ws://{self.host}:{self.port}"
 
     def wanted(self, topic: str) -> bool:
+        """Whether a client subscribes to the derived channel ``topic``."""
         return self.derived_channels[topic].has_sinks()
+
+    def has_sinks(self, topic: str) -> bool:
+        """Whether a client subscribes to the forwarded topic ``topic``."""
+        ch = self.channels.get(topic)
+        return ch is not None and ch.has_sinks()
 
     def advertise(self, topic: str, type_name: str, schema_text: str):
         """The channel of ``topic`` (made on first use; advertised to clients from then on)."""

@@ -9,7 +9,9 @@ the message's header stamp (the run's time); the gust blocks also set the client
 The derived channels (``/live/response``, ``/live/lco``, ``/live/coefficients``,
 ``/live/flutter``: :class:`store_rig.live_view.Derived`) are computed from the same
 blocks, only while a client subscribes to them.  No per-sample subscriber: one callback per
-block (40 samples).
+block (40 samples), and a block stream is subscribed only while a client wants it or the
+``/live/response`` it feeds (checked every 0.1 s; in sim time the streams are
+transient-local, so the blocks published since the start still arrive).
 
 Steering: the server's parameters (Foxglove parameter protocol) ``gust.frequency`` (Hz),
 ``gust.amplitude_deg`` (deg), ``gust.enabled``, ``airspeed_target`` (m/s), ``airspeed_rate``
@@ -25,6 +27,7 @@ readers' best-effort profile.
 """
 from __future__ import annotations
 
+from rclpy.clock import Clock, ClockType
 from store_rig_msgs.msg import (AeroCoefficients, AirspeedCommand, GustCommand, GustState, LcoStatus, PlantState,
                                 RunConditions, SensorSamples)
 
@@ -37,6 +40,7 @@ from ..ros import topics
 from . import common
 from .common import Diagnostics, RigNode
 
+SUBSCRIBE_PERIOD = 0.1      # s (wall) between checks of what the clients subscribe to
 _TYPES = {GustState: "store_rig_msgs/msg/GustState", PlantState: "store_rig_msgs/msg/PlantState",
           SensorSamples: "store_rig_msgs/msg/SensorSamples", RunConditions: "store_rig_msgs/msg/RunConditions",
           GustCommand: "store_rig_msgs/msg/GustCommand", AirspeedCommand: "store_rig_msgs/msg/AirspeedCommand",
@@ -44,6 +48,7 @@ _TYPES = {GustState: "store_rig_msgs/msg/GustState", PlantState: "store_rig_msgs
 
 
 class LiveViewNode(RigNode):
+    EVENTS_EXECUTOR_OK = True        # raw callbacks without message info; sim time: cheaper per block
     def __init__(self, **kwargs):
         super().__init__("live_view", **kwargs)
         d = common.declare
@@ -67,31 +72,53 @@ class LiveViewNode(RigNode):
             raise ConfigError("port", str(exc)) from None
         self.ns = self.get_namespace()
         self.forwarded = 0
-        inputs = self._inputs()
-        self.derived = core.Derived(core.series_fields(t for t, _, _ in inputs), self.cfg, rate, self.live.wanted)
-        self.subs = [self._subscribe(t, cls, q) for t, cls, q in inputs]
+        streams, others = self._inputs()
+        self.derived = core.Derived(core.series_fields(t for t, _, _ in streams), self.cfg, rate, self.live.wanted)
+        self.always = [self._subscribe(*i) for i in others]
+        # a block stream is read only while a client wants it (itself, or /live/response it feeds)
+        self.streams = {self._advertise(t, cls): (t, cls, q) for t, cls, q in streams}
+        self.stream_subs: dict = {}
+        self.create_timer(SUBSCRIBE_PERIOD, self._follow_clients, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diag = Diagnostics(self, self._status)
-        self.get_logger().info(f"live view on {self.live.url} ({len(self.subs)} topics)")
+        self.get_logger().info(f"live view on {self.live.url} ({len(streams) + len(others)} topics)")
         print(f"live_view: serving {self.live.url}", flush=True)     # one parseable line for the launcher's log
 
-    def _inputs(self):
+    def _inputs(self) -> tuple[list, list]:
+        """(block streams, other topics) as (topic, class, QoS)."""
         sensors = self.cfg["sensors"]
-        out = [(topics.GUST, GustState, self.reader_qos), (topics.PLANT_STATE, PlantState, self.reader_qos)]
-        out += [(topics.sensor_topic(c), SensorSamples, self.reader_qos) for c in topics.SENSOR_CHANNELS
-                if sensors.get(c, {}).get("enabled", True)]
-        out += [(topics.CONDITIONS, RunConditions, common.CONDITIONS_QOS),
-                (topics.GUST_COMMAND, GustCommand, topics.RELIABLE),
-                (topics.AIRSPEED_COMMAND, AirspeedCommand, topics.RELIABLE),
-                (topics.IDENT_LIFT, AeroCoefficients, topics.RELIABLE),
-                (topics.IDENT_MOMENT, AeroCoefficients, topics.RELIABLE),
-                (topics.LCO_STATUS, LcoStatus, topics.RELIABLE)]
-        return out
+        streams = [(topics.GUST, GustState, self.reader_qos), (topics.PLANT_STATE, PlantState, self.reader_qos)]
+        streams += [(topics.sensor_topic(c), SensorSamples, self.reader_qos) for c in topics.SENSOR_CHANNELS
+                    if sensors.get(c, {}).get("enabled", True)]
+        others = [(topics.CONDITIONS, RunConditions, common.CONDITIONS_QOS),
+                  (topics.GUST_COMMAND, GustCommand, topics.RELIABLE),
+                  (topics.AIRSPEED_COMMAND, AirspeedCommand, topics.RELIABLE),
+                  (topics.IDENT_LIFT, AeroCoefficients, topics.RELIABLE),
+                  (topics.IDENT_MOMENT, AeroCoefficients, topics.RELIABLE),
+                  (topics.LCO_STATUS, LcoStatus, topics.RELIABLE)]
+        return streams, others
+
+    def _advertise(self, topic: str, cls) -> str:
+        """Advertise ``topic`` before its first message (clients subscribe first); its served name."""
+        rel = core.relative(self.resolve_topic_name(topic), self.ns)
+        self.live.advertise(rel, _TYPES[cls], msg_definition(_TYPES[cls]))
+        return rel
+
+    def _follow_clients(self) -> None:
+        """Subscribe to a block stream while a client wants it, drop the subscription after.
+        In sim time the streams are transient-local (the lockstep depth), so a subscription
+        made now still receives the blocks published since the run began."""
+        response = self.live.wanted(core.RESPONSE)
+        for rel, (topic, cls, qos) in self.streams.items():
+            want = self.live.has_sinks(rel) or (response and rel.lstrip("/") in core.SERIES_SOURCES)
+            if want and rel not in self.stream_subs:
+                self.stream_subs[rel] = self._subscribe(topic, cls, qos)
+            elif not want and rel in self.stream_subs:
+                self.destroy_subscription(self.stream_subs.pop(rel))
 
     def _subscribe(self, topic: str, cls, qos):
         type_name = _TYPES[cls]
         schema = msg_definition(type_name)
-        rel = core.relative(self.resolve_topic_name(topic), self.ns)
-        self.live.advertise(rel, type_name, schema)       # before the first message: clients subscribe first
+        rel = self._advertise(topic, cls)
         clock = rel.lstrip("/") == topics.GUST
 
         def callback(data):
@@ -120,7 +147,8 @@ class LiveViewNode(RigNode):
         self.get_logger().info(f"viewer: airspeed command {target:g} m/s at {rate:g} m/s^2")
 
     def _status(self):
-        values = {"url": self.live.url, "forwarded": self.forwarded, "client_subscriptions": self.live.subscribers}
+        values = {"url": self.live.url, "forwarded": self.forwarded, "client_subscriptions": self.live.subscribers,
+                  "streams_read": len(self.stream_subs)}
         return Diagnostics.OK, "serving", values
 
     def destroy_node(self):
