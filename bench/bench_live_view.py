@@ -5,17 +5,19 @@ connected, against the same pipeline without it.
 
 Runs ``store-rig launch`` (gust_generator, store_plant, sensor_emulator as processes, no
 recorder, as bench/bench_simtime.py) alternately without and with ``--live``; with it, a
-client in this process (the ``websockets`` package) connects and subscribes to the channels
+client in this process (:class:`Viewer`) connects and subscribes to the channels
 the committed layout (config/foxglove/store_rig.json) shows, and reads every frame.  The
 factor is simulated s / wall s from the first block to the last acknowledgement (measured by
 the gust generator); the ratio with/without compares medians of runs made alternately in the
 same invocation, so machine load drifts alike on both.  Target (issue 13): ratio >= 0.90.
-The real-time half (800 Hz, no extra lost block) is bench/bench_realtime.py --live.
-Writes bench/results/live_view.md with this command line.
+With ``--realtime S``, also S-second real-time runs of bench/bench_realtime.py without and
+with ``--live`` (and its client), alternately: 800 Hz must hold with no more lost blocks with
+the live view than without.  Writes bench/results/live_view.md with this command line.
 """
 from __future__ import annotations
 
 import argparse
+import base64
 import io
 import json
 import os
@@ -45,8 +47,13 @@ def layout_topics() -> set[str]:
 
 
 class Viewer(threading.Thread):
-    """A client that subscribes to ``topics`` once advertised and reads every frame until
-    ``stop``; ``counts[topic]`` = messages received."""
+    """A client that subscribes to ``topics`` once advertised and takes every frame until
+    ``stop``; ``counts[topic]`` = messages received.
+
+    It speaks the WebSocket framing itself on a plain socket (handshake, one masked text
+    frame per subscription, header-only parsing of the server's frames), so that the client's
+    own CPU, which a viewer on another machine would not take from the rig, stays small
+    beside the server's."""
 
     def __init__(self, port: int, topics: set[str]):
         super().__init__(daemon=True)
@@ -56,39 +63,75 @@ class Viewer(threading.Thread):
         self.error = None
 
     def run(self) -> None:
-        from websockets.exceptions import ConnectionClosed
-        from websockets.sync.client import connect
-
         try:
-            while not self.stop.is_set():
-                try:
-                    ws = connect(f"ws://127.0.0.1:{self.port}", subprotocols=["foxglove.sdk.v1"], max_size=None)
-                    break
-                except OSError:
-                    time.sleep(0.05)
-            else:
-                return
-            subs: dict[int, str] = {}
-            while not self.stop.is_set():
-                try:
-                    frame = ws.recv(timeout=0.2)
-                except TimeoutError:
-                    continue
-                except ConnectionClosed:         # the run ended and its server with it
-                    return
-                if isinstance(frame, bytes):
-                    if frame[0] == 1:
-                        t = subs[struct.unpack_from("<I", frame, 1)[0]]
-                        self.counts[t] = self.counts.get(t, 0) + 1
-                    continue
-                m = json.loads(frame)
-                if m["op"] == "advertise":
-                    new = [{"id": c["id"], "channelId": c["id"]} for c in m["channels"] if c["topic"] in self.topics]
-                    subs.update({c["id"]: c["topic"] for c in m["channels"] if c["topic"] in self.topics})
-                    ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
-            ws.close()
+            sock = self._connect()
+            if sock is not None:
+                self._read(sock)
         except Exception as exc:       # reported in the results, not hidden
             self.error = f"{type(exc).__name__}: {exc}"
+
+    def _connect(self):
+        while not self.stop.is_set():
+            try:
+                sock = socket.create_connection(("127.0.0.1", self.port))
+                break
+            except OSError:
+                time.sleep(0.05)
+        else:
+            return None
+        key = base64.b64encode(os.urandom(16)).decode()
+        sock.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{self.port}\r\nUpgrade: websocket\r\n"
+                      f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+                      "Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n").encode())
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += sock.recv(4096)
+        if b" 101 " not in head.split(b"\r\n", 1)[0]:
+            raise RuntimeError(head.split(b"\r\n", 1)[0].decode())
+        self._buf = head.split(b"\r\n\r\n", 1)[1]
+        sock.settimeout(0.2)
+        return sock
+
+    def _send_text(self, sock, text: str) -> None:
+        """One masked text frame (a client must mask; the subscriptions are < 64 KiB)."""
+        data, mask = text.encode(), os.urandom(4)
+        n = len(data)
+        length = bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + struct.pack(">H", n)
+        sock.sendall(b"\x81" + length + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data)))
+
+    def _read(self, sock) -> None:
+        subs: dict[int, str] = {}
+        buf = self._buf
+        while not self.stop.is_set():
+            while len(buf) >= 2:                       # one complete server frame (unmasked)
+                n, o = buf[1] & 0x7F, 2
+                if n == 126:
+                    n, o = (struct.unpack_from(">H", buf, 2)[0], 4) if len(buf) >= 4 else (None, 0)
+                elif n == 127:
+                    n, o = (struct.unpack_from(">Q", buf, 2)[0], 10) if len(buf) >= 10 else (None, 0)
+                if n is None or len(buf) < o + n:
+                    break
+                op, payload, buf = buf[0] & 0x0F, buf[o:o + n], buf[o + n:]
+                if op == 2 and payload[:1] == b"\x01":
+                    t = subs[struct.unpack_from("<I", payload, 1)[0]]
+                    self.counts[t] = self.counts.get(t, 0) + 1
+                elif op == 1:
+                    m = json.loads(payload)
+                    if m["op"] == "advertise":
+                        new = {c["id"]: c["topic"] for c in m["channels"] if c["topic"] in self.topics}
+                        subs.update(new)
+                        self._send_text(sock, json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": i, "channelId": i} for i in new]}))
+                elif op == 8:                          # close: the run ended and its server with it
+                    return
+            try:
+                chunk = sock.recv(1 << 20)
+            except socket.timeout:
+                continue
+            if not chunk:
+                return
+            buf += chunk
+        sock.close()
 
 
 def free_port() -> int:
@@ -120,6 +163,8 @@ def main() -> int:
     ap.add_argument("--run-file", default=str(REPO / "config/runs/identification_lift.yaml"))
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--realtime", type=float, default=0.0, metavar="S",
+                    help="also compare S-second real-time runs (bench_realtime.py) without / with the live view")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "live_view.md"))
     a = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -151,8 +196,8 @@ def main() -> int:
         "",
         f"Run: `{os.path.relpath(a.run_file, REPO)}`, {a.duration:g} s of samples at 800 Hz ({nb} blocks per stream), "
         "gust_generator + store_plant + sensor_emulator as processes, no recorder; runs alternate without / with "
-        "`--live` and a WebSocket client (this process) subscribed to the channels of "
-        "config/foxglove/store_rig.json.  Factor = simulated s / wall s from the first block to the last "
+        "`--live` and a WebSocket client (a thread of this process, WebSocket framing on a plain socket, so that "
+        "it costs little) subscribed to the channels of config/foxglove/store_rig.json.  Factor = simulated s / wall s from the first block to the last "
         "acknowledgement (the gust generator's measurement).",
         "",
         "| variant | x real time, each run | median |",
@@ -167,10 +212,57 @@ def main() -> int:
         f"Result: ratio with / without = {ratio:.3f} "
         + ("(target >= 0.90 met)." if ratio >= 0.9 else "(target >= 0.90 NOT met)."),
     ]
+    ok = ratio >= 0.9
+    if a.realtime:
+        folder = Path(tempfile.mkdtemp(prefix="bench_live_rt_"))
+        try:
+            rt_lines, rt_ok = realtime(a.realtime, a.repeats, folder)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        lines += ["", *rt_lines]
+        ok = ok and rt_ok
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
-    return 0 if ratio >= 0.9 else 1
+    return 0 if ok else 1
+
+
+def _realtime_run(seconds: float, live: bool, out: Path) -> tuple[int, str]:
+    """One bench_realtime.py run; (blocks missing over all streams, its result line)."""
+    import re
+    import subprocess
+
+    cmd = [sys.executable, str(REPO / "bench" / "bench_realtime.py"), "--duration", str(seconds), "--out", str(out)]
+    subprocess.run(cmd + (["--live"] if live else []), stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    text = out.read_text()
+    rows = [r for r in text.splitlines() if r.startswith("| /")]
+    missing = sum(int(r.split("|")[4]) for r in rows)
+    p99 = re.search(r"\| gust_generator publish \| [\d.]+ \| ([\d.]+) \|", text)
+    client = re.search(r"a client received (\d+) messages", text)
+    return missing, f"p99 lateness {p99.group(1) if p99 else '?'} ms" + (f", client {client.group(1)} messages"
+                                                                          if client else "")
+
+
+def realtime(seconds: float, repeats: int, folder: Path) -> tuple[list[str], bool]:
+    """Real-time runs without / with the live view, alternately: blocks lost and lateness."""
+    runs = {False: [], True: []}
+    for i in range(repeats):
+        for live in (False, True):
+            runs[live].append(_realtime_run(seconds, live, folder / f"bench_live_rt_{i}_{int(live)}.md"))
+            print(f"real time {'with' if live else 'without'} live view: {runs[live][-1]}", flush=True)
+    fmt = lambda rs: "; ".join(f"{m} blocks lost, {t}" for m, t in rs)
+    lost_off = sum(m for m, _ in runs[False])
+    lost_on = sum(m for m, _ in runs[True])
+    ok = lost_on <= lost_off
+    return ([f"## Real time: {seconds:g} s runs of bench/bench_realtime.py, alternately without / with `--live`",
+             "",
+             "| variant | per run (blocks lost over the 7 streams, lateness of the master) |",
+             "|---|---|",
+             f"| without live view | {fmt(runs[False])} |",
+             f"| live view + 1 client | {fmt(runs[True])} |",
+             "",
+             f"Result: {lost_on} blocks lost with the live view, {lost_off} without: "
+             + ("no extra lost block." if ok else "MORE blocks lost with the live view.")], ok)
 
 
 if __name__ == "__main__":

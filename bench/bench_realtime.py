@@ -55,6 +55,8 @@ def main() -> int:
     ap.add_argument("--record", action="store_true", help="also run the recorder")
     ap.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                     help="SCHED_FIFO priority for the gust generator's pacing (0: normal scheduling)")
+    ap.add_argument("--live", action="store_true",
+                    help="also the live view, with a WebSocket client on the layout's channels (bench_live_view.Viewer)")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "realtime.md"))
     a = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -85,6 +87,14 @@ def main() -> int:
            "--no-identifier", "--no-detector",          # the suite its results were measured with
            "--timing-log", str(timing), "--run-dir", str(tmp / "run")]
     cmd += ["--bag", str(tmp / "bag")] if a.record else ["--no-record"]
+    viewer = None
+    if a.live:
+        from bench_live_view import Viewer, free_port, layout_topics
+
+        port = free_port()
+        cmd += ["--live", "--live-port", str(port)]
+        viewer = Viewer(port, layout_topics())
+        viewer.start()
     if a.realtime_priority:
         cmd += ["--realtime-priority", str(a.realtime_priority)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -96,6 +106,9 @@ def main() -> int:
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.01)
     out = proc.stdout.read()
+    if viewer is not None:
+        viewer.stop.set()
+        viewer.join(5)
     node.destroy_node()
     rclpy.shutdown()
     if proc.returncode != 0:
@@ -142,6 +155,7 @@ def main() -> int:
         f"Command: `{cmdline}`  ",
         f"Date: {time.strftime('%Y-%m-%d %H:%M:%S')}; host: {platform.node()}, {os.cpu_count()} CPUs (shared), "
         f"1-min load average {load0:.2f} at start, {load1:.2f} at end; recorder {'on' if a.record else 'off'}; "
+        f"live view {'on, a client received %d messages' % sum(viewer.counts.values()) if viewer else 'off'}; "
         f"pacing scheduling: {'SCHED_FIFO priority %d' % a.realtime_priority if a.realtime_priority else 'normal (SCHED_OTHER)'}",
         "",
         f"Run: `{os.path.relpath(a.run_file, REPO)}` in real_time mode for {a.duration:g} s: {nb} blocks of {bs} "

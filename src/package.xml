@@ -36,7 +36,8 @@
 
   <!-- pip-only (no rosdep key), optional: pip install -r requirements-pip-only.txt
        distributed: store-rig sweep on a Dask cluster (its scheduler option)
-       pysindy: the sparse-regression baseline of store-rig diagnose -->
+       pysindy: the sparse-regression baseline of store-rig diagnose
+       foxglove: the live view's Foxglove WebSocket server (foxglove-sdk; store-rig launch live) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -4,10 +4,11 @@ from setuptools import find_packages, setup
 
 package_name = 'store_rig'
 share = 'share/' + package_name
-# the rig and run files (../config, outside this package's folder) keep their layout under
+# the rig and run files and the Foxglove layout (../config, outside this package's folder) keep their layout under
 # share/store_rig/config, so a run file's relative reference to its rig file still resolves
 config = [(share + '/config', sorted(glob('../config/*.yaml'))),
-          (share + '/config/runs', sorted(glob('../config/runs/*.yaml')))]
+          (share + '/config/runs', sorted(glob('../config/runs/*.yaml'))),
+          (share + '/config/foxglove', sorted(glob('../config/foxglove/*.json')))]
 
 setup(
     name=package_name,

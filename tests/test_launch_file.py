@@ -26,7 +26,7 @@ from conftest import CONFIG, REPO
 INSTALL = REPO / "ros_ws" / "install" / "store_rig"
 SHARE = INSTALL / "share" / "store_rig"
 NODES = {"gust_generator", "store_plant", "sensor_emulator", "recorder", "player", "online_identifier",
-         "lco_detector", "campaign"}
+         "lco_detector", "campaign", "live_view"}
 
 
 class _Recorded:
@@ -82,16 +82,16 @@ def test_arguments_and_defaults(launch_file):
     entities = launch_file.generate_launch_description().args[0]
     declared = {e.args[0]: e.kwargs.get("default_value") for e in entities if type(e).__name__ == "DeclareLaunchArgument"}
     assert declared == {"run": None, "identifier": "true", "detector": "true", "campaign": "false", "namespace": "",
-                        "record": "", "bag": "", "duration": ""}
+                        "record": "", "bag": "", "duration": "", "live": "false", "live_host": "", "live_port": ""}
 
 
 def test_run_by_name_from_any_folder_starts_the_switched_nodes(launch_file, ros_env, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)       # no config/ here: the name resolves to the installed run file
     actions = _evaluate(launch_file, run="flutter_ramp_theta10", detector="false", campaign="true", record="false",
-                        namespace="/rig1", duration="2.0")
+                        namespace="/rig1", duration="2.0", live="true", live_port="9876")
     nodes = [a for a in actions if type(a).__name__ == "Node"]
     assert [n.kwargs["executable"] for n in nodes] == ["store_plant", "sensor_emulator", "online_identifier",
-                                                      "campaign", "gust_generator"]
+                                                      "campaign", "live_view", "gust_generator"]
     assert all(n.kwargs["ros_arguments"][:2] == ["-r", "__ns:=/rig1"] for n in nodes)
     assert all(n.kwargs["name"] == n.kwargs["executable"] and n.kwargs["package"] == "store_rig" for n in nodes)
     params = yaml.safe_load(Path(nodes[0].kwargs["parameters"][0]).read_text())
@@ -100,6 +100,8 @@ def test_run_by_name_from_any_folder_starts_the_switched_nodes(launch_file, ros_
     assert yaml.safe_load(params["/rig1/store_plant"]["ros__parameters"]["overrides"]) == {"run": {"duration": 2.0}}
     camp = yaml.safe_load(params["/rig1/campaign"]["ros__parameters"]["settings"])
     assert camp == {"theta0_deg": 10.0, "dof_mode": "coupled", "aero_model": "unsteady", "u_start": 22.0}
+    view = params["/rig1/live_view"]["ros__parameters"]
+    assert view["port"] == 9876 and "host" not in view           # 127.0.0.1 unless widened
     # one exit handler per node: the master's exit ends the launch, the campaign's own end does not
     handlers = {a.args[0].kwargs["target_action"].kwargs["name"]: a.args[0].kwargs["on_exit"]
                 for a in actions if type(a).__name__ == "RegisterEventHandler"}
@@ -107,6 +109,7 @@ def test_run_by_name_from_any_folder_starts_the_switched_nodes(launch_file, ros_
     done = types.SimpleNamespace(returncode=0)
     assert handlers["gust_generator"](done, None)[0].kwargs["event"].kwargs["reason"] == "run complete"
     assert handlers["campaign"](done, None) is None
+    assert handlers["live_view"](done, None) is None
     stop = handlers["store_plant"](types.SimpleNamespace(returncode=1), None)[0].kwargs["event"].kwargs["reason"]
     assert stop == "store_plant exited (1) before the end of the run"
 
