@@ -343,6 +343,36 @@ def test_play_live_refuses_a_busy_port(tmp_path):
 
 
 # -- the core pieces ------------------------------------------------------------------------
+def _outward_address() -> str | None:
+    """This machine's address on its outward interface, if it has one (no packet is sent)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("10.255.255.255", 1))
+            addr = s.getsockname()[0]
+        except OSError:
+            return None
+    return None if addr.startswith("127.") else addr
+
+
+def test_server_listens_on_loopback_only_by_default():
+    live = core.LiveServer(port=0)
+    try:
+        assert live.url == f"ws://127.0.0.1:{live.port}"
+        Client(live.port, timeout=10).close()                       # reachable on loopback
+        addr = _outward_address()
+        if addr is None:
+            pytest.skip("no outward interface to try")
+        with pytest.raises(OSError):
+            socket.create_connection((addr, live.port), timeout=2).close()
+    finally:
+        live.stop()
+
+
+def rowsof(out):
+    """(log time, row) of ResponseSeries output, the JSON text parsed (it must be JSON)."""
+    return [(ns, json.loads(text)) for ns, text in out]
+
+
 def test_response_series_decimates_and_joins():
     s = core.ResponseSeries(("h", "gust"), rate=200.0)
     dt = 1 / 800.0
@@ -350,19 +380,22 @@ def test_response_series_decimates_and_joins():
     t10 = round(10 * dt * 1e9)
     # blocks of 10 samples: the kept samples are the run's multiples of 4, across blocks
     assert s.add("h", 0, 0, dt, x[:10]) == []                          # waits for the gust block
-    rows = s.add("gust", 0, 0, dt, -x[:10])
+    rows = rowsof(s.add("gust", 0, 0, dt, -x[:10]))
     assert [(r["h"], r["gust"], r["phi"]) for _, r in rows] == [(0.0, -0.0, None), (4.0, -4.0, None), (8.0, -8.0, None)]
     assert s.add("gust", t10, 10, dt, -x[10:20]) == []
-    rows = s.add("h", t10, 10, dt, x[10:20])
+    rows = rowsof(s.add("h", t10, 10, dt, x[10:20]))
     assert [(r["h"], r["gust"]) for _, r in rows] == [(12.0, -12.0), (16.0, -16.0)]
     assert [ns for ns, _ in rows] == [round(12 * dt * 1e9), round(16 * dt * 1e9)]
     assert s.add("h", 0, 0, dt, x[:10]) == []                          # a block already out: dropped
     # a lost gust block: the h rows go out once HOLD_BLOCKS later blocks wait, with null
     late = []
     for b in range(2, 3 + core.HOLD_BLOCKS):
-        late += s.add("h", round(b * 10 * dt * 1e9), b * 10, dt, np.ones(10))
+        late += rowsof(s.add("h", round(b * 10 * dt * 1e9), b * 10, dt, np.ones(10)))
     assert late and [r["gust"] for _, r in late] == [None] * len(late)
     assert late[0][1]["t"] == pytest.approx(20 * dt)
+    # non-finite samples are JSON null, not NaN (which JSON lacks)
+    s2 = core.ResponseSeries(("h",), rate=200.0)
+    assert [r["h"] for _, r in rowsof(s2.add("h", 0, 0, dt, [math.nan, 0, 0, 0, math.inf, 0, 0, 0]))] == [None, None]
 
 
 def test_steering_commands_and_refusals():

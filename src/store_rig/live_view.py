@@ -115,16 +115,18 @@ class ResponseSeries:
         self.pending: dict[int, dict] = {}     # first sample -> {"t": ns array, field: values}
         self.next_k = 0                        # blocks before this first sample are out
 
-    def add(self, field: str, stamp_ns: int, k0: int, dt: float, samples) -> list[tuple[int, dict]]:
-        """One block of ``field``; returns the rows now complete as (log time ns, row)."""
+    def add(self, field: str, stamp_ns: int, k0: int, dt: float, samples) -> list[tuple[int, str]]:
+        """One block of ``field``; returns the rows now complete as (log time ns, JSON text)."""
         if k0 < self.next_k:
             return []
         step = max(1, int(round(1.0 / (dt * self.rate))))
         i0 = (-k0) % step
         kept = np.asarray(samples, dtype=float)[i0::step]
-        row = self.pending.setdefault(k0, {"t": stamp_ns + np.round((np.arange(kept.size) * step + i0) * dt * 1e9),
-                                           "n": len(samples)})
-        row[field] = kept
+        entry = self.pending.get(k0)
+        if entry is None:
+            t = stamp_ns + np.round((np.arange(kept.size) * step + i0) * dt * 1e9)
+            entry = self.pending[k0] = {"t": t, "n": len(samples)}
+        entry[field] = kept
         out = []
         for k in sorted(self.pending):
             entry = self.pending[k]
@@ -135,15 +137,24 @@ class ResponseSeries:
             out.extend(self._rows(entry))
         return out
 
-    def _rows(self, entry: dict) -> list[tuple[int, dict]]:
+    def _rows(self, entry: dict) -> list[tuple[int, str]]:
+        """The JSON text of each kept sample (formatted here: json.dumps per row cost 5 us)."""
         t = entry["t"]
-        cols = {f: entry[f] if f in entry and entry[f].size == t.size else None for f in self.FIELDS}
-        rows = []
-        for i, ns in enumerate(t):
-            row = {"t": float(ns) * 1e-9}
-            row.update({f: None if v is None else _num(v[i]) for f, v in cols.items()})
-            rows.append((int(ns), row))
-        return rows
+        cols = [_json_numbers(entry.get(f), t.size) for f in self.FIELDS]
+        return [(ns, _ROW % (ts, *vals)) for ns, ts, *vals in zip(t.astype(np.int64).tolist(), (t * 1e-9).tolist(),
+                                                                     *cols)]
+
+
+_ROW = '{"t":%r,"h":%s,"phi":%s,"gust":%s,"probe":%s}'
+
+
+def _json_numbers(a, n: int) -> list[str]:
+    """``a`` as JSON numbers (shortest round-trip text; NaN/inf as null); n nulls if absent."""
+    if a is None or a.size != n:
+        return ["null"] * n
+    if np.isfinite(a).all():
+        return list(map(repr, a.tolist()))
+    return [repr(v) if math.isfinite(v) else "null" for v in a.tolist()]
 
 
 def lco_row(m) -> dict:
@@ -185,6 +196,10 @@ def configured_coefficients(cfg: dict | None) -> dict:
     return {z: {n: float(getattr(rp, f"{n}_{z}")) for n in ("lambda", "delta", "s")} for z in ("L", "M")}
 
 
+def _json(row: dict) -> str:
+    return json.dumps(row, allow_nan=False)
+
+
 def _stamp_s(m) -> float:
     return (int(m.header.stamp.sec) * 10 ** 9 + int(m.header.stamp.nanosec)) * 1e-9
 
@@ -197,7 +212,7 @@ def series_fields(topics) -> list[str]:
 
 class Derived:
     """The derived channels of one run: fed (relative topic, type, CDR bytes), returns
-    ``[(channel, log time ns, row)]``; ``fields``: :func:`series_fields` of the run.  ``wanted(channel)`` says whether any client listens,
+    ``[(channel, log time ns, JSON text)]``; ``fields``: :func:`series_fields` of the run.  ``wanted(channel)`` says whether any client listens,
     so nothing is decoded for channels no one subscribed to."""
 
     def __init__(self, fields, cfg: dict | None = None, rate: float = SERIES_RATE, wanted=lambda ch: True):
@@ -219,10 +234,10 @@ class Derived:
         if type_name == "store_rig_msgs/msg/LcoStatus" and (self.wanted(LCO) or self.wanted(FLUTTER)):
             m = decode_lco_status(data)
             ns = int(round(_stamp_s(m) * 1e9))
-            return [(LCO, ns, lco_row(m)), (FLUTTER, ns, flutter_row(m))]
+            return [(LCO, ns, _json(lco_row(m))), (FLUTTER, ns, _json(flutter_row(m)))]
         if type_name == "store_rig_msgs/msg/AeroCoefficients" and self.wanted(COEFFICIENTS):
             m = decode_aero_coefficients(data)
-            return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), coefficient_row(m, self.configured))]
+            return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), _json(coefficient_row(m, self.configured)))]
         return []
 
 
@@ -362,9 +377,9 @@ class LiveServer:
         self.advertise(topic, type_name, schema_text).log(bytes(data), log_time=int(log_time))
 
     def emit(self, rows) -> None:
-        """Log derived rows ``[(channel, log time ns, row)]`` (JSON)."""
-        for topic, ns, row in rows:
-            self.derived_channels[topic].log(json.dumps(row, allow_nan=False).encode("utf-8"), log_time=int(ns))
+        """Log derived rows ``[(channel, log time ns, JSON text)]``."""
+        for topic, ns, text in rows:
+            self.derived_channels[topic].log(text, log_time=ns)
 
     def time(self, ns: int) -> None:
         """The run's time (ns) for the clients' clock."""
