@@ -1,7 +1,7 @@
 """Cost of the live view: the sim-time pipeline with ``live_view`` on and one WebSocket client
 connected, against the same pipeline without it.
 
-    source scripts/env.sh; python bench/bench_live_view.py [--duration 20] [--repeats 3]
+    source scripts/env.sh; python bench/bench_live_view.py [--duration 20] [--repeats 3] [--realtime 30]
 
 Runs ``store-rig launch`` (gust_generator, store_plant, sensor_emulator as processes, no
 recorder, as bench/bench_simtime.py) alternately without and with ``--live``; with it, a
@@ -10,7 +10,7 @@ the committed layout (config/foxglove/store_rig.json) shows, and reads every fra
 factor is simulated s / wall s from the first block to the last acknowledgement (measured by
 the gust generator); the ratio with/without compares medians of runs made alternately in the
 same invocation, so machine load drifts alike on both.  Target (issue 13): ratio >= 0.90.
-With ``--realtime S``, also S-second real-time runs of bench/bench_realtime.py without and
+With ``--realtime S`` (default 30; 0: none), also S-second real-time runs of bench/bench_realtime.py without and
 with ``--live`` (and its client), alternately: 800 Hz must hold with no more lost blocks with
 the live view than without.  Writes bench/results/live_view.md with this command line.
 """
@@ -155,7 +155,12 @@ def one(run_file: str, duration: float, live: bool, tmp: Path, tag: str):
             viewer.join(5)
     if res.exit_code != 0 or not res.run_wall_s:
         raise SystemExit(f"run {tag} failed (exit {res.exit_code}); logs in {res.run_dir}")
-    return duration / res.run_wall_s, viewer
+    if viewer:
+        import re
+
+        m = re.search(r"([\d.]+) s of CPU from the first one", (Path(res.run_dir) / "live_view.log").read_text())
+        viewer.cpu_s = float(m.group(1)) if m else float("nan")
+    return duration / res.run_wall_s, res.run_wall_s, viewer
 
 
 def main() -> int:
@@ -163,24 +168,26 @@ def main() -> int:
     ap.add_argument("--run-file", default=str(REPO / "config/runs/identification_lift.yaml"))
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--realtime", type=float, default=0.0, metavar="S",
-                    help="also compare S-second real-time runs (bench_realtime.py) without / with the live view")
+    ap.add_argument("--realtime", type=float, default=30.0, metavar="S",
+                    help="also compare S-second real-time runs (bench_realtime.py) without / with the live view "
+                         "(0: none)")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "live_view.md"))
     a = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     load0 = os.getloadavg()[0]
     tmp = Path(tempfile.mkdtemp(prefix="bench_live_"))
-    off, on, received = [], [], []
+    off, on, received, cpu = [], [], [], []
     try:
         for i in range(a.repeats):
-            f, _ = one(a.run_file, a.duration, False, tmp, f"off{i}")
+            f, _, _ = one(a.run_file, a.duration, False, tmp, f"off{i}")
             off.append(f)
-            f, viewer = one(a.run_file, a.duration, True, tmp, f"on{i}")
+            f, wall, viewer = one(a.run_file, a.duration, True, tmp, f"on{i}")
             on.append(f)
             received.append((dict(viewer.counts), viewer.error))
+            cpu.append((viewer.cpu_s, wall))
             print(f"repeat {i}: without {off[-1]:.1f}x, with live view + client {on[-1]:.1f}x; "
-                  f"client {sum(viewer.counts.values())} messages{', ' + viewer.error if viewer.error else ''}",
-                  flush=True)
+                  f"client {sum(viewer.counts.values())} messages{', ' + viewer.error if viewer.error else ''}; "
+                  f"live_view CPU {viewer.cpu_s:.2f} s in {wall:.2f} s of run", flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load1 = os.getloadavg()[0]
@@ -208,6 +215,10 @@ def main() -> int:
         "Messages the client received per run (of the layout's channels): "
         + "; ".join(f"{sum(c.values())}" + (f" ({e})" if e else "") for c, e in received) + ".  Per channel, last run: "
         + ", ".join(f"{t} {n}" for t, n in sorted(received[-1][0].items())) + ".",
+        "",
+        "CPU of the live_view process from its first message to its end (its own figure), against the run's "
+        "wall time: " + "; ".join(f"{c:.2f} s in {w:.2f} s" for c, w in cpu)
+        + f" (median {np.median([c / w for c, w in cpu]) * 100:.0f} % of one core while the run lasts).",
         "",
         f"Result: ratio with / without = {ratio:.3f} "
         + ("(target >= 0.90 met)." if ratio >= 0.9 else "(target >= 0.90 NOT met)."),

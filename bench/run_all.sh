@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 for b in bench_plant bench_simtime bench_realtime recorder_throughput bench_response \
-         bench_ident_accuracy bench_analyze_speed bench_lco bench_mismatch; do
+         bench_ident_accuracy bench_analyze_speed bench_lco bench_mismatch bench_live_view; do
   echo "== bench/$b.py"
   python "bench/$b.py"
 done

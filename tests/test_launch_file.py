@@ -109,7 +109,6 @@ def test_run_by_name_from_any_folder_starts_the_switched_nodes(launch_file, ros_
     done = types.SimpleNamespace(returncode=0)
     assert handlers["gust_generator"](done, None)[0].kwargs["event"].kwargs["reason"] == "run complete"
     assert handlers["campaign"](done, None) is None
-    assert handlers["live_view"](done, None) is None
     stop = handlers["store_plant"](types.SimpleNamespace(returncode=1), None)[0].kwargs["event"].kwargs["reason"]
     assert stop == "store_plant exited (1) before the end of the run"
 

@@ -54,7 +54,8 @@ SUITE = ("store_plant", "sensor_emulator")
 #: the live nodes a run may add, in start order: identification, LCO detection (participants)
 #: and the flutter campaign, which drives the airspeed and may end before the run
 IDENTIFIER, DETECTOR, CAMPAIGN = "online_identifier", "lco_detector", "campaign"
-#: the Foxglove WebSocket view of the run (not a participant: a viewer never slows the run)
+#: the Foxglove WebSocket view of the run: a participant that holds the start until it listens
+#: and acknowledges every block at once (a viewer never slows the run)
 LIVE_VIEW = "live_view"
 RECORDER = "recorder"
 STOP_TIMEOUT_S = 10.0
@@ -196,7 +197,7 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     if live:
         view = dict(common, **({"host": live_host} if live_host else {}),
                     **({"port": int(live_port)} if live_port is not None else {}))
-        nodes.append(NodeSpec(LIVE_VIEW, f"store_rig.nodes.{LIVE_VIEW}", view, "companion"))
+        nodes.append(NodeSpec(LIVE_VIEW, f"store_rig.nodes.{LIVE_VIEW}", view, "participant"))
     participants = [p if p.startswith("/") else names.join(ns, p)
                     for p in [n.name for n in nodes if n.role != "companion"] + list(extra_participants)]
     master = dict(common, lockstep_participants=participants, exit_on_complete=True)

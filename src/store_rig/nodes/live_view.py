@@ -20,12 +20,16 @@ Steering: the server's parameters (Foxglove parameter protocol) ``gust.frequency
 or an AirspeedCommand on ``store_plant/airspeed_command``, the topics ``ros2 param set`` and
 the campaign use, so the bag records it; commands from elsewhere update the parameters.
 
-The node is not a lockstep participant: a viewer never slows a run.  In sim time the streams
-are read reliable and transient-local with the lockstep depth (a viewer that keeps up loses
-nothing; one more than ``LOCKSTEP_DEPTH`` blocks behind would skip), in real time with the
-readers' best-effort profile.
+The node joins the lockstep only to hold the run's start until its server listens (so the
+first blocks are not missed, and its start-up does not compete with the run): it
+acknowledges every block of the run at once, so a viewer never slows a run.  In sim time the
+streams are read reliable and transient-local with the lockstep depth (a viewer that keeps
+up loses nothing; one more than ``LOCKSTEP_DEPTH`` blocks behind would skip), in real time
+with the readers' best-effort profile.
 """
 from __future__ import annotations
+
+import time
 
 from rclpy.clock import Clock, ClockType
 from store_rig_msgs.msg import (AeroCoefficients, AirspeedCommand, GustCommand, GustState, LcoStatus, PlantState,
@@ -37,6 +41,7 @@ from ..config import ConfigError
 from ..errors import UserError
 from .. import live_view as core
 from ..ros import topics
+from ..ros.lockstep import LockstepParticipant
 from . import common
 from .common import Diagnostics, RigNode
 
@@ -72,6 +77,7 @@ class LiveViewNode(RigNode):
             raise ConfigError("port", str(exc)) from None
         self.ns = self.get_namespace()
         self.forwarded = 0
+        self.cpu_first = None      # process CPU time (s) at the first message forwarded
         streams, others = self._inputs()
         self.derived = core.Derived(core.series_fields(t for t, _, _ in streams), self.cfg, rate, self.live.wanted)
         self.always = [self._subscribe(*i) for i in others]
@@ -80,6 +86,10 @@ class LiveViewNode(RigNode):
         self.stream_subs: dict = {}
         self.create_timer(SUBSCRIBE_PERIOD, self._follow_clients, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diag = Diagnostics(self, self._status)
+        # a lockstep participant only to hold the start until the server listens: it
+        # acknowledges every block at once, so it never slows the run
+        self.lockstep = LockstepParticipant(self)
+        self.lockstep.done(self.n_blocks)
         self.get_logger().info(f"live view on {self.live.url} ({len(streams) + len(others)} topics)")
         print(f"live_view: serving {self.live.url}", flush=True)     # one parseable line for the launcher's log
 
@@ -122,6 +132,8 @@ class LiveViewNode(RigNode):
         clock = rel.lstrip("/") == topics.GUST
 
         def callback(data):
+            if self.cpu_first is None:
+                self.cpu_first = time.process_time()
             stamp = cdr_stamp_ns(data)
             self.live.forward(rel, type_name, schema, data, stamp)
             self.forwarded += 1
@@ -152,6 +164,9 @@ class LiveViewNode(RigNode):
         return Diagnostics.OK, "serving", values
 
     def destroy_node(self):
+        if self.cpu_first is not None:      # one parseable line: what serving the run cost this process
+            print(f"live_view: {self.forwarded} messages forwarded, {time.process_time() - self.cpu_first:.3f} s "
+                  "of CPU from the first one", flush=True)
         self.live.stop()
         super().destroy_node()
 
