@@ -331,6 +331,26 @@ def test_play_live_serves_every_bag_message(ros_env, tmp_path):
     assert len(client.rows(core.RESPONSE)) == n_gust * 40 // 4
 
 
+def test_play_live_keeps_the_recorded_timing_scaled_by_rate():
+    from store_rig.bag import BagReader
+    from store_rig.live_replay import SKIPPED, serve_bag
+
+    reader = BagReader(str(REPO / "bags" / "reference" / "identification_lift"))
+    times = [m.log_time for m in reader.messages() if m.topic not in SKIPPED]   # what is served
+    span = (max(times) - min(times)) * 1e-9
+    live = core.LiveServer(port=0)
+    try:
+        t0 = time.monotonic()
+        n = serve_bag(reader, live, rate=8.0)
+        wall = time.monotonic() - t0
+    finally:
+        live.stop()
+    assert n > 0
+    # paced on the recorded log times / 8: never early; late by at most the serving work
+    # itself (about 1500 messages, well under a second here even on a loaded machine)
+    assert span / 8.0 <= wall < span / 8.0 + 2.0, (span, wall)
+
+
 def test_play_live_refuses_a_busy_port(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
