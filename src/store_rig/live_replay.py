@@ -42,19 +42,17 @@ def wait_for_clients(live: LiveServer, n: int, timeout: float) -> None:
         time.sleep(0.02)
 
 
-def advertise_bag(reader: BagReader, live: LiveServer) -> str:
-    """Advertise the bag's topics (relative names) before anything is served, so a client can
-    subscribe to all of them first; returns the run's namespace in the bag."""
+def bag_channels(reader: BagReader) -> list[tuple[str, str, str]]:
+    """(served name, type, schema text) of the bag's topics, for :class:`LiveServer` ``topics``
+    (advertised before anything is served, so a client can subscribe to all of them first)."""
     ns = BagTopics.of(reader.topics, reader.bag).ns
-    for name, info in reader.topics.items():
-        if relative(name, ns) not in SKIPPED and info.schema_text:
-            live.advertise(relative(name, ns), info.type, info.schema_text)
-    return ns
+    return [(relative(name, ns), info.type, info.schema_text) for name, info in reader.topics.items()
+            if relative(name, ns) not in SKIPPED and info.schema_text]
 
 
 def serve_bag(reader: BagReader, live: LiveServer, rate: float = 1.0) -> int:
     """Serve every message of ``reader`` on ``live`` at ``rate`` x recorded timing; returns the count."""
-    ns = advertise_bag(reader, live)
+    ns = BagTopics.of(reader.topics, reader.bag).ns
     infos = reader.topics
     derived = Derived(series_fields(relative(t, ns) for t in infos), _config(reader), wanted=live.wanted)
     t0 = first = None

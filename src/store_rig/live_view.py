@@ -327,15 +327,21 @@ class LiveServer:
     """A Foxglove WebSocket server (own SDK context, so several can live in one process).
 
     ``steering``: a :class:`Steering` whose values are the server's parameters (capability
-    Parameters); None for a replay.  ``host``/``port``: where it listens (port 0: any free
+    Parameters); None for a replay.  ``topics``: (topic, type, ros2msg schema text) of the
+    forwarded channels, advertised from the start.  ``host``/``port``: where it listens (port 0: any free
     port, see :attr:`port`).  Raises :class:`store_rig.errors.UserError` when it cannot listen."""
 
     def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, name: str = "store_rig",
-                 steering: Steering | None = None, backlog: int = DEFAULT_BACKLOG, on_status=None):
+                 steering: Steering | None = None, backlog: int = DEFAULT_BACKLOG, on_status=None, topics=()):
         self.ctx = foxglove.Context()
         self.steering = steering
         self.subscribers = 0                  # subscriptions made by clients so far
         self.channels: dict[str, object] = {}
+        # every channel known before the server starts is in the advertisement a client gets
+        # on connecting (one made while a client connects could miss both that and a later one)
+        self.derived_channels = {t: foxglove.Channel(t, schema=s, context=self.ctx) for t, s in SCHEMAS.items()}
+        for topic, type_name, schema_text in topics:
+            self.advertise(topic, type_name, schema_text)
         caps = [Capability.Time] + ([Capability.Parameters] if steering is not None else [])
         try:
             self.server = foxglove.start_server(name=name, host=host, port=int(port), capabilities=caps,
@@ -344,7 +350,6 @@ class LiveServer:
         except Exception as exc:      # the SDK raises its own error type for a busy or bad address
             raise UserError(f"live view: cannot listen on {host}:{port}: {exc}") from None
         self.host = host
-        self.derived_channels = {t: foxglove.Channel(t, schema=s, context=self.ctx) for t, s in SCHEMAS.items()}
 
     @property
     def port(self) -> int:

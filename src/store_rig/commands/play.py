@@ -71,12 +71,11 @@ def run(args) -> int:
 def _serve_live(reader, args) -> int:
     import time
 
-    from ..live_replay import advertise_bag, serve_bag, wait_for_clients
+    from ..live_replay import bag_channels, serve_bag, wait_for_clients
     from ..live_view import LiveServer
 
-    live = LiveServer(args.live_host, args.live_port, name=f"store_rig play {args.bag}")
+    live = LiveServer(args.live_host, args.live_port, name=f"store_rig play {args.bag}", topics=bag_channels(reader))
     try:
-        advertise_bag(reader, live)
         print(f"store-rig play: serving {args.bag} on {live.url}", flush=True)
         if args.wait_subscribers:
             wait_for_clients(live, args.wait_subscribers, args.wait_timeout)

@@ -70,19 +70,20 @@ class LiveViewNode(RigNode):
         self.air_pub = self.create_publisher(AirspeedCommand, topics.AIRSPEED_COMMAND, topics.RELIABLE)
         self.steering = core.Steering(self.cfg, self._send_gust, self._send_airspeed, back.backoff_to,
                                       back.backoff_rate)
+        self.ns = self.get_namespace()
+        streams, others = self._inputs()
+        served = [(self._served(t), _TYPES[cls], msg_definition(_TYPES[cls])) for t, cls, _ in streams + others]
         try:
-            self.live = core.LiveServer(host, port, name=f"store_rig {self.get_namespace()}", steering=self.steering,
-                                        backlog=backlog, on_status=self.get_logger().info)
+            self.live = core.LiveServer(host, port, name=f"store_rig {self.ns}", steering=self.steering,
+                                        backlog=backlog, on_status=self.get_logger().info, topics=served)
         except UserError as exc:
             raise ConfigError("port", str(exc)) from None
-        self.ns = self.get_namespace()
         self.forwarded = 0
         self.cpu_first = None      # process CPU time (s) at the first message forwarded
-        streams, others = self._inputs()
         self.derived = core.Derived(core.series_fields(t for t, _, _ in streams), self.cfg, rate, self.live.wanted)
         self.always = [self._subscribe(*i) for i in others]
         # a block stream is read only while a client wants it (itself, or /live/response it feeds)
-        self.streams = {self._advertise(t, cls): (t, cls, q) for t, cls, q in streams}
+        self.streams = {self._served(t): (t, cls, q) for t, cls, q in streams}
         self.stream_subs: dict = {}
         self.create_timer(SUBSCRIBE_PERIOD, self._follow_clients, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diag = Diagnostics(self, self._status)
@@ -107,11 +108,9 @@ class LiveViewNode(RigNode):
                   (topics.LCO_STATUS, LcoStatus, topics.RELIABLE)]
         return streams, others
 
-    def _advertise(self, topic: str, cls) -> str:
-        """Advertise ``topic`` before its first message (clients subscribe first); its served name."""
-        rel = core.relative(self.resolve_topic_name(topic), self.ns)
-        self.live.advertise(rel, _TYPES[cls], msg_definition(_TYPES[cls]))
-        return rel
+    def _served(self, topic: str) -> str:
+        """The name ``topic`` (relative, of this run) is served under."""
+        return core.relative(self.resolve_topic_name(topic), self.ns)
 
     def _follow_clients(self) -> None:
         """Subscribe to a block stream while a client wants it, drop the subscription after.
@@ -128,7 +127,7 @@ class LiveViewNode(RigNode):
     def _subscribe(self, topic: str, cls, qos):
         type_name = _TYPES[cls]
         schema = msg_definition(type_name)
-        rel = self._advertise(topic, cls)
+        rel = self._served(topic)
         clock = rel.lstrip("/") == topics.GUST
 
         def callback(data):
