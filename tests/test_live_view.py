@@ -434,6 +434,28 @@ def test_steering_commands_and_refusals():
     assert len(sent) == n                         # nothing refused was sent
 
 
+def test_result_rows_from_the_live_messages():
+    from types import SimpleNamespace as NS
+
+    stamp = NS(header=NS(stamp=NS(sec=12, nanosec=500_000_000)))
+    lco = NS(**vars(stamp), cycle=7, label="limit_cycle", classification=3, amplitude_peak=0.02,
+             amplitude_rms=0.014, frequencies=[2.5, 5.0], growth_rate=0.0, airspeed=27.0,
+             flutter_speed_predicted=28.0, flutter_speed_stderr=0.25)
+    row = core.lco_row(lco)
+    assert (row["t"], row["cycle"], row["label"], row["alarm"], row["frequency"]) == (12.5, 7, "limit_cycle", True, 2.5)
+    assert core.lco_row(NS(**{**vars(lco), "label": "forced", "frequencies": []}))["alarm"] is False
+    f = core.flutter_row(lco)
+    assert (f["flutter_speed"], f["band_low"], f["band_high"], f["airspeed"]) == (28.0, 27.5, 28.5, 27.0)
+    none = core.flutter_row(NS(**{**vars(lco), "flutter_speed_predicted": math.nan, "flutter_speed_stderr": math.nan}))
+    assert none["flutter_speed"] is None and none["band_low"] is None        # JSON has no NaN
+    json.dumps(none, allow_nan=False)
+    cfg_coeff = {"L": {"lambda": 0.195, "delta": 1.615, "s": 2.51}}
+    coef = NS(**vars(stamp), cycle=3, coefficient="L", method="output_error", valid=True, airspeed=25.7,
+              names=["lambda", "delta", "s"], values=[0.2, 1.6, 2.5], stderr=[0.01, 0.1, 0.2])
+    c = core.coefficient_row(coef, cfg_coeff)
+    assert c["identified"] == {"lambda": 0.2, "delta": 1.6, "s": 2.5} and c["configured"] == cfg_coeff["L"]
+
+
 def test_relative_names():
     assert core.relative("/rig1/lco/status", "/rig1") == "/lco/status"
     assert core.relative("/lco/status", "/") == "/lco/status"

@@ -32,6 +32,7 @@ import foxglove
 import numpy as np
 from foxglove.websocket import Capability, Parameter, ServerListener, StatusLevel
 
+from .lco import ALARM_CLASSES
 from .errors import UserError
 from .ident.replay import CdrReader, decode_aero_coefficients, decode_lco_status, decode_sensor_samples
 from .ros import names
@@ -73,8 +74,6 @@ SCHEMAS = {
         "band_low": _NUM, "band_high": _NUM}},
 }
 
-#: LcoStatus classes that the campaign treats as an alarm (store_rig.campaign.CampaignSettings.alarm_classes)
-_ALARM_LABELS = ("growing", "limit_cycle", "quasi_periodic", "chaotic", "diverged")
 
 
 def relative(topic: str, namespace: str) -> str:
@@ -161,7 +160,7 @@ def lco_row(m) -> dict:
     """``/live/lco`` from a decoded LcoStatus."""
     f = np.asarray(m.frequencies, dtype=float)
     return {"t": _stamp_s(m), "cycle": int(m.cycle), "label": m.label, "classification": int(m.classification),
-            "alarm": m.label in _ALARM_LABELS, "amplitude_peak": _num(m.amplitude_peak),
+            "alarm": m.label in ALARM_CLASSES, "amplitude_peak": _num(m.amplitude_peak),
             "amplitude_rms": _num(m.amplitude_rms), "frequency": _num(f[0]) if f.size else None,
             "growth_rate": _num(m.growth_rate), "airspeed": _num(m.airspeed)}
 
