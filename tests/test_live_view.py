@@ -426,6 +426,8 @@ def test_steering_commands_and_refusals():
     assert sent[-1][:3] == ("gust", True, 6.2) and math.isnan(sent[-1][3])
     assert st.set({core.GUST_AMPLITUDE: 0.5}) == [] and sent[-1][3] == pytest.approx(math.radians(0.5))
     assert st.set({core.BACK_OFF: True}) == [] and sent[-1] == ("air", 15.0, 2.0)
+    st.airspeed = 12.0                            # already below the back-off speed: hold, never climb
+    assert st.set({core.BACK_OFF: True}) == [] and sent[-1] == ("air", 12.0, 2.0)
     n = len(sent)
     for bad in ({core.GUST_FREQUENCY: 0.0}, {core.GUST_FREQUENCY: 51.0}, {core.AIRSPEED_TARGET: -1.0},
                 {core.GUST_ENABLED: 1}, {"gust.phase": 1.0}, {core.AIRSPEED_RATE: math.nan}):

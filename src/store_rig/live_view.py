@@ -34,7 +34,8 @@ from foxglove.websocket import Capability, Parameter, ServerListener, StatusLeve
 
 from .lco import ALARM_CLASSES
 from .errors import UserError
-from .ident.replay import CdrReader, decode_aero_coefficients, decode_lco_status, decode_sensor_samples
+from .ident.replay import (CdrReader, decode_aero_coefficients, decode_lco_status, decode_run_conditions,
+                           decode_sensor_samples)
 from .ros import names
 
 SERIES_RATE = 200.0      # Hz, rate of the decimated time series
@@ -253,7 +254,8 @@ class Steering:
     ``send_gust(enabled, frequency Hz, amplitude rad)`` and ``send_airspeed(target m/s, rate
     m/s^2)`` publish on the run's command topics (NaN leaves a gust value unchanged, as
     GustCommand defines).  ``back_off`` set to true sends the campaign's back-off (airspeed to
-    ``backoff_to`` at ``backoff_rate``) and reads false again (an action, not a state)."""
+    ``backoff_to`` at ``backoff_rate``; the present airspeed, from RunConditions, when that is
+    lower already: down, never up) and reads false again (an action, not a state)."""
 
     def __init__(self, cfg: dict, send_gust, send_airspeed, backoff_to: float, backoff_rate: float):
         g = cfg["gust"]
@@ -262,6 +264,7 @@ class Steering:
                        AIRSPEED_RATE: 0.0, BACK_OFF: False}
         self.send_gust, self.send_airspeed = send_gust, send_airspeed
         self.backoff = (float(backoff_to), float(backoff_rate))
+        self.airspeed = float(cfg["run"]["airspeed"])     # m/s, the latest RunConditions
 
     def check(self, name: str, value) -> str | None:
         """Why ``value`` cannot be set on ``name`` (None if it can)."""
@@ -293,8 +296,10 @@ class Steering:
             self.send_gust(bool(self.values[GUST_ENABLED]), float(gust.get(GUST_FREQUENCY, math.nan)),
                            math.nan if a is None else math.radians(a))
         if changes.get(BACK_OFF):
-            self.values[AIRSPEED_TARGET], self.values[AIRSPEED_RATE] = self.backoff
-            self.send_airspeed(*self.backoff)
+            # down, never up: a tunnel already below backoff_to holds its airspeed
+            target = min(self.backoff[0], self.airspeed)
+            self.values[AIRSPEED_TARGET], self.values[AIRSPEED_RATE] = target, self.backoff[1]
+            self.send_airspeed(target, self.backoff[1])
         elif AIRSPEED_TARGET in changes or AIRSPEED_RATE in changes:
             self.values.update({n: float(changes[n]) for n in (AIRSPEED_TARGET, AIRSPEED_RATE) if n in changes})
             self.send_airspeed(self.values[AIRSPEED_TARGET], self.values[AIRSPEED_RATE])
@@ -310,6 +315,9 @@ class Steering:
             f, a = r.f64(), r.f64()
             new = {GUST_ENABLED: enabled, **({GUST_FREQUENCY: f} if math.isfinite(f) else {}),
                    **({GUST_AMPLITUDE: math.degrees(a)} if math.isfinite(a) else {})}
+        elif type_name == "store_rig_msgs/msg/RunConditions":
+            self.airspeed = float(decode_run_conditions(data).airspeed)
+            return False
         elif type_name == "store_rig_msgs/msg/AirspeedCommand":
             r = CdrReader(data)
             r.header()
