@@ -1,0 +1,280 @@
+"""Cost of the live view: the sim-time pipeline with ``live_view`` on and one WebSocket client
+connected, against the same pipeline without it.
+
+    source scripts/env.sh; python bench/bench_live_view.py [--duration 20] [--repeats 3] [--realtime 30]
+
+Runs ``store-rig launch`` (gust_generator, store_plant, sensor_emulator as processes, no
+recorder, as bench/bench_simtime.py) alternately without and with ``--live``; with it, a
+client in this process (:class:`Viewer`) connects and subscribes to the channels
+the committed layout (config/foxglove/store_rig.json) shows, and reads every frame.  The
+factor is simulated s / wall s from the first block to the last acknowledgement (measured by
+the gust generator); the ratio with/without compares medians of runs made alternately in the
+same invocation, so machine load drifts alike on both.  Target (issue 13): ratio >= 0.90.
+With ``--realtime S`` (default 30; 0: none), also S-second real-time runs of bench/bench_realtime.py without and
+with ``--live`` (and its client), alternately: 800 Hz must hold with no more lost blocks with
+the live view than without.  Writes bench/results/live_view.md with this command line.
+"""
+from __future__ import annotations
+
+import argparse
+import base64
+import io
+import json
+import os
+import platform
+import shutil
+import socket
+import struct
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+LAYOUT = REPO / "config" / "foxglove" / "store_rig.json"
+
+from store_rig import runner  # noqa: E402
+
+
+def layout_topics() -> set[str]:
+    """The topics the committed layout's panels read."""
+    cfg = json.loads(LAYOUT.read_text())["configById"].values()
+    paths = [p["value"] for c in cfg for p in c.get("paths", [])] + [c["topicPath"] for c in cfg if "topicPath" in c]
+    return {p.split("{")[0].split(".")[0] for p in paths}
+
+
+class Viewer(threading.Thread):
+    """A client that subscribes to ``topics`` once advertised and takes every frame until
+    ``stop``; ``counts[topic]`` = messages received.
+
+    It speaks the WebSocket framing itself on a plain socket (handshake, one masked text
+    frame per subscription, header-only parsing of the server's frames), so that the client's
+    own CPU, which a viewer on another machine would not take from the rig, stays small
+    beside the server's."""
+
+    def __init__(self, port: int, topics: set[str]):
+        super().__init__(daemon=True)
+        self.port, self.topics = port, topics
+        self.counts: dict[str, int] = {}
+        self.stop = threading.Event()
+        self.error = None
+
+    def run(self) -> None:
+        try:
+            sock = self._connect()
+            if sock is not None:
+                self._read(sock)
+        except Exception as exc:       # reported in the results, not hidden
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def _connect(self):
+        while not self.stop.is_set():
+            try:
+                sock = socket.create_connection(("127.0.0.1", self.port))
+                break
+            except OSError:
+                time.sleep(0.05)
+        else:
+            return None
+        key = base64.b64encode(os.urandom(16)).decode()
+        sock.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{self.port}\r\nUpgrade: websocket\r\n"
+                      f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+                      "Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n").encode())
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += sock.recv(4096)
+        if b" 101 " not in head.split(b"\r\n", 1)[0]:
+            raise RuntimeError(head.split(b"\r\n", 1)[0].decode())
+        self._buf = head.split(b"\r\n\r\n", 1)[1]
+        sock.settimeout(0.2)
+        return sock
+
+    def _send_text(self, sock, text: str) -> None:
+        """One masked text frame (a client must mask; the subscriptions are < 64 KiB)."""
+        data, mask = text.encode(), os.urandom(4)
+        n = len(data)
+        length = bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + struct.pack(">H", n)
+        sock.sendall(b"\x81" + length + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data)))
+
+    def _read(self, sock) -> None:
+        subs: dict[int, str] = {}
+        buf = self._buf
+        while not self.stop.is_set():
+            while len(buf) >= 2:                       # one complete server frame (unmasked)
+                n, o = buf[1] & 0x7F, 2
+                if n == 126:
+                    n, o = (struct.unpack_from(">H", buf, 2)[0], 4) if len(buf) >= 4 else (None, 0)
+                elif n == 127:
+                    n, o = (struct.unpack_from(">Q", buf, 2)[0], 10) if len(buf) >= 10 else (None, 0)
+                if n is None or len(buf) < o + n:
+                    break
+                op, payload, buf = buf[0] & 0x0F, buf[o:o + n], buf[o + n:]
+                if op == 2 and payload[:1] == b"\x01":
+                    t = subs[struct.unpack_from("<I", payload, 1)[0]]
+                    self.counts[t] = self.counts.get(t, 0) + 1
+                elif op == 1:
+                    m = json.loads(payload)
+                    if m["op"] == "advertise":
+                        new = {c["id"]: c["topic"] for c in m["channels"] if c["topic"] in self.topics}
+                        subs.update(new)
+                        self._send_text(sock, json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": i, "channelId": i} for i in new]}))
+                elif op == 8:                          # close: the run ended and its server with it
+                    return
+            try:
+                chunk = sock.recv(1 << 20)
+            except socket.timeout:
+                continue
+            if not chunk:
+                return
+            buf += chunk
+        sock.close()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def one(run_file: str, duration: float, live: bool, tmp: Path, tag: str):
+    port = free_port()
+    plan = runner.plan_run(run_file, duration=duration, mode="sim_time", record=False, run_dir=str(tmp / f"run_{tag}"),
+                           namespace="/", live=live, live_port=port)
+    viewer = Viewer(port, layout_topics()) if live else None
+    if viewer:
+        viewer.start()
+    try:
+        res = runner.launch(plan, progress=False, out=io.StringIO())
+    finally:
+        if viewer:
+            viewer.stop.set()
+            viewer.join(5)
+    if res.exit_code != 0 or not res.run_wall_s:
+        raise SystemExit(f"run {tag} failed (exit {res.exit_code}); logs in {res.run_dir}")
+    if viewer:
+        import re
+
+        m = re.search(r"([\d.]+) s of CPU from the first one", (Path(res.run_dir) / "live_view.log").read_text())
+        viewer.cpu_s = float(m.group(1)) if m else float("nan")
+    return duration / res.run_wall_s, res.run_wall_s, viewer
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--run-file", default=str(REPO / "config/runs/identification_lift.yaml"))
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--realtime", type=float, default=30.0, metavar="S",
+                    help="also compare S-second real-time runs (bench_realtime.py) without / with the live view "
+                         "(0: none)")
+    ap.add_argument("--out", default=str(REPO / "bench" / "results" / "live_view.md"))
+    a = ap.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    load0 = os.getloadavg()[0]
+    tmp = Path(tempfile.mkdtemp(prefix="bench_live_"))
+    off, on, received, cpu = [], [], [], []
+    try:
+        for i in range(a.repeats):
+            f, _, _ = one(a.run_file, a.duration, False, tmp, f"off{i}")
+            off.append(f)
+            f, wall, viewer = one(a.run_file, a.duration, True, tmp, f"on{i}")
+            on.append(f)
+            received.append((dict(viewer.counts), viewer.error))
+            cpu.append((viewer.cpu_s, wall))
+            print(f"repeat {i}: without {off[-1]:.1f}x, with live view + client {on[-1]:.1f}x; "
+                  f"client {sum(viewer.counts.values())} messages{', ' + viewer.error if viewer.error else ''}; "
+                  f"live_view CPU {viewer.cpu_s:.2f} s in {wall:.2f} s of run", flush=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    load1 = os.getloadavg()[0]
+    ratio = float(np.median(on) / np.median(off))
+    nb = int(round(a.duration * 20))
+    cmd = "python " + " ".join([os.path.relpath(sys.argv[0], REPO)] + sys.argv[1:])
+    lines = [
+        "# Live view: cost in the sim-time pipeline",
+        "",
+        f"Command: `{cmd}`  ",
+        f"Date: {time.strftime('%Y-%m-%d %H:%M:%S')}; host: {platform.node()}, {os.cpu_count()} CPUs (shared), "
+        f"1-min load average {load0:.2f} at start, {load1:.2f} at end",
+        "",
+        f"Run: `{os.path.relpath(a.run_file, REPO)}`, {a.duration:g} s of samples at 800 Hz ({nb} blocks per stream), "
+        "gust_generator + store_plant + sensor_emulator as processes, no recorder; runs alternate without / with "
+        "`--live` and a WebSocket client (a thread of this process, WebSocket framing on a plain socket, so that "
+        "it costs little) subscribed to the channels of config/foxglove/store_rig.json.  Factor = simulated s / wall s from the first block to the last "
+        "acknowledgement (the gust generator's measurement).",
+        "",
+        "| variant | x real time, each run | median |",
+        "|---|---|---|",
+        f"| without live view | {', '.join(f'{v:.1f}' for v in off)} | {np.median(off):.1f} |",
+        f"| live view + 1 client | {', '.join(f'{v:.1f}' for v in on)} | {np.median(on):.1f} |",
+        "",
+        "Messages the client received per run (of the layout's channels): "
+        + "; ".join(f"{sum(c.values())}" + (f" ({e})" if e else "") for c, e in received) + ".  Per channel, last run: "
+        + ", ".join(f"{t} {n}" for t, n in sorted(received[-1][0].items())) + ".",
+        "",
+        "CPU of the live_view process from its first message to its end (its own figure), against the run's "
+        "wall time: " + "; ".join(f"{c:.2f} s in {w:.2f} s" for c, w in cpu)
+        + f" (median {np.median([c / w for c, w in cpu]) * 100:.0f} % of one core while the run lasts).",
+        "",
+        f"Result: ratio with / without = {ratio:.3f} "
+        + ("(target >= 0.90 met)." if ratio >= 0.9 else "(target >= 0.90 NOT met)."),
+    ]
+    ok = ratio >= 0.9
+    if a.realtime:
+        folder = Path(tempfile.mkdtemp(prefix="bench_live_rt_"))
+        try:
+            rt_lines, rt_ok = realtime(a.realtime, a.repeats, folder)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        lines += ["", *rt_lines]
+        ok = ok and rt_ok
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print("\n".join(lines))
+    return 0 if ok else 1
+
+
+def _realtime_run(seconds: float, live: bool, out: Path) -> tuple[int, str]:
+    """One bench_realtime.py run; (blocks missing over all streams, its result line)."""
+    import re
+    import subprocess
+
+    cmd = [sys.executable, str(REPO / "bench" / "bench_realtime.py"), "--duration", str(seconds), "--out", str(out)]
+    subprocess.run(cmd + (["--live"] if live else []), stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    text = out.read_text()
+    rows = [r for r in text.splitlines() if r.startswith("| /")]
+    missing = sum(int(r.split("|")[4]) for r in rows)
+    p99 = re.search(r"\| gust_generator publish \| [\d.]+ \| ([\d.]+) \|", text)
+    client = re.search(r"a client received (\d+) messages", text)
+    return missing, f"p99 lateness {p99.group(1) if p99 else '?'} ms" + (f", client {client.group(1)} messages"
+                                                                          if client else "")
+
+
+def realtime(seconds: float, repeats: int, folder: Path) -> tuple[list[str], bool]:
+    """Real-time runs without / with the live view, alternately: blocks lost and lateness."""
+    runs = {False: [], True: []}
+    for i in range(repeats):
+        for live in (False, True):
+            runs[live].append(_realtime_run(seconds, live, folder / f"bench_live_rt_{i}_{int(live)}.md"))
+            print(f"real time {'with' if live else 'without'} live view: {runs[live][-1]}", flush=True)
+    fmt = lambda rs: "; ".join(f"{m} blocks lost, {t}" for m, t in rs)
+    lost_off = sum(m for m, _ in runs[False])
+    lost_on = sum(m for m, _ in runs[True])
+    ok = lost_on <= lost_off
+    return ([f"## Real time: {seconds:g} s runs of bench/bench_realtime.py, alternately without / with `--live`",
+             "",
+             "| variant | per run (blocks lost over the 7 streams, lateness of the master) |",
+             "|---|---|",
+             f"| without live view | {fmt(runs[False])} |",
+             f"| live view + 1 client | {fmt(runs[True])} |",
+             "",
+             f"Result: {lost_on} blocks lost with the live view, {lost_off} without: "
+             + ("no extra lost block." if ok else "MORE blocks lost with the live view.")], ok)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
