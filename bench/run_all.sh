@@ -12,3 +12,5 @@ for b in bench_plant bench_simtime bench_realtime recorder_throughput bench_resp
   echo "== bench/$b.py"
   python "bench/$b.py"
 done
+echo "== bench/bench_mismatch.py --compound"
+python bench/bench_mismatch.py --compound
