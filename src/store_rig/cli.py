@@ -30,6 +30,7 @@ COMMANDS = [
     "info",
     "analyze",
     "diagnose",
+    "design_test",
     "import_csv",
 ]
 

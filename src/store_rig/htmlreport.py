@@ -57,9 +57,13 @@ class Report:
         import matplotlib.pyplot as plt
 
         plt.close(fig)
+        self.image(name, caption)
+        return path
+
+    def image(self, name: str, caption: str = "") -> None:
+        """Show ``name``.png already written into the folder."""
         self.parts.append(f'<figure><img src="{html.escape(name)}.png" alt="{html.escape(caption)}">'
                           f"<figcaption>{html.escape(caption)}</figcaption></figure>")
-        return path
 
     def write(self) -> str:
         """Write ``index.html``; returns its path."""

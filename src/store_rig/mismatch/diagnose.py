@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import ambiguity as AMB
 from . import detect as DL
 from . import effects as E
 from . import locate as L
@@ -59,6 +60,7 @@ class Diagnosis:
     summary: str = ""
     steps: list = field(default_factory=list)
     limits: list = field(default_factory=list)   # detect.Limit of the terms not found
+    ambiguity: AMB.Ambiguity | None = None       # the first term and a runner-up fitting as well
 
     @property
     def problem(self) -> Problem:
@@ -165,8 +167,24 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
     limits = DL.detection_limits(pb, final.result if final else base, exclude={a.key for a in accepted})
     d = Diagnosis(rec, step1, loc0, ranking, findings, final, final_loc, verdict, status, steps=steps,
                   limits=limits)
+    _check_ambiguity(d, cfg, accepted, progress)
     d.summary = summary(d)
     return d
+
+
+def _check_ambiguity(d: Diagnosis, cfg: dict, accepted: list, progress: bool) -> None:
+    """When the first term taken and a runner-up fit equally (:mod:`.ambiguity`), the verdict
+    names both, with the run that would separate them (:mod:`.design`)."""
+    from . import design
+
+    first = next((a for a in accepted if not a.effect.stochastic), None)
+    amb = AMB.assess(d.ranking, first, d.problem.segments["fit"].whitener.dof)
+    if amb is None:
+        return
+    amb.proposal = design.propose(d.problem, d.nominal, cfg, amb.leader, amb.runner, progress=progress)
+    d.ambiguity = amb
+    rest = d.verdict.split("; unexplained residual remains: ", 1)
+    d.verdict = AMB.verdict(amb) + ("; unexplained residual remains: " + rest[1] if len(rest) == 2 else "")
 
 
 def _refit_base(pb: Problem, prior, base: FitResult) -> FitResult:
@@ -413,4 +431,6 @@ def summary(d: Diagnosis) -> str:
                      f"(noise floor {100 * d.problem.noise_nrmse('held')[f.channel]:.2f} %)")
     if d.status == "found+unexplained":
         lines.append("Unexplained residual remains: " + d.verdict.split("remains: ", 1)[1])
+    if d.ambiguity is not None:
+        lines += AMB.summary_lines(d.ambiguity, _fmt_pm)
     return "\n".join(lines)

@@ -37,8 +37,11 @@ from .fit import FitResult, Problem
 HELD_THRESHOLD = 16.0     # chi^2 drop on the held-out segment
 INACTIVE = 4.0            # chi^2 size of a term's effect on the held-out prediction
 STRONG_BIC = 50.0
-#: a runner-up within this much of the leader (in d_fit + d_held) makes the naming ambiguous
-AMBIGUITY = 10.0
+#: odds below which the leader's naming over the runner-up is not decisive
+AMBIGUITY_ODDS = 100.0
+#: a runner-up within this much of the leader (in d_fit + d_held, a chi^2 difference: likelihood
+#: ratio exp(Delta / 2)) makes the naming ambiguous: 2 ln 100 = 9.21 (:mod:`.ambiguity`)
+AMBIGUITY = 2.0 * math.log(AMBIGUITY_ODDS)
 
 
 @dataclass

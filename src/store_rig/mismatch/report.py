@@ -17,7 +17,9 @@
      "heldout_nrmse_before", "heldout_nrmse_after"}]}
 
   with one key added: ``"detection_limits"``, a list of ``{"effect", "equation",
-  "parameter", "value", "unit", "meaning"}`` for the terms not found (:mod:`.detect`).
+  "parameter", "value", "unit", "meaning"}`` for the terms not found (:mod:`.detect`), and,
+  when two terms fit equally, ``"ambiguity"``: both candidates with their evidence, the chi^2
+  difference and likelihood ratio, and the proposed test (:mod:`.ambiguity`, :mod:`.design`).
 """
 from __future__ import annotations
 
@@ -28,8 +30,10 @@ import os
 import numpy as np
 from scipy import stats
 
+from . import ambiguity as AMB
 from . import locate as L
 from . import signals
+from .design import DESIGN_S
 
 LJUNG_BOX_LAGS = 20
 
@@ -49,6 +53,8 @@ def to_json(d) -> dict:
             "heldout_nrmse_before": float(f.heldout_nrmse_before),
             "heldout_nrmse_after": float(f.heldout_nrmse_after),
         })
+    if d.ambiguity is not None:
+        out["ambiguity"] = AMB.to_json(d.ambiguity)
     out["detection_limits"] = [
         {"effect": l.effect, "equation": l.equation, "parameter": l.parameter,
          "value": float(l.value) if math.isfinite(l.value) else None, "unit": l.unit, "meaning": l.meaning}
@@ -311,6 +317,7 @@ def markdown(d) -> str:
             f"{k} = {v:.4g} +- {e:.2g} {u}" for k, (v, e, u) in f.parameters.items()) + f". Evidence: {f.evidence}")
     if not d.findings:
         lines.append("- no term added")
+    lines += ambiguity_markdown(d)
     lines += ["", "## Detection limits of the terms not found", "",
               "Smallest size of each term this recording reveals: at this size the term's expected chi^2 gains "
               "reach the significance rule (found about half the time; twice the size, almost always).", "",
@@ -340,6 +347,72 @@ def markdown(d) -> str:
     return "\n".join(lines)
 
 
+def ambiguity_rows(d) -> tuple[list, list]:
+    """(candidate rows, searched-program rows) of an ambiguous diagnosis."""
+    a = d.ambiguity
+    cands = []
+    for c in (a.leader, a.runner):
+        pars = ", ".join(f"{k} {v:.4g} +- {e:.2g} {u}" for k, (v, e, u) in
+                         c.effect.reported(*c.result.params_of(len(c.result.effects) - 1)).items())
+        cands.append([c.key, f"{c.d_fit:.1f}", f"{c.d_held:.1f}", f"{c.score:.1f}", pars])
+    progs = []
+    if a.proposal is not None:
+        for o in a.proposal.options:
+            dur = f"{o.duration:.0f}" if math.isfinite(o.duration) else "-"
+            progs.append([o.program.describe(), f"{o.lam_design[0]:.1f}", f"{o.lam_design[1]:.1f}", dur])
+    return cands, progs
+
+
+def ambiguity_markdown(d) -> list[str]:
+    if d.ambiguity is None:
+        return []
+    a = d.ambiguity
+    cands, progs = ambiguity_rows(d)
+    out = ["", "## Ambiguity: two terms fit equally", "",
+           f"chi2 difference {a.delta:.2f} (likelihood ratio {a.likelihood_ratio:.3g}); decisive from "
+           f"{a.odds:.0f}:1, a difference of {a.threshold:.2f}.", "",
+           "| term | chi2 drop fit | held-out | score | parameters |", "|---|---|---|---|---|"]
+    out += ["| " + " | ".join(r) + " |" for r in cands]
+    p = a.proposal
+    if p is not None:
+        out += ["", f"Proposed run: {p.phrase()}. Expected separation on this recording: "
+                f"{p.on_recording[0]:.1f} / {p.on_recording[1]:.1f} (observed {a.delta:.1f}).", "",
+                f"| program | expected separation, {p.leader} true ({DESIGN_S:g} s) | {p.runner} true | "
+                "required duration, s |", "|---|---|---|---|"]
+        out += ["| " + " | ".join(r) + " |" for r in progs]
+    return out
+
+
+def write_html(d, folder: str) -> str:
+    """``index.html``: summary, verdict, ambiguity and proposed run, fit table, figures."""
+    from ..htmlreport import Report
+
+    r = Report(folder, "Model-mismatch diagnosis")
+    r.paragraph(f"Recording: {d.problem.rec.source}")
+    r.preformatted(d.summary)
+    r.paragraph(f"Verdict: {d.verdict}")
+    if d.ambiguity is not None:
+        cands, progs = ambiguity_rows(d)
+        r.heading("Two terms fit equally")
+        r.table(["term", "chi2 drop fit", "held-out", "score", "parameters"], cands)
+        if progs:
+            r.heading("Proposed run to separate them")
+            r.paragraph(d.ambiguity.proposal.phrase())
+            r.table(["program", f"expected separation, leader true ({DESIGN_S:g} s)", "runner-up true",
+                     "required duration, s"], progs)
+    r.heading("Fit before and after")
+    r.table(["channel", "NRMSE fit before", "after", "held-out before", "after", "noise floor"],
+            [[x["channel"]] + [f"{100 * x[k]:.3f} %" for k in ("fit_before", "fit_after", "held_before",
+                                                              "held_after", "noise_floor_held")]
+             for x in nrmse_table(d)])
+    r.heading("Figures")
+    for name, cap in (("overlay", "overlay"), ("residual_state", "residual against state"),
+                      ("residual_spectrum", "residual spectrum")):
+        if os.path.exists(os.path.join(folder, name + ".png")):
+            r.image(name, cap)
+    return r.write()
+
+
 def write_report(d, folder: str) -> list[str]:
     os.makedirs(folder, exist_ok=True)
     files = []
@@ -355,4 +428,5 @@ def write_report(d, folder: str) -> list[str]:
     p = os.path.join(folder, "diagnosis.json")
     write_json(d, p)
     files.append(p)
+    files.append(write_html(d, folder))
     return files
