@@ -24,7 +24,10 @@ def add_parser(subparsers) -> None:
                     "(no DDS), print or write the coefficients (per method, with standard errors), the C(k) "
                     "points of a gust sweep, the LCO events and the comparison with the results published "
                     "live in the bag.")
-    p.add_argument("bag", help="bag folder, its metadata.yaml, or the .mcap file")
+    p.add_argument("bag", nargs="+", help="bag folder, its metadata.yaml, or the .mcap file; several bags, a "
+                   "folder of bags or a quoted glob analyse them all (one table; --json: {\"runs\": [...]})")
+    p.add_argument("--jobs", type=int, default=None, help="several bags: local processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="ADDR", help="several bags: Dask scheduler address (tcp://host:port)")
     p.add_argument("--json", nargs="?", const="-", metavar="FILE",
                    help="write the JSON document (docs/analyze-json.md) to FILE, or to stdout without FILE")
     p.add_argument("--cycles", action="store_true", help="include the per-cycle results in the JSON")
@@ -75,6 +78,12 @@ def run(args) -> int:
 
     if args.excitation not in ("", "none") and args.excitation not in CHANNELS:
         raise UserError(f"--excitation: unknown channel {args.excitation!r} (known: {', '.join(CHANNELS)}, or none)")
+    from .. import batch
+
+    bags = batch.expand(args.bag)
+    if len(bags) > 1 or args.scheduler:
+        return run_many(bags, args, tolerance)
+    args.bag = bags[0]
     step, bar = _progress() if sys.stderr.isatty() else (None, None)
     try:
         a = analyze_bag(args.bag, lco=not args.no_lco, tolerance=tolerance, progress=step,
@@ -102,6 +111,60 @@ def run(args) -> int:
             print("store-rig analyze: live identification results absent or different from the offline ones"
                   + (f" ({_policy(cmp)})" if cmp else ""), file=sys.stderr)
             return 1
+    return 0
+
+
+def analyze_doc(bag: str, lco: bool, tolerance, excitation) -> dict:
+    """The analysis document of one bag (worker side of a campaign)."""
+    from ..ident.replay import analyze_bag
+
+    return analyze_bag(bag, lco=lco, tolerance=tolerance, excitation=excitation).to_json()
+
+
+def _coefficients(doc: dict) -> str:
+    """The coefficients of the first method of every identified run, with standard errors."""
+    out = []
+    for r in (doc["identification"] or {}).get("runs", []):
+        blk = next(iter((r["lift" if r["coefficient"] == "L" else "moment"] or {}).values()), None)
+        if blk:
+            out.append(", ".join(f"{n} {_fmt(v['value'])} +- {_fmt(v['stderr'], '.2g')}"
+                                 for n, v in blk["coefficients"].items()))
+    return "; ".join(out) or "-"
+
+
+def run_many(bags: list, args, tolerance) -> int:
+    """Every bag analysed as one task (local processes or Dask); one table, one JSON."""
+    import functools
+    import os
+
+    from .. import batch
+
+    batch.check_jobs(args.jobs)
+    task = functools.partial(analyze_doc, lco=not args.no_lco, tolerance=tolerance,
+                             excitation=None if args.excitation in ("", "none") else args.excitation)
+    results = batch.run_all(task, [os.path.abspath(b) for b in bags], jobs=args.jobs, scheduler=args.scheduler,
+                            desc="analyze")
+    print(f"{'run':<28} {'live = offline':<15} coefficients")
+    for b, (doc, err) in zip(bags, results):
+        name = os.path.basename(os.path.normpath(b))
+        if err is not None:
+            print(f"{name:<28} error: {err}")
+            continue
+        cmp = doc["live_comparison"]["identification"]
+        live = "-" if not cmp else ("equal" if cmp["equal"] else "DIFFERENT")
+        print(f"{name:<28} {live:<15} {_coefficients(doc)}")
+    if args.json:
+        runs = [doc if err is None else {"bag": b, "error": err} for b, (doc, err) in zip(bags, results)]
+        text = json.dumps({"runs": runs}, indent=2, allow_nan=False, default=_default)
+        if args.json == "-":
+            print(text)
+        else:
+            with open(args.json, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+    failed = sum(1 for _, e in results if e is not None)
+    if failed:
+        print(f"store-rig analyze: {failed} of {len(bags)} bag(s) could not be analysed", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -7,8 +7,13 @@ fit the chosen ones, show held-out NRMSE / information criterion / whiteness, an
 ten-second summary.  ``--json`` writes the findings in the fixed schema, ``--report`` a folder
 with report.md, the figures and the same JSON.
 
+Several bags (or a folder of bags, or a quoted glob) are diagnosed as a campaign
+(:mod:`.diagnose_many`): in parallel on ``--jobs`` local processes or on a Dask cluster
+(``--scheduler``), with one summary table, one combined JSON and one HTML index.
+
 Exit status: 0 when the diagnosis ran (whatever it found), 2 for unusable input (bag,
-configuration, or recording and configuration describing different runs).
+configuration, or recording and configuration describing different runs; in a campaign:
+any bag that could not be diagnosed, the others still are).
 """
 from __future__ import annotations
 
@@ -19,12 +24,16 @@ def add_parser(subparsers) -> None:
         description="Compare a recording with the nominal model driven by the measured gust, locate the "
                     "residual (equation, frequency, time, state), name the missing physics from a library "
                     "of terms, estimate it with uncertainty and show the held-out fit improve.")
-    p.add_argument("bag", help="bag folder (or .mcap) with /sensors/* streams")
+    p.add_argument("bag", nargs="+",
+                   help="bag folder (or .mcap) with /sensors/* streams; several bags, a folder of bags or a "
+                        "quoted glob diagnose them all (a campaign: one summary table and one report)")
     p.add_argument("--model", required=True, metavar="CONFIG",
                    help="nominal model: a run configuration (e.g. config/runs/identification_moment.yaml)")
     p.add_argument("--json", metavar="OUT.json", help="write the findings as JSON")
     p.add_argument("--report", metavar="DIR", help="write report.md, figures and diagnosis.json to DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--jobs", type=int, default=None, help="campaign: local processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="ADDR", help="campaign: Dask scheduler address (tcp://host:port)")
     p.set_defaults(func=run)
 
 
@@ -55,22 +64,37 @@ def note_integrity(path: str, rec) -> None:
               f"of samples that could be read")
 
 
-def run(args) -> int:
+def diagnose_bag(bag: str, model: str, progress: bool = False):
+    """The diagnosis of one bag against the model file (input checked as for one bag)."""
     import os
 
     from ..config import load_run
     from ..errors import UserError
-    from ..mismatch import report
     from ..mismatch.bagio import read_recording
     from ..mismatch.diagnose import diagnose
 
-    if not os.path.exists(args.bag):
-        raise UserError(f"{args.bag}: no such bag")
-    cfg = load_run(args.model)
-    rec = read_recording(args.bag)
-    check_samples(rec, args.bag)
-    note_integrity(args.bag, rec)
-    d = diagnose(rec, cfg, progress=not args.quiet)
+    if not os.path.exists(bag):
+        raise UserError(f"{bag}: no such bag")
+    cfg = load_run(model)
+    rec = read_recording(bag)
+    check_samples(rec, bag)
+    note_integrity(bag, rec)
+    return diagnose(rec, cfg, progress=progress)
+
+
+def run(args) -> int:
+    import os
+
+    from .. import batch
+    from ..mismatch import report
+
+    bags = batch.expand(args.bag)
+    if len(bags) > 1 or args.scheduler:
+        from . import diagnose_many
+
+        return diagnose_many.run(bags, args)
+    args.bag = bags[0]
+    d = diagnose_bag(args.bag, args.model, progress=not args.quiet)
     print(d.summary)
     print(f"verdict: {d.verdict}")
     if args.json:
