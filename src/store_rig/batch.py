@@ -46,8 +46,9 @@ def one_line(exc: BaseException) -> str:
     msg = text[0] if text else type(exc).__name__
     if isinstance(exc, OSError) and exc.filename and exc.strerror:
         msg = f"{exc.filename}: {exc.strerror}"
-    return msg if isinstance(exc, (UserError, OSError)) or type(exc).__name__ == "ConfigError" \
-        else f"{type(exc).__name__}: {msg}"
+    from .config import ConfigError
+
+    return msg if isinstance(exc, (UserError, ConfigError, OSError)) else f"{type(exc).__name__}: {msg}"
 
 
 class Guarded:

@@ -56,7 +56,7 @@ def run(args) -> int:
                         "nothing to tell apart")
     a, b = sig[0], sig[1]
     n_fit = pb.segments["fit"].whitener.dof
-    amb = AMB.Ambiguity(a, b, a.score - b.score - (len(a.effect.params) - len(b.effect.params)) * math.log(n_fit))
+    amb = AMB.evidence(a, b, n_fit)
     amb.proposal = design.propose(pb, nom, cfg, a, b, progress=not args.quiet)
     p = amb.proposal
     state = "ambiguous" if amb.delta < amb.threshold else "decisive already"

@@ -52,6 +52,12 @@ def _values(c: RK.Candidate):
     return c.result.params_of(len(c.result.effects) - 1)
 
 
+def evidence(leader: RK.Candidate, runner: RK.Candidate, n_fit: int) -> Ambiguity:
+    """The chi^2 difference (BIC-penalised) between two candidates of one ranking."""
+    delta = leader.score - runner.score - (len(leader.effect.params) - len(runner.effect.params)) * math.log(n_fit)
+    return Ambiguity(leader, runner, float(delta))
+
+
 def assess(ranking: list, leader: RK.Candidate, n_fit: int) -> Ambiguity | None:
     """The ambiguity between ``leader`` (the first term taken) and the best other
     significant deterministic candidate of ``ranking``, or None when decisive."""
@@ -60,10 +66,8 @@ def assess(ranking: list, leader: RK.Candidate, n_fit: int) -> Ambiguity | None:
     runner = next((c for c in ranking if c.significant and not c.effect.stochastic and c.key != leader.key), None)
     if runner is None:
         return None
-    delta = leader.score - runner.score - (len(leader.effect.params) - len(runner.effect.params)) * math.log(n_fit)
-    if delta >= RK.AMBIGUITY:
-        return None
-    return Ambiguity(leader, runner, float(delta))
+    amb = evidence(leader, runner, n_fit)
+    return amb if amb.delta < RK.AMBIGUITY else None
 
 
 def candidate_json(c: RK.Candidate) -> dict:

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import detect as DL
 from . import model as M
 from . import rank as RK
 from .fit import Problem
@@ -132,7 +133,7 @@ def _columns(pb: Problem, base, e, values) -> tuple[np.ndarray, np.ndarray]:
     cols = []
     for j, p in enumerate(e.params):
         v = np.zeros(len(values))
-        v[j] = values[j] if values[j] != 0 else 0.1 * p.scale
+        v[j] = values[j] if values[j] != 0 else DL.STEP * p.scale
         cols.append(_change(pb, base, e, v))
     return full, np.stack(cols, axis=1)
 
