@@ -27,7 +27,8 @@ simulating that duration when it is at most :data:`CONFIRM_MAX_S`.
 
 Programs are what the gust generator runs (``gust`` section: frequency, amplitude,
 stepped ``sweep``, amplitude wander up to 50 %): the recorded gust as it was, one frequency
-at a structural mode, and eight 1 s steps over 0.80-1.12 x the mode (the diagnostic program
+at a structural mode (a lightly damped mode of the linearisation near the natural frequency
+of a moving degree of freedom), and eight 1 s steps over 0.80-1.12 x the mode (the diagnostic program
 of ``docs/mismatch.md``), at 0.5, 1 and 2 deg with the wander at 50 % rms (1 s correlation):
 amplitude-dependent terms are told from their linear equivalents by a varying amplitude.
 """
@@ -99,14 +100,20 @@ class Program:
                 f"{100 * self.wander_amplitude:.0f} % rms")
 
 
-def programs(cfg: dict, lin) -> list[Program]:
-    """The recorded program and the searched ones about each lightly damped mode."""
+def structural_modes(pb: Problem) -> list[float]:
+    """Hz, the lightly damped (zeta < 0.3) modes of the linearisation within a factor 2 of the
+    natural frequency of a moving degree of freedom (not the aerodynamic or filter states)."""
+    rp = pb.spec0.rp
+    nat = {"plunge_only": (rp.f_h,), "pitch_only": (rp.f_phi,), "coupled": (rp.f_h, rp.f_phi)}[pb.dof_mode]
+    return [float(fm) for fm, zeta in M.modes(pb.lin) if zeta < 0.3 and any(0.5 * f < fm < 2 * f for f in nat)]
+
+
+def programs(cfg: dict, pb: Problem) -> list[Program]:
+    """The recorded program and the searched ones about each structural mode."""
     g = cfg["gust"]
     out = [Program("as recorded", g["frequency"], g["amplitude_deg"],
                    tuple(s["frequency"] for s in g["sweep"]), g["wander_amplitude"], g["wander_time"])]
-    for fm, zeta in M.modes(lin):
-        if fm <= 0.2 or zeta >= 0.3:
-            continue
+    for fm in structural_modes(pb):
         for a in AMPLITUDES_DEG:
             out.append(Program(f"mode {fm:.2f} Hz", fm, a))
             out.append(Program(f"steps about {fm:.2f} Hz", fm * STEP_RATIOS[0], a,
@@ -242,7 +249,7 @@ def propose(pb: Problem, base, cfg: dict, a, b, progress: bool = False) -> Propo
 
     target = target_separation()
     opts = []
-    for prog in tqdm(programs(cfg, pb.lin), desc="test design", leave=False, disable=not progress):
+    for prog in tqdm(programs(cfg, pb), desc="test design", leave=False, disable=not progress):
         lam = expected(pb, cfg, prog, DESIGN_S, a, b)
         opts.append(Option(prog, lam, _required(min(lam), target, prog.cycle)))
     opts.sort(key=lambda o: (o.duration, -o.lam_min))
