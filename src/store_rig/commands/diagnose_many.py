@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 import sys
 
@@ -97,10 +96,9 @@ def run(bags: list, args) -> int:
     rows = table(bags, results)
     print_table(rows)
     if args.json:
-        doc = {"runs": [dict({k: v for k, v in r.items()}, bag=b) if r else {"bag": b, "error": e}
-                        for b, (r, e) in zip(bags, results)]}
+        doc = {"runs": [{**r, "bag": b} if r else {"bag": b, "error": e} for b, (r, e) in zip(bags, results)]}
         with open(args.json, "w") as fh:
-            json.dump(doc, fh, indent=2, default=lambda v: None if isinstance(v, float) and not math.isfinite(v) else v)
+            json.dump(doc, fh, indent=2)
             fh.write("\n")
         print(f"JSON: {args.json}")
     if report_root:
