@@ -120,3 +120,13 @@ def test_bad_campaign_arguments_are_one_line(tmp_path, args, message):
     assert r.returncode == 2
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and message in err[0], r.stderr
+
+
+def test_design_test_on_a_control_has_nothing_to_separate(campaign):
+    """design-test needs two significant terms; on the control it says so in one line."""
+    _, _, bags, model, _ = campaign
+    r = _cli("design-test", bags[0], "--model", model, "--quiet", "--out", Path(bags[0]).parent / "x.yaml")
+    assert r.returncode == 2
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and "nothing to tell apart" in err[0], r.stderr
+    assert not (Path(bags[0]).parent / "x.yaml").exists()

@@ -23,7 +23,9 @@ Each program is simulated with the nominal model (:func:`store_rig.pipeline.simu
 code the node suite runs) for :data:`DESIGN_S` seconds, with the recording's noise levels;
 the information of a repeated program grows in proportion to its length, so the required
 duration is DESIGN_S lambda* / lambda, rounded up to whole program cycles, and checked by
-simulating that duration when it is at most :data:`CONFIRM_MAX_S`.
+simulating that duration when it is at most :data:`CONFIRM_MAX_S` (lengthened while the
+simulated separation falls short: a short run loses relatively more to the start transient
+and the nuisance projection).
 
 Programs are what the gust generator runs (``gust`` section: frequency, amplitude,
 stepped ``sweep``, amplitude wander up to 50 %): the recorded gust as it was, one frequency
@@ -217,8 +219,10 @@ class Proposal:
     def phrase(self) -> str:
         if not math.isfinite(self.duration):
             return f"no program searched separates them within {MAX_DURATION_S:.0f} s"
+        enough = (f">= {self.target:.0f}: decisive at 100:1 with 95 % probability" if self.separation >= self.target
+                  else f"short of the {self.target:.0f} that makes it decisive at 100:1 with 95 % probability")
         return (f"gust {self.program.describe()}, {self.duration:.0f} s: expected chi2 separation "
-                f"{self.separation:.0f} (>= {self.target:.0f}: decisive at 100:1 with 95 % probability)")
+                f"{self.separation:.0f} ({enough})")
 
     def to_json(self) -> dict:
         fin = math.isfinite(self.duration)
@@ -254,13 +258,28 @@ def propose(pb: Problem, base, cfg: dict, a, b, progress: bool = False) -> Propo
         opts.append(Option(prog, lam, _required(min(lam), target, prog.cycle)))
     opts.sort(key=lambda o: (o.duration, -o.lam_min))
     best = opts[0]
-    dur, lam, confirmed = best.duration, best.lam_design, False
-    if math.isfinite(dur):
-        if dur <= CONFIRM_MAX_S:
-            lam, confirmed = expected(pb, cfg, best.program, dur, a, b), True
-        else:
-            lam = tuple(v * dur / DESIGN_S for v in best.lam_design)
+    dur, lam, confirmed = _confirm(pb, cfg, best, target, a, b)
     return Proposal(a.key, b.key, best.program, dur, lam, confirmed, target, separations(pb, base, a, b), opts)
+
+
+def _confirm(pb: Problem, cfg: dict, best: Option, target: float, a, b, tries: int = 3):
+    """(duration, expected separations, simulated?) of the chosen option: a duration up to
+    CONFIRM_MAX_S is simulated and lengthened (whole cycles) while the separation falls short;
+    a longer one is extrapolated in proportion to its length."""
+    dur, cycle = best.duration, best.program.cycle
+    for _ in range(tries):
+        if not (math.isfinite(dur) and dur <= CONFIRM_MAX_S):
+            break
+        lam = expected(pb, cfg, best.program, dur, a, b)
+        if min(lam) >= target:
+            return dur, lam, True
+        longer = max(dur + cycle, math.ceil(dur * target / max(min(lam), 1e-12) / cycle - 1e-9) * cycle)
+        dur = float(longer) if longer <= MAX_DURATION_S else math.inf
+    if not math.isfinite(dur):
+        return dur, best.lam_design, False
+    if dur <= CONFIRM_MAX_S:
+        return dur, expected(pb, cfg, best.program, dur, a, b), True
+    return dur, tuple(v * dur / DESIGN_S for v in best.lam_design), False
 
 
 def write_run_config(model_path: str, proposal: Proposal, out_path: str) -> str:
