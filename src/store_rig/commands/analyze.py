@@ -6,6 +6,11 @@ fed, in their recorded order, to the same :class:`store_rig.ident.OnlineIdentifi
 the nodes published live into the bag.  The JSON document is specified in
 ``docs/analyze-json.md`` (schema ``store_rig.analyze/1``).
 
+Several bags (or a folder of bags, or a quoted glob) are analysed in one command, each a task
+on ``--jobs`` local processes or a Dask cluster (``--scheduler``): one line per bag (live =
+offline, coefficients), ``--json``: ``{"runs": [document or {"bag", "error"}]}``; a bag that
+cannot be analysed gets its one-line error and exit 2, the others are still done.
+
 Exit codes: 0 done; 1 with ``--require-live-equal`` when the live results in the bag differ
 from the offline ones by more than ``--live-tolerance`` (or are absent); 2 the bag cannot be analysed (unreadable, no run
 configuration, none of the needed topics).
@@ -114,11 +119,11 @@ def run(args) -> int:
     return 0
 
 
-def analyze_doc(bag: str, lco: bool, tolerance, excitation) -> dict:
+def analyze_doc(bag: str, lco: bool, tolerance, excitation, per_cycle: bool = False) -> dict:
     """The analysis document of one bag (worker side of a campaign)."""
     from ..ident.replay import analyze_bag
 
-    return analyze_bag(bag, lco=lco, tolerance=tolerance, excitation=excitation).to_json()
+    return analyze_bag(bag, lco=lco, tolerance=tolerance, excitation=excitation).to_json(per_cycle=per_cycle)
 
 
 def _coefficients(doc: dict) -> str:
@@ -139,8 +144,12 @@ def run_many(bags: list, args, tolerance) -> int:
 
     from .. import batch
 
+    from ..errors import UserError
+
     batch.check_jobs(args.jobs)
-    task = functools.partial(analyze_doc, lco=not args.no_lco, tolerance=tolerance,
+    if args.bode or args.loops:
+        raise UserError("--bode and --loops plot one bag; give one bag, or leave them out")
+    task = functools.partial(analyze_doc, lco=not args.no_lco, tolerance=tolerance, per_cycle=args.cycles,
                              excitation=None if args.excitation in ("", "none") else args.excitation)
     results = batch.run_all(task, [os.path.abspath(b) for b in bags], jobs=args.jobs, scheduler=args.scheduler,
                             desc="analyze")
@@ -165,6 +174,13 @@ def run_many(bags: list, args, tolerance) -> int:
     if failed:
         print(f"store-rig analyze: {failed} of {len(bags)} bag(s) could not be analysed", file=sys.stderr)
         return 2
+    if args.require_live_equal:
+        differ = [os.path.basename(os.path.normpath(b)) for b, (doc, _) in zip(bags, results)
+                  if not (doc["live_comparison"]["identification"] or {}).get("equal")]
+        if differ:
+            print(f"store-rig analyze: live identification results absent or different from the offline ones in "
+                  f"{', '.join(differ)}", file=sys.stderr)
+            return 1
     return 0
 
 

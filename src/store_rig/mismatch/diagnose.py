@@ -177,7 +177,7 @@ def _check_ambiguity(d: Diagnosis, cfg: dict, accepted: list, progress: bool) ->
     names both, with the run that would separate them (:mod:`.design`)."""
     from . import design
 
-    first = next((a for a in accepted if not a.effect.stochastic), None)
+    first = accepted[0] if accepted and not accepted[0].effect.stochastic else None   # of the first ranking
     amb = AMB.assess(d.ranking, first, d.problem.segments["fit"].whitener.dof)
     if amb is None:
         return
