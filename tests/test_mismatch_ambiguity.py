@@ -12,8 +12,8 @@ the design expected.
 
 Tolerances: the observed score difference Delta of two fitted terms is, for a true term whose
 projected prediction differs from the other's by a non-centrality lambda, lambda + 2 d.n
-(mean lambda, standard deviation 2 sqrt(lambda), ``mismatch/design.py``); the checks allow
-three standard deviations.
+(mean lambda, standard deviation 2 sqrt(lambda), ``mismatch/design.py``; calibrated over seeds
+in ``bench/results/ambiguity.md``); the checks allow three standard deviations.
 """
 from __future__ import annotations
 
@@ -99,8 +99,10 @@ def test_proposed_program_separates_them_through_the_node_suite(ambiguous_run):
     r = _cli("design-test", bag, "--model", model, "--quiet", "--out", run, "--json", tmp / "design.json")
     assert r.returncode == 0, r.stderr
     prop = json.load(open(tmp / "design.json"))["proposed_test"]
-    lam = prop["expected_separation"]["leader_true"]
-    assert lam >= prop["target_separation"]
+    assert prop["expected_separation"]["leader_true"] >= prop["target_separation"]
+    # the run file's seed fixes the realization of the program's random amplitude wander:
+    # the separation to compare with is that realization's (the first), not the mean
+    lam = prop["expected_separation_realizations"][0]["leader_true"]
     cfg = yaml.safe_load(open(run))
     assert cfg["run"]["duration"] == prop["duration_s"] and cfg["gust"]["sweep"] == prop["gust"]["sweep"]
     new_bag = _record(_with_friction(run, tmp / "design_truth.yaml"), tmp / "designed", env)

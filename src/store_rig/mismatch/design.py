@@ -20,7 +20,8 @@ n white noise: mean lambda, variance 4 lambda.  The run is decisive (Delta >= T 
 
 whichever of the two is true: the program is judged on min(lambda_{A|B}, lambda_{B|A}).
 Each program is simulated with the nominal model (:func:`store_rig.pipeline.simulate_run`, the
-code the node suite runs) for :data:`DESIGN_S` seconds, with the recording's noise levels;
+code the node suite runs) for :data:`DESIGN_S` seconds, with the recording's noise levels, at
+:data:`REALIZATIONS` seeds of its random amplitude wander, and judged on the mean separation;
 the information of a repeated program grows in proportion to its length, so the required
 duration is DESIGN_S lambda* / lambda, rounded up to whole program cycles, and checked by
 simulating that duration when it is at most :data:`CONFIRM_MAX_S` (lengthened while the
@@ -55,6 +56,9 @@ Z_DECISIVE = 1.645
 DESIGN_S = 8.0
 #: s, longest required duration confirmed by simulating it (longer: extrapolated)
 CONFIRM_MAX_S = 16.0
+#: realizations of a program's random amplitude and phase wander averaged (seeds run seed + 1000 k):
+#: with 50 % wander of 1 s correlation an 8 s run's separation scatters by a factor 3-4 between them
+REALIZATIONS = 3
 #: s, longest run proposed
 MAX_DURATION_S = 600.0
 AMPLITUDES_DEG = (0.5, 1.0, 2.0)
@@ -177,14 +181,26 @@ def program_config(cfg: dict, program: Program, duration: float) -> dict:
     return out
 
 
-def expected(pb: Problem, cfg: dict, program: Program, duration: float, a, b) -> tuple[float, float]:
-    """(lambda_{A|B}, lambda_{B|A}) expected on a run of ``program`` for ``duration`` s."""
+def realization(pb: Problem, cfg: dict, program: Program, duration: float, a, b) -> tuple[float, float]:
+    """(lambda_{A|B}, lambda_{B|A}) on the run of ``program`` for ``duration`` s at the seed of ``cfg``."""
     from ..pipeline import simulate_run
 
     c = program_config(cfg, program, duration)
     rec = from_run(simulate_run(c), source=f"design run ({program.describe()})")
     sim = Problem(rec, M.nominal_spec(c), fit_share=pb.fit_share, levels=pb.levels)
     return separations(sim, sim.nominal(), a, b)
+
+
+def expected(pb: Problem, cfg: dict, program: Program, duration: float, a, b,
+             realizations: int = REALIZATIONS) -> tuple[tuple, list]:
+    """(mean (lambda_{A|B}, lambda_{B|A}) over the wander's realizations, each realization's);
+    the first realization is the run at the seed of ``cfg`` (what the written run file does)."""
+    lams = []
+    for k in range(realizations):
+        c = copy.deepcopy(cfg)
+        c["run"]["seed"] = int(cfg["run"]["seed"]) + 1000 * k
+        lams.append(realization(pb, c, program, duration, a, b))
+    return tuple(float(v) for v in np.mean(lams, axis=0)), lams
 
 
 @dataclass
@@ -211,6 +227,7 @@ class Proposal:
     target: float
     on_recording: tuple         # (lambda_{A|B}, lambda_{B|A}) expected on the recording itself
     options: list
+    realizations: list = None   # [(lambda_{A|B}, lambda_{B|A})] per wander realization (first: the run file's seed)
 
     @property
     def separation(self) -> float:
@@ -230,6 +247,8 @@ class Proposal:
                 "gust": self.program.gust(self.duration) if fin else None,
                 "duration_s": self.duration if fin else None,
                 "expected_separation": {"leader_true": self.expected[0], "runner_true": self.expected[1]},
+                "expected_separation_realizations": [{"leader_true": x, "runner_true": y}
+                                                     for x, y in (self.realizations or [])],
                 "target_separation": self.target, "confirmed_by_simulation": self.confirmed,
                 "expected_on_this_recording": {"leader_true": self.on_recording[0],
                                                "runner_true": self.on_recording[1]},
@@ -254,12 +273,13 @@ def propose(pb: Problem, base, cfg: dict, a, b, progress: bool = False) -> Propo
     target = target_separation()
     opts = []
     for prog in tqdm(programs(cfg, pb), desc="test design", leave=False, disable=not progress):
-        lam = expected(pb, cfg, prog, DESIGN_S, a, b)
+        lam, _ = expected(pb, cfg, prog, DESIGN_S, a, b)
         opts.append(Option(prog, lam, _required(min(lam), target, prog.cycle)))
     opts.sort(key=lambda o: (o.duration, -o.lam_min))
     best = opts[0]
-    dur, lam, confirmed = _confirm(pb, cfg, best, target, a, b)
-    return Proposal(a.key, b.key, best.program, dur, lam, confirmed, target, separations(pb, base, a, b), opts)
+    dur, lam, each, confirmed = _confirm(pb, cfg, best, target, a, b)
+    return Proposal(a.key, b.key, best.program, dur, lam, confirmed, target, separations(pb, base, a, b), opts,
+                    each)
 
 
 def _confirm(pb: Problem, cfg: dict, best: Option, target: float, a, b, tries: int = 3):
@@ -270,16 +290,16 @@ def _confirm(pb: Problem, cfg: dict, best: Option, target: float, a, b, tries: i
     for _ in range(tries):
         if not (math.isfinite(dur) and dur <= CONFIRM_MAX_S):
             break
-        lam = expected(pb, cfg, best.program, dur, a, b)
+        lam, each = expected(pb, cfg, best.program, dur, a, b)
         if min(lam) >= target:
-            return dur, lam, True
+            return dur, lam, each, True
         longer = max(dur + cycle, math.ceil(dur * target / max(min(lam), 1e-12) / cycle - 1e-9) * cycle)
         dur = float(longer) if longer <= MAX_DURATION_S else math.inf
     if not math.isfinite(dur):
-        return dur, best.lam_design, False
+        return dur, best.lam_design, [], False
     if dur <= CONFIRM_MAX_S:
-        return dur, expected(pb, cfg, best.program, dur, a, b), True
-    return dur, tuple(v * dur / DESIGN_S for v in best.lam_design), False
+        return (dur, *expected(pb, cfg, best.program, dur, a, b), True)
+    return dur, tuple(v * dur / DESIGN_S for v in best.lam_design), [], False
 
 
 def write_run_config(model_path: str, proposal: Proposal, out_path: str) -> str:
