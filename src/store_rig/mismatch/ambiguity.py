@@ -58,12 +58,15 @@ def evidence(leader: RK.Candidate, runner: RK.Candidate, n_fit: int) -> Ambiguit
     return Ambiguity(leader, runner, float(delta))
 
 
-def assess(ranking: list, leader: RK.Candidate, n_fit: int) -> Ambiguity | None:
-    """The ambiguity between ``leader`` (the first term taken) and the best other
-    significant deterministic candidate of ``ranking``, or None when decisive."""
-    if leader is None or leader.effect.stochastic:
+def assess(ranking: list, taken: set, n_fit: int) -> Ambiguity | None:
+    """The ambiguity between the leader (the best candidate of the first ``ranking`` among the
+    deterministic terms ``taken`` into the final model, keys) and the best significant
+    deterministic candidate not taken, or None when decisive.  Two terms both in the final
+    model are not alternatives: each was kept because removing it is significant."""
+    leader = next((c for c in ranking if c.key in taken and not c.effect.stochastic), None)
+    if leader is None:
         return None
-    runner = next((c for c in ranking if c.significant and not c.effect.stochastic and c.key != leader.key), None)
+    runner = next((c for c in ranking if c.significant and not c.effect.stochastic and c.key not in taken), None)
     if runner is None:
         return None
     amb = evidence(leader, runner, n_fit)

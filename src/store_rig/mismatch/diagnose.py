@@ -201,8 +201,8 @@ def _check_ambiguity(d: Diagnosis, cfg: dict, accepted: list, progress: bool) ->
     names both, with the run that would separate them (:mod:`.design`)."""
     from . import design
 
-    first = accepted[0] if accepted and not accepted[0].effect.stochastic else None   # of the first ranking
-    amb = AMB.assess(d.ranking, first, d.problem.segments["fit"].whitener.dof)
+    taken = {a.key for a in accepted if not a.effect.stochastic}
+    amb = AMB.assess(d.ranking, taken, d.problem.segments["fit"].whitener.dof)
     if amb is None:
         return
     amb.proposal = design.propose(d.problem, d.nominal, cfg, amb.leader, amb.runner, progress=progress)
