@@ -108,6 +108,17 @@ def test_analyze_many_bags(tmp_path):
     assert runs[0]["identification"]["coefficient"] == "M" and runs[2]["identification"]["coefficient"] == "L"
 
 
+def test_analyze_json_before_the_bags_reads_every_bag():
+    """``--json`` takes an optional FILE: in ``--json bag_a bag_b`` the first bag must not be
+    taken as the JSON destination (and overwritten); both are analysed, JSON on stdout."""
+    moment, lift = REFERENCE / "identification_moment", REFERENCE / "identification_lift"
+    r = _cli("analyze", "--json", moment, lift, "--no-lco", "--jobs", "1")
+    assert r.returncode == 0, r.stderr
+    runs = json.loads(r.stdout[r.stdout.index("{"):])["runs"]
+    assert [Path(x["bag"]).name for x in runs] == ["identification_moment", "identification_lift"]
+    assert (moment / "metadata.yaml").is_file()
+
+
 @pytest.mark.parametrize("args, message", [
     (["{tmp}/no_such_*", "--jobs", "2"], "no bag matches this pattern"),
     (["{tmp}/a", "{tmp}/b", "--jobs", "0"], "--jobs must be >= 1"),

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 
 
@@ -70,6 +71,16 @@ def _progress():
     return step, bar
 
 
+def _json_not_a_bag(args) -> None:
+    """``--json`` takes an optional FILE, so in ``--json run_a run_b`` argparse reads run_a as
+    FILE.  A bag (a folder, .mcap, .db3 or metadata.yaml) is never a JSON destination -- writing
+    there would overwrite a recording -- so it is handed back to the bags and JSON goes to stdout."""
+    j = args.json
+    if j and j != "-" and (os.path.isdir(j) or j.endswith((".mcap", ".db3", ".yaml", ".zstd"))):
+        args.bag = [j, *args.bag]
+        args.json = "-"
+
+
 def run(args) -> int:
     from ..errors import UserError
     from ..ident import live_tolerance
@@ -85,6 +96,7 @@ def run(args) -> int:
         raise UserError(f"--excitation: unknown channel {args.excitation!r} (known: {', '.join(CHANNELS)}, or none)")
     from .. import batch
 
+    _json_not_a_bag(args)
     bags = batch.expand(args.bag)
     if len(bags) > 1 or args.scheduler:
         return run_many(bags, args, tolerance)
