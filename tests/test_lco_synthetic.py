@@ -60,13 +60,24 @@ def roessler(seconds: float, f_hz: float = 1.6, scale: float = 0.01) -> np.ndarr
     return scale * sol.y[0]
 
 
+def _cold_lco_time() -> float:
+    """Latest time (s) by which a steady oscillation present from the start is called a limit
+    cycle while no background is known: the filter's start (init_seconds), one period to
+    the first crossing, then equivalence_seconds_cold of cycles as evidence, plus one cycle."""
+    th = LcoThresholds()
+    return th.init_seconds + th.equivalence_seconds_cold + 2.0
+
+
 def test_sine_is_a_limit_cycle_with_its_amplitude_and_frequency():
     t = _t(60)
     a = math.radians(3.0)
     x = a * np.sin(2 * math.pi * 1.63 * t) + _noise(t.size)
     reps = detect_record(x, DT)
-    cls = _classes(reps, after=10.0)
+    cls = _classes(reps, after=_cold_lco_time())
     assert cls and all(c == "limit_cycle" for c in cls), set(cls)
+    # before: cold start (noise alone teaches no background), and the status says so
+    early = [r for r in reps if 10.0 <= r.t < LcoThresholds().equivalence_seconds_cold]
+    assert early and all(r.classification == "unknown" and "cold start" in r.reason for r in early)
     last = reps[-1]
     assert last.amplitude == pytest.approx(a, rel=0.01)
     assert last.amplitude_rms == pytest.approx(a / math.sqrt(2), rel=0.01)
@@ -76,7 +87,7 @@ def test_sine_is_a_limit_cycle_with_its_amplitude_and_frequency():
     # onset: the first report of the present class, held since
     first_lco = next(r for r in reps if r.classification == "limit_cycle")
     assert last.onset_time == pytest.approx(first_lco.t)
-    assert first_lco.t < 8.0
+    assert first_lco.t < _cold_lco_time()
     # Poincare return map of the maxima: one cluster at (a, a)
     pts = last.poincare
     assert pts.shape[1] == 2 and len(pts) >= 32
@@ -95,7 +106,7 @@ def test_lco_with_harmonics_and_a_period_two_cycle():
     f = 1.5
     x2 = 0.05 * np.sin(2 * math.pi * f * t) + 0.012 * np.sin(math.pi * f * t + 0.7) + _noise(t.size, 1)
     reps = detect_record(x2, DT)
-    tail = [r for r in reps if r.t > 20.0]
+    tail = [r for r in reps if r.t > _cold_lco_time()]
     assert tail and all(r.classification == "limit_cycle" for r in tail), {r.classification for r in tail}
     assert tail[-1].period_multiple == 2
     pts = tail[-1].poincare
@@ -195,17 +206,17 @@ def test_periodic_response_locked_to_the_measured_gust_is_forced():
         + math.radians(0.02) * rng.standard_normal(t.size)
     x = 0.01 * np.sin(2 * math.pi * f_g * t - 0.9) + _noise(t.size, 4)
     reps = detect_record(x, DT, excitation=gust)
-    cls = _classes(reps, after=10.0)
+    cls = _classes(reps, after=_cold_lco_time())
     # (a few "unknown" cycles where the short 4.3 Hz cycles leave the trend test open)
     assert cls.count("forced") > 0.9 * len(cls) and set(cls) <= {"forced", "unknown"}, set(cls)
     assert "forced" not in ALARM_CLASSES and not reps[-1].alarm
     assert "locked to the excitation" in reps[-1].reason
     assert reps[-1].frequencies[0] == pytest.approx(f_g, abs=0.01)
-    cls = _classes(detect_record(x, DT), after=10.0)
+    cls = _classes(detect_record(x, DT), after=_cold_lco_time())
     assert cls.count("limit_cycle") > 0.9 * len(cls) and set(cls) <= {"limit_cycle", "unknown"}, set(cls)
     lco = 0.05 * np.sin(2 * math.pi * 1.6 * t) + 0.0005 * np.sin(2 * math.pi * f_g * t) + _noise(t.size, 5)
     reps = detect_record(lco, DT, excitation=gust)
-    cls = _classes(reps, after=15.0)
+    cls = _classes(reps, after=_cold_lco_time())
     assert cls.count("limit_cycle") > 0.9 * len(cls) and set(cls) <= {"limit_cycle", "unknown"}, set(cls)
     assert any("self-excited" in r.reason for r in reps if r.classification == "limit_cycle")
     # the excitation does not make the reports depend on the block split

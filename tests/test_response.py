@@ -143,6 +143,6 @@ def test_classification_uses_the_live_detector(cfg):
     s = response.ResponseSettings(duration=300.0, window=60.0)
     r = response.simulate_point(rp, uf + 1.0, s)
     phi_rel = np.radians(r.window_phi_deg - r.phi_bar_deg)
-    direct = lco.classify_record(phi_rel, s.dt, **response.detector_kw(s, uf + 1.0))
+    direct = lco.classify_record(phi_rel, s.dt, **response.detector_kw(s, uf + 1.0, rp))
     assert r.classification == str(direct.classification)
     assert r.report["amplitude_peak"] == pytest.approx(direct.amplitude_peak)

@@ -128,6 +128,18 @@ def eigen(rp: RigParams, u: float, x_eq: np.ndarray | None = None):
     return lam, vecs, frac, content, x_eq
 
 
+def least_damped_rate(rp: RigParams, u: float) -> float:
+    """Real part (1/s) of the least-damped oscillatory eigenvalue at ``u`` m/s: the
+    linearised envelope rate of the response (negative below the flutter speed; NaN when
+    there is no static equilibrium or no oscillatory mode)."""
+    try:
+        lam = eigen(rp, u)[0]
+    except (RuntimeError, ZeroDivisionError, np.linalg.LinAlgError):
+        return math.nan
+    lam = lam[lam.imag > 0]
+    return float(lam.real.max()) if lam.size else math.nan
+
+
 @dataclass
 class Crossing:
     """One passage of an eigenvalue through the imaginary axis.

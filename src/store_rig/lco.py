@@ -194,6 +194,11 @@ class LcoThresholds:
     steady_tolerance: float = 0.05      # [1] +- relative band of a steady amplitude/period
     steady_confidence: float = 0.90     # level of the interval of the equivalence test
     steady_rate_max: float = 0.05       # [1/s] largest trend bound of the equivalence test
+    equivalence_fraction: float = 0.5   # [1] kappa: the trend bound is at most kappa x the reference rate
+    equivalence_seconds: float = 60.0   # [s] longest evidence of a limit cycle entered without growth
+    equivalence_seconds_cold: float = 30.0  # [s] shortest such evidence while no background is known
+    reference_rate: float = 0.003       # [1/s] reference decay rate when none is known or measured
+    linear_rate: float = math.nan       # [1/s] real part of the least-damped mode here (flutter analysis); NaN: unknown
     release_cycles: int = 3             # cycles an LCO/QP/chaotic class is held while unconfirmed
     max_period_multiple: int = 4        # largest p of a period-p limit cycle
     stop_amplitude: float = math.radians(10.0)  # [unit] amplitude stops about the equilibrium (inf: none)
@@ -235,18 +240,24 @@ class LcoThresholds:
     def validate(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or \
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or (math.isnan(v) and f.name != "linear_rate") or \
                     (math.isinf(v) and f.name != "stop_amplitude"):
                 raise ValueError(f"LCO threshold {f.name} must be a finite number, got {v!r}")
         for name in ("highpass_hz", "init_seconds", "max_period", "noise_seconds", "spectrum_window",
                      "spectrum_segment", "stop_amplitude", "divergence_bound", "lyapunov_window",
                      "lyapunov_horizon", "quiet_seconds", "background_seconds", "stop_reference_hz",
-                     "width_segment", "sustain_window", "line_width_bins", "steady_tolerance", "spectrum_update"):
+                     "width_segment", "sustain_window", "line_width_bins", "steady_tolerance", "spectrum_update",
+                     "equivalence_seconds", "reference_rate"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"LCO threshold {name} must be > 0, got {getattr(self, name)!r}")
         if self.spectrum_update > self.spectrum_window:
             raise ValueError(f"LCO threshold spectrum_update ({self.spectrum_update!r}) must not exceed "
                              f"spectrum_window ({self.spectrum_window!r})")
+        if not 0.0 < self.equivalence_fraction <= 1.0:
+            raise ValueError(f"LCO threshold equivalence_fraction must be in (0, 1], got {self.equivalence_fraction!r}")
+        if not 0.0 <= self.equivalence_seconds_cold <= self.equivalence_seconds:
+            raise ValueError(f"LCO threshold equivalence_seconds_cold must be in [0, equivalence_seconds], "
+                             f"got {self.equivalence_seconds_cold!r}")
         if not 0.0 < self.forced_share <= 1.0:
             raise ValueError(f"LCO threshold forced_share must be in (0, 1], got {self.forced_share!r}")
         if not 0.5 < self.confidence < 1:
@@ -457,7 +468,7 @@ def noise_std(x: np.ndarray) -> float:
     return float(_noise_std_kernel(x))
 
 
-def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99):
+def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99, scatter_floor: float = 0.0):
     """Slope of ln(amp) against t by least squares: ``(g, se, lo, hi)`` in 1/s.
 
     se is the OLS standard error inflated for serially correlated residuals (a randomly
@@ -465,7 +476,10 @@ def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99):
     autocorrelation of the residuals (clipped to [0, 0.95]), se = se_OLS sqrt((1 + r1) / (1 - r1))
     and the Student quantile uses n_eff - 2 degrees of freedom, n_eff = n (1 - r1) / (1 + r1)
     (at least 1).  The interval is g +- t_{(1+confidence)/2} se.  NaN for fewer than 3
-    points; se = 0 (lo = hi = g) for an exact fit.
+    points; se = 0 (lo = hi = g) for an exact fit.  ``scatter_floor``: least standard
+    deviation of ln(amp) about the line (the amplitude's measurement noise; the residual
+    variance is taken as at least its square, so that a few points that happen to line up
+    do not give a narrow interval).
     """
     t = np.asarray(t, dtype=float)
     a = np.asarray(amp, dtype=float)
@@ -481,7 +495,7 @@ def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99):
     g = float(np.dot(tm, dla) / sxx)
     res = dla - g * tm
     ss = float(np.dot(res, res))
-    s2 = ss / (n - 2)
+    s2 = max(ss / (n - 2), scatter_floor * scatter_floor)
     r1 = float(np.dot(res[1:], res[:-1]) / ss) if ss > 0 else 0.0
     r1 = min(max(r1, 0.0), 0.95)
     infl = (1 + r1) / (1 - r1)
@@ -1015,7 +1029,7 @@ class LcoDetector:
         self._noise_every = max(1, int(round(1.0 / self.dt)))
         self._max_len = th.max_period / self.dt
         self._keep = max(th.growth_cycles, max(th.steady_cycles, th.steady_cycles_entry) * th.max_period_multiple,
-                         th.poincare_cycles + 1) + 2
+                         th.poincare_cycles + 1, math.ceil(th.equivalence_seconds * th.f_max)) + 2
         self._hist = _CycleHistory(self._keep)
         self.reset()
 
@@ -1049,6 +1063,9 @@ class LcoDetector:
         self._held = 0
         self._grew_at = -10 ** 9      # cycle index of the last significant growth
         self._trend = (-10 ** 9, math.nan)  # (cycle index, rate 1/s) of the last significant trend
+        self._g_up = 0.0             # 1/s, largest significant growth rate of the present growth episode
+        self._lco_at = -10 ** 9      # cycle index of the last limit_cycle or forced report
+        self._decays = []            # (t, -g 1/s) of the significant decays measured (step 5's reference)
         self._last_report_t = -math.inf
         self._bg = []                # (t, rms, T) of stationary background cycles
         self._bg_value = None        # their background level (None: to be computed)
@@ -1307,6 +1324,7 @@ class LcoDetector:
             self._grow_streak = self._grow_streak + 1 if (sig_up and amp_last >= floor) else 0
             sig_up_seen = sig_up and amp_last >= floor
             self._decay_streak = self._decay_streak + 1 if sig_dn else 0
+            self._note_decay(t, g, sig_dn and amp_last >= floor)
             if self._last_class in ("limit_cycle", "forced", "quasi_periodic", "chaotic") and \
                     self._decay_streak < th.confirm_cycles:
                 sig_dn = False      # an established oscillation: one dip is not a decay
@@ -1316,14 +1334,21 @@ class LcoDetector:
             pers = hist.last("T", ncyc)
             tol = th.steady_tolerance * min(2.0, max(1.0, 2.0 * self._sigma / max(amp_last * th.steady_tolerance, 1e-300)))
             grew = self._n_cycles - self._grew_at <= 3 * th.growth_cycles
-            K = th.steady_cycles if (grew or self._last_class in ("limit_cycle", "forced")) else th.steady_cycles_entry
+            in_lco = self._n_cycles - self._lco_at <= 3 * th.growth_cycles
+            K = th.steady_cycles if (grew or in_lco) else th.steady_cycles_entry
             pmult = periodic_multiple(amps, pers, K, th.max_period_multiple, tol)
             steady_why = ""
+            decay_ev = None
             if pmult:
                 a_steady = float(np.add.reduce(amps[-pmult * K:])) / (pmult * K)
                 lco_floor = max(floor, th.lco_snr_min * self._sigma)
                 recent = self._n_cycles - self._trend[0] <= th.growth_cycles
-                eq_ok, steady_why = self._steady_trend(pmult, K, tol, self._trend[1] if recent else None)
+                g_rec = self._trend[1] if recent else None
+                mode = "held" if in_lco else ("growth" if grew else "entry")
+                eq_ok, steady_why, decay_ev = self._steady_trend(pmult, K, tol, g_rec, mode)
+                if mode == "held" and not eq_ok:      # the longer evidence may still show it
+                    eq_ok, why_entry, decay_ev = self._steady_trend(pmult, K, tol, g_rec, "entry")
+                    steady_why = why_entry if eq_ok else f"{steady_why}; {why_entry}"
                 if not eq_ok or a_steady < lco_floor:
                     if eq_ok:
                         steady_why = f"steady amplitude {a_steady:.3g} below the LCO floor {lco_floor:.3g}"
@@ -1332,7 +1357,7 @@ class LcoDetector:
             if pmult:
                 cls = "limit_cycle"
                 reason = (f"amplitude steady within +-{100 * tol:.3g}% over {pmult * K} cycles"
-                          + (f", period {pmult} cycles" if pmult > 1 else ""))
+                          + (f", period {pmult} cycles" if pmult > 1 else "") + f"; {steady_why}")
                 share, f_c = self._excitation_share(pmult * K)
                 if share >= th.forced_share:
                     cls = "forced"
@@ -1346,6 +1371,10 @@ class LcoDetector:
             elif sig_dn:
                 cls = "decaying"
                 reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] < 0"
+            elif decay_ev is not None:
+                cls = "decaying"
+                g, lo, hi = decay_ev
+                reason = f"steady over {K} cycles, not a limit cycle: {steady_why}"
             elif sig_up:
                 cls = self._last_class if self._last_class == "growing" else "unknown"
                 reason = (f"growth g = {g:.4g} 1/s significant but amplitude {amp_last:.3g} below floor "
@@ -1366,7 +1395,7 @@ class LcoDetector:
                 else:
                     cls = "unknown"
                     lyap = tent[3]
-                    reason = (f"oscillation above the floor, not periodic ({steady_why or 'amplitudes vary'}), "
+                    reason = (f"oscillation above the floor, no limit cycle ({steady_why or 'amplitudes vary'}), "
                               f"sustained {self._sustain}/{th.sustain_cycles} cycles; {steady_rms[1]}; "
                               f"tests so far: {tent[0]}")
                 # the background learns the oscillation whose rms varies (not a steady
@@ -1376,7 +1405,12 @@ class LcoDetector:
                     self._add_background(last)
         if not sustained_branch:
             self._sustain = 0
+        if cls in ("limit_cycle", "forced"):
+            self._lco_at = self._n_cycles
         if cls == "growing" or sig_up_seen:
+            if self._n_cycles - self._grew_at > 3 * th.growth_cycles:
+                self._g_up = 0.0            # a new growth episode
+            self._g_up = max(self._g_up, g)
             self._grew_at = self._n_cycles
         # hold an established oscillation class over a few unconfirmed cycles
         held = ("limit_cycle", "forced", "quasi_periodic", "chaotic")
@@ -1452,30 +1486,103 @@ class LcoDetector:
                                    th.max_peaks)
         return f, pw, df, line_widths(z, r * self.dt, th.width_segment, f)
 
-    def _steady_trend(self, p: int, K: int, tol: float, g_long: float | None = None):
+    def _steady_trend(self, p: int, K: int, tol: float, g_long: float | None = None, mode: str = "held"):
         """Equivalence test of step 5: the envelope trend is shown to be small.
 
-        Means of groups of p consecutive cycles over the last p * K cycles are
-        regressed in log against time; steady when the ``steady_confidence`` interval of the
-        slope lies within +-min(tol / D, steady_rate_max), D the duration of those cycles
-        (the drift over the window is then within the tolerance band).  When the longer
-        envelope regression (step 4) shows a significant trend g_long that would move the
-        amplitude by more than tol / 2 over D, the interval must also exclude g_long: the
-        growth (or decay) has stopped, it is not merely slow.
+        Returns ``(ok, why, decay)``; decay is ``(g, lo, hi)`` when the evidence shows a
+        significant decay instead (the class is then "decaying" with that rate), else None.
+        Means of groups of p consecutive cycles over the evidence window are regressed in log
+        against time (:func:`envelope_growth`); steady when the ``steady_confidence`` interval
+        of the slope lies within +-delta (:meth:`_trend_bound`).  ``mode``: "held" (a limit
+        cycle called within the last 3 N cycles: the last p K cycles, delta from the band
+        alone), "growth" (significant growth within 3 N cycles: the last p K cycles) or
+        "entry" (neither: :meth:`_entry_window`; the interval must not exclude zero either
+        when its rate would move the amplitude by more than tol / 2 over the window: a
+        significant trend is a measured rate, not a steady envelope).  Except when held, the ln-amplitude scatter is taken as at least the
+        measurement noise sigma_n / (sqrt(2 p) A).  When the longer envelope regression (step 4)
+        shows a significant trend g_long that would move the amplitude by more than tol / 2
+        over the window, the interval must also exclude g_long: the growth (or decay) has
+        stopped, it is not merely slow.
         """
         th = self.th
-        n = p * K
+        entry = mode == "entry"
+        n, why = self._entry_window(p, K) if entry else (p * K, "")
+        if not n:
+            return False, why, None
         a = block_means(self._hist.last("amp", n), p)
         tm = block_means(self._hist.last("tm", n), p)
         dur = self._cycles[-1]["te"] - self._cycles[-n]["ts"]
-        g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence)
-        lim = min(tol / dur, th.steady_rate_max)
-        ok = bool(math.isfinite(lo) and -lim <= lo and hi <= lim)
-        if not ok:
-            return False, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s not within +-{lim:.3g} 1/s"
+        floor = 0.0 if mode == "held" else self._sigma / (math.sqrt(2.0 * p) * float(np.add.reduce(a)) / a.size)
+        g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence, floor)
+        lim, src = self._trend_bound(tol, dur, mode)
+        over = f"over {dur:.0f} s"
+        if not math.isfinite(lo):
+            return False, f"no trend interval {over}", None
+        moves = abs(g) * dur > 0.5 * tol         # the trend would move the amplitude by over tol / 2
+        if entry and moves and hi < 0:
+            return False, f"envelope decays {over}: g = {g:.3g} 1/s, interval [{lo:.3g}, {hi:.3g}] < 0", (g, lo, hi)
+        if entry and moves and lo > 0:
+            return False, f"envelope grows {over}: g = {g:.3g} 1/s, interval [{lo:.3g}, {hi:.3g}] > 0", None
+        if not (-lim <= lo and hi <= lim):
+            return False, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s {over} not within +-{lim:.3g} 1/s ({src})", None
         if g_long is not None and abs(g_long) * dur > 0.5 * tol and lo <= g_long <= hi:
-            return False, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s holds the {th.growth_cycles}-cycle rate {g_long:.3g} 1/s"
-        return True, ""
+            return False, (f"trend interval [{lo:.3g}, {hi:.3g}] 1/s holds the {th.growth_cycles}-cycle rate "
+                           f"{g_long:.3g} 1/s"), None
+        return True, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s {over} within +-{lim:.3g} 1/s ({src})", None
+
+    def _entry_window(self, p: int, K: int) -> tuple[int, str]:
+        """Cycles of the evidence of a limit cycle entered without growth: those that start
+        within the last ``equivalence_seconds`` (a multiple of p, at least p K).  While no
+        background is known they must span ``equivalence_seconds_cold``, else ``(0, why)``."""
+        th = self.th
+        m = self._hist.size
+        ts = self._hist.last("ts", m)
+        n = int(np.count_nonzero(ts >= self._cycles[-1]["te"] - th.equivalence_seconds))
+        n = min(p * (m // p), max(p * K, p * (n // p)))
+        need = 0.0 if math.isfinite(self.background) else th.equivalence_seconds_cold
+        span = self._cycles[-1]["te"] - ts[-n]
+        if span < need:
+            return 0, (f"cold start, no turbulence background learnt yet: a limit cycle needs {need:g} s of "
+                       f"evidence, {span:.0f} s so far")
+        return n, ""
+
+    def _trend_bound(self, tol: float, dur: float, mode: str) -> tuple[float, str]:
+        """delta (1/s) of the equivalence test over ``dur`` s of cycles, and what set it:
+        min(tol / dur, steady_rate_max, kappa r), kappa = ``equivalence_fraction``, r the
+        largest growth rate of the growth just seen ("growth") or :meth:`_reference_rate`
+        ("entry"); tol / dur and steady_rate_max alone when "held"."""
+        th = self.th
+        lim, src = min(tol / dur, th.steady_rate_max), "band"
+        if mode == "held":
+            return lim, src
+        ref, what = (self._g_up, "the growth rate seen") if mode == "growth" else self._reference_rate()
+        if ref > 0 and th.equivalence_fraction * ref < lim:
+            lim, src = th.equivalence_fraction * ref, f"{th.equivalence_fraction:g} x {what} {ref:.3g} 1/s"
+        return lim, src
+
+    def _reference_rate(self) -> tuple[float, str]:
+        """Decay rate (1/s, > 0) the equivalence test of an entered limit cycle must tell apart:
+        the smaller of |``linear_rate``| (the linearised least-damped mode, when the model is
+        known) and the median of the significant decays measured within ``background_seconds``
+        (the sub-critical responses); ``reference_rate`` when neither is known."""
+        th = self.th
+        cand = []
+        if math.isfinite(th.linear_rate) and th.linear_rate != 0:
+            cand.append((abs(th.linear_rate), "the linearised rate"))
+        if self._decays:
+            cand.append((float(np.median([d[1] for d in self._decays])),
+                         f"the median of {len(self._decays)} measured decay rates"))
+        return min(cand) if cand else (th.reference_rate, "reference_rate")
+
+    def _note_decay(self, t: float, g: float, decaying: bool) -> None:
+        """Keep a decay of step 4 (significant, g <= -``growth_rate_min``, last amplitude above
+        the floor) as a measured decay rate for :meth:`_reference_rate`."""
+        th = self.th
+        if decaying:
+            self._decays.append((t, -g))
+        t_min = t - th.background_seconds
+        while self._decays and self._decays[0][0] < t_min:
+            self._decays.pop(0)
 
     def _rms_steady(self):
         """Whether the rms of y in the four quarters of ``sustain_window`` agree (step 6).

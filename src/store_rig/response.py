@@ -145,15 +145,23 @@ def poincare_points(t, a, b, c) -> np.ndarray:
     return np.column_stack([bb, cc])
 
 
-def detector_kw(s: "ResponseSettings", u: float) -> dict:
+def detector_kw(s: "ResponseSettings", u: float, rp: RigParams | None = None) -> dict:
     """Keyword arguments of :func:`store_rig.lco.classify_record` for a sweep point.
 
     The emulated model has no amplitude stops unless configured, so the detector's stop
     amplitude is the sweep's divergence limit ``s.diverge_deg`` (the live node keeps the
-    rig's +-10 deg of seed 003); ``s.classify_kw`` overrides.
+    rig's +-10 deg of seed 003).  The model is the plant here, so the detector is given its
+    linearised envelope rate at ``u`` (``linear_rate``, :func:`store_rig.flutter.least_damped_rate`
+    of ``rp``): the equivalence bound of a limit cycle follows the damping near the flutter
+    speed.  ``s.classify_kw`` overrides.
     """
+    from .flutter import least_damped_rate
+
     lim = math.radians(s.diverge_deg)
-    return {"stop_amplitude": lim, "divergence_bound": 2.0 * lim, "airspeed": float(u), **s.classify_kw}
+    kw = {"stop_amplitude": lim, "divergence_bound": 2.0 * lim, "airspeed": float(u)}
+    if rp is not None:
+        kw["linear_rate"] = least_damped_rate(rp, u)
+    return {**kw, **s.classify_kw}
 
 
 def _classify(phi_rel_deg: np.ndarray, dt: float, kw: dict):
@@ -255,7 +263,7 @@ def simulate_point(rp: RigParams, u: float, s: ResponseSettings, x0: np.ndarray 
         metrics["offset_deg"] = metrics["mean_deg"] - math.degrees(phi_bar)
     cls, rep = (None, None)
     if s.classify and len(w_phi) > 16 and not diverged:
-        cls, rep = _classify(w_phi - math.degrees(phi_bar), dt, detector_kw(s, u))
+        cls, rep = _classify(w_phi - math.degrees(phi_bar), dt, detector_kw(s, u, rp))
     if diverged:
         cls = "diverged"
     ph = poincare_points(wt, w_h - h_bar, w_phi, np.degrees(wr[:, 2])) if len(wt) > 2 else np.zeros((0, 2))
