@@ -60,15 +60,45 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    cycles or holds a limit cycle, else ``steady_cycles_entry``: a slowly decaying, lightly
    damped mode is steady over a few cycles too).  p = 1 is the single-harmonic LCO, p > 1
    the LCO whose Poincare section has p clusters (seed Fig. 13).
-   Not rejecting growth is not enough: an equivalence test (two one-sided tests) must show
-   the trend small, i.e. the ``steady_confidence`` interval of the slope of the log
-   p-cycle mean amplitudes lies within +-min(tol / D, steady_rate_max) (D the duration of
-   those cycles); when step 4's regression over N cycles has a significant slope, that
-   slope, or the last significant one within the last N cycles, must lie outside the
-   interval (the growth or decay has stopped rather than slowed: a lightly damped mode
-   close to its flutter speed decays at ~0.01 1/s, steady within the band over K cycles).  This
-   check precedes the growth test of step 4, so that an LCO reached by growth is called as
-   soon as its last cycles are steady.
+   Not rejecting growth is not enough: an equivalence test (two one-sided tests, TOST) must
+   show the envelope neither decaying nor growing at the resolution the record allows: the
+   ``steady_confidence`` interval [lo, hi] of the slope g_w of the log p-cycle mean
+   amplitudes over an evidence window of duration D must lie within +-delta, and the
+   ln-amplitude scatter is taken as at least the measurement noise sigma_n / (sqrt(2 p) A)
+   (:func:`envelope_growth`; a few cycles that happen to line up give no narrow interval).
+   Three cases (:meth:`LcoDetector._steady_trend`):
+   * entry (no significant growth within the last 3 N cycles, no limit cycle called in
+     them): the window is every cycle of the last ``equivalence_seconds`` (at least p K
+     cycles), delta = min(tol / D, steady_rate_max, kappa r), kappa =
+     ``equivalence_fraction``, r the reference decay rate: the smaller of |``linear_rate``|
+     (the linearised least-damped mode when the model is known: the sweep gives it) and the
+     median of the decays reported in the last ``background_seconds`` (the sub-critical
+     steps), else ``reference_rate`` (the rate at 0.9975 u_f of the flutter configuration).
+     A significant slope (interval clear of zero) that would move the amplitude by more
+     than tol / 2 over D is a measured rate, not a steady envelope: with lo < hi < 0 the class
+     is "decaying" with g_w and its interval as the reported rate.  Cold start: while no
+     background is known, the window must span ``equivalence_seconds_cold``; until it does
+     the class stays "unknown" and the reason says so ("cold start ...");
+   * after growth: the last p K cycles, delta = min(tol / D, steady_rate_max, kappa g_up),
+     g_up the largest significant growth rate of that growth: the growth has stopped, not
+     merely slowed;
+   * held (a limit cycle called within the last 3 N cycles): the last p K cycles, delta =
+     min(tol / D, steady_rate_max) without the noise scatter floor; when that fails, the
+     entry test decides.
+   Error rates: each one-sided test has size alpha = (1 - steady_confidence) / 2 = 5 %: an
+   envelope trending at exactly +-delta passes with probability <= 5 % (normal errors, the
+   interval inflated for correlated residuals).  Passing needs the half-width q s_g < delta,
+   so an envelope decaying at the reference rate r = delta / kappa = 2 delta passes only if
+   g_w - g > delta + q s_g > 2 q s_g: probability <= Phi(-2 q) = 5e-4 per test (q = 1.645).
+   Successive tests share most of their cycles, so they are not independent; over a run of
+   T s there are about T / D independent ones (bench/bench_lco.py part 4 counts the reports).
+   The power is bought with evidence: a true limit cycle passes once q s_g < delta, i.e.
+   D^1.5 > q sigma_lnA sqrt(12 T_c) / delta (T_c the period); for 0.25 deg at the RVDT's noise
+   (sigma_lnA ~ 0.03, T_c = 0.66 s) and delta = 7.5e-4 1/s that is about 35 s.  In all cases, when step 4's
+   regression over N cycles has a significant slope, that slope, or the last significant
+   one within the last N cycles, must lie outside the interval when it would move the
+   amplitude by more than tol / 2 over D.  This check precedes the growth test of step 4, so
+   that an LCO reached by growth is called as soon as its last cycles are steady.
    The amplitude must be above the floor and above ``lco_snr_min`` sigma_n (the +-tol
    amplitude tests need that signal-to-noise ratio).
    Forced or self-excited.  A stable model driven by a periodic gust (the identification
@@ -195,9 +225,9 @@ class LcoThresholds:
     steady_confidence: float = 0.90     # level of the interval of the equivalence test
     steady_rate_max: float = 0.05       # [1/s] largest trend bound of the equivalence test
     equivalence_fraction: float = 0.5   # [1] kappa: the trend bound is at most kappa x the reference rate
-    equivalence_seconds: float = 60.0   # [s] longest evidence of a limit cycle entered without growth
-    equivalence_seconds_cold: float = 30.0  # [s] shortest such evidence while no background is known
-    reference_rate: float = 0.003       # [1/s] reference decay rate when none is known or measured
+    equivalence_seconds: float = 90.0   # [s] longest evidence of a limit cycle entered without growth
+    equivalence_seconds_cold: float = 45.0  # [s] shortest such evidence while no background is known
+    reference_rate: float = 0.0015      # [1/s] reference decay rate when none is known or measured
     linear_rate: float = math.nan       # [1/s] real part of the least-damped mode here (flutter analysis); NaN: unknown
     release_cycles: int = 3             # cycles an LCO/QP/chaotic class is held while unconfirmed
     max_period_multiple: int = 4        # largest p of a period-p limit cycle
@@ -1337,22 +1367,10 @@ class LcoDetector:
             in_lco = self._n_cycles - self._lco_at <= 3 * th.growth_cycles
             K = th.steady_cycles if (grew or in_lco) else th.steady_cycles_entry
             pmult = periodic_multiple(amps, pers, K, th.max_period_multiple, tol)
-            steady_why = ""
-            decay_ev = None
+            steady_why, decay_ev = "", None
             if pmult:
-                a_steady = float(np.add.reduce(amps[-pmult * K:])) / (pmult * K)
-                lco_floor = max(floor, th.lco_snr_min * self._sigma)
-                recent = self._n_cycles - self._trend[0] <= th.growth_cycles
-                g_rec = self._trend[1] if recent else None
                 mode = "held" if in_lco else ("growth" if grew else "entry")
-                eq_ok, steady_why, decay_ev = self._steady_trend(pmult, K, tol, g_rec, mode)
-                if mode == "held" and not eq_ok:      # the longer evidence may still show it
-                    eq_ok, why_entry, decay_ev = self._steady_trend(pmult, K, tol, g_rec, "entry")
-                    steady_why = why_entry if eq_ok else f"{steady_why}; {why_entry}"
-                if not eq_ok or a_steady < lco_floor:
-                    if eq_ok:
-                        steady_why = f"steady amplitude {a_steady:.3g} below the LCO floor {lco_floor:.3g}"
-                    pmult = 0
+                pmult, steady_why, decay_ev = self._limit_cycle_evidence(pmult, K, tol, amps, floor, mode)
             confirm = th.confirm_cycles if math.isfinite(self.background) else th.confirm_cycles_cold
             if pmult:
                 cls = "limit_cycle"
@@ -1485,6 +1503,23 @@ class LcoDetector:
         f, pw, df = spectral_peaks(z, r * self.dt, th.spectrum_segment, th.f_min, th.f_max, th.peak_rel_power,
                                    th.max_peaks)
         return f, pw, df, line_widths(z, r * self.dt, th.width_segment, f)
+
+    def _limit_cycle_evidence(self, p: int, K: int, tol: float, amps: np.ndarray, floor: float, mode: str):
+        """Step 5 after the periodicity test found p: ``(p or 0, why, decay)`` from the
+        equivalence test (:meth:`_steady_trend`, in ``mode``; a held limit cycle that fails
+        its short test may still pass the entry test) and the LCO floor."""
+        th = self.th
+        recent = self._n_cycles - self._trend[0] <= th.growth_cycles
+        g_rec = self._trend[1] if recent else None
+        ok, why, decay = self._steady_trend(p, K, tol, g_rec, mode)
+        if mode == "held" and not ok:
+            ok, why_entry, decay = self._steady_trend(p, K, tol, g_rec, "entry")
+            why = why_entry if ok else f"{why}; {why_entry}"
+        a_steady = float(np.add.reduce(amps[-p * K:])) / (p * K)
+        lco_floor = max(floor, th.lco_snr_min * self._sigma)
+        if ok and a_steady < lco_floor:
+            return 0, f"steady amplitude {a_steady:.3g} below the LCO floor {lco_floor:.3g}", decay
+        return (p if ok else 0), why, decay
 
     def _steady_trend(self, p: int, K: int, tol: float, g_long: float | None = None, mode: str = "held"):
         """Equivalence test of step 5: the envelope trend is shown to be small.
