@@ -69,13 +69,14 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    Three cases (:meth:`LcoDetector._steady_trend`):
    * entry (no significant growth within the last 3 N cycles, no limit cycle called in
      them): the window is every cycle of the last ``equivalence_seconds`` (at least p K
-     cycles), delta = min(tol / D, steady_rate_max, kappa r), kappa =
+     cycles), delta = min(tol_0 / D, steady_rate_max, kappa r) with tol_0 the nominal
+     ``steady_tolerance`` (the measurement noise is in the interval), kappa =
      ``equivalence_fraction``, r the reference decay rate: the smaller of |``linear_rate``|
      (the linearised least-damped mode when the model is known: the sweep gives it) and the
      median of the decays reported in the last ``background_seconds`` (the sub-critical
      steps), else ``reference_rate`` (the rate at 0.9975 u_f of the flutter configuration).
      A significant slope (interval clear of zero) that would move the amplitude by more
-     than tol / 2 over D is a measured rate, not a steady envelope: with lo < hi < 0 the class
+     than tol_0 / 2 over D is a measured rate, not a steady envelope: with lo < hi < 0 the class
      is "decaying" with g_w and its interval as the reported rate.  Cold start: while no
      background is known, the window must span ``equivalence_seconds_cold``; until it does
      the class stays "unknown" and the reason says so ("cold start ...");
@@ -1531,7 +1532,8 @@ class LcoDetector:
         of the slope lies within +-delta (:meth:`_trend_bound`).  ``mode``: "held" (a limit
         cycle called within the last 3 N cycles: the last p K cycles, delta from the band
         alone), "growth" (significant growth within 3 N cycles: the last p K cycles) or
-        "entry" (neither: :meth:`_entry_window`; the interval must not exclude zero either
+        "entry" (neither: :meth:`_entry_window`; tol is the nominal ``steady_tolerance``, not
+        widened for noise, which the interval holds; the interval must not exclude zero either
         when its rate would move the amplitude by more than tol / 2 over the window: a
         significant trend is a measured rate, not a steady envelope).  Except when held, the ln-amplitude scatter is taken as at least the
         measurement noise sigma_n / (sqrt(2 p) A).  When the longer envelope regression (step 4)
@@ -1544,6 +1546,8 @@ class LcoDetector:
         n, why = self._entry_window(p, K) if entry else (p * K, "")
         if not n:
             return False, why, None
+        if entry:       # the drift over the window: the nominal band (the noise is in the interval)
+            tol = th.steady_tolerance
         a = block_means(self._hist.last("amp", n), p)
         tm = block_means(self._hist.last("tm", n), p)
         dur = self._cycles[-1]["te"] - self._cycles[-n]["ts"]
