@@ -251,12 +251,12 @@ def test_bad_input_is_refused_with_a_reason():
     with pytest.raises(ValueError, match="sample period"):
         LcoDetector(0.0)
     # a gap: the cycle in progress is dropped, classification resumes after it
-    t = _t(40)
+    t = _t(70)
     x = 0.05 * np.sin(2 * math.pi * 1.6 * t) + _noise(t.size)
     det = LcoDetector(DT)
     reps = det.update(x[:16000], t0=0.0)
     reps += det.update(x[20000:], t0=20000 * DT)
-    after = [r for r in reps if r.t > 30.0]
+    after = [r for r in reps if r.t > _cold_lco_time() + 4000 * DT]     # the cold-start evidence, and the gap
     assert after and all(r.classification == "limit_cycle" for r in after)
     assert not any(16000 * DT < r.t < 20000 * DT for r in reps if not math.isnan(r.period))
     # too short a record: unknown, with the reason

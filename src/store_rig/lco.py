@@ -1411,6 +1411,8 @@ class LcoDetector:
                 lco_floor = max(floor, th.lco_snr_min * self._sigma)
                 if self._sustain >= th.sustain_cycles and steady_rms[0] and amp_ref >= lco_floor:
                     cls, reason, freqs, lyap = tent
+                    if cls == "unknown" and steady_why:
+                        reason += f"; no limit cycle: {steady_why}"
                 else:
                     cls = "unknown"
                     lyap = tent[3]
