@@ -77,7 +77,8 @@ def test_synthetic_decay_near_flutter_raises_no_alarm_from_a_cold_start(fraction
     beta = _beta(rp, fraction * uf)
     t = np.arange(0.0, 90.0, DT)
     a0 = math.radians(0.27)                   # the campaign's decaying response
-    x = a0 * np.exp(beta * t) * np.sin(2 * math.pi * 1.52 * t) + NOISE * np.random.default_rng(3).standard_normal(t.size)
+    x = a0 * np.exp(beta * t) * np.sin(2 * math.pi * 1.52 * t)
+    x += NOISE * np.random.default_rng(3).standard_normal(t.size)
     reps = detect_record(x, DT)
     classes = {r.classification for r in reps}
     assert not classes & set(ALARM_CLASSES), classes

@@ -271,7 +271,8 @@ class LcoThresholds:
     def validate(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or (math.isnan(v) and f.name != "linear_rate") or \
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or \
+                    (math.isnan(v) and f.name != "linear_rate") or \
                     (math.isinf(v) and f.name != "stop_amplitude"):
                 raise ValueError(f"LCO threshold {f.name} must be a finite number, got {v!r}")
         for name in ("highpass_hz", "init_seconds", "max_period", "noise_seconds", "spectrum_window",
@@ -1537,8 +1538,9 @@ class LcoDetector:
         "entry" (neither: :meth:`_entry_window`; tol is the nominal ``steady_tolerance``, not
         widened for noise, which the interval holds; the interval must not exclude zero either
         when its rate would move the amplitude by more than tol / 2 over the window: a
-        significant trend is a measured rate, not a steady envelope).  Except when held, the ln-amplitude scatter is taken as at least the
-        measurement noise sigma_n / (sqrt(2 p) A).  When the longer envelope regression (step 4)
+        significant trend is a measured rate, not a steady envelope).  Except when held, the
+        ln-amplitude scatter is taken as at least the measurement noise sigma_n / (sqrt(2 p) A).
+        When the longer envelope regression (step 4)
         shows a significant trend g_long that would move the amplitude by more than tol / 2
         over the window, the interval must also exclude g_long: the growth (or decay) has
         stopped, it is not merely slow.
