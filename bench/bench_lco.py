@@ -156,15 +156,14 @@ def near_flutter_case(uf: float, fr: float, seed: int, turbulence: float, durati
             "g_lin": least_damped_rate(rig_params(load_run(RUN)), u)}
 
 
-def near_flutter_section(uf: float, seeds=(1, 2), duration: float = 240.0) -> list[str]:
+def near_flutter_section(uf: float, seeds=(1, 2, 3), duration: float = 240.0) -> list[str]:
     t0 = time.perf_counter()
     rows = [near_flutter_case(uf, fr, sd, turb, duration)
             for fr in NEAR_FRACTIONS for turb in (0.0, 0.05) for sd in seeds]
     wall = time.perf_counter() - t0
     out = ["## 4. Cold start close to the flutter speed: no limit cycle on a decaying response", "",
            f"Command: `python bench/bench_lco.py --part 4`; {len(rows)} runs of {duration:g} s (seeds "
-           f"{', '.join(map(str, seeds))}: two, to keep the run near 10 minutes on 2 loaded cores), {wall:.0f} s "
-           "wall.  theta0 = 10 deg, unsteady, 2 mm plunge "
+           f"{', '.join(map(str, seeds))}), {wall:.0f} s wall.  theta0 = 10 deg, unsteady, 2 mm plunge "
            "perturbation, turbulence 0 or 0.05 deg; a fresh detector per run (store_rig.lco defaults, +-10 deg "
            "stops).", "",
            "| u / u_f | u, m/s | turbulence, deg | seed | true amplitude start -> end, deg | true envelope rate, 1/s | "
