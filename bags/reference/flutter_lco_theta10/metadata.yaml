@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 29975325097
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 7085
+  message_count: 7048
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -28,29 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 36
-  - topic_metadata:
-      name: /store_plant/airspeed_command
-      type: store_rig_msgs/msg/AirspeedCommand
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_b69089d28a85573f861f577eb34500e170ee39437a596ce0ef83b0d454dd8784
-    message_count: 0
+    message_count: 63
   - topic_metadata:
       name: /store_plant/conditions
       type: store_rig_msgs/msg/RunConditions
@@ -96,14 +74,14 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_2dce6c30626893edc26abbe6aa6104b47b49529fd5e1eb2fae8704c08e18eda1
     message_count: 600
   - topic_metadata:
-      name: /lockstep/ack
-      type: store_rig_msgs/msg/LockstepAck
+      name: /store_plant/airspeed_command
+      type: store_rig_msgs/msg/AirspeedCommand
       serialization_format: cdr
       offered_qos_profiles:
       - history: unknown
         depth: 0
         reliability: reliable
-        durability: transient_local
+        durability: volatile
         deadline:
           sec: 9223372036
           nsec: 854775807
@@ -115,8 +93,30 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_16f500eecf1bab32f83f8fbcd4747e56fd88c47e19ce56286f9e2a65888b6fbf
-    message_count: 2199
+      type_description_hash: RIHS01_b69089d28a85573f861f577eb34500e170ee39437a596ce0ef83b0d454dd8784
+    message_count: 0
+  - topic_metadata:
+      name: /lco/status
+      type: store_rig_msgs/msg/LcoStatus
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_5fa6c2c644db05176dd2ed59770c54d91e464181a6b0ae9393e3cd120c4bc01b
+    message_count: 49
   - topic_metadata:
       name: /sensors/accel_pitch
       type: store_rig_msgs/msg/SensorSamples
@@ -228,6 +228,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_734168138d2e18db91f5a20bfafeb9032724774e9c10b235298cdbf0c190d165
     message_count: 600
   - topic_metadata:
+      name: /lockstep/ack
+      type: store_rig_msgs/msg/LockstepAck
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_16f500eecf1bab32f83f8fbcd4747e56fd88c47e19ce56286f9e2a65888b6fbf
+    message_count: 2135
+  - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
       serialization_format: cdr
@@ -293,28 +315,6 @@ rosbag2_bagfile_information:
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_0b8eab0b4f6507ceebf9bfda565ed8acac50ba3fa49ee49e740e9853d78a2040
     message_count: 600
-  - topic_metadata:
-      name: /lco/status
-      type: store_rig_msgs/msg/LcoStatus
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_5fa6c2c644db05176dd2ed59770c54d91e464181a6b0ae9393e3cd120c4bc01b
-    message_count: 49
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -325,8 +325,8 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 29975325097
-    message_count: 7085
+    message_count: 7048
   custom_data:
     store_rig.status: closed
-    store_rig.updated_unix_ns: '1797458997102962367'
+    store_rig.updated_unix_ns: '1797859369227712203'
   ros_distro: jazzy

@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 9950000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 2491
+  message_count: 2502
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -28,51 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 23
-  - topic_metadata:
-      name: /identification/lift
-      type: store_rig_msgs/msg/AeroCoefficients
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_7acddc84d3880a0afce31d08a2f4c7a7596618c51804eee9a1917cf6f348dbf4
-    message_count: 78
-  - topic_metadata:
-      name: /lockstep/ack
-      type: store_rig_msgs/msg/LockstepAck
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_16f500eecf1bab32f83f8fbcd4747e56fd88c47e19ce56286f9e2a65888b6fbf
-    message_count: 789
+    message_count: 25
   - topic_metadata:
       name: /sensors/accel_pitch
       type: store_rig_msgs/msg/SensorSamples
@@ -183,6 +139,50 @@ rosbag2_bagfile_information:
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_734168138d2e18db91f5a20bfafeb9032724774e9c10b235298cdbf0c190d165
     message_count: 200
+  - topic_metadata:
+      name: /identification/lift
+      type: store_rig_msgs/msg/AeroCoefficients
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_7acddc84d3880a0afce31d08a2f4c7a7596618c51804eee9a1917cf6f348dbf4
+    message_count: 78
+  - topic_metadata:
+      name: /lockstep/ack
+      type: store_rig_msgs/msg/LockstepAck
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_16f500eecf1bab32f83f8fbcd4747e56fd88c47e19ce56286f9e2a65888b6fbf
+    message_count: 798
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -325,8 +325,8 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 9950000000
-    message_count: 2491
+    message_count: 2502
   custom_data:
     store_rig.status: closed
-    store_rig.updated_unix_ns: '1797458958685748792'
+    store_rig.updated_unix_ns: '1797859324054205449'
   ros_distro: jazzy

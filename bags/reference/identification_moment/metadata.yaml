@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 9950000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 2834
+  message_count: 2840
   topics_with_message_count:
   - topic_metadata:
       name: /diagnostics
@@ -28,32 +28,10 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 40
+    message_count: 53
   - topic_metadata:
-      name: /sensors/rvdt_plunge
-      type: store_rig_msgs/msg/SensorSamples
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_734168138d2e18db91f5a20bfafeb9032724774e9c10b235298cdbf0c190d165
-    message_count: 200
-  - topic_metadata:
-      name: /store_plant/airspeed_command
-      type: store_rig_msgs/msg/AirspeedCommand
+      name: /lco/status
+      type: store_rig_msgs/msg/LcoStatus
       serialization_format: cdr
       offered_qos_profiles:
       - history: unknown
@@ -71,52 +49,8 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_b69089d28a85573f861f577eb34500e170ee39437a596ce0ef83b0d454dd8784
-    message_count: 0
-  - topic_metadata:
-      name: /store_plant/conditions
-      type: store_rig_msgs/msg/RunConditions
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_f8f28e43a803b236d2cbe56f5b96e8a0cbf6e4f2b13d0d3b25a0c30a0a30f082
-    message_count: 1
-  - topic_metadata:
-      name: /store_plant/state
-      type: store_rig_msgs/msg/PlantState
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: transient_local
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_2dce6c30626893edc26abbe6aa6104b47b49529fd5e1eb2fae8704c08e18eda1
-    message_count: 200
+      type_description_hash: RIHS01_5fa6c2c644db05176dd2ed59770c54d91e464181a6b0ae9393e3cd120c4bc01b
+    message_count: 60
   - topic_metadata:
       name: /lockstep/ack
       type: store_rig_msgs/msg/LockstepAck
@@ -138,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_16f500eecf1bab32f83f8fbcd4747e56fd88c47e19ce56286f9e2a65888b6fbf
-    message_count: 1017
+    message_count: 1010
   - topic_metadata:
       name: /sensors/accel_pitch
       type: store_rig_msgs/msg/SensorSamples
@@ -228,8 +162,30 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_734168138d2e18db91f5a20bfafeb9032724774e9c10b235298cdbf0c190d165
     message_count: 200
   - topic_metadata:
-      name: /identification/moment
-      type: store_rig_msgs/msg/AeroCoefficients
+      name: /sensors/rvdt_plunge
+      type: store_rig_msgs/msg/SensorSamples
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_734168138d2e18db91f5a20bfafeb9032724774e9c10b235298cdbf0c190d165
+    message_count: 200
+  - topic_metadata:
+      name: /store_plant/airspeed_command
+      type: store_rig_msgs/msg/AirspeedCommand
       serialization_format: cdr
       offered_qos_profiles:
       - history: unknown
@@ -247,8 +203,52 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_7acddc84d3880a0afce31d08a2f4c7a7596618c51804eee9a1917cf6f348dbf4
-    message_count: 116
+      type_description_hash: RIHS01_b69089d28a85573f861f577eb34500e170ee39437a596ce0ef83b0d454dd8784
+    message_count: 0
+  - topic_metadata:
+      name: /store_plant/conditions
+      type: store_rig_msgs/msg/RunConditions
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_f8f28e43a803b236d2cbe56f5b96e8a0cbf6e4f2b13d0d3b25a0c30a0a30f082
+    message_count: 1
+  - topic_metadata:
+      name: /store_plant/state
+      type: store_rig_msgs/msg/PlantState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_2dce6c30626893edc26abbe6aa6104b47b49529fd5e1eb2fae8704c08e18eda1
+    message_count: 200
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -316,8 +316,8 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_0b8eab0b4f6507ceebf9bfda565ed8acac50ba3fa49ee49e740e9853d78a2040
     message_count: 200
   - topic_metadata:
-      name: /lco/status
-      type: store_rig_msgs/msg/LcoStatus
+      name: /identification/moment
+      type: store_rig_msgs/msg/AeroCoefficients
       serialization_format: cdr
       offered_qos_profiles:
       - history: unknown
@@ -335,8 +335,8 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_5fa6c2c644db05176dd2ed59770c54d91e464181a6b0ae9393e3cd120c4bc01b
-    message_count: 60
+      type_description_hash: RIHS01_7acddc84d3880a0afce31d08a2f4c7a7596618c51804eee9a1917cf6f348dbf4
+    message_count: 116
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -347,8 +347,8 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 9950000000
-    message_count: 2834
+    message_count: 2840
   custom_data:
     store_rig.status: closed
-    store_rig.updated_unix_ns: '1797458978772397705'
+    store_rig.updated_unix_ns: '1797859344919497292'
   ros_distro: jazzy
