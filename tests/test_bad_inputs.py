@@ -12,9 +12,9 @@ import gzip
 import hashlib
 import math
 import os
+import re
 import subprocess
 import sys
-import re
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass

@@ -29,12 +29,13 @@ REPO = Path(__file__).resolve().parents[1]
 
 def _chunks(mcap: Path) -> list:
     """(chunk index, [(topic, log_time, data)]) of every chunk, read by the mcap library."""
-    from mcap.reader import make_reader
-    from mcap.stream_reader import breakup_chunk
-    from mcap.records import Chunk, Message
-    from mcap.data_stream import ReadDataStream
     import io
     import struct
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.reader import make_reader
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
 
     with open(mcap, "rb") as f:
         summary = make_reader(f).get_summary()

@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from conftest import CONFIG
 from store_rig import flutter, pk, plant
 from store_rig.commands.flutter import load_analysis_config, rig_for
-
-from conftest import CONFIG
 
 
 @pytest.fixture(scope="module")

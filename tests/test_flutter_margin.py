@@ -13,14 +13,20 @@ import numpy as np
 import pytest
 from scipy import linalg
 
+from conftest import CONFIG
 from store_rig import flutter
 from store_rig.config import load_run
-from store_rig.flutter_margin import (FlutterMarginTracker, IdentSettings, MarginMonitor, Mode, StepModes,
-                                      identify_step, zw_margin)
+from store_rig.flutter_margin import (
+    FlutterMarginTracker,
+    IdentSettings,
+    MarginMonitor,
+    Mode,
+    StepModes,
+    identify_step,
+    zw_margin,
+)
 from store_rig.params import rig_params
 from store_rig.pipeline import blocks, build_rig
-
-from conftest import CONFIG
 
 DT = 1.0 / 800.0
 RAMP = str(CONFIG / "runs/flutter_ramp_theta10.yaml")

@@ -19,10 +19,9 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import CONFIG
 from store_rig import config, csv_import, csv_units, yamlio
 from store_rig.errors import UserError
-
-from conftest import CONFIG
 
 RIG_ID = str(CONFIG / "rig_identification.yaml")
 FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -12,13 +12,12 @@ import math
 import numpy as np
 import pytest
 
+from conftest import CONFIG
 from store_rig.cli import main as cli
 from store_rig.config import load_run
 from store_rig.ident import OnlineIdentifier
 from store_rig.ident.replay import _sample_ns, analyze_bag, offline_message_fields
 from store_rig.ident.synthetic import feed, sensor_blocks, write_bag
-
-from conftest import CONFIG
 
 LIFT = CONFIG / "runs/identification_lift.yaml"
 

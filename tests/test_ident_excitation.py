@@ -8,11 +8,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import CONFIG
 from store_rig.config import load_run
 from store_rig.ident import METHOD_LSP, METHOD_OE, OnlineIdentifier
 from store_rig.ident.synthetic import feed, sensor_blocks
-
-from conftest import CONFIG
 
 LIFT = CONFIG / "runs/identification_lift.yaml"
 CH = ("rvdt_plunge", "rvdt_pitch", "accel_plunge", "accel_pitch", "gust_probe")

@@ -6,16 +6,14 @@ import math
 import numpy as np
 import pytest
 
+from conftest import CONFIG
 from store_rig.config import load_run
 from store_rig.ident import linalg, lsp
 from store_rig.ident import output_error as oe
-from store_rig.ident.conditioning import (ConditioningChain, Element, Fusion, channel_elements, d1, d2_5,
-                                          matched_chains)
+from store_rig.ident.conditioning import ConditioningChain, Element, Fusion, channel_elements, d1, d2_5, matched_chains
 from store_rig.ident.freqresp import onera_ck, theodorsen, transfer_function
 from store_rig.ident.replay import decode_sensor_samples
 from store_rig.ident.synthetic import Block, sensor_cdr
-
-from conftest import CONFIG
 
 FS = 800.0
 DT = 1.0 / FS

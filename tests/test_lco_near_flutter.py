@@ -23,13 +23,12 @@ import math
 import numpy as np
 import pytest
 
+from conftest import CONFIG
 from store_rig import flutter, response
 from store_rig.campaign import CampaignSettings, campaign_overrides, run_offline
 from store_rig.config import load_run
 from store_rig.lco import ALARM_CLASSES, LcoThresholds, detect_record
 from store_rig.params import rig_params
-
-from conftest import CONFIG
 
 RAMP = str(CONFIG / "runs/flutter_ramp_theta10.yaml")
 DT = 1.0 / 800.0

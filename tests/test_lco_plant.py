@@ -27,13 +27,12 @@ import math
 import numpy as np
 import pytest
 
+from conftest import CONFIG
 from store_rig import flutter
 from store_rig.config import load_run
 from store_rig.lco import ALARM_CLASSES, detect_record
 from store_rig.params import rig_params
 from store_rig.pipeline import simulate_run
-
-from conftest import CONFIG
 
 RIG = str(CONFIG / "rig_flutter.yaml")
 DT = 1.0 / 800.0

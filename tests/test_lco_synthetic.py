@@ -16,8 +16,17 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from store_rig.lco import (ALARM_CLASSES, LcoDetector, LcoThresholds, classify_record, commensurate,
-                           detect_record, envelope_growth, lyapunov_rosenstein, noise_std)
+from store_rig.lco import (
+    ALARM_CLASSES,
+    LcoDetector,
+    LcoThresholds,
+    classify_record,
+    commensurate,
+    detect_record,
+    envelope_growth,
+    lyapunov_rosenstein,
+    noise_std,
+)
 
 DT = 1.0 / 800.0
 NOISE = 2e-4

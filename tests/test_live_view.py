@@ -147,7 +147,7 @@ class Client:
 # -- a sim-time run with the live view --------------------------------------------------
 def _run(run_file, ros_env, tmp_path, port: int, duration: float, extra=()):
     sys.path.insert(0, str(Path(__file__).parent))
-    from test_nodes_integration import Collector      # the DDS reference: a lockstep participant
+    from test_nodes_integration import Collector  # the DDS reference: a lockstep participant
 
     path = run_file(name="lv_sim", run={"duration": duration, "mode": "sim_time", "seed": 3, "dof_mode": "plunge_only"},
                     gust={"frequency": 4.29, "amplitude_deg": 1.0})

@@ -16,8 +16,7 @@ import pytest
 
 from store_rig.config import load_run
 from store_rig.mismatch import suite_compound as SC
-from store_rig.mismatch.bagio import read_recording
-from store_rig.mismatch.bagio import write_recording
+from store_rig.mismatch.bagio import read_recording, write_recording
 from store_rig.mismatch.diagnose import diagnose
 from store_rig.mismatch.suite import blind_name
 

@@ -32,13 +32,12 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-from store_rig_msgs.msg import (AirspeedCommand, GustCommand, GustState, PlantState,  # noqa: E402
-                                RunConditions, SensorSamples)
+from store_rig_msgs.msg import AirspeedCommand, GustCommand, GustState, PlantState, RunConditions, SensorSamples  # noqa: E402
 
+from store_rig.bag import runs  # noqa: E402
 from store_rig.config import load_run  # noqa: E402
 from store_rig.nodes.common import CONDITIONS_QOS, STATE_FIELDS, from_time, reader_qos, sample_ns  # noqa: E402
 from store_rig.pipeline import simulate_run  # noqa: E402
-from store_rig.bag import runs  # noqa: E402
 from store_rig.ros import topics  # noqa: E402
 from store_rig.ros.lockstep import ParticipantGate  # noqa: E402
 
@@ -143,6 +142,7 @@ def _to_msg(cls, vals):
 def test_cdr_writer_matches_the_typesupport(cls):
     """The nodes' own CDR: same data bytes as rclpy's serializer, padding always zero."""
     from rclpy.serialization import serialize_message
+
     from store_rig.nodes.common import deserialize, serialize
 
     rng = np.random.default_rng(1)
@@ -340,8 +340,9 @@ def test_record_and_replay(run_file, ros_env, tmp_path):
         assert recorded[in_bag(topic)] == raw[topic], f"{topic}: bag differs from what was published"
     assert len(recorded[topics.CLOCK]) == len(raw[topics.GUST])
     # independent reader 2: rosbags on the bag folder (metadata.yaml)
-    from rosbags.highlevel import AnyReader
     from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
 
     with AnyReader([Path(bag)]) as rb:
         counts = {c.topic: c.msgcount for c in rb.connections}

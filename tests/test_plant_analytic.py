@@ -18,12 +18,11 @@ import pytest
 from scipy.integrate import cumulative_simpson
 from scipy.optimize import curve_fit
 
+from conftest import CONFIG
 from store_rig.config import load_run
 from store_rig.params import rig_params
 from store_rig.pipeline import initial_state
 from store_rig.plant import OUTPUT_FIELDS, Plant, static_equilibrium
-
-from conftest import CONFIG
 
 FS = 800.0
 DT = 1.0 / FS
@@ -147,7 +146,7 @@ def test_energy_change_equals_aerodynamic_work(dof):
     # Simpson's rule at 800 Hz; broadband turbulence would make the quadrature, not the
     # model, the larger error
     cfg["gust"].update(turbulence_deg=0.0, wander_amplitude=0.0, wander_phase_deg=0.0)
-    from store_rig.pipeline import build_rig, blocks
+    from store_rig.pipeline import blocks, build_rig
 
     rig = build_rig(cfg)
     rp = rig.rp

@@ -33,11 +33,10 @@ from pathlib import Path
 
 import pytest
 
+from conftest import REPO, domain_env
 from store_rig.ident.live_tolerance import CROSS_MACHINE, EXACT
 from store_rig.ident.replay import analyze_bag, live_tolerance_for
 from store_rig.ros import names
-
-from conftest import REPO, domain_env
 from test_log_order import assert_ordered
 
 REFERENCE = REPO / "bags" / "reference"

@@ -7,10 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from conftest import CONFIG
 from store_rig import flutter, response
 from store_rig.commands.flutter import load_analysis_config, rig_for
-
-from conftest import CONFIG
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,8 @@ import subprocess
 import time
 
 import pytest
-import yaml
-
-from conftest import REPO, stop_processes
-
 import rclpy  # noqa: E402
+import yaml
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -24,6 +21,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from store_rig_msgs.msg import AirspeedCommand, GustCommand, GustState, RunConditions  # noqa: E402
 
+from conftest import REPO, stop_processes
 from store_rig.ros import topics  # noqa: E402
 
 LIB = REPO / "ros_ws" / "install" / "store_rig" / "lib" / "store_rig"

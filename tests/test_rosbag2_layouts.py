@@ -165,7 +165,7 @@ def test_unusable_layouts_are_one_clear_line(tmp_path):
 def test_play_publishes_installed_types_and_names_the_others(bag_env, tmp_path):
     """``play --fast`` of a split bag: every /chatter message reaches a subscriber; /widget,
     whose interface is installed nowhere, is named as not replayed."""
-    from conftest_bag import spawn, read_until, stop
+    from conftest_bag import read_until, spawn, stop
 
     bag = tmp_path / "play"
     write_bag(bag, topics=default_topics(n=40), version=7, split=3)

@@ -35,13 +35,14 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("store_rig_msgs.msg")
 
-from store_rig.bag import BagReader  # noqa: E402
-from store_rig.bag import runs  # noqa: E402
+from conftest import CONFIG, domain_env, stop_processes  # noqa: E402
+from store_rig.bag import (
+    BagReader,  # noqa: E402
+    runs,  # noqa: E402
+)
 from store_rig.bag.info import bag_info  # noqa: E402
 from store_rig.ident.replay import analyze_bag  # noqa: E402
 from store_rig.ros import names  # noqa: E402
-
-from conftest import CONFIG, domain_env, stop_processes  # noqa: E402
 
 BLOCK = 40                      # samples per block in the run files used here
 DURATION = 3.0                  # s

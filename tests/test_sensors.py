@@ -10,10 +10,9 @@ import math
 import numpy as np
 import pytest
 
+from conftest import CONFIG
 from store_rig.config import load_run
 from store_rig.sensors import CHANNELS, SensorBank, SensorChannel, analog_phase
-
-from conftest import CONFIG
 
 FS = 800.0
 DT = 1.0 / FS

@@ -9,10 +9,9 @@ import math
 import numpy as np
 import pytest
 
+from conftest import CONFIG
 from store_rig import response, sweep
 from store_rig.commands.flutter import load_analysis_config, rig_for
-
-from conftest import CONFIG
 
 FIELDS = ("x_final", "window_t", "window_phi_deg", "window_h", "poincare_h", "poincare_phidot")
 

@@ -31,8 +31,8 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from .config import ConfigError
-from .lco import ALARM_CLASSES, CLASSES, CycleReport, LcoDetector
 from .flutter_margin import FlutterPrediction, MarginMonitor
+from .lco import ALARM_CLASSES, CLASSES, CycleReport, LcoDetector
 
 STATES = ("idle", "start_hold", "climb", "hold", "backoff", "recover", "done")
 

@@ -41,9 +41,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
+from . import yamlio
 from .config import finite_number
 from .errors import UserError
-from . import yamlio
 
 MODES = {"plunge": "plunge_only", "pitch": "pitch_only", "coupled": "coupled"}
 REQUIRED = {"plunge": ("h", "alpha_g"), "pitch": ("phi", "alpha_g"), "coupled": ("h", "phi", "alpha_g")}

@@ -32,10 +32,15 @@ import foxglove
 import numpy as np
 from foxglove.websocket import Capability, Parameter, ServerListener, StatusLevel
 
-from .lco import ALARM_CLASSES
 from .errors import UserError
-from .ident.replay import (CdrReader, decode_aero_coefficients, decode_lco_status, decode_run_conditions,
-                           decode_sensor_samples)
+from .ident.replay import (
+    CdrReader,
+    decode_aero_coefficients,
+    decode_lco_status,
+    decode_run_conditions,
+    decode_sensor_samples,
+)
+from .lco import ALARM_CLASSES
 from .ros import names
 
 SERIES_RATE = 200.0      # Hz, rate of the decimated time series

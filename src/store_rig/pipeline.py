@@ -17,7 +17,7 @@ from .airspeed import AirspeedSchedule
 from .config import ConfigError
 from .gust import GustGenerator
 from .params import RigParams, rig_params
-from .plant import OUTPUT_FIELDS, RK4_LIMIT, Plant, stability_margin, static_equilibrium, X_H, X_HD, X_PHI, X_PD
+from .plant import OUTPUT_FIELDS, RK4_LIMIT, X_H, X_HD, X_PD, X_PHI, Plant, stability_margin, static_equilibrium
 from .sensors import SensorBank
 
 

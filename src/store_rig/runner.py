@@ -604,9 +604,9 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
 
 def _node_classes():
     from .nodes.campaign import CampaignNode
-    from .nodes.live_view import LiveViewNode
     from .nodes.gust_generator import GustGeneratorNode
     from .nodes.lco_detector import LcoDetectorNode
+    from .nodes.live_view import LiveViewNode
     from .nodes.online_identifier import OnlineIdentifierNode
     from .nodes.sensor_emulator import SensorEmulatorNode
     from .nodes.store_plant import StorePlantNode

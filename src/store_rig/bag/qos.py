@@ -23,6 +23,7 @@ arguments for ``QoSProfile``.
 from __future__ import annotations
 
 import yaml
+
 from .. import yamlio
 
 INFINITE_SEC = 9223372036

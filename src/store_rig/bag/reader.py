@@ -40,8 +40,7 @@ from typing import Iterable, Iterator, NamedTuple
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex,
-                          Metadata, Schema, Statistics)
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex, Metadata, Schema, Statistics
 from mcap.stream_reader import MAGIC_SIZE, CRCValidationError, breakup_chunk, get_chunk_data_stream
 
 from . import qos as qosmod

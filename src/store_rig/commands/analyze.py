@@ -155,7 +155,6 @@ def run_many(bags: list, args, tolerance) -> int:
     import os
 
     from .. import batch
-
     from ..errors import UserError
 
     batch.check_jobs(args.jobs)

@@ -58,12 +58,11 @@ def add_parser(subparsers) -> None:
 
 # -- steps ---------------------------------------------------------------------------------
 def step_run(ctx: dict) -> None:
-    from .. import runner
-    from ..errors import UserError
-
     from datetime import datetime
 
+    from .. import runner
     from ..config import load_run
+    from ..errors import UserError
 
     args = ctx["args"]
     run_file = args.run_file or demo_steps.repo_file(DEFAULT_RUN)

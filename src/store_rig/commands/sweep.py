@@ -12,8 +12,7 @@ from __future__ import annotations
 import math
 import os
 
-from .flutter import (MODELS, check_airspeeds, check_theta0, check_workers, load_analysis_config, parse_range,
-                      rig_for)
+from .flutter import MODELS, check_airspeeds, check_theta0, check_workers, load_analysis_config, parse_range, rig_for
 
 
 def add_parser(sub) -> None:

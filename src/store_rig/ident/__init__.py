@@ -8,8 +8,16 @@
 - :mod:`.freqresp`: C(k) from a stepped-frequency gust sweep (seed 001), Theodorsen's C(k).
 - :mod:`.streaming`: :class:`OnlineIdentifier`, the object the node and ``analyze`` share.
 """
-from .streaming import (METHOD_LSP, METHOD_OE, METHODS, CycleReport, IdentOptions, MethodResult,
-                        OnlineIdentifier, SegmentSummary)
+from .streaming import (
+    METHOD_LSP,
+    METHOD_OE,
+    METHODS,
+    CycleReport,
+    IdentOptions,
+    MethodResult,
+    OnlineIdentifier,
+    SegmentSummary,
+)
 
 __all__ = ["METHOD_LSP", "METHOD_OE", "METHODS", "CycleReport", "IdentOptions", "MethodResult",
            "OnlineIdentifier", "SegmentSummary"]

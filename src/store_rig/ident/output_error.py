@@ -45,8 +45,17 @@ import numpy as np
 from numba import njit
 from scipy import optimize, signal
 
-from .linalg import (column_norms, cond_from_gram, gram, hac_covariance, hac_from_gram, normalised_cond, scaled_gram,
-                     scaled_rhs, solve_normal)
+from .linalg import (
+    column_norms,
+    cond_from_gram,
+    gram,
+    hac_covariance,
+    hac_from_gram,
+    normalised_cond,
+    scaled_gram,
+    scaled_rhs,
+    solve_normal,
+)
 from .lsp import LINEAR_NAMES, NONLINEAR_NAMES, CycleFit, simulate_c1
 
 LAMBDA_RANGE = (1.0e-3, 20.0)

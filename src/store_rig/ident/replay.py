@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
+from .. import yamlio
 from ..airspeed import ConditionsAirspeed
 from ..config import ConfigError, validate
 from ..errors import UserError
@@ -33,7 +34,6 @@ from . import METHODS, IdentOptions, OnlineIdentifier
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
 from .freqresp import onera_ck, theodorsen
 from .live_tolerance import LiveTolerance, within
-from .. import yamlio
 
 #: s of log time a sensor block waits for RunConditions recorded after it but stamped before it
 REORDER_S = 1.0

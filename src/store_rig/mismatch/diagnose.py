@@ -28,8 +28,8 @@ import numpy as np
 from . import ambiguity as AMB
 from . import detect as DL
 from . import effects as E
-from . import locate as L
 from . import limit_cycle as LC
+from . import locate as L
 from . import rank as RK
 from .fit import FinalModel, FitResult, Problem, final_fit
 from .recording import Recording

@@ -38,6 +38,7 @@ import yaml
 from numba import njit
 
 from .. import plant as PL
+from .. import yamlio
 from ..airspeed import AirspeedSchedule
 from ..config import load_run
 from ..gust import GustGenerator
@@ -46,7 +47,6 @@ from ..params import rig_params
 from ..pipeline import initial_state
 from ..sensors import CHANNELS, SensorBank
 from .recording import Recording
-from .. import yamlio
 
 REPO = os.environ.get("STORE_RIG_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.realpath(__file__)))))
 CONFIG_DIR = os.path.join(REPO, "config")

@@ -35,6 +35,7 @@ import numpy as np
 import yaml
 from store_rig_msgs.msg import AirspeedCommand, LcoStatus, RunConditions
 
+from .. import yamlio
 from ..airspeed import ConditionsAirspeed
 from ..campaign import Campaign, CampaignSettings
 from ..config import ConfigError
@@ -44,7 +45,6 @@ from ..ros import topics
 from ..ros.crosstalk import InputGuard
 from . import common
 from .common import Diagnostics, RigNode
-from .. import yamlio
 
 
 def report_from_status(msg: LcoStatus) -> CycleReport:

@@ -33,23 +33,22 @@ import rclpy
 import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from store_rig_msgs.msg import GustState, PlantState, SensorSamples
 
+from .. import yamlio
 from ..cdr import CdrWriter
 from ..config import ConfigError, Field, load_run, walk_schema
-from ..run_files import resolve_run_file
 from ..pipeline import build_rig
 from ..plant import OUTPUT_FIELDS
 from ..ros import topics
 from ..ros.clock import follow_run_mode
 from ..ros.host import process_setup
-from .. import yamlio
+from ..run_files import resolve_run_file
 
 EXIT_OK = 0
 EXIT_FAILED = 1      # the run broke (lost block in lockstep, internal error)

@@ -40,9 +40,15 @@ from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
 
 from ..airspeed import ConditionsAirspeed
 from ..config import ConfigError
-from ..flutter_margin import IdentSettings, FlutterMarginTracker, MarginMonitor
-from ..lco import (CLASS_CODES, LcoDetector, LcoThresholds, channel_for_config, excitation_for_config,
-                   thresholds_for_config)
+from ..flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
+from ..lco import (
+    CLASS_CODES,
+    LcoDetector,
+    LcoThresholds,
+    channel_for_config,
+    excitation_for_config,
+    thresholds_for_config,
+)
 from ..pairing import BlockPairer
 from ..ros import topics
 from ..ros.crosstalk import InputGuard

@@ -32,14 +32,22 @@ from __future__ import annotations
 import time
 
 from rclpy.clock import Clock, ClockType
-from store_rig_msgs.msg import (AeroCoefficients, AirspeedCommand, GustCommand, GustState, LcoStatus, PlantState,
-                                RunConditions, SensorSamples)
+from store_rig_msgs.msg import (
+    AeroCoefficients,
+    AirspeedCommand,
+    GustCommand,
+    GustState,
+    LcoStatus,
+    PlantState,
+    RunConditions,
+    SensorSamples,
+)
 
+from .. import live_view as core
 from ..bag.schema import cdr_stamp_ns, msg_definition
 from ..campaign import CampaignSettings
 from ..config import ConfigError
 from ..errors import UserError
-from .. import live_view as core
 from ..ros import topics
 from ..ros.lockstep import LockstepParticipant
 from . import common

@@ -39,8 +39,8 @@ import sys
 import time
 
 import rclpy
-from rclpy.duration import Duration
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -50,8 +50,8 @@ from rosgraph_msgs.msg import Clock
 
 from ..bag import qos as qosmod
 from ..bag.reader import BagReader, ros_message_class
-from ..msg_layout import CYCLE_TYPES, legacy_layout
 from ..errors import UserError
+from ..msg_layout import CYCLE_TYPES, legacy_layout
 from ..ros import names
 from ..ros import topics as T
 from ..ros.host import main_on_this_host

@@ -75,13 +75,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from ..bag import qos as qosmod
 from ..bag import recording_host
-from ..bag.runs import RunCheck
 from ..bag.reader import ros_message_class
+from ..bag.runs import RunCheck
 from ..bag.schema import cdr_stamp_ns, msg_text, starts_with_stamp
 from ..bag.writer import COMPRESSION, BagWriter
 from ..errors import UserError

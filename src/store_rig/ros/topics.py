@@ -10,11 +10,23 @@ Names are relative, resolved in each node's namespace (:mod:`store_rig.ros.names
 """
 from __future__ import annotations
 
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
-from .names import (AIRSPEED_COMMAND, CLOCK, CONDITIONS, DIAGNOSTICS, GUST, GUST_COMMAND,  # noqa: F401
-                    IDENT_LIFT, IDENT_MOMENT, LCO_STATUS, LOCKSTEP_ACK, PLANT_STATE, SENSOR_PREFIX, private)
+from .names import (  # noqa: F401
+    AIRSPEED_COMMAND,
+    CLOCK,
+    CONDITIONS,
+    DIAGNOSTICS,
+    GUST,
+    GUST_COMMAND,
+    IDENT_LIFT,
+    IDENT_MOMENT,
+    LCO_STATUS,
+    LOCKSTEP_ACK,
+    PLANT_STATE,
+    SENSOR_PREFIX,
+    private,
+)
 
 SENSOR_CHANNELS = ("rvdt_plunge", "rvdt_pitch", "accel_plunge", "accel_pitch", "gust_probe")
 
