@@ -235,7 +235,7 @@ def campaign_section(uf: float) -> list[str]:
            f"{wall:.0f} s.", "",
            "| after step at, m/s | steps used | ZW u_f, m/s | ZW std | ZW 5-95 %, m/s | damping extrapolation, m/s | "
            "its std |", "|---|---|---|---|---|---|---|"]
-    for (tp, p), st in zip(res.predictions, res.steps):
+    for (_tp, p), st in zip(res.predictions, res.steps):
         out.append(f"| {st.airspeed:.2f} | {p.n_steps} | {p.u_zw:.2f} | {p.u_zw_std:.2f} | "
                    f"{p.u_zw_p05:.2f} - {p.u_zw_p95:.2f} | {p.u_damping:.2f} | {p.u_damping_std:.2f} |")
     out += ["", "NaN: no root beyond the last step (too few steps, or the fitted trend does not reach zero).  The "

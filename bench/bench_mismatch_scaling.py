@@ -158,7 +158,7 @@ def main() -> None:
             print(json.dumps({k: v for k, v in r.items() if k != "profile"}), flush=True)
             rows.append(r)
     cmd = "nice -n 10 python " + " ".join([os.path.relpath(__file__)] + sys.argv[1:])
-    md = [f"# diagnose: cost against record length", "", f"Command: `{cmd}`", "",
+    md = ["# diagnose: cost against record length", "", f"Command: `{cmd}`", "",
           f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, shared with other "
           f"work while it ran (load average at the end {os.getloadavg()[0]:.1f}); Python {platform.python_version()}.",
           "", "Case `plunge_damping` of the suite at each length; *wall / length* below 1 is faster than the tunnel "

@@ -62,7 +62,7 @@ def main() -> int:
     per_s = []
     for d in durations:
         s = response.ResponseSettings(duration=d, window=60.0, record_rate=10.0)
-        w, c, r = timed_cpu(lambda: response.simulate_point(rp, 25.4, s))
+        w, c, r = timed_cpu(lambda: response.simulate_point(rp, 25.4, s))  # noqa: B023  (called within this iteration)
         per_s.append((d, c))
         say(f"| {d:.0f} | {w:.2f} | {c:.2f} | {d / c:.0f} | {r.classification} |")
     s_raw = response.ResponseSettings(duration=2600.0, window=60.0, record_rate=10.0, classify=False)
@@ -91,7 +91,7 @@ def main() -> int:
     for n, workers in sizes:
         speeds = np.linspace(30.0, 37.0, n)
         br = sweep.make_branches([rq], speeds, s, independent=True)
-        w, _ = timed(lambda: sweep.run(br, workers=workers, progress=False))
+        w, _ = timed(lambda: sweep.run(br, workers=workers, progress=False))  # noqa: B023  (called within this iteration)
         res[(n, workers)] = w
         say(f"| {n} | {workers} | {w:.1f} | {w / n:.2f} | {n / w:.2f} |")
     if (50, 2) in res:

@@ -160,10 +160,10 @@ def test_truncated_bag_names_the_readers_and_the_command(tmp_path):
     mcap.write_bytes(mcap.read_bytes()[:keep])          # as a SIGKILL mid-chunk leaves it
     readable = [m for _, msgs in chunks[:5] for m in msgs]
     # the claim info makes: independent readers cannot open it
-    with pytest.raises(Exception):
+    with pytest.raises(Exception):  # noqa: B017  (whatever the third-party reader raises)
         with open(mcap, "rb") as f:
             list(make_reader(f).iter_messages())
-    with pytest.raises(Exception):
+    with pytest.raises(Exception):  # noqa: B017  (whatever the third-party reader raises)
         with AnyReader([bag]) as r:
             list(r.messages())
     out = store_rig("info", bag, env=None)
@@ -206,7 +206,7 @@ def test_analyze_and_diagnose_of_a_damaged_bag_are_one_line(tmp_path):
     _one_line_error(out, "identification_moment_0.mcap chunk at byte", "damaged")
 
 
-def test_play_fast_of_a_damaged_bag_is_one_line(bag_env, tmp_path):
+def test_play_fast_of_a_damaged_bag_is_one_line(bag_env, tmp_path):  # noqa: F811  (fixture)
     bag = tmp_path / "dmgplay"
     write_bag(bag, default_topics(n=160), version=9, chunk_size=1024)
     mcap = bag / "dmgplay_0.mcap"

@@ -276,6 +276,6 @@ def test_cli_flutter_json_and_bad_input(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     import re
 
-    bad.write_text(re.sub(r"alpha_s_deg: [0-9.]+", "alpha_s_deg: 2.0", (CONFIG / "rig_flutter.yaml").read_text(), 1))
+    bad.write_text(re.sub(r"alpha_s_deg: [0-9.]+", "alpha_s_deg: 2.0", (CONFIG / "rig_flutter.yaml").read_text(), count=1))
     assert main(["flutter", str(bad)]) == 2
     assert "alpha_s_deg" in capsys.readouterr().err

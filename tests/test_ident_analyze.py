@@ -69,7 +69,7 @@ def test_live_results_equal_and_a_difference_is_found(tmp_path, lift_cfg):
     assert c["equal"] and c["matched"] == c["messages_live"] == 2 * len(reps) and c["max_rel_diff"] == 0.0
 
     def nudge(out):
-        for topic, stamp, f in out:
+        for _topic, _stamp, f in out:
             if f["valid"] and f["method"] == "output_error":
                 f["values"] = f["values"] * (1 + 1e-6)
                 return

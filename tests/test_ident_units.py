@@ -117,7 +117,7 @@ def test_output_error_is_not_biased_by_output_noise_and_its_stderr_covers_the_er
 
     sos = signal.butter(4, 11.0, fs=FS, output="sos")
     errs, ses = [], []
-    for k in range(6):
+    for _k in range(6):
         noise = signal.sosfilt(sos, 0.01 * rng.standard_normal(c.size))
         fo, _ = oe.fit_linear(c + noise, alpha, alpha_dot, a, t_tau, DT, lags=int(2 * FS / 11.0))
         errs.append(fo.values - [lam, delta, s])

@@ -102,7 +102,7 @@ def test_import_csv_bag_is_in_log_time_order(tmp_path):
     assert assert_ordered(out) > 50
 
 
-def test_recovered_bag_is_in_log_time_order(tmp_path, bag_env):
+def test_recovered_bag_is_in_log_time_order(tmp_path, bag_env):  # noqa: F811  (fixture)
     """``info --recover`` copies in log-time order (a truncated sim-time bag as input)."""
     from store_rig.config import load_run
     from store_rig.ident.synthetic import write_bag

@@ -375,7 +375,7 @@ def test_record_and_replay(run_file, ros_env, tmp_path):
         col.spin_while(proc, timeout=240)
         out = proc.stdout.read()
         assert proc.returncode == 0, out
-        for topic, cls in STREAMS.items():
+        for topic, _cls in STREAMS.items():
             assert col.raw[topic] == recorded[in_bag(topic)], f"{topic}: replay differs"
             replayed = col.decoded(topic)
             assert len(replayed) == len(decoded[in_bag(topic)])
@@ -518,7 +518,7 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(mode, run_file, ros_env, tmp_p
         rest = "".join(lines)
         assert proc.returncode == 130, rest
         assert "interrupted" in rest
-        for name, pid in pids.items():
+        for _name, pid in pids.items():
             with pytest.raises(ProcessLookupError):
                 os.kill(pid, 0)
         assert stop_s < 30

@@ -121,7 +121,7 @@ def _play(bag, env, *args):
     return store_rig("play", bag, "--wait-subscribers", "1", "--wait-timeout", "60", *args, env=env, timeout=180)
 
 
-def test_fast_replay_equals_recording_and_clock_is_monotonic(bag_env, tmp_path):
+def test_fast_replay_equals_recording_and_clock_is_monotonic(bag_env, tmp_path):  # noqa: F811  (fixture)
     from rclpy.serialization import deserialize_message
     from store_rig_msgs.msg import PlantState, RunConditions, SensorSamples
 
@@ -162,7 +162,7 @@ def test_fast_replay_equals_recording_and_clock_is_monotonic(bag_env, tmp_path):
     assert not set(rec_clock) & set(clock), "the recorded /clock is not replayed"
 
 
-def test_rate_factor_paces_replay(bag_env, tmp_path):
+def test_rate_factor_paces_replay(bag_env, tmp_path):  # noqa: F811  (fixture)
     bag = tmp_path / "rate_bag"
     _make_bag(bag)
     out = tmp_path / "got.json"
@@ -183,7 +183,7 @@ def test_rate_factor_paces_replay(bag_env, tmp_path):
 
 
 @pytest.mark.parametrize("lockstep", [True, False])
-def test_lockstep_replay_loses_nothing_to_a_slow_subscriber(bag_env, tmp_path, lockstep):
+def test_lockstep_replay_loses_nothing_to_a_slow_subscriber(bag_env, tmp_path, lockstep):  # noqa: F811  (fixture)
     """A subscriber with a 5-message queue taking 10 ms per message: with lockstep it gets every
     message of a fast replay; without (the control), its queue overflows."""
     bag = tmp_path / "slow_bag"
@@ -207,7 +207,7 @@ def test_lockstep_replay_loses_nothing_to_a_slow_subscriber(bag_env, tmp_path, l
         assert 0 < len(got) < N      # delivered, but the queue overflowed: what lockstep prevents
 
 
-def test_play_bad_input(bag_env, tmp_path):
+def test_play_bad_input(bag_env, tmp_path):  # noqa: F811  (fixture)
     missing = store_rig("play", tmp_path / "nope", env=bag_env)
     assert missing.returncode == 2 and "nope: no such file or folder" in missing.stderr
     bag = tmp_path / "b"

@@ -77,7 +77,7 @@ def _closed_counts(text: str) -> dict:
     return {k: int(v) for k, v in (item.split("=") for item in m.group(3).split(", ") if item)}
 
 
-def test_sigint_leaves_indexed_bag_with_every_message_received(bag_env, tmp_path):
+def test_sigint_leaves_indexed_bag_with_every_message_received(bag_env, tmp_path):  # noqa: F811  (fixture)
     bag = tmp_path / "sigint_bag"
     rec = subprocess.Popen(node_cmd("store_rig.nodes.recorder", "-p", f"bag:={bag}", "-p", "mode:=real_time"),
                            env=bag_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -116,7 +116,7 @@ def test_sigint_leaves_indexed_bag_with_every_message_received(bag_env, tmp_path
     assert_ordered(bag)                                 # receive times
 
 
-def test_sigkill_leaves_bag_info_reads_to_last_complete_chunk(bag_env, tmp_path):
+def test_sigkill_leaves_bag_info_reads_to_last_complete_chunk(bag_env, tmp_path):  # noqa: F811  (fixture)
     bag = tmp_path / "kill_bag"
     rate = 200.0
     rec = subprocess.Popen(node_cmd("store_rig.nodes.recorder", "-p", f"bag:={bag}",
@@ -209,7 +209,7 @@ print("DONE", n_blocks, "max_ahead", max_ahead, "diag", diag.get("messages_writt
 """
 
 
-def test_sim_time_recorder_is_a_lockstep_participant(bag_env, tmp_path):
+def test_sim_time_recorder_is_a_lockstep_participant(bag_env, tmp_path):  # noqa: F811  (fixture)
     bag = tmp_path / "lock_bag"
     n_blocks = 300
     rec = subprocess.Popen(node_cmd("store_rig.nodes.recorder", "-p", f"bag:={bag}", "-p", "mode:=sim_time",
@@ -237,7 +237,7 @@ def test_sim_time_recorder_is_a_lockstep_participant(bag_env, tmp_path):
     assert max(a.blocks_done for a in acks if a.node == "/recorder") == n_blocks
 
 
-def test_records_every_block_of_a_launched_sim_time_run(bag_env, tmp_path):
+def test_records_every_block_of_a_launched_sim_time_run(bag_env, tmp_path):  # noqa: F811  (fixture)
     """The real suite (store-rig launch, sim time, lockstep with the recorder as a participant):
     every block of every stream is in the bag, which rosbags opens with the publishers' type
     hashes checked, and the stored run configuration is the validated run file."""
@@ -297,7 +297,7 @@ time.sleep(1.0)
 """
 
 
-def test_sequence_gaps_of_a_lossy_publisher_are_counted(bag_env, tmp_path):
+def test_sequence_gaps_of_a_lossy_publisher_are_counted(bag_env, tmp_path):  # noqa: F811  (fixture)
     """A best-effort burst into a 1-deep queue loses messages; the recorder's gap count (kept
     on stream topics) equals the values missing between the first and last message it got."""
     bag = tmp_path / "gaps"
@@ -353,7 +353,7 @@ while time.monotonic() < t_end:
 """
 
 
-def test_sigkill_in_sim_time_loses_no_acknowledged_block(bag_env, tmp_path):
+def test_sigkill_in_sim_time_loses_no_acknowledged_block(bag_env, tmp_path):  # noqa: F811  (fixture)
     """The master never runs ahead of the file: SIGKILL the recorder mid-run (real processes),
     recover the bag; every block it acknowledged is there, contiguous from the first, and the
     provisional metadata.yaml counts exactly what the file holds."""

@@ -162,7 +162,7 @@ def test_unusable_layouts_are_one_clear_line(tmp_path):
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "x.db3" in out.stderr, out.stderr
 
 
-def test_play_publishes_installed_types_and_names_the_others(bag_env, tmp_path):
+def test_play_publishes_installed_types_and_names_the_others(bag_env, tmp_path):  # noqa: F811  (fixture)
     """``play --fast`` of a split bag: every /chatter message reaches a subscriber; /widget,
     whose interface is installed nowhere, is named as not replayed."""
     from conftest_bag import read_until, spawn, stop

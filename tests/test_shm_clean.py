@@ -49,7 +49,7 @@ def _own_segment_files(pid: int) -> set:
     return locks | {n[:-3] for n in locks}
 
 
-def test_files_of_a_killed_participant_are_stale_and_a_live_ones_are_not(bag_env, tmp_path):
+def test_files_of_a_killed_participant_are_stale_and_a_live_ones_are_not(bag_env, tmp_path):  # noqa: F811  (fixture)
     victim = spawn(PARTICIPANT, bag_env, tmp_path, "victim")
     live = spawn(PARTICIPANT, bag_env, tmp_path, "live")
     try:

@@ -44,7 +44,7 @@ def _duration(value) -> dict:
     elif isinstance(value, int):
         ns = value
     else:
-        ns = int(getattr(value, "nanoseconds"))
+        ns = int(value.nanoseconds)
     if ns >= INFINITE_NS or ns < 0:
         return {"sec": INFINITE_SEC, "nsec": INFINITE_NSEC}
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}

@@ -204,7 +204,7 @@ def bode_plot(points: list[CkPoint], path: str, model_curves: dict | None = None
     th = theodorsen(kk)
     ax1.plot(kk, np.abs(th), "k-", lw=1, label="Theodorsen C(k)")
     ax2.plot(kk, np.degrees(np.angle(th)), "k-", lw=1)
-    for i, (label, fn) in enumerate((model_curves or {}).items()):
+    for _i, (label, fn) in enumerate((model_curves or {}).items()):
         cc = fn(kk)
         ax1.plot(kk, np.abs(cc), ls="--", lw=1, label=label)
         ax2.plot(kk, np.degrees(np.angle(cc)), ls="--", lw=1)

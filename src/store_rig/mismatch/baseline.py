@@ -86,7 +86,7 @@ def sindy_baseline(problem, spec=None) -> dict:
         theta = np.asarray(theta)
         bic = 0.0
         k_tot = 0
-        for i, d in enumerate(dofs):
+        for i, _d in enumerate(dofs):
             row = coef[2 * i + 1]
             res = Xd[:ks, 2 * i + 1] - theta[:ks] @ row
             k = int(np.count_nonzero(row))
@@ -116,7 +116,7 @@ def sindy_baseline(problem, spec=None) -> dict:
     seg = problem.segments["held"]
     base = problem.evaluate(spec, "held", beta=problem.evaluate(spec, "fit").beta)
     dy = {c: np.zeros(problem.n) for c in problem.channels}
-    for i, d in enumerate(dofs):
+    for _i, d in enumerate(dofs):
         resp = L._response_to_force(problem, seg_all, force[d] - np.mean(force[d][:ks]), 0 if d == "plunge" else 1)
         for c in problem.channels:
             dy[c] += resp[c]

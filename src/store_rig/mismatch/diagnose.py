@@ -130,7 +130,7 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
     status = "none"
     adequate_reached = not loc0.significant
     last_loc = loc0
-    for step in range(max_terms):
+    for _step in range(max_terms):
         sig = [c for c in cur if c.significant]
         if not sig:
             break

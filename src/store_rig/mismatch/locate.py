@@ -253,7 +253,7 @@ def measured_state(problem, seg=None) -> dict:
     dt = problem.dt
     x_eq = problem.lin.x_eq
     out = {}
-    for eq, c_x, i_eq, c_a in (("plunge", "rvdt_plunge", PL.X_H, "accel_plunge"),
+    for eq, c_x, i_eq, _c_a in (("plunge", "rvdt_plunge", PL.X_H, "accel_plunge"),
                                ("pitch", "rvdt_pitch", PL.X_PHI, "accel_pitch")):
         if c_x not in problem.channels:
             continue
@@ -294,7 +294,7 @@ def _state_location(problem, ev, seg):
         xr, vr = max(np.std(x), 1e-30), max(np.std(v), 1e-30)
 
         def sig(series):
-            resp = _response_to_force(problem, seg, series, dof)
+            resp = _response_to_force(problem, seg, series, dof)  # noqa: B023  (called in this iteration only)
             return wh(resp)
 
         # additive binned curves F(v) + F(x); a constant force is a static offset: one bin

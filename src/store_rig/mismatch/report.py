@@ -248,7 +248,7 @@ def fig_spectrum(d, path: str) -> None:
     for name, spec, col in (("nominal", d.nominal.spec, "C0"), ("final", final_result(d).spec, "C3")):
         ev = pb.evaluate(spec, "all")
         X = wh.spectra(ev.resid)
-        for i, c in enumerate(pb.channels):
+        for i, _c in enumerate(pb.channels):
             z2 = np.abs(X[:, i]) ** 2 / S[:, i]
             axes[i, 0].semilogy(wh.f, _smooth_spectrum(z2), color=col, lw=0.7, label=name)
     lines = L.excitation_lines(pb.drive.alpha_g, pb.dt)

@@ -240,7 +240,7 @@ class Player(Node):
             if self.master is not None and m.topic in ordinal:
                 k = ordinal[m.topic]
                 if not self.master.may_publish(k):
-                    ok = self._spin_until(executor, lambda: self.master.may_publish(k), window_timeout,
+                    ok = self._spin_until(executor, lambda: self.master.may_publish(k), window_timeout,  # noqa: B023  (called before k changes)
                                           step=0.005)
                     if not ok and not self.stop_reason:
                         log.warn(f"lockstep: no progress for {window_timeout} s at {m.topic} message {k} "
