@@ -74,6 +74,38 @@ def test_the_lift_stall_is_named_and_estimated(lco):
     assert 0 < ek and abs(k - lift["truth_k_stall"]) < 4 * ek, lift
 
 
+def test_the_phase_drift_adds_no_second_term(lco):
+    """Only the stall is named, and the status is *found*: the right model's excess is the
+    probe-noise phase drift, and a further term's chi^2 drops must exceed 4 x the chi^2
+    scatter that drift alone makes (limit_cycle.significant).  Before that rule a plunge-RVDT
+    gain (held-out drop 1.5e6) and a pitch-RVDT gain were added on this record."""
+    from store_rig.mismatch import limit_cycle as LC
+
+    case, gen, rec, d = lco
+    assert [f.effect.name for f in d.findings] == ["lift_stall"], d.verdict
+    # the excess is there (the stationary noise model does not hold), and it is the drift's
+    assert d.final.result.held.reduced > 2, d.final.result.held.reduced
+    assert LC.drift_scale(d.problem, d.final.result) is not None
+    assert d.status == "found", d.verdict
+    assert "phase drift" in d.verdict
+
+
+def test_a_real_second_effect_is_still_named(tmp_path):
+    """Pitch Coulomb friction beside the stall, 10 x the 6e-5 N m the coupled stationary
+    suite finds (suite.py): it lowers the recorded limit cycle from about 10.9 to 9.6 deg, a
+    change far beyond the drift's (0.01-0.03 deg rms), so the drift rule must not hide it; it
+    is named, within the suite's 25 % criterion."""
+    truth = 6.0e-4
+    case = SS.StallCase("lco_friction", 12.5, 26.3, "linear", duration=8.0, seed=82,
+                        extra=(("pitch_coulomb_friction", truth),))
+    bag, model, gen = SS.write_case(case, str(tmp_path))
+    d = diagnose(read_recording(bag), load_run(model))
+    names = [f.effect.name for f in d.findings]
+    assert "lift_stall" in names and "pitch_coulomb_friction" in names, d.verdict
+    f = next(f for f in d.findings if f.effect.name == "pitch_coulomb_friction")
+    assert abs(f.parameters["friction_torque"][0] / truth - 1) <= 0.25, f.parameters
+
+
 def test_the_fitted_model_reaches_the_recorded_limit_cycle(lco):
     case, gen, rec, d = lco
     t = SS.lco_table(gen, d)["record"]

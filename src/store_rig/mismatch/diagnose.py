@@ -17,6 +17,11 @@ the joint model in turn and one whose removal is not significant by the same rul
 (backward elimination: a describing-function equivalent taken first gives way to the term it
 stood in for).  A term's *contribution* is the chi^2 drop (fit, held out) it makes in the joint model;
 the findings are ranked by it.
+
+Limit cycles (:mod:`.limit_cycle`): on top of a self-excited model, further terms are judged
+only when their chi^2 drops also exceed 4 times the chi^2 scatter the probe-noise phase drift
+alone makes (:func:`.limit_cycle.significant`), and when none passes the excess left is the
+drift's: the status is *found* (:func:`_drift_only`).
 """
 from __future__ import annotations
 
@@ -128,10 +133,12 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
     base = nom
     cur = ranking
     status = "none"
+    drift = None
     adequate_reached = not loc0.significant
     last_loc = loc0
     for step in range(max_terms):
-        sig = [c for c in cur if c.significant]
+        phi = LC.drift_scale(pb, base) if accepted else None    # a limit cycle: the drift's chi^2 size
+        sig = [c for c in cur if LC.significant(c, phi)]
         if not sig:
             break
         chosen, chosen_loc, ok = None, None, False
@@ -184,16 +191,32 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
         spec_f = final.result.spec if final else base.spec
         final_loc = L.locate(pb, pb.evaluate(spec_f, "all"), spec=spec_f)
         findings = _findings(pb, nom, accepted, final, ranking, loc0, joint)
-        status = "found" if adequate_reached else "found+unexplained"
+        drift = _drift_only(pb, joint, accepted, max_terms)
+        status = "found" if adequate_reached or drift else "found+unexplained"
     elif loc0.significant or any(c.significant for c in ranking):
         status = "unexplained"
     verdict = _verdict(status, findings, loc0 if not accepted else (final_loc or last_loc), pb, nom, ranking)
+    if accepted and drift:
+        verdict += (f"; the remaining excess (chi2/dof {drift[0]:.1f} fit, {drift[1]:.1f} held out) is the limit "
+                    f"cycle's probe-noise phase drift: no further term's chi2 drop exceeds {LC.Z_DRIFT:g} x the "
+                    f"drift's chi2 scatter ({drift[2]:.3g} fit, {drift[3]:.3g} held out)")
     limits = DL.detection_limits(pb, final.result if final else base, exclude={a.key for a in accepted})
     d = Diagnosis(rec, step1, loc0, ranking, findings, final, final_loc, verdict, status, steps=steps,
                   limits=limits)
     _check_ambiguity(d, cfg, accepted, progress)
     d.summary = summary(d)
     return d
+
+
+def _drift_only(pb: Problem, joint, accepted, max_terms: int):
+    """(chi2/dof fit, held out, drift scatter fit, held out) of a self-excited joint model
+    when the completion stopped because no further term beat the drift
+    (:func:`.limit_cycle.significant`), so that its residual excess is the phase drift's;
+    None otherwise."""
+    if joint is None or len(accepted) >= max_terms:
+        return None
+    sc = LC.drift_scale(pb, joint.base)
+    return None if sc is None else (joint.base.fit.reduced, joint.base.held.reduced) + sc
 
 
 def _check_ambiguity(d: Diagnosis, cfg: dict, accepted: list, progress: bool) -> None:
@@ -267,7 +290,8 @@ def complete(pb: Problem, accepted, base: FitResult, ranking, max_terms: int = M
     dropped, steps = set(), []
     while True:
         without, judged = _removals(pb, accepted, base, nom)
-        weak = [a for a in accepted if not judged[a.key].significant]
+        phi = LC.drift_scale(pb, base)
+        weak = [a for a in accepted if not LC.significant(judged[a.key], phi)]
         if weak and len(accepted) > 1:
             drop = min(weak, key=lambda a: judged[a.key].score)
             dropped.add(drop.key)
@@ -279,7 +303,7 @@ def complete(pb: Problem, accepted, base: FitResult, ranking, max_terms: int = M
         cur = RK.rank(pb, base, exclude={a.key for a in accepted} | dropped | stochastic, progress=progress,
                       prior_effects=tuple(a.effect for a in accepted))
         steps.append(cur)
-        nxt = next((c for c in cur if c.significant), None)
+        nxt = next((c for c in cur if LC.significant(c, phi)), None)
         if nxt is None:
             break
         accepted.append(nxt)

@@ -14,6 +14,22 @@ the weighted least-squares ones) and measures the uncertainty by Monte Carlo: th
 are re-fitted with the model driven by the measured gust plus synthetic probe noise of the
 recording's level (:meth:`.fit.Problem._synthetic_noise_drives`), and the scatter of those
 estimates is added to the Fisher covariance.
+
+**Further terms on a limit cycle (drift calibration).**  The phase drift is one random walk
+per record: its residual is correlated over the whole record, a few independent numbers, so a
+term that bends the model's phase or amplitude a little absorbs a large part of it (on the
+reduced suite's record a plunge-RVDT gain drops the held-out chi^2 by 1.5e6) and the
+stationary rule (:func:`.rank.judge`: BIC gain > 0, held-out drop > 16) -- or that rule with
+the drops divided by chi^2/dof, which assumes independent samples -- lets it through.  What a
+term has to beat is how much chi^2 the drift alone moves: the same re-fits as the scatter
+(the chosen terms, the model driven by the measured gust plus a synthetic probe-noise draw)
+give the right model's chi^2 on the fit and held-out parts under :data:`DRAWS` other drift
+realisations, and their standard deviations (sd_fit, sd_held, :func:`drift_scale`) are the
+chi^2 size of one drift realisation.  A further term on top of a self-excited model is
+significant when it passes the stationary rule and both its drops exceed :data:`Z_DRIFT` = 4
+of those standard deviations (:func:`significant`; 4 as in the held-out rule's 16 = 4^2).
+When no further term passes, the excess left is the drift's and the status is *found*
+(:mod:`.diagnose`).
 """
 from __future__ import annotations
 
@@ -24,10 +40,13 @@ from dataclasses import replace
 import numpy as np
 
 from . import model as M
+from . import rank as RK
 from .fit import FinalModel, Problem
 
 #: synthetic probe-noise draws of the scatter (its standard error is ~ 1/sqrt(2 DRAWS) relative)
 DRAWS = 8
+#: standard deviations of the drift's chi^2 a further term's drops must exceed
+Z_DRIFT = 4.0
 
 
 def self_excited(spec: M.ModelSpec, u: float) -> bool:
@@ -38,6 +57,35 @@ def self_excited(spec: M.ModelSpec, u: float) -> bool:
     except (RuntimeError, ZeroDivisionError, np.linalg.LinAlgError):
         return False
     return bool(np.max(np.linalg.eigvals(lin.A).real) > 0.0)
+
+
+def drift_scale(problem: Problem, base) -> tuple[float, float] | None:
+    """(sd_fit, sd_held): standard deviations of the chi^2 of ``base``'s terms re-fitted with
+    the model driven by the measured gust plus :data:`DRAWS` synthetic probe-noise draws, when
+    ``base`` holds terms and is self-excited at the record's airspeed; else None.  Cached on
+    the problem per set of terms."""
+    if not base.effects or not self_excited(base.spec, float(np.median(problem.drive.u))):
+        return None
+    cache = problem.__dict__.setdefault("_drift_scale", {})
+    key = tuple(e.key for e in base.effects)
+    if key not in cache:
+        chi = []
+        for drv in problem._synthetic_noise_drives(DRAWS):
+            pb = copy.copy(problem)
+            pb.drive = drv
+            r = pb.fit(base.effects, starts=[base.values])
+            chi.append((r.fit.chi2, r.held.chi2))
+        sd = np.std(np.asarray(chi), axis=0, ddof=1)
+        cache[key] = (float(sd[0]), float(sd[1]))
+    return cache[key]
+
+
+def significant(cand: RK.Candidate, scale: tuple[float, float] | None) -> bool:
+    """:func:`.rank.judge`'s rule, and on a limit cycle (``scale`` from :func:`drift_scale`)
+    both chi^2 drops above :data:`Z_DRIFT` times the drift's chi^2 scatter."""
+    if scale is None or not cand.significant:
+        return cand.significant
+    return bool(cand.d_fit > Z_DRIFT * scale[0] and cand.d_held > Z_DRIFT * scale[1])
 
 
 def probe_noise_scatter(problem: Problem, result, draws: int = DRAWS) -> np.ndarray:

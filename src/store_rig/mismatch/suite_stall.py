@@ -51,7 +51,9 @@ STEADY_DURATION, STEADY_WINDOW = 120.0, 20.0
 class StallCase:
     """One limit-cycle recording.  ``nominal``: "linear" (stall removed) or "off" (the stall
     curve changed by ``curve``: ((coefficient "L"/"M", alpha_s_deg, k_stall), ...));
-    ``schedule``: run.airspeed_schedule entries ((t, target, rate), ...) of the run."""
+    ``schedule``: run.airspeed_schedule entries ((t, target, rate), ...) of the run;
+    ``extra``: a second effect of the rig beside the stall, ((extra_physics key, value), ...),
+    absent from the nominal too."""
 
     name: str
     theta0_deg: float
@@ -63,6 +65,7 @@ class StallCase:
     schedule: tuple = ()
     integrator: str = "rk4"
     seed: int = 71
+    extra: tuple = ()
 
 
 def _rig_doc(curve: dict) -> dict:
@@ -120,6 +123,7 @@ def generate(c: StallCase, workdir: str) -> StallGenerated:
     nominal = S.load_yaml_config(_run_doc(c, rig_path, False), model_path)
     with tempfile.TemporaryDirectory() as td:      # the truth is kept, not written beside the bag
         truth = S.load_yaml_config(_run_doc(c, RIG, True), os.path.join(td, "truth.yaml"))
+    truth["rig"]["extra_physics"].update(dict(c.extra))
     dt = 1.0 / truth["run"]["sample_rate"]
     n = int(round(truth["run"]["duration"] / dt))
     u = AirspeedSchedule(truth["run"]["airspeed"], dt, truth["run"]["airspeed_schedule"]).block(n)
