@@ -59,6 +59,17 @@ def self_excited(spec: M.ModelSpec, u: float) -> bool:
     return bool(np.max(np.linalg.eigvals(lin.A).real) > 0.0)
 
 
+def _refits(problem: Problem, result, draws: int) -> list:
+    """``result``'s terms re-fitted with the model driven by the measured gust plus each of
+    ``draws`` synthetic probe-noise draws (:meth:`.fit.Problem._synthetic_noise_drives`)."""
+    out = []
+    for drv in problem._synthetic_noise_drives(draws):
+        pb = copy.copy(problem)
+        pb.drive = drv
+        out.append(pb.fit(result.effects, starts=[result.values]))
+    return out
+
+
 def drift_scale(problem: Problem, base) -> tuple[float, float] | None:
     """(sd_fit, sd_held): standard deviations of the chi^2 of ``base``'s terms re-fitted with
     the model driven by the measured gust plus :data:`DRAWS` synthetic probe-noise draws, when
@@ -69,12 +80,7 @@ def drift_scale(problem: Problem, base) -> tuple[float, float] | None:
     cache = problem.__dict__.setdefault("_drift_scale", {})
     key = tuple(e.key for e in base.effects)
     if key not in cache:
-        chi = []
-        for drv in problem._synthetic_noise_drives(DRAWS):
-            pb = copy.copy(problem)
-            pb.drive = drv
-            r = pb.fit(base.effects, starts=[base.values])
-            chi.append((r.fit.chi2, r.held.chi2))
+        chi = [(r.fit.chi2, r.held.chi2) for r in _refits(problem, base, DRAWS)]
         sd = np.std(np.asarray(chi), axis=0, ddof=1)
         cache[key] = (float(sd[0]), float(sd[1]))
     return cache[key]
@@ -92,11 +98,7 @@ def probe_noise_scatter(problem: Problem, result, draws: int = DRAWS) -> np.ndar
     """Covariance (value units) of the estimates of ``result.effects`` over re-fits with the
     model driven by the measured gust plus a synthetic probe-noise draw: to first order the
     spread the recording's own probe noise gives the estimate."""
-    est = []
-    for drv in problem._synthetic_noise_drives(draws):
-        pb = copy.copy(problem)
-        pb.drive = drv
-        est.append(pb.fit(result.effects, starts=[result.values]).values)
+    est = [r.values for r in _refits(problem, result, draws)]
     d = np.asarray(est) - np.asarray(result.values)[None, :]
     return d.T @ d / len(d)
 
