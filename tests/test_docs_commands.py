@@ -25,6 +25,7 @@ DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 NOT_RUN = {
     "make demo": "the main job, about 3 minutes; store-rig demo's steps run in their own tests",
     "make test": "the whole suite, of which this test is a part",
+    "make lint": "make test runs it before the suite; in this copy of the checkout its bootstrap would rebuild into the linked environment",
     "source /opt/ros/": "needs a ROS 2 Jazzy install in /opt/ros",
     "cd ros_ws && colcon build": "needs a ROS 2 Jazzy install (colcon of the distribution)",
     "ros2 ": "needs a ROS 2 install with the ros2 command line",
