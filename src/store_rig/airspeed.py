@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+MAX_AIRSPEED = 80.0     # m/s, the largest airspeed target a command may set
+
 
 class AirspeedSchedule:
     """Sample-by-sample airspeed u (m/s).
@@ -32,8 +34,8 @@ class AirspeedSchedule:
 
     def command(self, target: float, rate: float = 0.0) -> None:
         """Start a ramp to ``target`` m/s at ``rate`` m/s^2 (<= 0: step) from the next sample."""
-        if not 0.0 <= target <= 80.0:
-            raise ValueError(f"airspeed target must be within 0..80 m/s, got {target}")
+        if not 0.0 <= target <= MAX_AIRSPEED:
+            raise ValueError(f"airspeed target must be within 0..{MAX_AIRSPEED:g} m/s, got {target}")
         self.target = float(target)
         self.rate = float(rate)
         if self.rate <= 0:

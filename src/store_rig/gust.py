@@ -18,6 +18,8 @@ import numpy as np
 
 from .noise import SmoothNoise, rng_for
 
+MAX_FREQUENCY = 50.0    # Hz, vane drive limit: the largest gust frequency a command may set
+
 
 class GustGenerator:
     """Block-wise gust signal; same numbers for any block size.

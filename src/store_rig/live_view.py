@@ -32,7 +32,9 @@ import foxglove
 import numpy as np
 from foxglove.websocket import Capability, Parameter, ServerListener, StatusLevel
 
+from .airspeed import MAX_AIRSPEED
 from .errors import UserError
+from .gust import MAX_FREQUENCY
 from .ident.replay import (
     CdrReader,
     decode_aero_coefficients,
@@ -249,8 +251,6 @@ class Derived:
 # -- steering ------------------------------------------------------------------------------
 GUST_FREQUENCY, GUST_AMPLITUDE, GUST_ENABLED = "gust.frequency", "gust.amplitude_deg", "gust.enabled"
 AIRSPEED_TARGET, AIRSPEED_RATE, BACK_OFF = "airspeed_target", "airspeed_rate", "back_off"
-MAX_FREQUENCY = 50.0     # Hz, the vane drive limit the gust generator enforces
-MAX_AIRSPEED = 80.0      # m/s, as store_rig.airspeed.AirspeedSchedule.command accepts
 
 
 class Steering:

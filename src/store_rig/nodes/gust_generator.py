@@ -40,6 +40,7 @@ from rosgraph_msgs.msg import Clock
 from store_rig_msgs.msg import AirspeedCommand, GustCommand, GustState, LockstepAck
 
 from ..airspeed import AirspeedSchedule
+from ..gust import MAX_FREQUENCY
 from ..ros import topics
 from ..ros.lockstep import LockstepMaster
 from . import common
@@ -48,7 +49,6 @@ from .common import Diagnostics, RigNode, StreamPublisher
 #: the first block waits this long (steady clock) after every participant and reader is
 #: there, so that late endpoint discovery cannot swallow it
 SETTLE_S = 0.3
-MAX_FREQUENCY = 50.0   # Hz, vane drive limit
 #: the run parameters that are set-points of this node (writable during the run)
 FREQUENCY, AMPLITUDE, ENABLED = "gust.frequency", "gust.amplitude_deg", "gust.enabled"
 

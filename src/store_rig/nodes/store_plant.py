@@ -33,6 +33,7 @@ import math
 import numpy as np
 from store_rig_msgs.msg import AirspeedCommand, GustState, PlantState, RunConditions
 
+from ..airspeed import MAX_AIRSPEED
 from ..pipeline import rows_to_dict
 from ..plant import X_H, X_PHI, static_equilibrium
 from ..ros import topics
@@ -43,7 +44,6 @@ from . import common
 from .common import Diagnostics, RigNode, StreamPublisher
 
 TARGET, RATE = "airspeed_target", "airspeed_rate"
-MAX_AIRSPEED = 80.0     # m/s, as store_rig.airspeed.AirspeedSchedule.command accepts
 
 DOF_CODES = {"plunge_only": RunConditions.PLUNGE_ONLY, "pitch_only": RunConditions.PITCH_ONLY,
              "coupled": RunConditions.COUPLED}
