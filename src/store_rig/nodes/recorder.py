@@ -55,8 +55,9 @@ To keep chunks from
 being tiny, the chunk is closed and the blocks acknowledged once ``ack_blocks`` blocks wait,
 and at least every ``ack_period``.  "In the file" means handed to the kernel (write(2)
 done): the page cache outlives the process, so fsync is needed only against a power loss.
-It only starts acknowledging once its subscriptions to those topics are matched with their
-publishers (or after ``lockstep_start_timeout`` with the topics found by then).
+It only starts acknowledging once its subscriptions to those topics, to ``start_topics`` and
+to the run's /clock are matched with their publishers (or after ``lockstep_start_timeout``
+with the topics found by then).
 """
 from __future__ import annotations
 
@@ -365,7 +366,7 @@ class RecorderNode(Node):
         if self._t_first_stream is None:
             self._t_first_stream = time.monotonic()
         waited = time.monotonic() - self._t_first_stream
-        unheard = [t for t in self.p["start_topics"] if self._wanted(t)
+        unheard = [t for t in self._start_topics() if self._wanted(t)
                    and (t not in self._subs or self._subs[t].get_publisher_count() == 0)]
         missing = sorted(set(wanted) - set(present)) + unheard
         if missing and waited < float(self.p["lockstep_start_timeout"]):
@@ -376,9 +377,17 @@ class RecorderNode(Node):
         self._lockstep_present = present
         self._participant = LockstepParticipant(self)
         self._ack()
-        heard = [t for t in self.p["start_topics"] if t not in missing]
+        heard = [t for t in self._start_topics() if t not in missing]
         self.get_logger().info("lockstep participant on " + ", ".join(present)
                                + ("; results subscribed: " + ", ".join(heard) if heard else ""))
+
+    def _start_topics(self) -> list[str]:
+        """``start_topics`` and, in sim time, the run's clock: the master publishes /clock only
+        while the run goes, so a recorder whose graph poll found it after the last tick (a
+        short run, a slow discovery) would hold none."""
+        clock = self.resolve_topic_name(T.CLOCK)
+        extra = [clock] if self.deterministic and clock not in self.p["start_topics"] else []
+        return self.p["start_topics"] + extra
 
     # --------------------------------------------------------------- messages
     def _callback_for(self, topic: str):
