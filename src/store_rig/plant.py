@@ -104,6 +104,10 @@ def derivs(x, ag, agd, u, p, xdot, aux):
 
     Fills ``xdot`` (d x / dt) and ``aux`` = [h'', phi'', alpha, alpha', C_L, C_M].
     ``ag`` rad, ``agd`` rad/s, ``u`` m/s.
+
+    One function of about 100 lines on purpose: it is the numba kernel called four times per
+    RK4 substep, and keeping the equations in one body, in the seed's order, avoids call
+    overhead and lets the equations be checked against the seed side by side.
     """
     h = x[X_H]
     hd = x[X_HD]

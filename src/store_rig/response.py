@@ -201,52 +201,12 @@ def simulate_point(rp: RigParams, u: float, s: ResponseSettings, x0: np.ndarray 
     except (RuntimeError, ZeroDivisionError):
         return _empty_point(rp, u, theta0_deg, s)
     phi_bar, h_bar = float(x_eq[plant.X_PHI]), float(x_eq[plant.X_H])
-    if x0 is None or not np.all(np.isfinite(x0)):
-        x = x_eq.copy()
-        x[plant.X_PHI] += math.radians(s.perturb_phi_deg)
-        x[plant.X_H] += s.perturb_h
-        start = "equilibrium"
-    else:
-        x = np.array(x0, dtype=float)
-        start = "continued"
+    x, start = _start_state(x_eq, x0, s)
     dt = s.dt
-    n_total = int(round(s.duration / dt)) + 1
     window = min(s.window, 0.5 * s.duration)
-    n_win = int(round(window / dt)) + 1
-    dec = int(round(1.0 / (s.record_rate * dt))) if s.record_rate > 0 else 0
     pl = plant.Plant(rp, dt, s.substeps, x0=x)
-    lim = math.radians(s.diverge_deg)
-    hist_t, hist_phi, hist_h = [], [], []
-    win = []
-    last_row_state = None
-    done = 0
-    diverged = False
-    while done < n_total:
-        n = min(s.block, n_total - done)
-        zeros = np.zeros(n)
-        rows = pl.step_block(zeros, zeros, np.full(n, float(u)))
-        phi = rows[:, 3]
-        bad = ~np.isfinite(rows).all(axis=1) | (np.abs(phi - phi_bar) > lim)
-        if bad.any():
-            k = int(np.argmax(bad))
-            rows = rows[:k]
-            diverged = True
-        if len(rows):
-            last_row_state = rows[-1, _ROW_STATE]
-        t = (done + np.arange(len(rows))) * dt
-        if dec:
-            sel = ((done + np.arange(len(rows))) % dec) == 0
-            hist_t.append(t[sel])
-            hist_phi.append(np.degrees(rows[sel, 3]))
-            hist_h.append(rows[sel, 0])
-        if diverged:
-            win.append((t, rows[:, [0, 3, 4]]))
-        elif done + n > n_total - n_win:
-            lo = max(0, n_total - n_win - done)
-            win.append((t[lo:], rows[lo:, [0, 3, 4]]))
-        done += len(rows)
-        if diverged:
-            break
+    run = _integrate(pl, float(u), s, phi_bar, window)
+    win, done, diverged = run.win, run.done, run.diverged
     simulated = max(done - 1, 0) * dt
     if win:
         wt = np.concatenate([w[0] for w in win])
@@ -272,14 +232,78 @@ def simulate_point(rp: RigParams, u: float, s: ResponseSettings, x0: np.ndarray 
     x_final = pl.x.copy()
     if diverged:
         # the block ran on past the limit: keep the last state inside it (rows hold all states)
-        x_final = last_row_state if last_row_state is not None else np.full(plant.N_STATE, np.nan)
+        x_final = run.last_state if run.last_state is not None else np.full(plant.N_STATE, np.nan)
     return ResponsePoint(
         u=float(u), aero_model=rp.aero_model, theta0_deg=theta0_deg,
         phi_bar_deg=math.degrees(phi_bar), h_bar=h_bar, start=start, simulated=float(simulated),
         diverged=diverged, no_equilibrium=False, x_final=x_final, metrics=metrics,
         classification=cls, report=rep, poincare_h=ph, poincare_phidot=pp,
         window_t=wt, window_phi_deg=w_phi, window_h=w_h,
-        history_t=cat(hist_t), history_phi_deg=cat(hist_phi), history_h=cat(hist_h))
+        history_t=cat(run.hist_t), history_phi_deg=cat(run.hist_phi), history_h=cat(run.hist_h))
+
+
+def _start_state(x_eq: np.ndarray, x0: np.ndarray | None, s: ResponseSettings) -> tuple[np.ndarray, str]:
+    """The initial state: ``x0`` (a continuation, if finite) or the static equilibrium plus
+    ``s.perturb_phi_deg`` (deg) / ``s.perturb_h`` (m)."""
+    if x0 is None or not np.all(np.isfinite(x0)):
+        x = x_eq.copy()
+        x[plant.X_PHI] += math.radians(s.perturb_phi_deg)
+        x[plant.X_H] += s.perturb_h
+        return x, "equilibrium"
+    return np.array(x0, dtype=float), "continued"
+
+
+@dataclass
+class _Integration:
+    """The decimated history (s, deg, m), the blocks of the last ``window`` (t, [h, phi,
+    phi']), the last state before a divergence, the samples done, whether it diverged."""
+
+    hist_t: list = field(default_factory=list)
+    hist_phi: list = field(default_factory=list)
+    hist_h: list = field(default_factory=list)
+    win: list = field(default_factory=list)
+    last_state: np.ndarray | None = None
+    done: int = 0
+    diverged: bool = False
+
+
+def _integrate(pl, u: float, s: ResponseSettings, phi_bar: float, window: float) -> _Integration:
+    """Step ``pl`` at airspeed ``u`` (m/s) for ``s.duration`` s in blocks of ``s.block``,
+    stopping at the first sample with a non-finite state or |phi - phi_bar| > ``s.diverge_deg``."""
+    dt = s.dt
+    n_total = int(round(s.duration / dt)) + 1
+    n_win = int(round(window / dt)) + 1
+    dec = int(round(1.0 / (s.record_rate * dt))) if s.record_rate > 0 else 0
+    lim = math.radians(s.diverge_deg)
+    r = _Integration()
+    while r.done < n_total:
+        done = r.done
+        n = min(s.block, n_total - done)
+        zeros = np.zeros(n)
+        rows = pl.step_block(zeros, zeros, np.full(n, u))
+        phi = rows[:, 3]
+        bad = ~np.isfinite(rows).all(axis=1) | (np.abs(phi - phi_bar) > lim)
+        if bad.any():
+            k = int(np.argmax(bad))
+            rows = rows[:k]
+            r.diverged = True
+        if len(rows):
+            r.last_state = rows[-1, _ROW_STATE]
+        t = (done + np.arange(len(rows))) * dt
+        if dec:
+            sel = ((done + np.arange(len(rows))) % dec) == 0
+            r.hist_t.append(t[sel])
+            r.hist_phi.append(np.degrees(rows[sel, 3]))
+            r.hist_h.append(rows[sel, 0])
+        if r.diverged:
+            r.win.append((t, rows[:, [0, 3, 4]]))
+        elif done + n > n_total - n_win:
+            lo = max(0, n_total - n_win - done)
+            r.win.append((t[lo:], rows[lo:, [0, 3, 4]]))
+        r.done += len(rows)
+        if r.diverged:
+            break
+    return r
 
 
 def _empty_point(rp, u, theta0_deg, s) -> ResponsePoint:

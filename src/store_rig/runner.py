@@ -489,6 +489,79 @@ def _report_errors(errors: dict, out) -> bool:
     return bool(errors)
 
 
+@dataclass
+class _Watch:
+    """What watching the run's processes found: whether the master completed, the first
+    failure (a Child that stopped, or a message), and when the blocks began and ended."""
+
+    completed: bool = False
+    failure: Child | str | None = None
+    t_run0: float | None = None
+    t_end: float | None = None
+
+
+def _watch(plan: RunPlan, children: list[Child], monitor, ex, prog, out, t_start: float, w: _Watch) -> None:
+    """Spin the monitor until the master exits 0, a process fails, or the run does not start
+    within STARTUP_TIMEOUT_S; the table of processes is printed once all are running."""
+    shown = False
+    master = next(c for c in children if c.spec.role == "master")
+    while True:
+        ex.spin_once(timeout_sec=0.1)
+        seen = monitor.seen()
+        for c in children:
+            if c.poll() is None and c.state == "starting" and plan.fq(c.spec.name) in seen:
+                c.state = "running"
+        if not shown and all(c.state != "starting" for c in children):
+            print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
+            print(f"  logs and parameters: {plan.run_dir}", file=out)
+            if plan.bag:
+                print(f"  recording to: {plan.bag}", file=out)
+            out.flush()
+            shown = True
+        blocks = monitor.blocks_done()
+        if blocks and w.t_run0 is None:
+            w.t_run0 = time.monotonic()
+        if blocks >= plan.n_blocks and w.t_end is None:
+            w.t_end = time.monotonic()
+        prog.update(blocks)
+        bad = [c for c in children if c.proc.poll() not in (None, 0)
+               or (c is not master and c.spec.role != "companion" and c.proc.poll() == 0)]
+        if bad:
+            w.failure = bad[0]
+            return
+        if master.proc.poll() == 0:
+            w.t_end = w.t_end or time.monotonic()
+            deadline = time.monotonic() + (REALTIME_GRACE_S if not plan.deterministic else 0.2)
+            while time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+            prog.update(plan.n_blocks if plan.deterministic else monitor.blocks_done())
+            w.completed = True
+            return
+        if w.t_run0 is None and time.monotonic() - t_start > STARTUP_TIMEOUT_S:
+            missing = [c.spec.name for c in children if c.state == "starting"]
+            w.failure = f"the run did not start within {STARTUP_TIMEOUT_S:g} s" + (
+                f" (not seen: {', '.join(missing)})" if missing else "") + \
+                f"; the {MASTER} log ({master.log_path}) ends:\n" + master.tail()
+            return
+
+
+def _print_failure(failure: Child | str) -> None:
+    if isinstance(failure, Child):
+        print(f"store-rig launch: {failure.spec.name} {failure.state}; its log ({failure.log_path}) ends:",
+              file=sys.stderr)
+        print(failure.tail(), file=sys.stderr)
+    else:
+        print(f"store-rig launch: {failure}", file=sys.stderr)
+
+
+def _complete_line(plan: RunPlan, wall: float, run_wall: float | None, tag: str = "") -> str:
+    """The closing line of a completed run: samples, wall time, speed against real time."""
+    msg = f"store-rig launch: run complete{tag}, {plan.duration:g} s of samples, {wall:.1f} s wall"
+    if run_wall:
+        msg += f" ({run_wall:.2f} s from the first block, {plan.duration / run_wall:.1f}x real time)"
+    return msg
+
+
 def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -499,9 +572,8 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
     t_start = time.monotonic()
     children: list[Child] = []
     old_signals = _stop_signals()
-    interrupted = completed = False
-    failure = None
-    t_run0 = t_end = None
+    interrupted = False
+    w = _Watch()
     prog = _Progress(plan, progress)
     monitor = ex = None
     context = None
@@ -513,46 +585,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
         monitor = _make_monitor(plan, context)
         ex = SingleThreadedExecutor(context=context)
         ex.add_node(monitor)
-        shown = False
-        master = next(c for c in children if c.spec.role == "master")
-        while True:
-            ex.spin_once(timeout_sec=0.1)
-            seen = monitor.seen()
-            for c in children:
-                if c.poll() is None and c.state == "starting" and plan.fq(c.spec.name) in seen:
-                    c.state = "running"
-            if not shown and all(c.state != "starting" for c in children):
-                print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
-                print(f"  logs and parameters: {plan.run_dir}", file=out)
-                if plan.bag:
-                    print(f"  recording to: {plan.bag}", file=out)
-                out.flush()
-                shown = True
-            blocks = monitor.blocks_done()
-            if blocks and t_run0 is None:
-                t_run0 = time.monotonic()
-            if blocks >= plan.n_blocks and t_end is None:
-                t_end = time.monotonic()
-            prog.update(blocks)
-            bad = [c for c in children if c.proc.poll() not in (None, 0)
-                   or (c is not master and c.spec.role != "companion" and c.proc.poll() == 0)]
-            if bad:
-                failure = bad[0]
-                break
-            if master.proc.poll() == 0:
-                t_end = t_end or time.monotonic()
-                deadline = time.monotonic() + (REALTIME_GRACE_S if not plan.deterministic else 0.2)
-                while time.monotonic() < deadline:
-                    ex.spin_once(timeout_sec=0.05)
-                prog.update(plan.n_blocks if plan.deterministic else monitor.blocks_done())
-                completed = True
-                break
-            if t_run0 is None and time.monotonic() - t_start > STARTUP_TIMEOUT_S:
-                missing = [c.spec.name for c in children if c.state == "starting"]
-                failure = f"the run did not start within {STARTUP_TIMEOUT_S:g} s" + (
-                    f" (not seen: {', '.join(missing)})" if missing else "") + \
-                    f"; the {MASTER} log ({master.log_path}) ends:\n" + master.tail()
-                break
+        _watch(plan, children, monitor, ex, prog, out, t_start, w)
     except (KeyboardInterrupt, _Interrupt):
         interrupted = True
     finally:
@@ -574,32 +607,25 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
             if context is not None:
                 rclpy.try_shutdown(context=context)
     codes = {c.spec.name: c.proc.returncode for c in children}
-    if failure is not None:
-        if isinstance(failure, Child):
-            print(f"store-rig launch: {failure.spec.name} {failure.state}; its log ({failure.log_path}) ends:",
-                  file=sys.stderr)
-            print(failure.tail(), file=sys.stderr)
-        else:
-            print(f"store-rig launch: {failure}", file=sys.stderr)
+    if w.failure is not None:
+        _print_failure(w.failure)
     print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
     bad_stop = [n for n, rc in codes.items() if rc not in (0, -2, 130)]
     reported = _report_errors(errors, sys.stderr)
     if interrupted:
         code = 130
         print("store-rig launch: interrupted; suite stopped", file=out)
-    elif failure is not None or bad_stop or not completed or reported:
+    elif w.failure is not None or bad_stop or not w.completed or reported:
         code = 1
     else:
         code = 0
     wall = time.monotonic() - t_start
     # the master's own measurement; the monitor's view (acks seen) only as a fallback
+    t_run0, t_end = w.t_run0, w.t_end
     run_wall = master_wall or ((t_end - t_run0) if (t_end and t_run0 and t_end - t_run0 > 0.05) else None)
-    if completed and code == 0:
-        msg = f"store-rig launch: run complete, {plan.duration:g} s of samples, {wall:.1f} s wall"
-        if run_wall:
-            msg += f" ({run_wall:.2f} s from the first block, {plan.duration / run_wall:.1f}x real time)"
-        print(msg, file=out)
-    return RunResult(code, completed, interrupted, wall, run_wall, blocks, plan.bag, plan.run_dir, codes)
+    if w.completed and code == 0:
+        print(_complete_line(plan, wall, run_wall), file=out)
+    return RunResult(code, w.completed, interrupted, wall, run_wall, blocks, plan.bag, plan.run_dir, codes)
 
 
 def _node_classes():
@@ -619,6 +645,24 @@ def _node_classes():
 
         classes["recorder"] = recorder.RecorderNode
     return classes
+
+
+def _spin_composed(ex, ends_run: list, monitor, prog) -> float | None:
+    """Spin until the nodes of ``ends_run`` are done (common.poll_and_spin); when the first
+    block was acknowledged (monotonic s), or None."""
+    import rclpy
+
+    from .nodes.common import poll_and_spin
+
+    t_run0 = None
+    while rclpy.ok():
+        if poll_and_spin(ex, ends_run):
+            break
+        blocks = monitor.blocks_done()
+        if blocks and t_run0 is None:
+            t_run0 = time.monotonic()
+        prog.update(blocks)
+    return t_run0
 
 
 def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
@@ -656,17 +700,9 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
             ex.add_node(n)
         print(format_table((s.name, os.getpid(), "running") for s in plan.nodes), file=out)
         master = nodes[-1]
-        from .nodes.common import poll_and_spin
-
         # a companion (the campaign) may finish before the run: it does not end the loop
-        ends_run = [n for spec, n in zip(plan.nodes, nodes) if spec.role != "companion"]
-        while rclpy.ok():
-            if poll_and_spin(ex, ends_run):
-                break
-            blocks = monitor.blocks_done()
-            if blocks and t_run0 is None:
-                t_run0 = time.monotonic()
-            prog.update(blocks)
+        t_run0 = _spin_composed(ex, [n for spec, n in zip(plan.nodes, nodes) if spec.role != "companion"],
+                                monitor, prog)
         completed = master.finished and master.exit_code == 0
         failed = [n for n in nodes if getattr(n, "exit_code", 0)]
         t_end = time.monotonic()
@@ -703,9 +739,6 @@ def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
     wall = time.monotonic() - t_start
     run_wall = (t_end - t_run0) if (t_end and t_run0) else None
     if code == 0:
-        msg = f"store-rig launch: run complete [composed], {plan.duration:g} s of samples, {wall:.1f} s wall"
-        if run_wall:
-            msg += f" ({run_wall:.2f} s from the first block, {plan.duration / run_wall:.1f}x real time)"
-        print(msg, file=out)
+        print(_complete_line(plan, wall, run_wall, " [composed]"), file=out)
     return RunResult(code, completed, interrupted, wall, run_wall, blocks, plan.bag, plan.run_dir,
                      {spec.name: getattr(n, "exit_code", 0) for spec, n in zip(plan.nodes, nodes)})

@@ -64,20 +64,35 @@ def _onset_time(r, frac=0.9, min_deg=1.0):
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
-    from .. import flutter, pk, response
-    from ..params import StallCurve
-
     cfg = load_analysis_config(args.config)
     out = args.out
     os.makedirs(out, exist_ok=True)
     q = args.quick
     summary: dict = {"config": os.path.abspath(args.config), "seed": SEED}
-    step = 0.5 if q else 0.1
-    speeds = np.arange(1.0, 70.0 + 1e-9, step)
+    _fig08(cfg, out, q, summary)
+    _fig09(cfg, out, q, args.workers, summary)
+    from .. import flutter, response
 
-    # -- Fig. 8: theta0 = -5 deg, both models; plus the purely linear case -------------------
+    s = response.ResponseSettings(duration=300.0 if q else 900.0, window=60.0)
+    uf = {m: {t: flutter.eigen_sweep(rig_for(cfg, m, t), np.arange(1.0, 70.0, 0.5)).flutter_speed().u
+              for t in (-5.0, 10.0, 12.5)} for m in ("unsteady", "quasi_steady")}
+    summary["u_cr"] = uf
+    _figs10_13(cfg, out, q, args.workers, s, uf, summary)
+    _figs14_15(cfg, out, q, args.workers, s, uf["unsteady"][10.0], summary)
+    _fig16(cfg, out, s.duration, uf["unsteady"][12.5], summary)
+    with open(os.path.join(out, "stability_summary.json"), "w", encoding="utf-8") as fh:
+        json.dump(summary, fh, indent=1, default=_default)
+    print(f"wrote figures and stability_summary.json to {out}")
+    return 0
+
+
+def _fig08(cfg, out: str, q: bool, summary: dict) -> None:
+    """Fig. 8: theta0 = -5 deg, both models (V-g, V-f, root locus, p-k cross-check); plus the
+    purely linear case (dCz = 0)."""
+    from .. import flutter, pk
+    from ..params import StallCurve
+
+    speeds = np.arange(1.0, 70.0 + 1e-9, 0.5 if q else 0.1)
     sws = [flutter.eigen_sweep(rig_for(cfg, m, -5.0), speeds) for m in ("unsteady", "quasi_steady")]
     flutter.plot_vg_vf(sws, os.path.join(out, "fig08_vg_vf.png"),
                        "theta0 = -5 deg, x_m = -0.06 (cf. seed Fig. 8a/b)")
@@ -98,13 +113,19 @@ def run(args) -> int:
     summary["linear_dCz_0"] = lin
     _plot_pk(cfg, out, pk, flutter)
 
-    # -- Fig. 9: critical speed against theta0 -----------------------------------------------
+
+def _fig09(cfg, out: str, q: bool, workers: int, summary: dict) -> None:
+    """Fig. 9: critical speed against theta0, both models, in worker processes."""
     from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    from .. import flutter
 
     th = np.arange(-10.0, 15.0 + 1e-9, 1.0 if q else 0.5)
     res = []
     with tqdm(total=2 * len(th), desc="fig09", unit="case") as bar, \
-            ProcessPoolExecutor(max_workers=args.workers) as ex:
+            ProcessPoolExecutor(max_workers=workers) as ex:
         for m in ("unsteady", "quasi_steady"):
             res.append(flutter.flutter_vs_theta0(rig_for(cfg, m, 0.0), th, np.arange(1.0, 70.0 + 1e-9, 0.5),
                                                  executor=ex, progress=bar.update))
@@ -114,44 +135,48 @@ def run(args) -> int:
                                         "first_unstable": [None if not np.isfinite(v) else float(v)
                                                            for v in r.first_unstable()]} for r in res}
 
-    dur = 300.0 if q else 900.0
-    s = response.ResponseSettings(duration=dur, window=60.0)
-    du = 1.0 if q else 0.25
-    uf = {m: {t: flutter.eigen_sweep(rig_for(cfg, m, t), np.arange(1.0, 70.0, 0.5)).flutter_speed().u
-              for t in (-5.0, 10.0, 12.5)} for m in ("unsteady", "quasi_steady")}
-    summary["u_cr"] = uf
 
-    # -- Figs. 10-11: quasi-steady, theta0 = -5 deg -------------------------------------------
+def _figs10_13(cfg, out: str, q: bool, workers: int, s, uf: dict, summary: dict) -> None:
+    """Figs. 10-13: quasi-steady LCO sweeps and time histories at theta0 = -5 and 10 deg,
+    starting just below the critical speeds ``uf`` (m/s)."""
+    from .. import response
+
+    dur, du = s.duration, (1.0 if q else 0.25)
+    # Figs. 10-11: theta0 = -5 deg
     u0 = uf["quasi_steady"][-5.0]
     sp = np.round(np.arange(math.floor(u0 * 4) / 4 - 1.0, u0 + 4.5 + 1e-9, du), 3)
     _sweep_fig(cfg, "quasi_steady", -5.0, sp, s, out, "fig10_qs_theta0_m5_lco.png",
-               "quasi-steady, theta0 = -5 deg (cf. seed Fig. 10)", args.workers, summary, "fig10")
+               "quasi-steady, theta0 = -5 deg (cf. seed Fig. 10)", workers, summary, "fig10")
     r = response.simulate_point(rig_for(cfg, "quasi_steady", -5.0), u0 + 0.05,
                                 response.ResponseSettings(duration=dur, window=60.0, record_rate=50.0))
     response.plot_time_history(r, os.path.join(out, "fig11_qs_theta0_m5_time.png"))
     summary["fig11"] = {"u": r.u, "classification": r.classification, **r.metrics}
-
-    # -- Figs. 12-13: quasi-steady, theta0 = 10 deg -------------------------------------------
+    # Figs. 12-13: theta0 = 10 deg
     u0 = uf["quasi_steady"][10.0]
     sp = np.round(np.arange(math.floor(u0) - 2.0, u0 + 4.0 + 1e-9, du), 3)
     _sweep_fig(cfg, "quasi_steady", 10.0, sp, s, out, "fig12_qs_theta0_10_lco.png",
-               "quasi-steady, theta0 = 10 deg (cf. seed Fig. 12)", args.workers, summary, "fig12")
+               "quasi-steady, theta0 = 10 deg (cf. seed Fig. 12)", workers, summary, "fig12")
     r = response.simulate_point(rig_for(cfg, "quasi_steady", 10.0), u0 + 0.05,
                                 response.ResponseSettings(duration=dur, window=60.0, record_rate=50.0))
     response.plot_time_history(r, os.path.join(out, "fig13a_qs_theta0_10_time.png"))
     response.plot_psd_poincare(r, os.path.join(out, "fig13b_qs_theta0_10_poincare.png"), section="h")
     summary["fig13"] = {"u": r.u, "classification": r.classification, **r.metrics}
 
-    # -- Figs. 14-15: unsteady, theta0 = 10 deg -----------------------------------------------
-    u0 = uf["unsteady"][10.0]
-    sp = np.round(np.arange(math.floor(u0) - 2.0, u0 + 5.0 + 1e-9, du), 3)
+
+def _figs14_15(cfg, out: str, q: bool, workers: int, s, u0: float, summary: dict) -> None:
+    """Figs. 14-15: unsteady, theta0 = 10 deg (critical speed ``u0``, m/s): the LCO sweep, and
+    the seed's "about 2600 s" transient at the minimum speed of onset: the speed just above
+    u_cr (0.01 m/s steps) whose transient from the 0.1 deg perturbation is nearest 2600 s."""
+    from tqdm import tqdm
+
+    from .. import response
+
+    sp = np.round(np.arange(math.floor(u0) - 2.0, u0 + 5.0 + 1e-9, 1.0 if q else 0.25), 3)
     _sweep_fig(cfg, "unsteady", 10.0, sp, s, out, "fig14_us_theta0_10_lco.png",
-               "unsteady, theta0 = 10 deg (cf. seed Fig. 14)", args.workers, summary, "fig14")
+               "unsteady, theta0 = 10 deg (cf. seed Fig. 14)", workers, summary, "fig14")
     long_s = response.ResponseSettings(duration=600.0 if q else 4000.0, window=60.0, record_rate=20.0,
                                        perturb_phi_deg=0.1)
     rp10 = rig_for(cfg, "unsteady", 10.0)
-    # the seed's "about 2600 s" transient at the minimum speed of onset: the speed just above
-    # u_cr (0.01 m/s steps) whose transient from the 0.1 deg perturbation is nearest 2600 s
     probe = response.ResponseSettings(duration=600.0 if q else 4000.0, window=30.0, record_rate=5.0,
                                       perturb_phi_deg=0.1, classify=False)
     cands = np.round(u0 + np.arange(0.05, 0.41 + 1e-9, 0.05 if q else 0.01), 2)
@@ -169,8 +194,11 @@ def run(args) -> int:
                         "u_fast": r30.u, "transient_fast_s": _onset_time(r30), **r.metrics,
                         "lco_frequencies_hz": (r.report or {}).get("frequencies")}
 
-    # -- Fig. 16: unsteady, theta0 = 12.5 deg -------------------------------------------------
-    u0 = uf["unsteady"][12.5]
+
+def _fig16(cfg, out: str, dur: float, u0: float, summary: dict) -> None:
+    """Fig. 16: unsteady, theta0 = 12.5 deg, 1 m/s above its critical speed ``u0`` (m/s)."""
+    from .. import response
+
     r = response.simulate_point(rig_for(cfg, "unsteady", 12.5), round(u0 + 1.0, 2),
                                 response.ResponseSettings(duration=dur, window=120.0, record_rate=50.0))
     response.plot_psd_poincare(r, os.path.join(out, "fig16_us_theta0_12p5_psd_poincare.png"),
@@ -178,11 +206,6 @@ def run(args) -> int:
     summary["fig16"] = {"u": r.u, "classification": r.classification, **r.metrics,
                         "lco_frequencies_hz": (r.report or {}).get("frequencies"),
                         "lyapunov": (r.report or {}).get("lyapunov")}
-
-    with open(os.path.join(out, "stability_summary.json"), "w", encoding="utf-8") as fh:
-        json.dump(summary, fh, indent=1, default=_default)
-    print(f"wrote figures and stability_summary.json to {out}")
-    return 0
 
 
 def _default(v):

@@ -501,6 +501,349 @@ def _rp(cfg):
 
 
 # -- the replay ---------------------------------------------------------------------------
+@dataclass
+class _Topics:
+    """The run's topics in the bag (under its namespace) and the set the replay reads."""
+
+    have: set
+    sensor_prefix: str
+    conditions: str
+    lco_status: str
+    ident: dict
+    wanted: set = field(default_factory=set)
+
+    @classmethod
+    def of(cls, reader, path) -> _Topics:
+        bag = names.BagTopics.of(reader.topics, path)
+        return cls(have={t for t, info in reader.topics.items() if info.count > 0},
+                   sensor_prefix=bag.sensor_prefix, conditions=bag.name(names.CONDITIONS),
+                   lco_status=bag.name(names.LCO_STATUS),
+                   ident={"L": bag.name(names.IDENT_LIFT), "M": bag.name(names.IDENT_MOMENT)})
+
+
+def _new_analysis(path, reader) -> Analysis:
+    """The Analysis of ``path`` with its run configuration; a truncated bag is named in problems."""
+    cfg = config_from_bag(reader)
+    a = Analysis(str(path), cfg, COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"]))
+    a.truncated = bool(reader.truncated)
+    if a.truncated:
+        where = "not indexed" if reader.truncated_at is None else f"truncated at byte {reader.truncated_at}"
+        a.problems.append(f"bag {where} ({reader.problem}); the complete part was analysed")
+    return a
+
+
+def _identifier(a: Analysis, top: _Topics, options: IdentOptions | None) -> OnlineIdentifier | None:
+    """The identifier of the run's coefficient, or None (and why, in ``a.problems``)."""
+    cfg = a.cfg
+    if a.coefficient is None:
+        a.problems.append(f"no identification: DOF mode {cfg['run']['dof_mode']} (the lift needs plunge_only, "
+                          "the moment pitch_only)")
+        return None
+    need = [top.sensor_prefix + c for c in CHANNELS[a.coefficient]]
+    missing = [t for t in need if t not in top.have]
+    if missing:
+        a.problems.append(f"identification of the {NAMES[a.coefficient]} skipped: the bag has no messages on "
+                          + ", ".join(missing))
+        a.coefficient = None
+        return None
+    top.wanted.update(need)
+    if top.ident[a.coefficient] in top.have:
+        top.wanted.add(top.ident[a.coefficient])
+    return OnlineIdentifier(cfg, a.coefficient, options)
+
+
+def _lco_detector(a: Analysis, reader, top: _Topics, excitation: str | None):
+    """The LCO detector as the lco_detector node sets it up (its channel: the one the live
+    detector watched, else the configured one) and its excitation partner; (None, None) if
+    the bag lacks the channel."""
+    if top.lco_status in top.have:
+        top.wanted.add(top.lco_status)
+    try:
+        from ..lco import LcoDetector, channel_for_config, excitation_for_config, thresholds_for_config
+    except ImportError:
+        a.problems.append("LCO detection skipped: store_rig.lco is not available")
+        return None, None
+    cfg, fs = a.cfg, float(a.cfg["run"]["sample_rate"])
+    ch = channel_for_config(cfg)
+    if top.lco_status in top.have:          # the channel the live detector watched
+        for bm in reader.messages([top.lco_status]):
+            m = reader_decode(reader, bm)
+            if m is not None and m.channel:
+                ch = m.channel
+                break
+    if top.sensor_prefix + ch not in top.have:
+        a.problems.append(f"LCO detection skipped: the bag has no messages on {top.sensor_prefix + ch}")
+        return None, None
+    det = LcoDetector(1.0 / fs, channel=ch, **thresholds_for_config(cfg, ch))   # as the node does
+    lco_excitation = excitation_for_config(cfg, ch, excitation)      # the partner, as the node takes it
+    if lco_excitation is not None and top.sensor_prefix + lco_excitation not in top.have:
+        lco_excitation = None
+    if lco_excitation is not None:
+        top.wanted.add(top.sensor_prefix + lco_excitation)
+    a.lco_channel = ch
+    top.wanted.add(top.sensor_prefix + ch)
+    return det, lco_excitation
+
+
+@dataclass
+class _Margin:
+    """The flutter-margin monitor, whether it reads the plunge RVDT, and whether the record is
+    long enough to give it one usable step (else it is not fed)."""
+
+    monitor: object
+    plunge: bool
+    useful: bool
+
+
+def _margin_monitor(a: Analysis, reader, top: _Topics) -> _Margin | None:
+    """As the lco_detector node with its default parameters: the classified channel plus the
+    plunge RVDT, airspeed only while the tunnel is steady."""
+    try:
+        from ..flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
+    except ImportError:
+        return None
+    cfg, fs = a.cfg, float(a.cfg["run"]["sample_rate"])
+    rho = float(cfg["rig"]["chosen"]["air_density"])
+    margin = MarginMonitor(1.0 / fs, rho=rho, settle=30.0, min_duration=120.0, max_duration=600.0,
+                           tracker=FlutterMarginTracker(rho=rho, settings=IdentSettings(f_band=(0.9, 3.0))))
+    plunge = (cfg["sensors"]["rvdt_plunge"]["enabled"] and a.lco_channel != "rvdt_plunge"
+              and top.sensor_prefix + "rvdt_plunge" in top.have)
+    # a record shorter than one usable step (settle + min_duration) cannot give a
+    # prediction: the monitor is then not fed, and its extra channel not read
+    topic = top.sensor_prefix + a.lco_channel
+    first = next(iter(reader.messages([topic])), None)
+    try:
+        per_block = decode_sensor_samples(first.data).samples.size if first is not None else 0
+    except Exception:           # a damaged first block: judged by the block size configured
+        per_block = int(cfg["run"]["block_size"])
+    n_max = reader.topics[topic].count * per_block
+    useful = n_max >= margin.settle_n + margin.min_n
+    if plunge and useful:
+        top.wanted.add(top.sensor_prefix + "rvdt_plunge")
+    return _Margin(margin, plunge, useful)
+
+
+class _Replay:
+    """Feeds the recorded blocks, in recorded order, to the identifier, the LCO detector and
+    the flutter-margin monitor, with the run conditions applied at the samples they name."""
+
+    def __init__(self, a: Analysis, ident, det, lco_excitation, margin: _Margin | None):
+        cfg = a.cfg
+        self.a, self.ident, self.det, self.lco_excitation, self.margin = a, ident, det, lco_excitation, margin
+        self.fs = float(cfg["run"]["sample_rate"])
+        self.base_ns = 0 if cfg["run"]["mode"] == "sim_time" else None
+        self.pending_cond: list = []
+        self.live_ident: list[tuple] = []
+        self.offline: list[tuple] = []
+        self.airspeed = float(cfg["run"]["airspeed"])
+        self.steady = not cfg["run"]["airspeed_schedule"]
+        self.tunnel = ConditionsAirspeed(self.airspeed, self.fs)   # per-sample airspeed, as the lco_detector node
+        self.k_last = 0
+        # the LCO detector's reports do not depend on the block split: contiguous blocks are
+        # joined into ~1 s batches (its per-call cost dominates otherwise), each sample with
+        # the airspeed its block was given
+        self.lco_buf: dict = {"k0": None, "parts": [], "exc": [], "u": [], "n": 0}
+        # blocks of the classified channel and its excitation partner, paired by first sample
+        # by the node's rule (store_rig.pairing)
+        self.lco_need = {a.lco_channel} | ({lco_excitation} if lco_excitation else set())
+        self.lco_pairs = BlockPairer(self.lco_need, cfg["run"]["mode"] == "sim_time")
+        # the identifier's results do not depend on the block split either
+        # (tests/test_ident_recovery): contiguous blocks of a channel are joined into ~0.5 s
+        self.id_buf: dict = {}
+        # flutter margin: blocks of the classified channel and the plunge RVDT, aligned by sample
+        self.m_pending: dict = {}
+        self.m_next = 0
+        # RunConditions take effect by sample, not by where the recorder happened to write
+        # them: a block waits until the log has moved REORDER_S past it, and the conditions
+        # stamped at or before its first sample are applied first (messages of different
+        # topics reach the recorder in either order; the results must not depend on it)
+        self.held: deque = deque()
+        self.cond_due: list = []          # heap of (sample, arrival number, msg): applied in sample order
+        self.arrival = itertools.count()
+
+    # -- run conditions
+    def apply_cond(self, m) -> None:
+        self.steady = float(m.airspeed_rate) == 0.0
+        k = int(round((_stamp_ns(m) - self.base_ns) * self.fs / 1e9))
+        ident_set = DOF_NAMES.get(int(m.dof_mode), "coupled")
+        if self.ident is not None:
+            self.ident.set_conditions(k, m.airspeed, m.theta0, m.air_density, ident_set, m.airspeed_rate)
+        self.airspeed = float(m.airspeed)
+        self.tunnel.update(m.airspeed, _stamp_ns(m), m.airspeed_target, m.airspeed_rate)
+
+    def due(self, msg) -> None:
+        k = int(round((_stamp_ns(msg) - self.base_ns) * self.fs / 1e9))
+        heapq.heappush(self.cond_due, (k, next(self.arrival), msg))
+
+    # -- identification
+    def take(self, reps) -> None:
+        for rep in reps:
+            self.a.reports.append(rep)
+            stamp = (self.base_ns or 0) + _sample_ns(rep.k1, self.fs)
+            for res in rep.methods.values():
+                self.offline.append((stamp, offline_message_fields(rep, res)))
+
+    def ident_flush(self, ch) -> None:
+        b = self.id_buf.pop(ch, None)
+        if b and b["parts"]:
+            self.take(self.ident.feed(ch, b["k0"], np.concatenate(b["parts"]), b["noise"], b["q"]))
+
+    def ident_feed(self, blk) -> None:
+        b = self.id_buf.get(blk.channel)
+        if b is not None and (blk.first_sample != b["k0"] + b["n"] or blk.noise_std != b["noise"]
+                              or blk.quantization != b["q"] or b["n"] >= int(self.fs / 2)):
+            self.ident_flush(blk.channel)
+            b = None
+        if b is None:
+            b = self.id_buf[blk.channel] = {"k0": blk.first_sample, "parts": [], "n": 0, "noise": blk.noise_std,
+                                            "q": blk.quantization}
+        b["parts"].append(blk.samples)
+        b["n"] += blk.samples.size
+
+    # -- LCO detection
+    def lco_flush(self) -> None:
+        buf = self.lco_buf
+        if buf["parts"]:
+            x = np.concatenate(buf["parts"])
+            e = np.concatenate(buf["exc"]) if self.lco_excitation else None
+            try:
+                self.a.lco_reports.extend(self.det.update(x, buf["k0"] / self.fs, np.concatenate(buf["u"]), e))
+            except ValueError as exc:       # out-of-order block: the detector refuses it
+                self.a.problems.append(str(exc))
+        buf.update(k0=None, parts=[], exc=[], u=[], n=0)
+
+    def lco_batch(self, k0, x, e) -> None:
+        buf = self.lco_buf
+        if buf["parts"] and (k0 != buf["k0"] + buf["n"] or buf["n"] >= int(self.fs)):
+            self.lco_flush()
+        if not buf["parts"]:
+            buf["k0"] = k0
+        buf["parts"].append(x)
+        buf["exc"].append(e if e is not None and e.size == x.size else np.full(x.size, math.nan))
+        buf["u"].append(np.broadcast_to(self.tunnel.block(k0, x.size, self.base_ns), x.shape))
+        buf["n"] += x.size
+
+    def lco_feed(self, blk) -> None:
+        ch, exc = self.a.lco_channel, self.lco_excitation
+        for k0, got in self.lco_pairs.add(blk.first_sample, blk.channel, blk.samples):
+            if ch in got:
+                self.lco_batch(k0, got[ch], got.get(exc) if exc else None)
+
+    # -- flutter margin
+    def margin_feed(self, blk) -> None:
+        plunge = self.margin.plunge
+        need = {self.a.lco_channel} | ({"rvdt_plunge"} if plunge else set())
+        if blk.channel not in need or blk.first_sample < self.m_next:
+            return
+        self.m_pending.setdefault(blk.first_sample, {})[blk.channel] = blk.samples
+        for k0 in sorted(self.m_pending):
+            got = self.m_pending[k0]
+            if not need <= set(got):
+                break
+            del self.m_pending[k0]
+            cols = [got[self.a.lco_channel]] + ([got["rvdt_plunge"]] if plunge else [])
+            if len({c.size for c in cols}) == 1:
+                self.margin.monitor.update(np.column_stack(cols), self.airspeed if self.steady else math.nan)
+            self.m_next = k0 + cols[0].size
+
+    # -- blocks in sample order
+    def process(self, blk) -> None:
+        while self.cond_due and self.cond_due[0][0] <= blk.first_sample:
+            self.apply_cond(heapq.heappop(self.cond_due)[2])
+        if self.ident is not None and blk.channel in self.ident.channels:
+            self.ident_feed(blk)
+        if self.det is not None and blk.channel in self.lco_need:
+            self.lco_feed(blk)
+        if self.margin is not None and self.margin.useful:
+            self.margin_feed(blk)
+
+    def release(self, upto_ns) -> None:
+        while self.held and self.held[0][0] <= upto_ns:
+            self.process(self.held.popleft()[1])
+
+    def sensor_block(self, bm) -> None:
+        try:
+            blk = decode_sensor_samples(bm.data)
+        except (ValueError, struct.error, UnicodeDecodeError) as exc:
+            self.a.problems.append(f"undecodable message on {bm.topic} at log time {bm.log_time} ns: {exc}")
+            return
+        if self.base_ns is None:
+            self.base_ns = blk.stamp_ns - _sample_ns(blk.first_sample, self.fs)
+            for m in self.pending_cond:
+                self.due(m)
+            self.pending_cond.clear()
+        self.held.append((bm.log_time, blk))
+        self.k_last = max(self.k_last, blk.first_sample + blk.samples.size)
+
+    def sparse_message(self, reader, bm, top: _Topics) -> None:
+        msg = reader_decode(reader, bm)
+        if msg is None:
+            return
+        if bm.topic == top.conditions:
+            if self.base_ns is None:
+                self.pending_cond.append(msg)
+            else:
+                self.due(msg)
+        elif bm.topic in top.ident.values():
+            self.live_ident.append((_stamp_ns(msg), live_message_fields(msg)))
+        elif bm.topic == top.lco_status:
+            self.a.live_lco.append(msg)
+
+    def run(self, reader, top: _Topics, progress) -> None:
+        """Every wanted message in log order, then what is still held or batched."""
+        sensor_topics = {t for t in top.wanted if t.startswith(top.sensor_prefix)}
+        for n_msgs, bm in enumerate(reader.messages(sorted(top.wanted)), start=1):
+            if progress is not None and n_msgs % 200 == 0:
+                progress(n_msgs)
+            self.release(bm.log_time - int(REORDER_S * 1e9))
+            if bm.topic in sensor_topics:
+                self.sensor_block(bm)
+            else:
+                self.sparse_message(reader, bm, top)
+        self.release(math.inf)
+        while self.cond_due:                       # conditions after the last block (run end)
+            self.apply_cond(heapq.heappop(self.cond_due)[2])
+        if self.det is not None:
+            self.lco_flush()
+        if self.ident is not None:
+            for ch in list(self.id_buf):
+                self.ident_flush(ch)
+            self.take(self.ident.finalize())
+
+
+def _finish_identification(a: Analysis, ident, replay: _Replay, tolerance: LiveTolerance) -> None:
+    a.summaries = ident.summaries
+    a.ck = ident.ck_points
+    a.events = ident.events
+    if replay.live_ident:
+        a.comparison = compare_identification(replay.live_ident, replay.offline, tolerance)
+
+
+def _finish_lco(a: Analysis, base_ns: int | None, tolerance: LiveTolerance) -> None:
+    """The live /lco/status against the offline reports, and the last flutter speed predicted live."""
+    if a.live_lco:
+        a.lco_comparison = compare_lco(a.live_lco, a.lco_reports, base_ns or 0, tolerance)
+        fl = [m for m in a.live_lco if math.isfinite(m.flutter_speed_predicted)]
+        if fl:
+            m = fl[-1]
+            a.flutter_live = {"value": m.flutter_speed_predicted, "stderr": _num(m.flutter_speed_stderr),
+                              "source": "last finite prediction published live on /lco/status",
+                              "t": _stamp_ns(m) / 1e9}
+    if a.flutter_live is None:
+        a.flutter_live = {"value": None, "stderr": None, "source": "no flutter-speed prediction in the bag"}
+
+
+def _finish_margin(a: Analysis, margin: _Margin) -> None:
+    monitor = margin.monitor
+    p = monitor.prediction
+    a.flutter_offline = {"value": _num(p.u_zw), "stderr": _num(p.u_zw_std), "p05": _num(p.u_zw_p05),
+                         "p95": _num(p.u_zw_p95), "damping_extrapolation": _num(p.u_damping),
+                         "damping_extrapolation_stderr": _num(p.u_damping_std), "steps": int(p.n_steps),
+                         "rejected_steps": len(monitor.tracker.rejected),
+                         "method": "Zimmerman-Weissenburger flutter margin over the sub-critical airspeed steps "
+                                   "(store_rig.flutter_margin.MarginMonitor, lco_detector defaults)"}
+
+
 def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True,
                 tolerance: LiveTolerance | str = "auto", progress=None,
                 excitation: str | None = "gust_probe") -> Analysis:
@@ -520,295 +863,27 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True,
 
     t_cpu = time.process_time()
     reader = BagReader(path)
-    cfg = config_from_bag(reader)
-    fs = float(cfg["run"]["sample_rate"])
-    topics = reader.topics
-    a = Analysis(str(path), cfg, COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"]))
-    a.truncated = bool(reader.truncated)
-    if a.truncated:
-        where = "not indexed" if reader.truncated_at is None else f"truncated at byte {reader.truncated_at}"
-        a.problems.append(f"bag {where} ({reader.problem}); the complete part was analysed")
-    have = {t for t, info in topics.items() if info.count > 0}
-    bag_topics = names.BagTopics.of(topics, path)        # the run's topics under its namespace
-    sensor_prefix, conditions_topic = bag_topics.sensor_prefix, bag_topics.name(names.CONDITIONS)
-    lco_topic = bag_topics.name(names.LCO_STATUS)
-    ident_topics = {"L": bag_topics.name(names.IDENT_LIFT), "M": bag_topics.name(names.IDENT_MOMENT)}
-    ident = None
-    wanted: set = set()
-    if a.coefficient is not None:
-        need = [sensor_prefix + c for c in CHANNELS[a.coefficient]]
-        missing = [t for t in need if t not in have]
-        if missing:
-            a.problems.append(f"identification of the {NAMES[a.coefficient]} skipped: the bag has no messages on "
-                              + ", ".join(missing))
-            a.coefficient = None
-        else:
-            ident = OnlineIdentifier(cfg, a.coefficient, options)
-            wanted.update(need)
-            if ident_topics[a.coefficient] in have:
-                wanted.add(ident_topics[a.coefficient])
-    else:
-        a.problems.append(f"no identification: DOF mode {cfg['run']['dof_mode']} (the lift needs plunge_only, "
-                          "the moment pitch_only)")
-    det = None
-    lco_excitation = None
-    if lco:
-        try:
-            from ..lco import LcoDetector, channel_for_config, excitation_for_config, thresholds_for_config
-        except ImportError:
-            LcoDetector = None
-            a.problems.append("LCO detection skipped: store_rig.lco is not available")
-        if LcoDetector is not None:
-            ch = channel_for_config(cfg)
-            if lco_topic in have:          # the channel the live detector watched
-                for bm in reader.messages([lco_topic]):
-                    m = reader_decode(reader, bm)
-                    if m is not None and m.channel:
-                        ch = m.channel
-                        break
-            if sensor_prefix + ch in have:
-                det = LcoDetector(1.0 / fs, channel=ch, **thresholds_for_config(cfg, ch))   # as the node does
-                # the excitation partner, as the node takes it
-                lco_excitation = excitation_for_config(cfg, ch, excitation)
-                if lco_excitation is not None and sensor_prefix + lco_excitation not in have:
-                    lco_excitation = None
-                if lco_excitation is not None:
-                    wanted.add(sensor_prefix + lco_excitation)
-                a.lco_channel = ch
-                wanted.add(sensor_prefix + ch)
-            else:
-                a.problems.append(f"LCO detection skipped: the bag has no messages on {sensor_prefix + ch}")
-        if lco_topic in have:
-            wanted.add(lco_topic)
-    margin = None
-    if det is not None:
-        try:
-            from ..flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
-        except ImportError:
-            MarginMonitor = None
-        if MarginMonitor is not None:
-            # as the lco_detector node with its default parameters: the classified channel plus
-            # the plunge RVDT, airspeed only while the tunnel is steady
-            rho = float(cfg["rig"]["chosen"]["air_density"])
-            margin = MarginMonitor(1.0 / fs, rho=rho, settle=30.0, min_duration=120.0, max_duration=600.0,
-                                   tracker=FlutterMarginTracker(rho=rho, settings=IdentSettings(f_band=(0.9, 3.0))))
-            margin_plunge = (cfg["sensors"]["rvdt_plunge"]["enabled"] and a.lco_channel != "rvdt_plunge"
-                             and sensor_prefix + "rvdt_plunge" in have)
-            # a record shorter than one usable step (settle + min_duration) cannot give a
-            # prediction: the monitor is then not fed, and its extra channel not read
-            topic = sensor_prefix + a.lco_channel
-            first = next(iter(reader.messages([topic])), None)
-            try:
-                per_block = decode_sensor_samples(first.data).samples.size if first is not None else 0
-            except Exception:           # a damaged first block: judged by the block size configured
-                per_block = int(cfg["run"]["block_size"])
-            n_max = reader.topics[topic].count * per_block
-            m_useful = n_max >= margin.settle_n + margin.min_n
-            if margin_plunge and m_useful:
-                wanted.add(sensor_prefix + "rvdt_plunge")
-    if conditions_topic in have:
-        wanted.add(conditions_topic)
+    a = _new_analysis(path, reader)
+    top = _Topics.of(reader, path)
+    ident = _identifier(a, top, options)
+    det, lco_excitation = _lco_detector(a, reader, top, excitation) if lco else (None, None)
+    margin = _margin_monitor(a, reader, top) if det is not None else None
+    if top.conditions in top.have:
+        top.wanted.add(top.conditions)
     elif ident is not None:
-        a.problems.append(f"the bag has no {conditions_topic}: the run file's airspeed and theta0 are used throughout")
+        a.problems.append(f"the bag has no {top.conditions}: the run file's airspeed and theta0 are used throughout")
     if ident is None and det is None:
         raise UserError(f"{path}: nothing to analyse: " + "; ".join(a.problems))
-
     if tolerance == "auto":
         tolerance = live_tolerance_for(reader.mcap_path)
-    deterministic = cfg["run"]["mode"] == "sim_time"
-    base_ns = 0 if deterministic else None
-    pending_cond = []
-    live_ident: list[tuple] = []
-    offline: list[tuple] = []
-    airspeed = float(cfg["run"]["airspeed"])
-    steady = not cfg["run"]["airspeed_schedule"]
-    tunnel = ConditionsAirspeed(airspeed, fs)   # per-sample airspeed, as the lco_detector node
-    k_last = 0
-
-    def apply_cond(m):
-        nonlocal airspeed, steady
-        steady = float(m.airspeed_rate) == 0.0
-        k = int(round((_stamp_ns(m) - base_ns) * fs / 1e9))
-        ident_set = DOF_NAMES.get(int(m.dof_mode), "coupled")
-        if ident is not None:
-            ident.set_conditions(k, m.airspeed, m.theta0, m.air_density, ident_set, m.airspeed_rate)
-        airspeed = float(m.airspeed)
-        tunnel.update(m.airspeed, _stamp_ns(m), m.airspeed_target, m.airspeed_rate)
-
-    def take(reps):
-        for rep in reps:
-            a.reports.append(rep)
-            stamp = (base_ns or 0) + _sample_ns(rep.k1, fs)
-            for res in rep.methods.values():
-                offline.append((stamp, offline_message_fields(rep, res)))
-
-    # the LCO detector's reports do not depend on the block split: contiguous blocks are
-    # joined into ~1 s batches (its per-call cost dominates otherwise), each sample with the
-    # airspeed its block was given
-    lco_buf = {"k0": None, "parts": [], "exc": [], "u": [], "n": 0}
-
-    def lco_flush():
-        if lco_buf["parts"]:
-            x = np.concatenate(lco_buf["parts"])
-            e = np.concatenate(lco_buf["exc"]) if lco_excitation else None
-            try:
-                a.lco_reports.extend(det.update(x, lco_buf["k0"] / fs, np.concatenate(lco_buf["u"]), e))
-            except ValueError as exc:       # out-of-order block: the detector refuses it
-                a.problems.append(str(exc))
-        lco_buf.update(k0=None, parts=[], exc=[], u=[], n=0)
-
-    def lco_batch(k0, x, e):
-        if lco_buf["parts"] and (k0 != lco_buf["k0"] + lco_buf["n"] or lco_buf["n"] >= int(fs)):
-            lco_flush()
-        if not lco_buf["parts"]:
-            lco_buf["k0"] = k0
-        lco_buf["parts"].append(x)
-        lco_buf["exc"].append(e if e is not None and e.size == x.size else np.full(x.size, math.nan))
-        lco_buf["u"].append(np.broadcast_to(tunnel.block(k0, x.size, base_ns), x.shape))
-        lco_buf["n"] += x.size
-
-    # blocks of the classified channel and its excitation partner, paired by first sample by
-    # the node's rule (store_rig.pairing)
-    lco_need = {a.lco_channel} | ({lco_excitation} if lco_excitation else set())
-    lco_pairs = BlockPairer(lco_need, cfg["run"]["mode"] == "sim_time")
-
-    def lco_feed(blk):
-        for k0, got in lco_pairs.add(blk.first_sample, blk.channel, blk.samples):
-            if a.lco_channel in got:
-                lco_batch(k0, got[a.lco_channel], got.get(lco_excitation) if lco_excitation else None)
-
-    # the identifier's results do not depend on the block split either (tests/test_ident_recovery):
-    # contiguous blocks of a channel are joined into batches of ~0.5 s
-    id_buf: dict = {}
-
-    def ident_flush(ch):
-        b = id_buf.pop(ch, None)
-        if b and b["parts"]:
-            take(ident.feed(ch, b["k0"], np.concatenate(b["parts"]), b["noise"], b["q"]))
-
-    def ident_feed(blk):
-        b = id_buf.get(blk.channel)
-        if b is not None and (blk.first_sample != b["k0"] + b["n"] or blk.noise_std != b["noise"]
-                              or blk.quantization != b["q"] or b["n"] >= int(fs / 2)):
-            ident_flush(blk.channel)
-            b = None
-        if b is None:
-            b = id_buf[blk.channel] = {"k0": blk.first_sample, "parts": [], "n": 0, "noise": blk.noise_std,
-                                       "q": blk.quantization}
-        b["parts"].append(blk.samples)
-        b["n"] += blk.samples.size
-
-    # flutter margin: blocks of the classified channel and the plunge RVDT, aligned by sample
-    m_pending: dict = {}
-    m_next = [0]
-
-    def margin_feed(blk):
-        need = {a.lco_channel} | ({"rvdt_plunge"} if margin_plunge else set())
-        if blk.channel not in need or blk.first_sample < m_next[0]:
-            return
-        m_pending.setdefault(blk.first_sample, {})[blk.channel] = blk.samples
-        for k0 in sorted(m_pending):
-            got = m_pending[k0]
-            if not need <= set(got):
-                break
-            del m_pending[k0]
-            cols = [got[a.lco_channel]] + ([got["rvdt_plunge"]] if margin_plunge else [])
-            if len({c.size for c in cols}) == 1:
-                margin.update(np.column_stack(cols), airspeed if steady else math.nan)
-            m_next[0] = k0 + cols[0].size
-
-    # RunConditions take effect by sample, not by where the recorder happened to write them:
-    # a block waits until the log has moved REORDER_S past it, and the conditions stamped at
-    # or before its first sample are applied first (messages of different topics reach the
-    # recorder in either order; the results must not depend on it)
-    held: deque = deque()
-    cond_due: list = []          # heap of (sample, arrival number, msg): applied in sample order
-    arrival = itertools.count()
-
-    def process(blk):
-        while cond_due and cond_due[0][0] <= blk.first_sample:
-            apply_cond(heapq.heappop(cond_due)[2])
-        if ident is not None and blk.channel in ident.channels:
-            ident_feed(blk)
-        if det is not None and blk.channel in lco_need:
-            lco_feed(blk)
-        if margin is not None and m_useful:
-            margin_feed(blk)
-
-    def release(upto_ns):
-        while held and held[0][0] <= upto_ns:
-            process(held.popleft()[1])
-
-    def due(msg):
-        k = int(round((_stamp_ns(msg) - base_ns) * fs / 1e9))
-        heapq.heappush(cond_due, (k, next(arrival), msg))
-
-    sensor_topics = {t for t in wanted if t.startswith(sensor_prefix)}
-    n_msgs = 0
-    for bm in reader.messages(sorted(wanted)):
-        n_msgs += 1
-        if progress is not None and n_msgs % 200 == 0:
-            progress(n_msgs)
-        release(bm.log_time - int(REORDER_S * 1e9))
-        if bm.topic in sensor_topics:
-            try:
-                blk = decode_sensor_samples(bm.data)
-            except (ValueError, struct.error, UnicodeDecodeError) as exc:
-                a.problems.append(f"undecodable message on {bm.topic} at log time {bm.log_time} ns: {exc}")
-                continue
-            if base_ns is None:
-                base_ns = blk.stamp_ns - _sample_ns(blk.first_sample, fs)
-                for m in pending_cond:
-                    due(m)
-                pending_cond.clear()
-            held.append((bm.log_time, blk))
-            k_last = max(k_last, blk.first_sample + blk.samples.size)
-            continue
-        msg = reader_decode(reader, bm)
-        if msg is None:
-            continue
-        if bm.topic == conditions_topic:
-            if base_ns is None:
-                pending_cond.append(msg)
-            else:
-                due(msg)
-        elif bm.topic in ident_topics.values():
-            live_ident.append((_stamp_ns(msg), live_message_fields(msg)))
-        elif bm.topic == lco_topic:
-            a.live_lco.append(msg)
-    release(math.inf)
-    while cond_due:                       # conditions after the last block (run end)
-        apply_cond(heapq.heappop(cond_due)[2])
-    if det is not None:
-        lco_flush()
+    replay = _Replay(a, ident, det, lco_excitation, margin)
+    replay.run(reader, top, progress)
     if ident is not None:
-        for ch in list(id_buf):
-            ident_flush(ch)
-        take(ident.finalize())
-        a.summaries = ident.summaries
-        a.ck = ident.ck_points
-        a.events = ident.events
-        if live_ident:
-            a.comparison = compare_identification(live_ident, offline, tolerance)
-    if a.live_lco:
-        a.lco_comparison = compare_lco(a.live_lco, a.lco_reports, base_ns or 0, tolerance)
-        fl = [m for m in a.live_lco if math.isfinite(m.flutter_speed_predicted)]
-        if fl:
-            m = fl[-1]
-            a.flutter_live = {"value": m.flutter_speed_predicted, "stderr": _num(m.flutter_speed_stderr),
-                              "source": "last finite prediction published live on /lco/status",
-                              "t": _stamp_ns(m) / 1e9}
+        _finish_identification(a, ident, replay, tolerance)
+    _finish_lco(a, replay.base_ns, tolerance)
     if margin is not None:
-        p = margin.prediction
-        a.flutter_offline = {"value": _num(p.u_zw), "stderr": _num(p.u_zw_std), "p05": _num(p.u_zw_p05),
-                             "p95": _num(p.u_zw_p95), "damping_extrapolation": _num(p.u_damping),
-                             "damping_extrapolation_stderr": _num(p.u_damping_std), "steps": int(p.n_steps),
-                             "rejected_steps": len(margin.tracker.rejected),
-                             "method": "Zimmerman-Weissenburger flutter margin over the sub-critical airspeed steps "
-                                       "(store_rig.flutter_margin.MarginMonitor, lco_detector defaults)"}
-    if a.flutter_live is None:
-        a.flutter_live = {"value": None, "stderr": None, "source": "no flutter-speed prediction in the bag"}
-    a.data_seconds = k_last / fs
+        _finish_margin(a, margin)
+    a.data_seconds = replay.k_last / replay.fs
     a.cpu_seconds = time.process_time() - t_cpu
     return a
 

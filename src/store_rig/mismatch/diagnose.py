@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -128,46 +129,11 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
     pb, nom = step1.problem, step1.nominal
     loc0 = L.locate(pb, pb.evaluate(pb.spec0, "all"))
     ranking = RK.rank(pb, nom, progress=progress)
-    steps = [ranking]
-    accepted: list[RK.Candidate] = []
-    base = nom
-    cur = ranking
+    sel = _select(pb, nom, ranking, loc0, max_terms, progress)
+    accepted, base, steps = sel.accepted, sel.base, sel.steps
+    adequate_reached, last_loc = sel.adequate, sel.last_loc
     status = "none"
     drift = None
-    adequate_reached = not loc0.significant
-    last_loc = loc0
-    for _step in range(max_terms):
-        phi = LC.drift_scale(pb, base) if accepted else None    # a limit cycle: the drift's chi^2 size
-        sig = [c for c in cur if LC.significant(c, phi)]
-        if not sig:
-            break
-        chosen, chosen_loc, ok = None, None, False
-        for c in sig[:TRY_ADEQUATE]:
-            good, loc = _adequate(pb, c, pb.s_w)
-            if good:
-                chosen, chosen_loc, ok = c, loc, True
-                break
-            # a variance term can always absorb part of any excess: it must be adequate
-            if chosen is None and not c.effect.stochastic:
-                chosen, chosen_loc = c, loc
-        if chosen is None:
-            break
-        share = (chosen.d_fit + chosen.d_held) / max(_excess(base.fit) + _excess(base.held), 1.0)
-        if not ok and share < MIN_SHARE:
-            break               # no library term explains this residual: leave it unexplained
-        accepted.append(chosen)
-        last_loc = chosen_loc
-        if chosen.effect.stochastic:
-            pb.set_turbulence(float(chosen.result.values[0]))
-            base = pb.nominal(chosen.result.spec) if not accepted[:-1] else _refit_base(pb, accepted[:-1], base)
-        else:
-            base = chosen.result
-        if ok:
-            adequate_reached = True
-            break
-        prior = tuple(a.effect for a in accepted if not a.effect.stochastic)
-        cur = RK.rank(pb, base, exclude={a.key for a in accepted}, progress=progress, prior_effects=prior)
-        steps.append(cur)
 
     joint = None
     if accepted and accepted[-1].effect.stochastic:
@@ -206,6 +172,60 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
     _check_ambiguity(d, cfg, accepted, progress)
     d.summary = summary(d)
     return d
+
+
+@dataclass
+class _Selection:
+    """Step 4's state: the terms accepted so far, the fit they give, the rankings made, whether
+    an adequate model was reached, and the location of the last residual."""
+
+    accepted: list
+    base: Any
+    steps: list
+    adequate: bool
+    last_loc: Any
+
+
+def _select(pb: Problem, nom, ranking, loc0, max_terms: int, progress: bool) -> _Selection:
+    """Step 4, forward selection: take the first significant candidate that is adequate (else
+    the best deterministic one that explains at least MIN_SHARE of the excess), re-rank the
+    library with it included, until a model is adequate or no term is significant."""
+    sel = _Selection([], nom, [ranking], not loc0.significant, loc0)
+    cur = ranking
+    for _step in range(max_terms):
+        phi = LC.drift_scale(pb, sel.base) if sel.accepted else None    # a limit cycle: the drift's chi^2 size
+        sig = [c for c in cur if LC.significant(c, phi)]
+        if not sig:
+            break
+        chosen, chosen_loc, ok = None, None, False
+        for c in sig[:TRY_ADEQUATE]:
+            good, loc = _adequate(pb, c, pb.s_w)
+            if good:
+                chosen, chosen_loc, ok = c, loc, True
+                break
+            # a variance term can always absorb part of any excess: it must be adequate
+            if chosen is None and not c.effect.stochastic:
+                chosen, chosen_loc = c, loc
+        if chosen is None:
+            break
+        share = (chosen.d_fit + chosen.d_held) / max(_excess(sel.base.fit) + _excess(sel.base.held), 1.0)
+        if not ok and share < MIN_SHARE:
+            break               # no library term explains this residual: leave it unexplained
+        sel.accepted.append(chosen)
+        sel.last_loc = chosen_loc
+        if chosen.effect.stochastic:
+            pb.set_turbulence(float(chosen.result.values[0]))
+            earlier = sel.accepted[:-1]
+            sel.base = pb.nominal(chosen.result.spec) if not earlier else _refit_base(pb, earlier, sel.base)
+        else:
+            sel.base = chosen.result
+        if ok:
+            sel.adequate = True
+            break
+        prior = tuple(a.effect for a in sel.accepted if not a.effect.stochastic)
+        cur = RK.rank(pb, sel.base, exclude={a.key for a in sel.accepted}, progress=progress, prior_effects=prior)
+        sel.steps.append(cur)
+    return sel
 
 
 def _drift_only(pb: Problem, joint, accepted, max_terms: int):

@@ -282,89 +282,102 @@ def _state_location(problem, ev, seg):
     """Binned missing-force curves, binned restoring-force surface and pattern t-statistics."""
     st = measured_state(problem)
     curves, surface, patterns = [], {}, {}
-    wh = seg.whitener
-    z_res = wh(ev.resid)
+    z_res = seg.whitener(ev.resid)
     for eq, dof in (("plunge", 0), ("pitch", 1)):
         if eq not in st:
             continue
         x = st[eq]["x"][seg.k0:seg.k1]
         v = st[eq]["v"][seg.k0:seg.k1]
         a = st[eq]["a"][seg.k0:seg.k1]
-        ux, uf = ("m", "N") if eq == "plunge" else ("rad", "N m")
-        xr, vr = max(np.std(x), 1e-30), max(np.std(v), 1e-30)
-
-        def sig(series):
-            resp = _response_to_force(problem, seg, series, dof)  # noqa: B023  (called in this iteration only)
-            return wh(resp)
-
-        # additive binned curves F(v) + F(x); a constant force is a static offset: one bin
-        # of each family is dropped (curves are defined up to a constant)
-        cols, names = [], []
-        edges_v = np.quantile(v, np.linspace(0, 1, N_BINS + 1))
-        edges_x = np.quantile(x, np.linspace(0, 1, N_BINS + 1))
-        iv = np.clip(np.searchsorted(edges_v, v, side="right") - 1, 0, N_BINS - 1)
-        ix = np.clip(np.searchsorted(edges_x, x, side="right") - 1, 0, N_BINS - 1)
-        for b in range(N_BINS):
-            cols.append(sig((iv == b).astype(float)))
-            names.append(("velocity", b))
-        for b in range(1, N_BINS):
-            cols.append(sig((ix == b).astype(float)))
-            names.append(("displacement", b))
-        A = np.stack(cols, axis=1)
-        coef, cov = _lsq(A, z_res)
-        fv = coef[:N_BINS]
-        ev_ = np.sqrt(np.diag(cov))[:N_BINS]
-        fx = np.concatenate(([0.0], coef[N_BINS:]))
-        ex = np.concatenate(([0.0], np.sqrt(np.diag(cov))[N_BINS:]))
-        cv = np.array([np.median(v[iv == b]) if np.any(iv == b) else np.nan for b in range(N_BINS)])
-        cx = np.array([np.median(x[ix == b]) if np.any(ix == b) else np.nan for b in range(N_BINS)])
-        curves.append(ForceCurve(eq, "velocity", ux + "/s", uf, cv, fv - np.mean(fv), ev_))
-        curves.append(ForceCurve(eq, "displacement", ux, uf, cx, fx - np.mean(fx), ex))
-
-        # restoring-force surface on a coarse grid (x, v)
-        ng = 5
-        ex_g = np.quantile(x, np.linspace(0, 1, ng + 1))
-        ev_g = np.quantile(v, np.linspace(0, 1, ng + 1))
-        gx = np.clip(np.searchsorted(ex_g, x, side="right") - 1, 0, ng - 1)
-        gv = np.clip(np.searchsorted(ev_g, v, side="right") - 1, 0, ng - 1)
-        scol, cells = [], []
-        for i in range(ng):
-            for j in range(ng):
-                m = (gx == i) & (gv == j)
-                if m.sum() > 20:
-                    scol.append(sig(m.astype(float)))
-                    cells.append((i, j))
-        grid = np.full((ng, ng), np.nan)
-        gerr = np.full((ng, ng), np.nan)
-        if scol:
-            cS, covS = _lsq(np.stack(scol, axis=1), z_res)
-            eS = np.sqrt(np.diag(covS))
-            for (i, j), c_, e_ in zip(cells, cS, eS):
-                grid[i, j] = c_
-                gerr[i, j] = e_
-            grid -= np.nanmean(grid)
-        surface[eq] = (ex_g, ev_g, grid, gerr)
-
-        # one-at-a-time pattern statistics (which shape the missing force has)
-        pats = {
-            f"sign({'h' if eq == 'plunge' else 'phi'}')": np.tanh(v / (0.05 * vr)),
-            "velocity": v / vr,
-            "velocity*|velocity|": v * np.abs(v) / vr ** 2,
-            "displacement": x / xr,
-            "displacement^3": (x / xr) ** 3,
-            "sign(displacement)": np.tanh(x / (0.02 * xr)),
-            "large |displacement|": np.clip(np.abs(x) - 1.2 * xr, 0, None) * np.sign(x) / xr,
-            "acceleration": a / max(np.std(a), 1e-30),
-        }
-        tstat = {}
-        for name, s in pats.items():
-            col = sig(s)
-            nn = float(col @ col)
-            if nn <= 0:
-                continue
-            tstat[name] = float(col @ z_res) / math.sqrt(nn)
-        patterns[eq] = tstat
+        sig = _signature(problem, seg, dof)
+        curves.extend(_binned_curves(eq, x, v, sig, z_res))
+        surface[eq] = _restoring_surface(x, v, sig, z_res)
+        patterns[eq] = _pattern_tstats(eq, x, v, a, sig, z_res)
     return curves, surface, patterns
+
+
+def _signature(problem, seg, dof: int):
+    """series (a force history on DOF ``dof``) -> the whitened response it would cause."""
+    def sig(series):
+        return seg.whitener(_response_to_force(problem, seg, series, dof))
+    return sig
+
+
+def _binned_curves(eq: str, x, v, sig, z_res) -> list[ForceCurve]:
+    """Additive binned curves F(v) + F(x) of the missing force of equation ``eq``; a constant
+    force is a static offset: one bin of each family is dropped (curves are defined up to a
+    constant)."""
+    ux, uf = ("m", "N") if eq == "plunge" else ("rad", "N m")
+    cols = []
+    edges_v = np.quantile(v, np.linspace(0, 1, N_BINS + 1))
+    edges_x = np.quantile(x, np.linspace(0, 1, N_BINS + 1))
+    iv = np.clip(np.searchsorted(edges_v, v, side="right") - 1, 0, N_BINS - 1)
+    ix = np.clip(np.searchsorted(edges_x, x, side="right") - 1, 0, N_BINS - 1)
+    for b in range(N_BINS):
+        cols.append(sig((iv == b).astype(float)))
+    for b in range(1, N_BINS):
+        cols.append(sig((ix == b).astype(float)))
+    A = np.stack(cols, axis=1)
+    coef, cov = _lsq(A, z_res)
+    fv = coef[:N_BINS]
+    ev_ = np.sqrt(np.diag(cov))[:N_BINS]
+    fx = np.concatenate(([0.0], coef[N_BINS:]))
+    ex = np.concatenate(([0.0], np.sqrt(np.diag(cov))[N_BINS:]))
+    cv = np.array([np.median(v[iv == b]) if np.any(iv == b) else np.nan for b in range(N_BINS)])
+    cx = np.array([np.median(x[ix == b]) if np.any(ix == b) else np.nan for b in range(N_BINS)])
+    return [ForceCurve(eq, "velocity", ux + "/s", uf, cv, fv - np.mean(fv), ev_),
+            ForceCurve(eq, "displacement", ux, uf, cx, fx - np.mean(fx), ex)]
+
+
+def _restoring_surface(x, v, sig, z_res, ng: int = 5) -> tuple:
+    """Restoring-force surface on a coarse ``ng`` x ``ng`` grid of (x, v) quantiles: (x edges,
+    v edges, cell forces about their mean, their standard errors); cells of 20 samples or
+    fewer are NaN."""
+    ex_g = np.quantile(x, np.linspace(0, 1, ng + 1))
+    ev_g = np.quantile(v, np.linspace(0, 1, ng + 1))
+    gx = np.clip(np.searchsorted(ex_g, x, side="right") - 1, 0, ng - 1)
+    gv = np.clip(np.searchsorted(ev_g, v, side="right") - 1, 0, ng - 1)
+    scol, cells = [], []
+    for i in range(ng):
+        for j in range(ng):
+            m = (gx == i) & (gv == j)
+            if m.sum() > 20:
+                scol.append(sig(m.astype(float)))
+                cells.append((i, j))
+    grid = np.full((ng, ng), np.nan)
+    gerr = np.full((ng, ng), np.nan)
+    if scol:
+        cS, covS = _lsq(np.stack(scol, axis=1), z_res)
+        eS = np.sqrt(np.diag(covS))
+        for (i, j), c_, e_ in zip(cells, cS, eS):
+            grid[i, j] = c_
+            gerr[i, j] = e_
+        grid -= np.nanmean(grid)
+    return ex_g, ev_g, grid, gerr
+
+
+def _pattern_tstats(eq: str, x, v, a, sig, z_res) -> dict:
+    """One-at-a-time pattern statistics (which shape the missing force has): t of each
+    candidate shape's whitened response against the whitened residual."""
+    xr, vr = max(np.std(x), 1e-30), max(np.std(v), 1e-30)
+    pats = {
+        f"sign({'h' if eq == 'plunge' else 'phi'}')": np.tanh(v / (0.05 * vr)),
+        "velocity": v / vr,
+        "velocity*|velocity|": v * np.abs(v) / vr ** 2,
+        "displacement": x / xr,
+        "displacement^3": (x / xr) ** 3,
+        "sign(displacement)": np.tanh(x / (0.02 * xr)),
+        "large |displacement|": np.clip(np.abs(x) - 1.2 * xr, 0, None) * np.sign(x) / xr,
+        "acceleration": a / max(np.std(a), 1e-30),
+    }
+    tstat = {}
+    for name, s in pats.items():
+        col = sig(s)
+        nn = float(col @ col)
+        if nn <= 0:
+            continue
+        tstat[name] = float(col @ z_res) / math.sqrt(nn)
+    return tstat
 
 
 def _lsq(A: np.ndarray, z: np.ndarray):

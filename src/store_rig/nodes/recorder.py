@@ -193,43 +193,7 @@ class RecorderNode(Node):
         super().__init__(name, **kwargs)
         self.finished = False
         self.exit_code = 0
-        for pname, (default, descr) in PARAMETERS.items():
-            if isinstance(default, list) and not default:
-                self.declare_parameter(pname, Parameter.Type.STRING_ARRAY, descr)
-            else:
-                self.declare_parameter(pname, default, descr)
-        p = {pname: self.get_parameter_or(pname, Parameter(pname, Parameter.Type.STRING_ARRAY, [])).value
-             for pname in PARAMETERS}
-        for k in ("topics", "exclude_topics", "lockstep_topics", "start_topics"):
-            p[k] = list(p[k] or [])
-        cfg = None
-        if p["run_config"]:
-            from ..config import dump_yaml
-            from .common import parse_overrides, run_settings
-
-            # the run's settings as parameters too (run.duration, ...), as the other nodes take them
-            cfg = run_settings(self, p["run_config"], parse_overrides(p["overrides"]))
-            if run_config_text is None:
-                run_config_text = dump_yaml(cfg)
-        if not p["mode"]:
-            p["mode"] = cfg["run"]["mode"] if cfg else "real_time"
-        if not p["topics"] and cfg and cfg["run"]["topics"]:
-            p["topics"] = list(cfg["run"]["topics"])
-        if not p["lockstep_topics"]:
-            p["lockstep_topics"] = run_streams(cfg) if cfg else list(T.STREAM_TOPICS)
-        if p["mode"] not in ("real_time", "sim_time"):
-            raise UserError(f"recorder parameter mode: {p['mode']!r} is not real_time or sim_time")
-        if not p["log_time"]:
-            p["log_time"] = "header" if p["mode"] == "sim_time" else "receive"
-        if p["log_time"] not in ("header", "receive"):
-            raise UserError(f"recorder parameter log_time: {p['log_time']!r} is not header or receive")
-        if p["durability"] not in DURABILITY:
-            raise UserError(f"recorder parameter durability: {p['durability']!r} is not one of {', '.join(DURABILITY)}")
-        if p["compression"] not in COMPRESSION:
-            raise UserError(f"recorder parameter compression: {p['compression']!r} is not one of "
-                            f"{sorted(COMPRESSION)}")
-        for k in ("topics", "lockstep_topics", "start_topics"):   # relative names: in this node's namespace
-            p[k] = [self.resolve_topic_name(t) for t in p[k]]
+        p, cfg, run_config_text = self._read_parameters(run_config_text)
         self.p = p
         self.deterministic = p["mode"] == "sim_time"
         follow_run_mode(self, self.deterministic)
@@ -277,6 +241,49 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording to {self.bag_path} (mode {p['mode']}, "
                                f"{'topics ' + ', '.join(p['topics']) if p['topics'] else 'all topics'})")
         self._discover()
+
+    def _read_parameters(self, run_config_text: str | None) -> tuple[dict, dict | None, str | None]:
+        """Declare the parameters and read them, with the defaults the run file gives and the
+        topic names resolved in this node's namespace; (parameters, run configuration or None,
+        its text to store in the bag)."""
+        for pname, (default, descr) in PARAMETERS.items():
+            if isinstance(default, list) and not default:
+                self.declare_parameter(pname, Parameter.Type.STRING_ARRAY, descr)
+            else:
+                self.declare_parameter(pname, default, descr)
+        p = {pname: self.get_parameter_or(pname, Parameter(pname, Parameter.Type.STRING_ARRAY, [])).value
+             for pname in PARAMETERS}
+        for k in ("topics", "exclude_topics", "lockstep_topics", "start_topics"):
+            p[k] = list(p[k] or [])
+        cfg = None
+        if p["run_config"]:
+            from ..config import dump_yaml
+            from .common import parse_overrides, run_settings
+
+            # the run's settings as parameters too (run.duration, ...), as the other nodes take them
+            cfg = run_settings(self, p["run_config"], parse_overrides(p["overrides"]))
+            if run_config_text is None:
+                run_config_text = dump_yaml(cfg)
+        if not p["mode"]:
+            p["mode"] = cfg["run"]["mode"] if cfg else "real_time"
+        if not p["topics"] and cfg and cfg["run"]["topics"]:
+            p["topics"] = list(cfg["run"]["topics"])
+        if not p["lockstep_topics"]:
+            p["lockstep_topics"] = run_streams(cfg) if cfg else list(T.STREAM_TOPICS)
+        if p["mode"] not in ("real_time", "sim_time"):
+            raise UserError(f"recorder parameter mode: {p['mode']!r} is not real_time or sim_time")
+        if not p["log_time"]:
+            p["log_time"] = "header" if p["mode"] == "sim_time" else "receive"
+        if p["log_time"] not in ("header", "receive"):
+            raise UserError(f"recorder parameter log_time: {p['log_time']!r} is not header or receive")
+        if p["durability"] not in DURABILITY:
+            raise UserError(f"recorder parameter durability: {p['durability']!r} is not one of {', '.join(DURABILITY)}")
+        if p["compression"] not in COMPRESSION:
+            raise UserError(f"recorder parameter compression: {p['compression']!r} is not one of "
+                            f"{sorted(COMPRESSION)}")
+        for k in ("topics", "lockstep_topics", "start_topics"):   # relative names: in this node's namespace
+            p[k] = [self.resolve_topic_name(t) for t in p[k]]
+        return p, cfg, run_config_text
 
     # -------------------------------------------------------------- discovery
     def _wanted(self, topic: str) -> bool:
