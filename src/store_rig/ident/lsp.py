@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from .lag import lag_response
 from .linalg import normalised_cond, ols_covariance
 
 LINEAR_NAMES = ("lambda", "delta", "s")
@@ -139,8 +140,6 @@ def simulate_c1(alpha, a: float, lam: float, delta: float, t_tau: float, dt: flo
     Written C_z1 = delta alpha + x with t_tau x' + lambda x = lambda (a - delta) alpha, so
     no derivative of alpha is needed.
     """
-    from .output_error import lag_response
-
     alpha = np.ascontiguousarray(alpha, dtype=float)
     X = lag_response(alpha, lam, t_tau, dt)
     return delta * alpha + (a - delta) * X

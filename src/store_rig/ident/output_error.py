@@ -45,6 +45,7 @@ import numpy as np
 from numba import njit
 from scipy import optimize, signal
 
+from .lag import lag_response, lag_response_and_slope
 from .linalg import (
     column_norms,
     cond_from_gram,
@@ -64,45 +65,11 @@ _GRID = np.geomspace(*LAMBDA_RANGE, 28)
 
 # -- linear step ----------------------------------------------------------------------------
 @njit(cache=True)
-def lag_response_and_slope(alpha, lam, t_tau, dt):
-    """X of :func:`lag_response` and dX/dlambda (recursion differentiated), from rest."""
-    n = alpha.size
-    X = np.empty(n)
-    dX = np.empty(n)
-    den = 2.0 * t_tau + lam * dt
-    p = (2.0 * t_tau - lam * dt) / den
-    g = lam * dt / den
-    dp = -4.0 * t_tau * dt / (den * den)
-    dg = 2.0 * t_tau * dt / (den * den)
-    X[0] = alpha[0]
-    dX[0] = 0.0
-    for i in range(1, n):
-        s = alpha[i] + alpha[i - 1]
-        X[i] = p * X[i - 1] + g * s
-        dX[i] = dp * X[i - 1] + p * dX[i - 1] + dg * s
-    return X, dX
-
-
-@njit(cache=True)
-def lag_response(alpha, lam, t_tau, dt):
-    """X = lambda / (t_tau s + lambda) of alpha by the trapezoidal rule, from rest at alpha[0]."""
-    n = alpha.size
-    X = np.empty(n)
-    den = 2.0 * t_tau + lam * dt
-    p = (2.0 * t_tau - lam * dt) / den
-    g = lam * dt / den
-    X[0] = alpha[0]
-    for i in range(1, n):
-        X[i] = p * X[i - 1] + g * (alpha[i] + alpha[i - 1])
-    return X
-
-
-@njit(cache=True)
 def _vp_cost(c, alpha, alpha_dot, a, lam, t_tau, dt):
     """Residual sum of squares of the linear model for one lambda, linear parameters
     (delta, s, c0, x0) projected out by normal equations on unit-norm columns.
 
-    The lag response X (:func:`lag_response`) is formed on the fly, in the same arithmetic."""
+    The lag response X (:func:`.lag.lag_response`) is formed on the fly, in the same arithmetic."""
     n = alpha.size
     den = 2.0 * t_tau + lam * dt
     pl = (2.0 * t_tau - lam * dt) / den

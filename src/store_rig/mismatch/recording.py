@@ -1,7 +1,7 @@
 """A recording as the mismatch tool sees it: calibrated sensor channels plus run conditions.
 
 Nothing else of a run reaches the tool: not the plant state, not the configuration the
-recording was made with.  A :class:`Recording` comes from a bag (:func:`from_bag`), from an
+recording was made with.  A :class:`Recording` comes from a bag (:func:`.bagio.read_recording`), from an
 in-memory offline run (:func:`from_run`) or from an imported CSV (via a bag).
 
 Channels (SI, see :data:`store_rig.sensors.CHANNELS`): ``rvdt_plunge`` h (m),
@@ -119,14 +119,3 @@ def from_run(run: dict, conditions: dict | None = None, source: str = "offline r
         noise = {n: ch.noise_std for n, ch in rig.sensors.channels.items()}
     return Recording(dt, {k: np.array(v, dtype=float) for k, v in run["sensors"].items()}, cond,
                      noise, source)
-
-
-def from_bag(path: str) -> Recording:
-    """Read the sensor streams (and the run conditions topic, if any) of a bag folder.
-
-    Only ``/sensors/*`` and ``/store_plant/conditions`` are read; the run configuration a
-    bag may carry is not (the tool must not see how a recording was made).
-    """
-    from .bagio import read_recording
-
-    return read_recording(path)
