@@ -278,14 +278,18 @@ def test_foreign_data_on_an_input_is_reported_and_the_bag_is_not_ok(tmp_path):
 
 
 def test_sim_time_nodes_started_like_ros2_run_keep_one_clock(tmp_path):
-    """Only ``run_config`` given (no use_sim_time): every header stamp and log time of the
-    bag, /diagnostics and /lockstep/ack included, is on the run's clock (0 .. duration)."""
+    """Only ``run_config`` given (no use_sim_time, no lockstep_participants): every header
+    stamp and log time of the bag, /diagnostics and /lockstep/ack included, is on the run's
+    clock (0 .. duration).  The recorder polls the graph only every 10 s, so it finds the gust
+    generator's topics (its gust stream, /clock) long after the 3 s run would be over: the
+    bag still holds every block and every tick, because the recorder asked the master to wait
+    for it (ros.lockstep joining)."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
     run = _run_file(tmp_path, "lift", "sim_time")
     with domain_env(tmp_path) as env:
-        rc = _suite_by_hand(tmp_path, env, run)
+        rc = _suite_by_hand(tmp_path, env, run, bag_args=("-p", "discovery_period:=10.0"))
     assert rc == 0, (tmp_path / "gust_generator.log").read_text()
     (mcap_file,) = (tmp_path / "bags").glob("*/*.mcap")
     limit = int((DURATION + 1.0) * 1e9)
@@ -297,4 +301,5 @@ def test_sim_time_nodes_started_like_ros2_run_keep_one_clock(tmp_path):
             assert all(0 <= s <= limit for s in stamps), (channel.topic, stamps)
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
     assert seen.get("/diagnostics", 0) >= 3 and seen.get("/lockstep/ack", 0) > 0, seen
-    assert seen.get("/store_plant/state", 0) > 0 and seen.get("/clock", 0) > 0, seen
+    streams = ["/gust_generator/gust", "/store_plant/state", "/sensors/rvdt_plunge", "/clock"]
+    assert all(seen.get(t, 0) == N_BLOCKS for t in streams), seen

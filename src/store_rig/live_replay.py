@@ -17,10 +17,10 @@ import time
 from .bag.reader import BagReader
 from .errors import UserError
 from .live_view import Derived, LiveServer, relative, series_fields
-from .ros.names import CLOCK, LOCKSTEP_ACK, BagTopics
+from .ros.names import CLOCK, LOCKSTEP_ACK, LOCKSTEP_JOIN, BagTopics
 
 #: relative topics a live view does not serve (its clock is the Time capability)
-SKIPPED = (CLOCK, "/" + LOCKSTEP_ACK)
+SKIPPED = (CLOCK, "/" + LOCKSTEP_ACK, "/" + LOCKSTEP_JOIN)
 
 
 def _config(reader: BagReader) -> dict | None:

@@ -216,6 +216,9 @@ class GustGeneratorNode(RigNode):
             if not self._can_start():
                 return 0.05
             self.started = True
+            self.master.close_joining()
+            if self.master.joined:
+                self.get_logger().info("lockstep: participants " + ", ".join(self.master.participants))
             self.pub.open = True
             if not self.deterministic:
                 self._pacing_setup()

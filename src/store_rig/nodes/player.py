@@ -56,7 +56,8 @@ from ..ros import names
 from ..ros import topics as T
 from ..ros.host import main_on_this_host
 
-DEFAULT_EXCLUDE = [T.CLOCK, names.join("/", T.LOCKSTEP_ACK), "/rosout", "/parameter_events"]
+DEFAULT_EXCLUDE = [T.CLOCK, names.join("/", T.LOCKSTEP_ACK), names.join("/", T.LOCKSTEP_JOIN), "/rosout",
+                   "/parameter_events"]
 
 
 def _descr(text, ptype, *, fmin=None, fmax=None, imin=None, imax=None):
@@ -224,6 +225,8 @@ class Player(Node):
                 return 130
             raise UserError("player: no lockstep acknowledgement from "
                             + ", ".join(self.master.missing()) + f" within {p['wait_timeout']} s")
+        if self.master is not None:
+            self.master.close_joining()
         if p["delay"] > 0:
             self._spin_until(executor, lambda: False, float(p["delay"]))
         rate = float(p["rate"])

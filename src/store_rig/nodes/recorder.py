@@ -229,6 +229,13 @@ class RecorderNode(Node):
         self.failed: str | None = None
         self._warned: set = set()
         self._participant = None
+        # ask the time master to wait for this recorder (it acknowledges "ready" once its
+        # subscriptions to the lockstep streams have matched), unless it records none of them
+        self._joining = None
+        if any(self._wanted(t) for t in p["lockstep_topics"]):
+            from ..ros.lockstep import LockstepParticipant
+
+            self._joining = LockstepParticipant(self, joining=True)
         self._lockstep_present: list[str] = []
         self._t_first_stream: float | None = None   # when the first lockstep stream was matched
         self._diag_prev = (time.monotonic(), 0, 0)
@@ -382,7 +389,8 @@ class RecorderNode(Node):
             self.get_logger().warn("lockstep without " + ", ".join(missing)
                                    + f" (no publisher after {waited:.1f} s)")
         self._lockstep_present = present
-        self._participant = LockstepParticipant(self)
+        self._participant = self._joining or LockstepParticipant(self)
+        self._participant.start()           # a joining one: ready now
         self._ack()
         heard = [t for t in self._start_topics() if t not in missing]
         self.get_logger().info("lockstep participant on " + ", ".join(present)

@@ -10,27 +10,52 @@ transient-local as well, so a master that joins late still hears it).
 Participants are named relative to the master's namespace (``store_plant`` is
 ``<ns>/store_plant``) or fully qualified, and acknowledge on ``lockstep/ack`` in their own
 namespace, so a run in ``/rig1`` waits only for the nodes of ``/rig1``.
+
+A node not in the master's list can ask to be waited for: it publishes its fully qualified
+name on ``lockstep/join`` (std_msgs/String, transient-local) as soon as it starts
+(:class:`LockstepParticipant` with ``joining=True``), before it is ready.  A master with
+participants that hears this before its first block takes the node into the run, waits for
+its "ready" (0) like the others', and drops it with a warning if that does not come within
+``JOIN_TIMEOUT_S``.  So a recorder started by hand (``ros2 run store_rig recorder``) beside a
+suite of ``ros2 run`` nodes holds the run's start until it has subscribed to every stream,
+and in sim time the master never runs ahead of it; one that starts after the first block
+records what it can, as before.
 """
 from __future__ import annotations
 
 import time
 
+from std_msgs.msg import String
 from store_rig_msgs.msg import LockstepAck
 
 from . import topics
 from .names import join
 
+#: s (wall): a node that asked to join and has not acknowledged "ready" this long after is
+#: dropped from the run (with a warning)
+JOIN_TIMEOUT_S = 30.0
+
 
 class LockstepParticipant:
     """Acknowledges processed blocks on behalf of ``node``."""
 
-    def __init__(self, node, resend_period: float = 0.5):
+    def __init__(self, node, resend_period: float = 0.5, joining: bool = False):
         self.node = node
         self.name = node.get_fully_qualified_name()
         self.blocks_done = 0
+        self.ready = not joining
         self.pub = node.create_publisher(LockstepAck, topics.LOCKSTEP_ACK, topics.LATCHED)
+        if joining:
+            self._join_pub = node.create_publisher(String, topics.LOCKSTEP_JOIN, topics.LATCHED)
+            self._join_pub.publish(String(data=self.name))
         self._timer = node.create_timer(resend_period, self._send, clock=_steady_clock())
         self._send()
+
+    def start(self) -> None:
+        """A joining participant is ready: acknowledge 0."""
+        if not self.ready:
+            self.ready = True
+            self._send()
 
     def done(self, blocks_done: int) -> None:
         """Report that ``blocks_done`` blocks are complete (monotonic)."""
@@ -39,6 +64,8 @@ class LockstepParticipant:
             self._send()
 
     def _send(self) -> None:
+        if not self.ready:
+            return
         msg = LockstepAck()
         msg.node = self.name
         msg.blocks_done = self.blocks_done
@@ -97,21 +124,48 @@ class LockstepMaster:
         self.node = node
         self.participants = {_fq(p, node.get_namespace()): None for p in participants}
         self.window = int(window)
+        # nodes that asked to join (fully qualified name -> monotonic s when heard); only a
+        # master that waits for participants at all takes joiners, and only before it starts
+        self.joined: dict[str, float] = {}
+        self.joinable = bool(self.participants)
         # transient-local, so acks sent before we joined arrive too; a deep queue, because all
         # participants share this one reader and simultaneous acks must not displace each other
         node.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._on_ack, topics.ACK_READER)
+        node.create_subscription(String, topics.LOCKSTEP_JOIN, self._on_join, topics.ACK_READER)
+
+    def _on_join(self, msg: String) -> None:
+        if self.joinable and msg.data not in self.participants:
+            self.participants[msg.data] = None
+            self.joined[msg.data] = time.monotonic()
+            self.node.get_logger().info(f"lockstep: {msg.data} asked to be waited for; it is a participant of this run")
 
     def _on_ack(self, msg: LockstepAck) -> None:
         if msg.node in self.participants:
             prev = self.participants[msg.node]
             self.participants[msg.node] = msg.blocks_done if prev is None else max(prev, msg.blocks_done)
 
+    def close_joining(self) -> None:
+        """The run starts: no node joins from now on."""
+        self.joinable = False
+
+    def _expire(self) -> None:
+        """Drop joiners that did not acknowledge "ready" within JOIN_TIMEOUT_S."""
+        now = time.monotonic()
+        for name, t in list(self.joined.items()):
+            if self.participants.get(name) is None and now - t > JOIN_TIMEOUT_S:
+                del self.participants[name]
+                del self.joined[name]
+                self.node.get_logger().warn(f"lockstep: {name} asked to join but was not ready after "
+                                            f"{JOIN_TIMEOUT_S:g} s; running without it")
+
     @property
     def ready(self) -> bool:
         """Every participant has been heard from."""
+        self._expire()
         return all(v is not None for v in self.participants.values())
 
     def missing(self) -> list[str]:
+        self._expire()
         return [p for p, v in self.participants.items() if v is None]
 
     def min_done(self) -> int:

@@ -28,13 +28,14 @@ CONDITIONS = "store_plant/conditions"
 AIRSPEED_COMMAND = "store_plant/airspeed_command"
 SENSOR_PREFIX = "sensors/"
 LOCKSTEP_ACK = "lockstep/ack"
+LOCKSTEP_JOIN = "lockstep/join"
 IDENT_LIFT = "identification/lift"
 IDENT_MOMENT = "identification/moment"
 LCO_STATUS = "lco/status"
 
 #: the run's topics (relative), by which a bag's namespace is recognised
-RUN_TOPICS = (GUST, GUST_COMMAND, PLANT_STATE, CONDITIONS, AIRSPEED_COMMAND, LOCKSTEP_ACK, IDENT_LIFT,
-              IDENT_MOMENT, LCO_STATUS)
+RUN_TOPICS = (GUST, GUST_COMMAND, PLANT_STATE, CONDITIONS, AIRSPEED_COMMAND, LOCKSTEP_ACK, LOCKSTEP_JOIN,
+              IDENT_LIFT, IDENT_MOMENT, LCO_STATUS)
 
 _TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 

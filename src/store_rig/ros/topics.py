@@ -23,6 +23,7 @@ from .names import (  # noqa: F401
     IDENT_MOMENT,
     LCO_STATUS,
     LOCKSTEP_ACK,
+    LOCKSTEP_JOIN,
     PLANT_STATE,
     SENSOR_PREFIX,
     private,
