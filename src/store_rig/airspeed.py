@@ -94,7 +94,7 @@ class ConditionsAirspeed:
     def __init__(self, airspeed: float, fs: float):
         self.airspeed = float(airspeed)
         self.fs = float(fs)
-        self.ramp = None            # (stamp ns, target m/s, rate m/s^2) of the ramp followed
+        self.ramp: tuple[int, float, float] | None = None  # (stamp ns, target m/s, rate m/s^2) of the ramp followed
 
     def update(self, airspeed: float, stamp_ns: int, target: float, rate: float) -> None:
         """Take one RunConditions (airspeed, header stamp in ns, airspeed_target, airspeed_rate)."""

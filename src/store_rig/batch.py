@@ -37,7 +37,7 @@ def expand(items: list[str]) -> list[str]:
         else:
             out.append(it)
     seen = set()
-    return [b for b in out if not (b in seen or seen.add(b))]
+    return [b for b in out if not (b in seen or seen.add(b))]  # type: ignore[func-returns-value]
 
 
 def one_line(exc: BaseException) -> str:
@@ -92,7 +92,7 @@ def run_all(task, items: list, jobs: int | None = None, scheduler: str | None = 
                 out[i] = call(it)
                 bar.update(1)
         else:
-            from concurrent.futures import ProcessPoolExecutor, as_completed
+            from concurrent.futures import ProcessPoolExecutor, as_completed  # type: ignore[assignment]
 
             with ProcessPoolExecutor(max_workers=jobs) as ex:
                 futs = {ex.submit(call, it): i for i, it in enumerate(items)}

@@ -37,6 +37,7 @@ import os
 import re
 from array import array
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import yaml
@@ -125,7 +126,7 @@ def read_csv(path: str) -> CsvData:
                        f"another encoding such as latin-1: save the export as UTF-8)") from None
     except csv.Error as exc:
         raise CsvError(f"{path}: line {line_no + 1}: not readable as CSV ({exc})") from None
-    cols = {h: np.array(v, dtype=float) * DECLARABLE[h].get(units.get(h), 1.0) for h, v in data.items()}
+    cols = {h: np.array(v, dtype=float) * DECLARABLE[h].get(units.get(h), 1.0) for h, v in data.items()}  # type: ignore[arg-type]
     t, dt = _check_time(path, cols["t"])
     _check_magnitudes(path, cols, units)
     return CsvData(path, cols, ignored, dt, len(t), float(t[0]), units)
@@ -250,7 +251,7 @@ def sidecar_path(path: str) -> str | None:
 
 def conditions(path: str, airspeed=None, theta0=None, mode=None) -> Conditions:
     """Merge command-line conditions with the sidecar's; disagreement is an error."""
-    side = {}
+    side: dict[str, Any] = {}
     sp = sidecar_path(path)
     if sp:
         try:

@@ -54,6 +54,7 @@ def run_recorded(ctx: dict, key: str) -> str:
     if res.exit_code != 0:
         raise UserError(f"the {name} run failed (exit {res.exit_code}); node logs in {res.run_dir}")
     ctx.setdefault("bags", {})[key] = plan.bag
+    assert plan.bag is not None      # record=True: plan_run names the bag
     return plan.bag
 
 

@@ -397,7 +397,7 @@ class MarginMonitor:
                              f"(2 x {seg:g} s)")
         if max_duration < min_duration:
             raise ValueError(f"max_duration {max_duration:g} s is below min_duration {min_duration:g} s")
-        self._u = None
+        self._u: float | None = None
         self._u_last = math.nan
         self._seen = 0
         self._buf: list = []

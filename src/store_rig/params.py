@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 
@@ -192,8 +193,9 @@ P_SIZE = 48
 
 def _stall_from(cfg: dict) -> StallCurve:
     return StallCurve(alpha_s=math.radians(cfg["alpha_s_deg"]), k_stall=cfg["k_stall"],
-                      w=tuple(map(float, cfg["w"])), d=tuple(map(float, cfg["d"])),
-                      e=tuple(map(float, cfg["e"])))
+                      w=cast("tuple[float, float]", tuple(map(float, cfg["w"]))),
+                      d=cast("tuple[float, float]", tuple(map(float, cfg["d"]))),
+                      e=cast("tuple[float, float]", tuple(map(float, cfg["e"]))))
 
 
 def rig_params(cfg: dict) -> RigParams:

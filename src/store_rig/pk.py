@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -59,7 +60,7 @@ def aero_coefficients(rp: RigParams, u: float, x_eq: np.ndarray | None = None) -
         x_eq = flutter.equilibrium(rp, u)
     alpha = rp.theta0 + x_eq[plant.X_PHI]
     pv = rp.vector()
-    out = {"alpha_bar": float(alpha)}
+    out: dict[str, Any] = {"alpha_bar": float(alpha)}
     for z, base, st in (("L", P.P_L_BASE, rp.stall_L), ("M", P.P_M_BASE, rp.stall_M)):
         dc, ddc = plant.stall_delta(alpha, pv, base)
         dc2 = dc * dc

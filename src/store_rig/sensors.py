@@ -80,7 +80,7 @@ class SensorChannel:
             self.lag_ba = signal.bilinear([1.0], [cfg["lag"], 1.0], fs=fs)
             self.lag_zi = None
         self.delay_n = int(round(cfg["delay"] / dt))
-        self._delay_buf = None
+        self._delay_buf: np.ndarray | None = None
 
     def process(self, x: np.ndarray) -> np.ndarray:
         """Samples for the next block of true values ``x`` (unit of the channel)."""

@@ -27,7 +27,7 @@ _Base = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 _FLOAT_1_2 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
 
 
-class SafeLoader(_Base):
+class SafeLoader(_Base):  # type: ignore[misc, valid-type]  # the C loader when built, else the Python one
     """The safe loader with the YAML 1.2 exponent floats and duplicate keys refused."""
 
     def construct_mapping(self, node, deep=False):

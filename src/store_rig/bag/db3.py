@@ -65,7 +65,8 @@ class Db3File:
         if "message_definitions" in tables:
             defs = {t: (enc, text) for t, enc, text in self._query(
                 "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions")}
-        schemas, channels = {}, {}
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
         for row in rows:
             t = dict(zip(cols, row))
             typ = str(t.get("type") or "")
@@ -145,7 +146,7 @@ class Db3File:
             cursor = self._db.execute(sql, ids)
             for cid, t, data in cursor:
                 ch = self._channels[cid]
-                yield self._make(self._schemas[ch.schema_id], ch,
+                yield self._make(self._schemas[ch.schema_id], ch,  # type: ignore[misc]  # McapFile's, borrowed
                                  Message(channel_id=cid, log_time=t, data=bytes(data),
                                          publish_time=t, sequence=0), decode)
         except sqlite3.Error as exc:

@@ -216,7 +216,7 @@ def _metadata_state(reader: BagReader, count: int) -> str:
     if meta is None:
         return "missing" if reader.folder is not None else "n/a (bare storage file)"
     status = (meta.get("custom_data") or {}).get(STATUS_KEY)
-    state = {"closed": "closed", "recording": "provisional (written while recording)"}.get(status, "present")
+    state = {"closed": "closed", "recording": "provisional (written while recording)"}.get(status, "present")  # type: ignore[arg-type]
     if reader.layout.version is not None:
         state += f", version {reader.layout.version}"
     if reader.layout.ros_distro:
@@ -279,7 +279,7 @@ def _stamp(ns: int | None) -> str:
     return f"{s:.6f} s (sim time)"
 
 
-def _size(n: int) -> str:
+def _size(n: float) -> str:
     for unit in ("B", "KiB", "MiB", "GiB"):
         if n < 1024 or unit == "GiB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"

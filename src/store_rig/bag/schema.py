@@ -64,7 +64,7 @@ def prefixes() -> list[Path]:
 
     out.append(Path(sys.prefix))
     seen: set[Path] = set()
-    return [p for p in out if not (p in seen or seen.add(p))]
+    return [p for p in out if not (p in seen or seen.add(p))]  # type: ignore[func-returns-value]
 
 
 @lru_cache(maxsize=None)

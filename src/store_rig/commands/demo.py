@@ -130,7 +130,8 @@ def step_report(ctx: dict, out=None) -> None:
     u = cat(state, "airspeed")
     dp = cat(probe, "samples")
     rho, kp = cfg["rig"]["chosen"]["air_density"], cfg["rig"]["chosen"]["probe_gain"]
-    p1 = p2 = None
+    p1: float | None = None
+    p2: float | None = None
     if dp.size == u.size and dp.size:
         ag_probe = dp / (kp * 0.5 * rho * u ** 2)
         p1, p2, _ = _harmonic_fit(t[settle], ag_probe[settle], f_cmd)
@@ -162,6 +163,7 @@ def step_report(ctx: dict, out=None) -> None:
     w(f"             configured: {gcfg['amplitude_deg']:g} deg, ratio {gcfg['harmonic2_ratio']:g}, wander "
       f"{gcfg['wander_amplitude']:g} rel. rms, turbulence {gcfg['turbulence_deg']:g} deg rms\n")
     if p1 is not None:
+        assert p2 is not None        # fitted together with p1
         w(f"  gust probe (Delta p / (k_p q)): fundamental {math.degrees(p1):.4f} deg, 2-omega {math.degrees(p2):.4f} deg "
           f"(includes its pneumatic lag and noise)\n")
     w(f"\n  bag: {ctx['bag']}  [{info.integrity}: {info.integrity_detail}]\n")

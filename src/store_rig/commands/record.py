@@ -49,6 +49,8 @@ def check_args(args) -> None:
 
     if not (math.isfinite(args.duration) and args.duration >= 0):
         raise UserError(f"--duration {args.duration}: must be a finite number >= 0")
+    lo: float
+    hi: float
     lo, hi = CHUNK_BYTES
     if not lo <= args.chunk_size <= hi:
         raise UserError(f"--chunk-size {args.chunk_size}: must be within {lo}..{hi} bytes (a chunk is held in memory)")

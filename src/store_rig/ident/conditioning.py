@@ -133,7 +133,7 @@ class _Stage:
 
     def __init__(self, el: Element, fs: float):
         self.el = el
-        self.state = None
+        self.state: np.ndarray = None  # type: ignore[assignment]  # set by start() before run()
         if el.kind == "butter":
             self.sos = _butter_sos(int(el.b), float(el.a), float(fs)).copy()
         elif el.kind == "lag":

@@ -173,7 +173,7 @@ def transfer_function(c_us, c_qs, fs: float, *, n_trims: int = N_TRIMS, trim_sta
         cycles.append(r[2])
     if len(vals) < 2:
         return None
-    vals = np.array(vals)
+    vals = np.array(vals)  # type: ignore[assignment]
     gains = np.abs(vals)
     phases = np.unwrap(np.angle(vals))
     g, ph = float(gains.mean()), float(phases.mean())

@@ -389,6 +389,7 @@ def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: 
                                      max_nfev=200)
         if best is None or res.cost < best.cost:
             best = res
+    assert best is not None          # starts is not empty
     p = best.x
     r = resid(p)
     J = best.jac

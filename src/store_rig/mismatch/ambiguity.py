@@ -23,8 +23,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from . import rank as RK
+
+if TYPE_CHECKING:
+    from .design import Proposal
 
 
 @dataclass
@@ -36,7 +40,7 @@ class Ambiguity:
     delta: float                 # chi^2 difference (BIC-penalised), leader better by this
     threshold: float = RK.AMBIGUITY
     odds: float = RK.AMBIGUITY_ODDS
-    proposal: object = None      # design.Proposal, filled in by diagnose
+    proposal: Proposal | None = None  # filled in by diagnose
 
     @property
     def log10_likelihood_ratio(self) -> float:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +33,8 @@ THRESHOLDS = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 def _term_physics(term: str, dof_names: dict) -> str:
     """Physics named by a polynomial term ('x1', 'x0^3', 'x0 x1^2'; x0 = displacement of the
     first free DOF, x1 its velocity, ...): ``<effect>@<equation>``."""
-    powers = {}
+    powers: dict[str, int] = {}
+    p: Any                           # the power's text while parsing, then the power
     for f in term.split():
         v, p = (f.split("^") + ["1"])[:2]
         powers[v] = powers.get(v, 0) + int(p)
@@ -73,7 +75,7 @@ def sindy_baseline(problem, spec=None) -> dict:
     Xd = np.stack(dcols, axis=1)
     ks = problem.segments["fit"].k1
     t = np.arange(problem.n) * problem.dt
-    best = None
+    best: tuple | None = None
     for thr in THRESHOLDS:
         model = ps.SINDy(feature_library=ps.PolynomialLibrary(degree=DEGREE),
                          optimizer=ps.STLSQ(threshold=thr, alpha=1e-6, normalize_columns=True))
@@ -96,6 +98,7 @@ def sindy_baseline(problem, spec=None) -> dict:
             bic += n_eff * math.log(max(np.mean(res ** 2), 1e-300)) + k * math.log(n_eff)
         if best is None or bic < best[0]:
             best = (bic, thr, coef, feats, theta, k_tot)
+    assert best is not None          # THRESHOLDS is not empty
     _, thr, coef, feats, theta, _ = best
     terms = {}
     contrib = {}

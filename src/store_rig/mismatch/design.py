@@ -227,7 +227,7 @@ class Proposal:
     target: float
     on_recording: tuple         # (lambda_{A|B}, lambda_{B|A}) expected on the recording itself
     options: list
-    realizations: list = None   # [(lambda_{A|B}, lambda_{B|A})] per wander realization (first: the run file's seed)
+    realizations: list | None = None   # [(lambda_{A|B}, lambda_{B|A})] per wander realization (first: the run file's seed)
 
     @property
     def separation(self) -> float:

@@ -79,11 +79,11 @@ class Effect:
     params: tuple
     doc: str
     apply: Callable
-    starts: Callable = None
-    report: Callable = None
+    starts: Callable | None = None
+    report: Callable | None = None
     stochastic: bool = False
     dofs: tuple = ("plunge_only", "pitch_only", "coupled")
-    needs: Callable = None          # spec -> bool (extra applicability test)
+    needs: Callable | None = None   # spec -> bool (extra applicability test)
 
     @property
     def key(self) -> str:
@@ -334,6 +334,7 @@ def _library() -> list[Effect]:
                "unmeasured broadband gust at the model (turbulent wake): one-sided PSD of alpha",
                lambda spec, v: spec, stochastic=True),
     ]
+    dofs: tuple[str, ...]
     for dof, dofs in (("plunge", ("plunge_only", "coupled")), ("pitch", ("pitch_only", "coupled"))):
         lib += [
             Effect("stiffness_error", dof, (Param("relative_error", "1", 1e-3),),

@@ -28,7 +28,7 @@ from . import model as M
 from . import signals
 from .effects import Context
 from .recording import DOF_CHANNELS, Recording
-from .spectra import NoiseLevels, NoiseModel, estimate_levels
+from .spectra import NoiseLevels, NoiseModel, Whitener, estimate_levels
 
 #: share of the record used for fitting; the rest is held out for judging
 FIT_SHARE = 0.6
@@ -47,12 +47,13 @@ class Segment:
     k0: int
     k1: int
     window: np.ndarray
-    whitener: object = None
-    Q: np.ndarray = None         # orthonormal whitened nuisance basis
-    R: np.ndarray = None         # N_w = Q R
-    state_series: list = None    # free responses from the state at the segment start
-    Qs: np.ndarray = None
-    Rs: np.ndarray = None
+    # the fields below are set by Problem._prepare before any use
+    whitener: Whitener = None    # type: ignore[assignment]
+    Q: np.ndarray = None         # type: ignore[assignment]  # orthonormal whitened nuisance basis
+    R: np.ndarray = None         # type: ignore[assignment]  # N_w = Q R
+    state_series: list = None    # type: ignore[assignment]  # free responses from the state at the segment start
+    Qs: np.ndarray | None = None
+    Rs: np.ndarray | None = None
 
 
 @dataclass
@@ -111,7 +112,7 @@ class Problem:
         self.y = {c: rec.channels[c] for c in self.channels}
         ramp = max(8, int(round(TAPER_S / self.dt)))
         ks = int(round(fit_share * self.n))
-        self.segments = {}
+        self.segments: dict[str, Segment] = {}
         for name, k0, k1 in (("fit", 0, ks), ("held", ks, self.n), ("all", 0, self.n)):
             self.segments[name] = Segment(name, k0, k1, signals.tukey(k1 - k0, ramp))
         self.x0 = M.initial_state(spec, self.u0)
@@ -120,8 +121,8 @@ class Problem:
         self.s_w = 0.0
         self._prepare(0.0)
         self.context = self._context()
-        self._noise_drives = None
-        self._noise_cache = {}
+        self._noise_drives: list[M.Drive] | None = None
+        self._noise_cache: dict[int, tuple[M.ModelSpec, dict[str, float]]] = {}
 
     # -- set-up --------------------------------------------------------------------------------
     def _nuisance(self) -> list[dict]:
@@ -214,6 +215,7 @@ class Problem:
             dof = seg.whitener.dof
             gamma = np.zeros(0)
             if seg.Qs is not None:
+                assert seg.Rs is not None    # set together with Qs
                 qz = seg.Qs.T @ z
                 gamma = np.linalg.solve(seg.Rs, qz)
                 z = z - seg.Qs @ qz
@@ -302,7 +304,7 @@ class Problem:
         return FitResult(effects, values, cov, spec, ef, eh, len(params), ok, msg, self.s_w)
 
     # -- the errors-in-variables bias of a term ------------------------------------------------
-    def _synthetic_noise_drives(self, draws: int = NOISE_DRAWS) -> list:
+    def _synthetic_noise_drives(self, draws: int = NOISE_DRAWS) -> list[M.Drive]:
         """Gust drives with an extra synthetic probe noise of the recording's level, passed
         through the same gust reconstruction (zero-phase low-pass, lag inversion)."""
         from ..noise import rng_for
@@ -337,7 +339,7 @@ class Problem:
                 seg = self.segments[name]
                 z = seg.whitener({c: (p[c] - base[c])[seg.k0:seg.k1] for c in self.channels})
                 qz = seg.Q.T @ z if name == "fit" else 0.0
-                acc[name] += float(z @ z - (qz @ qz if name == "fit" else 0.0))
+                acc[name] += float(z @ z - (qz @ qz if name == "fit" else 0.0))  # type: ignore[operator]
         out = {k: v / len(self._noise_drives) for k, v in acc.items()}
         self._noise_cache[key] = (spec, out)
         return out

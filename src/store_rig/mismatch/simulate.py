@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -133,7 +134,7 @@ def simulate_nominal(rec: Recording, cfg: dict, fit_share: float | None = None) 
     spec = M.nominal_spec(cfg)
     u0 = float(rec.airspeed[0]) if rec.airspeed is not None else float(cfg["run"]["airspeed"])
     spec = spec.with_(release=M.measured_release(rec, spec, u0))
-    kw = {} if fit_share is None else {"fit_share": fit_share}
+    kw: dict[str, Any] = {} if fit_share is None else {"fit_share": fit_share}
     pb = Problem(rec, spec, **kw)
     lag, corr = estimate_lag(pb)
     applied = 0.0

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import linalg
@@ -83,8 +84,8 @@ class NoiseModel:
         self.channels = tuple(channels)
         self.levels = levels
         self.dt = dt
-        self._cache = {}
-        self._parts = {}
+        self._cache: dict[tuple, Whitener] = {}
+        self._parts: dict[tuple, tuple[list, Any]] = {}
 
     def gust_gain(self, f: np.ndarray) -> np.ndarray:
         """(n_f, C) transfer g_c(f) from gust angle at the model to each channel."""
@@ -123,7 +124,7 @@ class NoiseModel:
         return wh
 
     def _joint_blocks(self, n: int, window: np.ndarray, k: np.ndarray, g: np.ndarray, sig: np.ndarray,
-                      s_w: float) -> list:
+                      s_w: float) -> tuple[list[Block], Any]:
         """The jointly whitened tiles of bins, each with C = C0 + s_w G factored, and the
         bins narrowed away from a large block with their exact marginals (C0 and G are computed
         once per segment and kept: a new unmeasured-gust PSD only refactors)."""

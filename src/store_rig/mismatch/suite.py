@@ -43,7 +43,7 @@ from ..airspeed import AirspeedSchedule
 from ..config import load_run
 from ..gust import GustGenerator
 from ..noise import SmoothNoise, rng_for
-from ..params import rig_params
+from ..params import RigParams, rig_params
 from ..pipeline import initial_state
 from ..sensors import CHANNELS, SensorBank
 from .recording import Recording
@@ -310,7 +310,7 @@ def integrate_dop853(rp, ag, agd, u, dt, x0, rtol: float = 1e-10) -> np.ndarray:
     return rows
 
 
-def _plant_rows(cfg: dict, ag, agd, u, dt, integrator: str) -> tuple[np.ndarray, object]:
+def _plant_rows(cfg: dict, ag, agd, u, dt, integrator: str) -> tuple[np.ndarray, RigParams]:
     """Plant rows of the run from its start (equilibrium + run.initial_perturbation)."""
     rp = rig_params(cfg)
     x_eq = PL.static_equilibrium(rp, cfg["run"]["airspeed"])

@@ -28,6 +28,7 @@ import math
 import os
 import tempfile
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import yaml
@@ -176,7 +177,7 @@ def lco_table(gen: StallGenerated, diag) -> dict:
     """Nominal / fitted / recorded limit cycles, on the record and steady (gust off)."""
     pb = diag.problem
     dt = pb.dt
-    out = {"record": {"recorded": window_lco(gen.recording.channels["rvdt_pitch"], dt)}}
+    out: dict[str, Any] = {"record": {"recorded": window_lco(gen.recording.channels["rvdt_pitch"], dt)}}
     specs = {"nominal": pb.spec0, "fitted": diag.final.result.spec if diag.final else pb.spec0}
     for name, spec in specs.items():
         ef, _ = pb.evaluate_pair(spec)

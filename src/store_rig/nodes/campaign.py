@@ -83,6 +83,8 @@ def settings_from_text(text: str) -> CampaignSettings:
 
 
 class CampaignNode(RigNode):
+    _logged: int                     # events logged so far (set once the first are)
+
     def __init__(self, **kwargs):
         super().__init__("campaign", **kwargs)
         text = common.declare(self, "settings", "", "YAML mapping of CampaignSettings fields, e.g. "

@@ -27,6 +27,7 @@ import signal
 import struct
 import sys
 import time
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -371,7 +372,7 @@ def deserialize(msg_type, data: bytes) -> dict:
     if data[:2] != b"\x00\x01":
         raise ValueError(f"{msg_type.__name__}: not little-endian CDR (encapsulation {bytes(data[:2]).hex()})")
     pos = 4
-    out = {}
+    out: dict[str, Any] = {}
 
     def align(a: int) -> int:
         return pos + (-(pos - 4)) % a

@@ -228,7 +228,8 @@ class Player(Node):
             self._spin_until(executor, lambda: False, float(p["delay"]))
         rate = float(p["rate"])
         ordinal = {t: 0 for t in self.gated}
-        t0_log = wall0 = None
+        t0_log: int | None = None
+        wall0: float = None  # type: ignore[assignment]  # set with t0_log
         window_timeout = float(p["lockstep_timeout"]) or None
         log.info(f"replaying {self.reader.message_count} messages from {p['bag']} "
                  f"({'as fast as possible' if rate == 0 else f'rate {rate:g}'}"

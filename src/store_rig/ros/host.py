@@ -31,7 +31,7 @@ def stack_dump_on_signal() -> None:
     ``sys.stderr`` (a test calling ``cli.main``) changes nothing."""
     err = sys.__stderr__
     try:
-        faulthandler.register(STACK_SIGNAL, file=err, all_threads=True)
+        faulthandler.register(STACK_SIGNAL, file=err, all_threads=True)  # type: ignore[arg-type]  # None: sys.stderr
     except (AttributeError, OSError, ValueError):   # no file descriptor behind stderr: nothing to dump to
         pass
 

@@ -63,7 +63,7 @@ class ParticipantGate:
         self.optional = list(optional)
         self.timeout = float(optional_timeout)
         self.participant: LockstepParticipant | None = None
-        self._t_required = None
+        self._t_required: float | None = None
 
     def ready(self, started: bool = False) -> bool:
         if self.participant is not None:
@@ -87,6 +87,7 @@ class ParticipantGate:
 
     def done(self, blocks_done: int) -> None:
         self.ready(started=True)
+        assert self.participant is not None  # ready(started=True) makes it
         self.participant.done(blocks_done)
 
 
@@ -95,7 +96,7 @@ class LockstepMaster:
 
     def __init__(self, node, participants, window: int = 8):
         self.node = node
-        self.participants = {_fq(p, node.get_namespace()): None for p in participants}
+        self.participants: dict[str, int | None] = {_fq(p, node.get_namespace()): None for p in participants}
         self.window = int(window)
         # transient-local, so acks sent before we joined arrive too; a deep queue, because all
         # participants share this one reader and simultaneous acks must not displace each other
