@@ -35,7 +35,7 @@ import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator, NamedTuple
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, NamedTuple
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -47,6 +47,9 @@ from . import qos as qosmod
 from .layout import MCAP_MAGIC as MAGIC
 from .layout import BagError, Layout, resolve
 from .writer import RUN_CONFIG_RECORD
+
+if TYPE_CHECKING:
+    from mcap.records import ChunkIndex
 
 __all__ = ["BagError", "BagMessage", "BagReader", "Damage", "McapFile", "TopicInfo", "resolve"]
 
@@ -95,7 +98,7 @@ class Damage:
     def describe(self) -> str:
         """One line: where, when, what was lost, why."""
         span = ("" if self.start is None else
-                f", log time {self.start * 1e-9:.6f}-{self.end * 1e-9:.6f} s")
+                f", log time {self.start * 1e-9:.6f}-{self.end * 1e-9:.6f} s")  # type: ignore[operator]  # set with start
         if self.lost:
             what = f"{self.lost_count} messages (" + ", ".join(
                 f"{t} {n}" for t, n in sorted(self.lost.items())) + ")"
@@ -138,7 +141,7 @@ class ScanResult:
     truncated_at: int | None = None                     # byte offset where reading stopped
     problem: str = ""                                    # why it stopped early ("" if clean)
     valid_end: int = 0                                   # end offset of the last good record
-    last_record: object = None                           # (during the pass) the record just read
+    last_record: Any = None                              # (during the pass) the record just read
     data_crc: int = 0                                    # CRC32 of the data section read so far
     data_problem: str = ""                               # data section CRC mismatch ("" if none)
 
@@ -194,7 +197,7 @@ def _damaged(exc: Exception, chunk: Chunk) -> ChunkDamaged:
                         f"({exc.__class__.__name__}: {exc})")
 
 
-_READERS = {Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read, Opcode.METADATA: Metadata.read,
+_READERS: dict[int, Callable[[ReadDataStream], Any]] = {Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read, Opcode.METADATA: Metadata.read,
             Opcode.HEADER: Header.read, Opcode.DATA_END: DataEnd.read, Opcode.FOOTER: Footer.read,
             Opcode.STATISTICS: Statistics.read, Opcode.MESSAGE_INDEX: MessageIndex.read}
 
@@ -230,6 +233,7 @@ def _index_into(damage: Damage, index: MessageIndex, channels: dict | None) -> N
     topic (per channel id when ``channels`` is None: :func:`_name_losses` names them)."""
     if not index.records:
         return
+    topic: int | str
     if channels is None:
         topic = index.channel_id
     else:
@@ -238,8 +242,8 @@ def _index_into(damage: Damage, index: MessageIndex, channels: dict | None) -> N
     damage.lost[topic] = damage.lost.get(topic, 0) + len(index.records)
     times = [t for t, _ in index.records]
     exact = damage.exact_span
-    damage.start = min(times) if not exact else min(damage.start, min(times))
-    damage.end = max(times) if not exact else max(damage.end, max(times))
+    damage.start = min(times) if not exact else min(damage.start, min(times))  # type: ignore[type-var]  # exact: set
+    damage.end = max(times) if not exact else max(damage.end, max(times))  # type: ignore[type-var]
     damage.exact_span = True
 
 
@@ -483,13 +487,13 @@ class McapFile:
 
     @property
     def truncated_at(self) -> int | None:
-        return None if self.summary is not None else self._scan.truncated_at
+        return None if self.summary is not None else self._scan.truncated_at  # type: ignore[union-attr]  # scanned when no summary
 
     @property
     def problem(self) -> str:
         if self.summary is not None:
             return ""
-        return self.summary_problem or self._scan.problem
+        return self.summary_problem or self._scan.problem  # type: ignore[union-attr]  # scanned when no summary
 
     @property
     def start(self) -> int | None:
@@ -499,13 +503,13 @@ class McapFile:
             if stats is not None and stats.message_count:
                 return stats.message_start_time
             return min((ci.message_start_time for ci in self.summary.chunk_indexes), default=None)
-        return min(self._scan.first.values(), default=None)
+        return min(self._scan.first.values(), default=None)  # type: ignore[union-attr]  # scanned when no summary
 
     def scan(self, progress=None) -> ScanResult:
         """Full linear pass (CRC check of every chunk), resuming after unreadable records at
         the next chunk the chunk index knows; cached."""
         if self._scan is None:
-            index = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+            index = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)  # type: ignore[union-attr]  # not scanned: a summary
             self._scan = scan(self.path, progress, [c.chunk_start_offset for c in index])
             with open(self.path, "rb") as f:
                 for d in self._scan.damaged:
@@ -531,12 +535,14 @@ class McapFile:
     def topic_infos(self) -> list[TopicInfo]:
         """The file's topics (counts from the summary, or from the scan if not indexed)."""
         schemas, channels = self.schemas_channels()
+        first: dict[int, int]
+        last: dict[int, int]
         if self.summary is not None:
             stats = self.summary.statistics
             counts = dict(stats.channel_message_counts) if stats else {}
             first = last = {}
         else:
-            counts, first, last = self._scan.counts, self._scan.first, self._scan.last
+            counts, first, last = self._scan.counts, self._scan.first, self._scan.last  # type: ignore[union-attr]
         out = []
         for cid, ch in sorted(channels.items()):
             schema = schemas.get(ch.schema_id)
@@ -556,7 +562,7 @@ class McapFile:
     def metadata_records(self) -> dict:
         """Metadata records, name -> dict."""
         if self.summary is None:
-            return self._scan.metadata
+            return self._scan.metadata  # type: ignore[union-attr]  # scanned when no summary
         out = {}
         try:
             with open(self.path, "rb") as f:
@@ -594,6 +600,7 @@ class McapFile:
         (:meth:`scan`), not those the summary indexes, so a damaged summary loses nothing.
         """
         res = self._scan
+        refs: list[tuple[int, int, ChunkIndex | None]]
         if self.summary is not None and damage is None:
             refs = [(ci.message_start_time, ci.chunk_start_offset, ci)
                     for ci in self.summary.chunk_indexes]
@@ -604,7 +611,7 @@ class McapFile:
                     raise self._error(res.damaged[0])
                 damage.extend(res.damaged)
             refs = [(c.start, c.offset, None) for c in res.chunks]
-        loose = iter(())
+        loose: Iterator[Message] = iter(())
         if res is not None and res.loose_count:
             loose = _loose_messages(self.path, res.valid_end)
             if not res.loose_sorted:       # out of order in the file: sorted in memory

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -209,6 +210,8 @@ class Buffer:
 
 
 class _Channel:
+    sigma: float                     # effective noise (channel unit), set when the identifier sets up
+
     def __init__(self, name: str, chain: ConditioningChain):
         self.name = name
         self.chain = chain
@@ -312,7 +315,7 @@ class OnlineIdentifier:
         self.dt = 1.0 / self.fs
         if coefficient is None:
             coefficient = COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"])
-        self.coefficient = coefficient
+        self.coefficient: str = coefficient  # type: ignore[assignment]  # None only when idle: nothing else runs
         self.conditions: list[Conditions] = [Conditions(0, float(cfg["run"]["airspeed"]), self.rp.theta0,
                                                         self.rp.rho, cfg["run"]["dof_mode"], 0.0)]
         self.events: list[DataEvent] = []
@@ -323,6 +326,7 @@ class OnlineIdentifier:
         if self.idle:
             self.channels = {}
             return
+        assert coefficient is not None      # not idle
         self.model = DofModel.from_params(self.rp, coefficient)
         self.f_n = self.model.natural_frequency
         self.n_avg = self.opt.cycles_lift if coefficient == "L" else self.opt.cycles_moment
@@ -519,7 +523,7 @@ class OnlineIdentifier:
             "alpha_dot": self.model.alpha_rate(zd, acc, agd, u),
         }
         if self.opt.fusion:
-            af = self.fusion.acceleration(y, acc, self.dt)
+            af = self.fusion.acceleration(y, acc, self.dt)  # type: ignore[union-attr]  # set up with the fusion option
             out["c_fused"] = self.model.force_coefficient(y, zd, af, q)
             out["alpha_dot_fused"] = self.model.alpha_rate(zd, af, agd, u)
         else:
@@ -652,7 +656,7 @@ class OnlineIdentifier:
             self._break_segment_runs()
             return self._invalid_report(k0, k1, f, cond, math.nan, reason)
         q = 0.5 * cond.rho * cond.airspeed ** 2
-        entry = {"k0": k0, "k1": k1, "f": f, "lsp": None, "oe_cycle": None, "contiguous_end": False}
+        entry: dict[str, Any] = {"k0": k0, "k1": k1, "f": f, "lsp": None, "oe_cycle": None, "contiguous_end": False}
         # window of contiguous valid cycles for the output error
         win = [entry]
         for h in reversed(self.history):
@@ -728,6 +732,7 @@ class OnlineIdentifier:
             return res
         fits = [h["lsp"] for h in self.history if h["lsp"] is not None and h["lsp"].names == fit.names] + [fit]
         agg = lsp.aggregate([x for x in fits if x.valid][-self.n_avg:])
+        assert agg is not None           # fit is valid
         res.values, res.stderr, res.scatter, res.cycles = agg.mean, agg.stderr, agg.scatter, agg.cycles
         res.loop_alpha, res.loop_measured, res.loop_simulated = self._loop(dw, off, agg.mean, step_nl, cond,
                                                                            fused=False)
@@ -845,6 +850,7 @@ class OnlineIdentifier:
         if fits:
             names = fits[-1].names
             agg = lsp.aggregate([x for x in fits if x.names == names])
+            assert agg is not None       # fits[-1] is valid
             step = "linear" if names == lsp.LINEAR_NAMES else "nonlinear"
             methods[METHOD_LSP] = {"names": list(agg.names), "values": agg.mean.tolist(),
                                    "stderr": agg.stderr.tolist(), "scatter": agg.scatter.tolist(),

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -64,6 +65,7 @@ def airspeed_messages(rec: Recording) -> list[tuple]:
     airspeed: one steady message at sample 0, or for a varying series one per piece of
     constant slope -- a steady value, or a ramp from its first sample towards its last at
     its rate (m/s^2) -- which :class:`store_rig.airspeed.ConditionsAirspeed` replays exactly."""
+    u: Any                           # m/s: the steady value, else the series
     if rec.airspeed is None:
         u = float(rec.conditions.get("airspeed", math.nan))
         return [(0, u, u, 0.0)]
@@ -110,7 +112,7 @@ def write_recording(path, rec: Recording, block: int = 40, run_name: str = "reco
             t_ns = int(round(k * fs_ns))
             msg = Cond(header=_header(ts, t_ns), airspeed=u, airspeed_target=target, airspeed_rate=rate,
                        theta0=float(c.get("theta0", math.nan)), air_density=float(c.get("air_density", math.nan)),
-                       dof_mode=DOF_CODES.get(c.get("dof_mode"), 255), aero_model=str(aero_model),
+                       dof_mode=DOF_CODES.get(c.get("dof_mode"), 255), aero_model=str(aero_model),  # type: ignore[arg-type]
                        configuration=str(run_name), run_id=str(run_name))
             w.write(CONDITIONS, bytes(ts.serialize_cdr(msg, CONDITIONS_TYPE)), t_ns)
         for ch in rec.channels:
@@ -147,7 +149,7 @@ def read_recording(path) -> Recording:
     wanted = sensor_topics + ([conditions] if conditions in topics else [])
     for m in reader.messages(wanted, decode=True):
         if m.topic == conditions:
-            c = m.msg
+            c: Any = m.msg
             cond = {"airspeed": float(c.airspeed), "theta0": float(c.theta0),
                     "dof_mode": DOF_NAMES.get(int(c.dof_mode)), "air_density": float(c.air_density)}
             cond = {k: v for k, v in cond.items() if v is not None and not (isinstance(v, float) and math.isnan(v))}
@@ -155,7 +157,7 @@ def read_recording(path) -> Recording:
             air.append((int(st.sec) * 1_000_000_000 + int(st.nanosec), float(c.airspeed),
                         float(c.airspeed_target), float(c.airspeed_rate)))
             continue
-        s = m.msg
+        s: Any = m.msg
         if base_ns is None:
             st = s.header.stamp
             base_ns = int(st.sec) * 1_000_000_000 + int(st.nanosec) - int(round(int(s.first_sample) * float(s.sample_period) * 1e9))
@@ -187,6 +189,7 @@ def read_recording(path) -> Recording:
     if reader.truncated:
         src += f" (truncated at byte {reader.truncated_at}; {n_common} complete samples used)"
     dt = dts.pop()
+    assert n_common is not None      # one sample period: there are channels
     u = _airspeed_series(air, n_common, dt, base_ns or 0)
     if u is not None:
         cond["airspeed"] = float(u[0])       # the run's initial airspeed (what the model states)

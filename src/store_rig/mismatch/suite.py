@@ -32,6 +32,7 @@ import copy
 import math
 import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import yaml
@@ -54,7 +55,7 @@ CONFIG_DIR = os.path.join(REPO, "config")
 SWEEP_RATIOS = (0.97, 0.85, 1.03, 1.12, 0.92, 1.0, 1.07, 0.8)
 COUPLED_RATIOS = (0.92, 1.3, 1.0, 1.15, 0.85, 1.05, 1.35, 0.97)
 
-BASE_RUNS = {
+BASE_RUNS: dict[str, dict[str, Any]] = {
     # run type: (run or rig file, mode, airspeed, structural frequency key, step duration)
     "plunge": {"file": "runs/identification_lift.yaml", "step": 3.0, "ratios": SWEEP_RATIOS},
     "pitch": {"file": "runs/identification_moment.yaml", "step": 3.0, "ratios": SWEEP_RATIOS},
@@ -129,7 +130,7 @@ def model_yaml(run: str, duration: float | None = None, aero_model: str = "unste
         rig = path
         runsec = {"name": "diagnose_coupled", "dof_mode": "coupled", "airspeed": 20.0, "theta0_deg": 0.0}
         fn = yamlio.safe_load(open(rig))["published"]["structure"]["f_h"]
-        gust = {"amplitude_deg": 1.0, "harmonic2_ratio": 0.08, "harmonic2_phase_deg": 40.0,
+        gust: dict[str, Any] = {"amplitude_deg": 1.0, "harmonic2_ratio": 0.08, "harmonic2_phase_deg": 40.0,
                 "wander_phase_deg": 3.0, "turbulence_deg": 0.02}
     else:
         with open(path) as fh:
@@ -193,9 +194,9 @@ def _truth_config(case: Case, nominal: dict) -> dict:
         lam = st["l"] / t["run"]["airspeed"] / v
         ae.update({"lambda_L": lam, "lambda_M": lam, "delta_L": 0.0, "delta_M": 0.0, "s_L": 0.0, "s_M": 0.0})
     elif e == "sensor_delay":
-        t["sensors"][dof.split(":", 1)[1]]["delay"] = v
+        t["sensors"][dof.split(":", 1)[1]]["delay"] = v  # type: ignore[union-attr]  # "sensor:<channel>"
     elif e == "sensor_gain":
-        t["sensors"][dof.split(":", 1)[1]]["gain"] = 1.0 + v
+        t["sensors"][dof.split(":", 1)[1]]["gain"] = 1.0 + v  # type: ignore[union-attr]  # "sensor:<channel>"
     elif e in ("gust_harmonic", "turbulence", "out_of_library", None):
         pass
     else:
