@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import sqlite3
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 from mcap.records import Channel, Message, Schema
 
@@ -31,7 +31,8 @@ class Db3File:
     problem = ""
     summary = None
 
-    def __init__(self, path, bag: str = "", meta_topics: dict | None = None, decompress: bool = False):
+    def __init__(self, path: str | os.PathLike[str], bag: str = "", meta_topics: dict | None = None,
+                 decompress: bool = False):
         self.path = Path(path)
         self.bag = bag or str(path)
         self.decompress = decompress
@@ -96,7 +97,7 @@ class Db3File:
     def start(self) -> int | None:
         return min(self._per_topic()[1].values(), default=None)
 
-    def schemas_channels(self):
+    def schemas_channels(self) -> tuple[dict[int, Schema], dict[int, Channel]]:
         return self._schemas, self._channels
 
     def topic_infos(self) -> list[TopicInfo]:
@@ -116,7 +117,7 @@ class Db3File:
     def metadata_records(self) -> dict:
         return {}
 
-    def scan(self, progress=None) -> ScanResult:
+    def scan(self, progress: Callable[[int], object] | None = None) -> ScanResult:
         """Counts and spans per topic, and sqlite's own integrity check."""
         counts, first, last = self._per_topic()
         res = ScanResult(file_size=self.size, header_profile="sqlite3", header_library="rosbag2_storage_default_plugins",

@@ -24,6 +24,7 @@ time for a sim-time run), i.e. the mean message rate over the topic's own span.
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import shlex
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -159,7 +160,7 @@ def _scan_all(reader: BagReader, progress: bool) -> list[ScanResult]:
     return out
 
 
-def bag_info(path, progress: bool = False) -> BagInfo:
+def bag_info(path: str | os.PathLike[str], progress: bool = False) -> BagInfo:
     """Inspect the bag at ``path`` (folder, metadata.yaml or storage file); see module docstring.
 
     Raises :class:`store_rig.bag.reader.BagError` for a missing path or a non-bag.

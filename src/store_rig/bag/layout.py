@@ -29,6 +29,7 @@ message``, zstd) is undone on reading; per-file compression (``compression_mode:
 """
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
@@ -79,7 +80,7 @@ class Layout:
         return str((self.metadata or {}).get("ros_distro") or "")
 
 
-def resolve(path) -> Layout:
+def resolve(path: str | os.PathLike[str]) -> Layout:
     """The :class:`Layout` of the bag at ``path``; :class:`BagError` naming the path (and
     the metadata.yaml key) when it is missing, not a bag, or its metadata.yaml is unusable."""
     p = Path(path)

@@ -22,6 +22,8 @@ arguments for ``QoSProfile``.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import yaml
 
 from .. import yamlio
@@ -54,7 +56,7 @@ def _name(table: dict, value) -> str:
     return table.get(int(value), "unknown")
 
 
-def from_profile(profile) -> dict:
+def from_profile(profile: Any) -> dict:
     """A QoSProfile-like object -> rosbag2 v9 profile dict."""
     return {
         "history": _name(HISTORY, profile.history),
@@ -72,7 +74,7 @@ def from_profile(profile) -> dict:
 class NoAliasDumper(yaml.SafeDumper):
     """Safe YAML dumper that writes repeated objects in full (no &anchors / *aliases)."""
 
-    def ignore_aliases(self, data):
+    def ignore_aliases(self, data: object) -> bool:
         return True
 
 
@@ -91,7 +93,7 @@ _POLICIES = {"history": HISTORY, "reliability": RELIABILITY, "durability": DURAB
 _DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
 
 
-def load(value) -> list[dict]:
+def load(value: object) -> list[dict]:
     """A profile list from metadata.yaml (sequence, or YAML text before version 9) or MCAP
     user data (YAML text), normalised to the version 9 form (policy names, {sec, nsec}).
 

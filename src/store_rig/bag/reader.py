@@ -35,7 +35,7 @@ import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, NamedTuple
+from typing import TYPE_CHECKING, Any, Callable, Collection, Iterable, Iterator, NamedTuple
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -49,7 +49,11 @@ from .layout import BagError, Layout, resolve
 from .writer import RUN_CONFIG_RECORD
 
 if TYPE_CHECKING:
+    import tempfile
+
     from mcap.records import ChunkIndex
+
+    from .db3 import Db3File
 
 __all__ = ["BagError", "BagMessage", "BagReader", "Damage", "McapFile", "TopicInfo", "resolve"]
 
@@ -158,7 +162,7 @@ class ChunkDamaged(Exception):
     """A chunk record that cannot be used (internal: turned into :class:`Damage`)."""
 
 
-def chunk_messages(chunk: Chunk, channel_ids=None) -> list:
+def chunk_messages(chunk: Chunk, channel_ids: Collection[int] | None = None) -> list:
     """The Message records of a chunk, in file order (those of ``channel_ids`` if given).
 
     The chunk is decompressed and its CRC checked by the mcap library
@@ -247,7 +251,8 @@ def _index_into(damage: Damage, index: MessageIndex, channels: dict | None) -> N
     damage.exact_span = True
 
 
-def scan(mcap_path, progress=None, resume=()) -> ScanResult:
+def scan(mcap_path: str | os.PathLike[str], progress: Callable[[int], object] | None = None,
+         resume: Iterable[int] = ()) -> ScanResult:
     """One linear pass: every record, chunk CRCs checked, counts and time spans per channel.
 
     ``progress``, if given, is called with the number of bytes consumed so far.  A chunk
@@ -452,7 +457,7 @@ class McapFile:
 
     storage = "mcap"
 
-    def __init__(self, path, bag: str = "", decompress: bool = False):
+    def __init__(self, path: str | os.PathLike[str], bag: str = "", decompress: bool = False):
         self.path = Path(path)
         self.bag = bag or str(path)
         self.decompress = decompress
@@ -505,7 +510,7 @@ class McapFile:
             return min((ci.message_start_time for ci in self.summary.chunk_indexes), default=None)
         return min(self._scan.first.values(), default=None)  # type: ignore[union-attr]  # scanned when no summary
 
-    def scan(self, progress=None) -> ScanResult:
+    def scan(self, progress: Callable[[int], object] | None = None) -> ScanResult:
         """Full linear pass (CRC check of every chunk), resuming after unreadable records at
         the next chunk the chunk index knows; cached."""
         if self._scan is None:
@@ -527,10 +532,10 @@ class McapFile:
                 d.start = _opt(min, d.start, lost.start)
                 d.end = _opt(max, d.end, lost.end)
 
-    def schemas_channels(self):
+    def schemas_channels(self) -> tuple[dict[int, Schema], dict[int, Channel]]:
         if self.summary is not None:
             return self.summary.schemas, self.summary.channels
-        return self._scan.schemas, self._scan.channels
+        return self._scan.schemas, self._scan.channels  # type: ignore[union-attr]  # scanned when no summary
 
     def topic_infos(self) -> list[TopicInfo]:
         """The file's topics (counts from the summary, or from the scan if not indexed)."""
@@ -733,7 +738,7 @@ def _zstd_message(data: bytes, path, topic: str, log_time: int) -> bytes:
                        f"decompress (compression_mode message, zstd: {exc})") from None
 
 
-def open_file(path: Path, layout: Layout, bag: str):
+def open_file(path: Path, layout: Layout, bag: str) -> McapFile | Db3File:
     """The storage reader of one file of ``layout`` (:class:`McapFile` or db3.Db3File)."""
     decompress = layout.compression_mode == "message"
     if layout.storage == "sqlite3":
@@ -751,11 +756,12 @@ class BagReader:
     path : bag folder, its metadata.yaml, or one storage file (.mcap, .db3).
     """
 
-    def __init__(self, path):
+    def __init__(self, path: str | os.PathLike[str]):
         self.layout = resolve(path)
         self.folder, self.metadata = self.layout.folder, self.layout.metadata
         self.bag = str(path)
-        self._tmp = None          # the decompressed copies of a compression_mode: file bag
+        # the decompressed copies of a compression_mode: file bag
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
         try:
             paths = self._decompressed() if self.layout.compression_mode == "file" else self.layout.files
             self.files = [open_file(p, self.layout, self.bag) for p in paths]
@@ -882,7 +888,7 @@ def _opt(fn, a, b):
     return fn(vals) if vals else None
 
 
-def ros_message_class(type_name: str):
+def ros_message_class(type_name: str) -> type:
     """The rclpy message class of ``'pkg/msg/Name'`` (imports ``pkg.msg``)."""
     import importlib
 

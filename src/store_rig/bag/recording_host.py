@@ -72,7 +72,7 @@ def same_machine(recorded: dict | None) -> tuple[bool, str]:
     return True, f"recorded on a machine like this one ({here['cpu']}, {here['cpus']} CPUs)"
 
 
-def read(mcap_path) -> dict | None:
+def read(mcap_path: str | os.PathLike[str]) -> dict | None:
     """The ``store_rig.recording_host`` record of an MCAP file (None if it has none or is
     unreadable); read from the start, before the first chunk, so a truncated file works."""
     from mcap.records import Chunk, Message, Metadata

@@ -10,6 +10,7 @@ lost, the report), so ``store-rig info`` on it says PARTIAL, never OK, when data
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -76,7 +77,7 @@ def _truncation(f) -> str | None:
             f"{res.problem}; the messages there cannot be counted")
 
 
-def recover(src, dst, overwrite: bool = False) -> Recovery:
+def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str], overwrite: bool = False) -> Recovery:
     """Copy every readable message of the bag ``src`` into a new, closed and indexed bag
     ``dst`` (see module docstring).
 

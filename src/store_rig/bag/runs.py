@@ -11,6 +11,10 @@ directly (no ROS install needed), a few bytes per message.
 from __future__ import annotations
 
 import struct
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .reader import BagReader
 
 STREAM_TYPES = frozenset(f"store_rig_msgs/msg/{t}" for t in ("GustState", "PlantState", "SensorSamples"))
 CONDITIONS_TYPE = "store_rig_msgs/msg/RunConditions"
@@ -77,7 +81,7 @@ class RunCheck:
         return out
 
 
-def check(reader) -> list[str]:
+def check(reader: BagReader) -> list[str]:
     """Problems of a :class:`store_rig.bag.BagReader`'s bag (empty: it holds one run)."""
     wanted = [n for n, t in reader.topics.items() if t.type in STREAM_TYPES or t.type == CONDITIONS_TYPE]
     rc = RunCheck()

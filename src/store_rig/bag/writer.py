@@ -90,7 +90,7 @@ class BagWriter:
         Written to metadata.yaml.
     """
 
-    def __init__(self, path, *, chunk_size: int = 256 * 1024, compression: str = "zstd",
+    def __init__(self, path: str | os.PathLike[str], *, chunk_size: int = 256 * 1024, compression: str = "zstd",
                  run_config: str | None = None, overwrite: bool = False, ros_distro: str = "jazzy",
                  records: dict | None = None, fsync: bool = False):
         self.path = Path(path)
