@@ -5,7 +5,12 @@ towards ``target`` (m/s) at ``rate`` (m/s^2) begins; rate <= 0 steps at once.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Iterable, Mapping
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 MAX_AIRSPEED = 80.0     # m/s, the largest airspeed target a command may set
 
@@ -23,7 +28,7 @@ class AirspeedSchedule:
         ``{t, target, rate}`` entries, applied when the run time reaches ``t`` (s).
     """
 
-    def __init__(self, initial: float, dt: float, schedule=()):
+    def __init__(self, initial: float, dt: float, schedule: Iterable[Mapping[str, float]] = ()):
         self.u = float(initial)
         self.target = float(initial)
         self.rate = 0.0
@@ -103,7 +108,7 @@ class ConditionsAirspeed:
         elif not (self.ramp is not None and airspeed == self.ramp[1]):
             self.airspeed, self.ramp = float(airspeed), None
 
-    def block(self, k0: int, n: int, base_ns: int | None):
+    def block(self, k0: int, n: int, base_ns: int | None) -> float | NDArray[np.float64]:
         """Airspeed at samples k0 .. k0 + n - 1 (a scalar when steady); ``base_ns`` the stamp of
         sample 0 (None while unknown: the latest airspeed)."""
         if self.ramp is None or base_ns is None:

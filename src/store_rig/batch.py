@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import glob
 import os
+from typing import Any, Callable
 
 from .errors import UserError
 
@@ -55,17 +56,17 @@ class Guarded:
     """``task(item)`` -> (result, None), or (None, its one-line error); picklable (process
     pools and Dask ship the task by reference)."""
 
-    def __init__(self, task):
+    def __init__(self, task: Callable[[Any], Any]):
         self.task = task
 
-    def __call__(self, item):
+    def __call__(self, item: Any) -> tuple[Any, str | None]:
         try:
             return self.task(item), None
         except Exception as exc:            # noqa: BLE001 - reported per bag, the others go on
             return None, one_line(exc)
 
 
-def run_all(task, items: list, jobs: int | None = None, scheduler: str | None = None,
+def run_all(task: Callable[[Any], Any], items: list, jobs: int | None = None, scheduler: str | None = None,
             progress: bool = False, desc: str = "bags") -> list:
     """[(result, error)] of ``task`` (a module-level function) over ``items``, in order."""
     from tqdm import tqdm

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
+from typing import Iterable
 
 import numpy as np
 
@@ -158,7 +159,8 @@ class Campaign:
                        self.s.u_start, self.s.rate)
         return [cmd]
 
-    def update(self, t: float, u: float, reports=(), prediction: FlutterPrediction | None = None):
+    def update(self, t: float, u: float, reports: Iterable[CycleReport] = (),
+               prediction: FlutterPrediction | None = None) -> list:
         """Advance to time ``t`` (s) with the current airspeed ``u`` (m/s) and new reports.
 
         Returns the airspeed commands to send now (possibly none).

@@ -9,8 +9,12 @@ uint32 count, then its elements.  Equal values therefore give equal bytes.  The 
 from __future__ import annotations
 
 import struct
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
 
 _ZEROS = bytes(8)
 
@@ -28,7 +32,7 @@ class CdrWriter:
             self.parts.append(_ZEROS[:p])
             self.n += p
 
-    def prim(self, fmt: str, size: int, value) -> None:
+    def prim(self, fmt: str, size: int, value: int | float | bool) -> None:
         """One primitive: ``struct`` format character and its size in bytes."""
         self._pad(size)
         self.parts.append(struct.pack("<" + fmt, value))
@@ -40,7 +44,7 @@ class CdrWriter:
         self.parts.append(b)
         self.n += len(b)
 
-    def f64_sequence(self, values) -> None:
+    def f64_sequence(self, values: npt.ArrayLike) -> None:
         a = np.ascontiguousarray(values, dtype="<f8")
         self.prim("I", 4, a.size)
         if a.size:

@@ -74,7 +74,7 @@ def join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     from .ros.host import process_setup
 
     process_setup()

@@ -318,7 +318,7 @@ def _check_consistency(cfg: dict, source: str | None) -> None:
 MAX_RUN_SAMPLES = 10 ** 8
 
 
-def finite_number(value) -> bool:
+def finite_number(value: object) -> bool:
     """True for an int or float (not a bool) that is finite as a float."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return False

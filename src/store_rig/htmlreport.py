@@ -8,6 +8,10 @@ from __future__ import annotations
 import html
 import os
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Iterable, Sequence
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 _STYLE = """
 body { font-family: sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }
@@ -41,7 +45,7 @@ class Report:
     def preformatted(self, text: str) -> None:
         self.parts.append(f"<pre>{html.escape(text)}</pre>")
 
-    def table(self, header, rows) -> None:
+    def table(self, header: Sequence[object], rows: Iterable[Sequence[object]]) -> None:
         """A table; cells are formatted with ``str`` (format numbers before passing them)."""
         def cell(tag, v, i):
             cls = ' class="l"' if i == 0 else ""
@@ -50,7 +54,7 @@ class Report:
         body = "".join("<tr>" + "".join(cell("td", v, i) for i, v in enumerate(r)) + "</tr>" for r in rows)
         self.parts.append(f"<table><tr>{head}</tr>{body}</table>")
 
-    def figure(self, fig, name: str, caption: str = "") -> str:
+    def figure(self, fig: Figure, name: str, caption: str = "") -> str:
         """Save a matplotlib figure as ``name``.png in the folder and show it; returns the path."""
         path = os.path.join(self.folder, f"{name}.png")
         fig.savefig(path, dpi=110, bbox_inches="tight")

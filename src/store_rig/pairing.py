@@ -6,6 +6,12 @@ recorded blocks by the same rule to reproduce it, so both use :class:`BlockPaire
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Iterable
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
 #: real time: blocks pending before one is released without its partners
 PATIENCE = 4
 
@@ -18,12 +24,12 @@ class BlockPairer:
     pending, the oldest goes on with the channels it has.
     """
 
-    def __init__(self, need, deterministic: bool):
+    def __init__(self, need: Iterable[str], deterministic: bool):
         self.need = set(need)
         self.deterministic = bool(deterministic)
         self.pending: dict[int, dict] = {}      # first sample -> {channel: samples}
 
-    def add(self, k0: int, channel: str, samples) -> list[tuple[int, dict]]:
+    def add(self, k0: int, channel: str, samples: NDArray[np.float64]) -> list[tuple[int, dict]]:
         """Take one block; return the (first sample, {channel: samples}) now complete, in order."""
         self.pending.setdefault(k0, {})[channel] = samples
         out = []

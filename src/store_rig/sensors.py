@@ -14,6 +14,7 @@ analog phase (:func:`analog_phase` gives the theory).
 from __future__ import annotations
 
 import math
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 from scipy import signal
@@ -115,13 +116,13 @@ class SensorBank:
     """
 
     def __init__(self, sensors_cfg: dict, dt: float, seed: int, probe_gain: float, rho: float,
-                 channels=None):
+                 channels: Iterable[str] | None = None):
         names = channels if channels is not None else [n for n in CHANNELS if sensors_cfg[n]["enabled"]]
         self.channels = {n: SensorChannel(n, sensors_cfg[n], dt, seed) for n in names}
         self.probe_gain = probe_gain
         self.rho = rho
 
-    def true_values(self, block) -> dict:
+    def true_values(self, block: Mapping[str, Any]) -> dict:
         """The true quantity of every channel for one block of plant outputs."""
         u = np.asarray(block["airspeed"])
         return {
@@ -129,6 +130,6 @@ class SensorBank:
             "delta_p": self.probe_gain * 0.5 * self.rho * u * u * np.asarray(block["alpha_g"]),
         }
 
-    def process(self, block) -> dict:
+    def process(self, block: Mapping[str, Any]) -> dict:
         true = self.true_values(block)
         return {n: ch.process(true[ch.quantity]) for n, ch in self.channels.items()}

@@ -22,6 +22,7 @@ import json
 import math
 import os
 from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 
@@ -87,7 +88,7 @@ def check_settings(s: response.ResponseSettings, n_points: int) -> None:
                         f"{MAX_RESULT_BYTES / 1024 ** 3:g} GiB; use fewer points or a shorter --window")
 
 
-def make_branches(rps: list, speeds, settings: response.ResponseSettings, down: bool = False,
+def make_branches(rps: list, speeds: Iterable[float], settings: response.ResponseSettings, down: bool = False,
                   up: bool = True, independent: bool = False) -> list:
     """Tasks for every RigParams in ``rps`` (one per model/theta0 combination).
 

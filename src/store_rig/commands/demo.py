@@ -24,11 +24,14 @@ import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable, TextIO
 
 import numpy as np
 
 from .. import demo_steps
+
+if TYPE_CHECKING:
+    import argparse
 
 DEFAULT_RUN = "config/runs/identification_lift.yaml"
 
@@ -40,7 +43,7 @@ class Step:
     fn: Callable[[dict], None]
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("demo", help="the main job (~3 min): lift and moment identification runs, C(k) sweep, "
                                            "flutter/LCO run, analyses, diagnosis, HTML report",
                               description=__doc__.split("\n\n")[0])
@@ -107,7 +110,7 @@ def _harmonic_fit(t: np.ndarray, y: np.ndarray, f: float) -> tuple[float, float,
     return math.hypot(c[0], c[1]), math.hypot(c[2], c[3]), float(np.sqrt(np.mean(resid ** 2)))
 
 
-def step_report(ctx: dict, out=None) -> None:
+def step_report(ctx: dict, out: TextIO | None = None) -> None:
     from ..ros import topics
 
     out = out or sys.stdout
@@ -186,7 +189,7 @@ STEPS: list[Step] = [
 LIFT_ONLY = ("run", "read", "report")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from datetime import datetime
 
     ctx: dict = {"args": args}

@@ -11,8 +11,13 @@ Exit status: 0 done, 2 unusable input or nothing to separate (fewer than two sig
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def add_parser(subparsers) -> None:
+if TYPE_CHECKING:
+    import argparse
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "design-test", help="propose the gust program and duration that separate the two best candidate terms",
         description="Rank the candidate terms of a recording against the nominal model; for the two best, "
@@ -27,7 +32,7 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import json
     import math
     import os

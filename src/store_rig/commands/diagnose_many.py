@@ -15,6 +15,10 @@ import functools
 import json
 import os
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
 
 
 def run_name(bag: str) -> str:
@@ -85,7 +89,7 @@ def write_index(folder: str, bags: list, results: list, rows: list) -> str:
     return rep.write()
 
 
-def run(bags: list, args) -> int:
+def run(bags: list, args: argparse.Namespace) -> int:
     from .. import batch
 
     batch.check_jobs(args.jobs)

@@ -10,11 +10,17 @@ from __future__ import annotations
 import json
 import math
 import os
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
 from ..config import load_config as load_analysis_config  # noqa: F401 (sweep, report_stability)
 from ..errors import UserError
+
+if TYPE_CHECKING:
+    import argparse
+
+    from ..params import RigParams
 
 MODELS = ("unsteady", "quasi_steady")
 
@@ -64,7 +70,7 @@ def check_airspeeds(speeds: np.ndarray, name: str = "--u") -> None:
                         f"got {speeds.min():g}..{speeds.max():g}")
 
 
-def rig_for(cfg: dict, model: str, theta0_deg: float):
+def rig_for(cfg: dict, model: str, theta0_deg: float) -> RigParams:
     """RigParams of ``cfg`` in coupled mode with the given model and theta0 (deg)."""
     from ..params import rig_params
 
@@ -72,7 +78,7 @@ def rig_for(cfg: dict, model: str, theta0_deg: float):
     return rp.with_(aero_model=model, theta0=math.radians(theta0_deg), dof_mode="coupled")
 
 
-def check_theta0(values, name: str = "--theta0") -> None:
+def check_theta0(values: Sequence[float] | np.ndarray, name: str = "--theta0") -> None:
     """Initial pitch angles (deg) within -30..30, as ``run.theta0_deg`` of the schema."""
     if len(values) == 0:
         raise UserError(f"{name}: no value given")
@@ -88,7 +94,7 @@ def check_workers(workers: int | None) -> None:
         raise UserError(f"--workers {workers}: must be within 1..{top} (4 x this machine's cores)")
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("flutter", help="linear flutter analysis: eigenvalues against airspeed",
                        description=__doc__)
     p.add_argument("config", help="rig file (e.g. config/rig_flutter.yaml) or run file")
@@ -111,7 +117,7 @@ def _crossing_rows(model, theta0, crossings):
     return [dict(model=model, theta0_deg=theta0, **c.as_dict()) for c in crossings]
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from .. import flutter
 
     cfg = load_analysis_config(args.config)

@@ -8,8 +8,13 @@ column on bad input.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def add_parser(subparsers) -> None:
+if TYPE_CHECKING:
+    import argparse
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "import-csv", help="import a DAQ CSV export (t, h, phi, alpha_g, ...) as a bag",
         description="Check a CSV export (header row; t [s] strictly increasing and uniform; h [m], phi [rad], "
@@ -27,7 +32,7 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..csv_import import import_csv
 
     info = import_csv(args.csv, args.output, args.config, args.airspeed, args.theta0, args.mode,

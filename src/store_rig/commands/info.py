@@ -11,9 +11,13 @@ from __future__ import annotations
 
 import json
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "info", help="show a bag's topics, counts, rates, duration and integrity",
         description="Inspect a rosbag2 bag (folder with metadata.yaml and one or more .mcap or .db3 "
@@ -31,7 +35,7 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..bag.info import bag_info, format_info
 
     info = bag_info(args.bag, progress=not args.json)

@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import argparse
+from typing import Iterable
 
 from ..ros.names import is_node_name
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "launch", help="start the node suite for a run file, watch it, stop it cleanly",
         description="Validate the run file (nothing starts if it is wrong), start gust_generator, store_plant, "
@@ -48,7 +49,7 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def check_participants(names) -> None:
+def check_participants(names: Iterable[str]) -> None:
     """Refuse a ``--participant`` that is not a valid node name before anything starts
     (the master would otherwise wait its whole start-up timeout for a node that cannot exist)."""
     from ..errors import UserError
@@ -59,7 +60,7 @@ def check_participants(names) -> None:
                             f"not starting with a digit, namespaces separated by '/', e.g. /my_ns/my_node)")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from .. import runner
 
     check_participants(args.participant)

@@ -1,8 +1,13 @@
 """``store-rig play <bag>``: replay a bag onto its topics (recorded QoS), publishing /clock."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def add_parser(subparsers) -> None:
+if TYPE_CHECKING:
+    import argparse
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "play", help="replay a bag at recorded timing, a rate factor, or as fast as possible",
         description="Replay a bag's messages in log-time order with the recorded QoS, publishing "
@@ -39,7 +44,7 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..bag.reader import BagReader
     from ..errors import UserError
 

@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import os
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "record", help="record topics to a rosbag2-compatible MCAP bag",
         description="Record topics (all discovered by default) to a bag folder until Ctrl-C, "
@@ -41,7 +45,7 @@ CHUNK_BYTES = (1024, 64 * 1024 * 1024)
 FLUSH_PERIOD_S = (0.01, 3600.0)
 
 
-def check_args(args) -> None:
+def check_args(args: argparse.Namespace) -> None:
     """Refuse option values the recorder cannot honour, before anything starts."""
     import math
 
@@ -59,7 +63,7 @@ def check_args(args) -> None:
         raise UserError(f"--flush-period {args.flush_period}: must be within {lo:g}..{hi:g} s")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
 
     overrides: dict = {}
     mode, bag = args.mode, args.output

@@ -11,11 +11,15 @@ from __future__ import annotations
 
 import math
 import os
+from typing import TYPE_CHECKING
 
 from .flutter import MODELS, check_airspeeds, check_theta0, check_workers, load_analysis_config, parse_range, rig_for
 
+if TYPE_CHECKING:
+    import argparse
 
-def add_parser(sub) -> None:
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="nonlinear response (LCO) against airspeed, swept up/down",
                        description=__doc__)
     p.add_argument("config", help="rig file (e.g. config/rig_flutter.yaml) or run file")
@@ -39,7 +43,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from .. import response, sweep
 
     cfg = load_analysis_config(args.config)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 
@@ -109,7 +110,7 @@ def condition_reason(cond: float, limit: float) -> str:
     return ""
 
 
-def events_reason(events, k0: int, k1: int, dt: float) -> str:
+def events_reason(events: Iterable[DataEvent], k0: int, k1: int, dt: float) -> str:
     """Reason naming the data events that overlap samples [k0, k1), or ''."""
     hit = [e for e in events if e.k0 < k1 and e.k1 > k0]
     if not hit:

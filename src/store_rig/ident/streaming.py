@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
@@ -65,6 +65,9 @@ from . import output_error as oe
 from .conditioning import ConditioningChain, Element, Fusion, channel_elements, d1, matched_chains
 from .excitation import DataEvent, ExcitationLimits
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF, DOF_FOR, DofModel
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
 
 METHOD_LSP = "lsp_seed000"
 METHOD_OE = "output_error"
@@ -174,7 +177,7 @@ class SegmentSummary:
 class Buffer:
     """Samples by absolute index; old samples can be dropped (``trim``)."""
 
-    def __init__(self, dtype=float):
+    def __init__(self, dtype: npt.DTypeLike = float):
         self.dtype = dtype
         self.start = 0
         self.data = np.empty(8192, dtype=dtype)
@@ -184,7 +187,7 @@ class Buffer:
     def end(self) -> int:
         return self.start + self.n
 
-    def append(self, x) -> None:
+    def append(self, x: npt.ArrayLike) -> None:
         x = np.asarray(x, dtype=self.dtype)
         need = self.n + x.size
         if need > self.data.size:
@@ -398,7 +401,7 @@ class OnlineIdentifier:
         out += [c for c in self.conditions if a < c.k_from < b]
         return out
 
-    def feed(self, channel: str, first_sample: int, samples, noise_std: float | None = None,
+    def feed(self, channel: str, first_sample: int, samples: npt.ArrayLike, noise_std: float | None = None,
              quantization: float | None = None) -> list[CycleReport]:
         """One block of one sensor channel; returns the cycle reports it completed."""
         if self.idle or channel not in self.channels:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 from . import rank as RK
 
@@ -105,7 +105,7 @@ def verdict(a: Ambiguity) -> str:
     return s
 
 
-def summary_lines(a: Ambiguity, fmt_pm) -> list[str]:
+def summary_lines(a: Ambiguity, fmt_pm: Callable[[float, float, str], str]) -> list[str]:
     """The candidates with their evidence and the proposed test, for the ten-second summary."""
     lines = [f"Ambiguous: the recording does not decide between two terms (likelihood ratio "
              f"{a.likelihood_ratio:.3g} < {a.odds:.0f}:1, chi2 difference {a.delta:.1f} < {a.threshold:.2f}):"]

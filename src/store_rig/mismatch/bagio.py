@@ -14,6 +14,7 @@ the diagnosis must not see how a recording was made.
 from __future__ import annotations
 
 import math
+import os
 from functools import lru_cache
 from typing import Any
 
@@ -98,7 +99,7 @@ def _airspeed_series(msgs: list, n: int, dt: float, base_ns: int):
     return u
 
 
-def write_recording(path, rec: Recording, block: int = 40, run_name: str = "recording",
+def write_recording(path: str | os.PathLike[str], rec: Recording, block: int = 40, run_name: str = "recording",
                     aero_model: str = "", overwrite: bool = False) -> None:
     """Write ``rec`` as a bag folder at ``path`` (sensor streams + run conditions only)."""
     ts = _typestore()
@@ -131,7 +132,7 @@ def write_recording(path, rec: Recording, block: int = 40, run_name: str = "reco
             seq += 1
 
 
-def read_recording(path) -> Recording:
+def read_recording(path: str | os.PathLike[str]) -> Recording:
     """The sensor streams and run conditions of a bag folder (or .mcap) as a Recording."""
     reader = BagReader(path)
     topics = reader.topics

@@ -20,11 +20,15 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import locate as L
+
+if TYPE_CHECKING:
+    from . import model as M
+    from .fit import Problem
 
 DEGREE = 3
 THRESHOLDS = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
@@ -50,7 +54,7 @@ def _term_physics(term: str, dof_names: dict) -> str:
 TERM_PHYSICS = "q -> stiffness_error, q' -> damping_error, q^3 -> <dof>_cubic_stiffness, q'^3 -> quadratic damping"
 
 
-def sindy_baseline(problem, spec=None) -> dict:
+def sindy_baseline(problem: Problem, spec: M.ModelSpec | None = None) -> dict:
     """Run the baseline on a :class:`.fit.Problem` (nominal model ``spec``)."""
     import pysindy as ps
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable, Collection
 
 import numpy as np
 from scipy import optimize
@@ -115,7 +116,7 @@ def _turbulence_limit(problem: Problem, base: FitResult, n_fit: int) -> Limit:
                  RK.psd_fisher(0.0, b_fit), RK.psd_fisher(0.0, b_held))
 
 
-def detection_limits(problem: Problem, base: FitResult, exclude=()) -> list[Limit]:
+def detection_limits(problem: Problem, base: FitResult, exclude: Collection[str] = ()) -> list[Limit]:
     """Detection limit of every applicable library term not in ``exclude`` (keys), on top
     of the model ``base`` (the nominal model, or the model with the terms already found)."""
     n_fit = problem.segments["fit"].whitener.dof
@@ -145,7 +146,7 @@ SUMMARY_TERMS = ("pitch_coulomb_friction", "plunge_coulomb_friction", "pitch_fre
                  "damping_error", "pitch_cubic_stiffness", "plunge_cubic_stiffness")
 
 
-def summary_line(limits: list[Limit], fmt) -> str:
+def summary_line(limits: list[Limit], fmt: Callable[[float, str], str]) -> str:
     """'plunge_coulomb_friction 1.8e-05 N, ...' for the terms of :data:`SUMMARY_TERMS`."""
     order = {n: i for i, n in enumerate(SUMMARY_TERMS)}
     pick = sorted((l for l in limits if l.effect in order and l.kind == "detection" and math.isfinite(l.value)),

@@ -46,11 +46,14 @@ from __future__ import annotations
 import cmath
 import math
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from .model import ModelSpec
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 RESPONSE_CHANNELS = ("rvdt_plunge", "rvdt_pitch", "accel_plunge", "accel_pitch")
 PITCH_CHANNELS = ("rvdt_pitch", "accel_pitch")
@@ -94,7 +97,7 @@ class Effect:
             return False
         return True if self.needs is None else bool(self.needs(spec))
 
-    def reported(self, values, cov) -> dict:
+    def reported(self, values: NDArray[np.float64], cov: NDArray[np.float64]) -> dict:
         if self.report is not None:
             return self.report(np.asarray(values), np.asarray(cov))
         err = np.sqrt(np.clip(np.diag(cov), 0, None)) if np.size(cov) else np.zeros(len(values))

@@ -36,12 +36,16 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import model as M
 from . import rank as RK
 from .fit import FinalModel, Problem
+
+if TYPE_CHECKING:
+    from .fit import FitResult
 
 #: synthetic probe-noise draws of the scatter (its standard error is ~ 1/sqrt(2 DRAWS) relative)
 DRAWS = 8
@@ -70,7 +74,7 @@ def _refits(problem: Problem, result, draws: int) -> list:
     return out
 
 
-def drift_scale(problem: Problem, base) -> tuple[float, float] | None:
+def drift_scale(problem: Problem, base: FitResult) -> tuple[float, float] | None:
     """(sd_fit, sd_held): standard deviations of the chi^2 of ``base``'s terms re-fitted with
     the model driven by the measured gust plus :data:`DRAWS` synthetic probe-noise draws, when
     ``base`` holds terms and is self-excited at the record's airspeed; else None.  Cached on
@@ -94,7 +98,7 @@ def significant(cand: RK.Candidate, scale: tuple[float, float] | None) -> bool:
     return bool(cand.d_fit > Z_DRIFT * scale[0] and cand.d_held > Z_DRIFT * scale[1])
 
 
-def probe_noise_scatter(problem: Problem, result, draws: int = DRAWS) -> np.ndarray:
+def probe_noise_scatter(problem: Problem, result: FitResult, draws: int = DRAWS) -> np.ndarray:
     """Covariance (value units) of the estimates of ``result.effects`` over re-fits with the
     model driven by the measured gust plus a synthetic probe-noise draw: to first order the
     spread the recording's own probe noise gives the estimate."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Iterable
 
 import numpy as np
 
@@ -92,7 +93,7 @@ class Recording:
     def duration(self) -> float:
         return self.n * self.dt
 
-    def require(self, names) -> None:
+    def require(self, names: Iterable[str]) -> None:
         missing = [c for c in names if c not in self.channels]
         if missing:
             raise UserError(f"{self.source}: channel(s) {', '.join(missing)} not recorded; "

@@ -67,7 +67,7 @@ def gust_from_probe(delta_p: np.ndarray, dt: float, u: np.ndarray, probe_gain: f
     return alpha, derivative(alpha, dt)
 
 
-def white_noise_std(x: np.ndarray, dt: float, band=(0.45, 0.95)) -> float:
+def white_noise_std(x: np.ndarray, dt: float, band: tuple[float, float] = (0.45, 0.95)) -> float:
     """Standard deviation of the white noise on ``x``, from the median Welch PSD level in a
     band given as fractions of the Nyquist frequency (default 180-380 Hz at 800 Hz).
 

@@ -39,13 +39,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 from scipy import linalg
 
 from . import model as M
 from . import signals
+
+if TYPE_CHECKING:
+    from .recording import Recording
 
 
 @dataclass
@@ -78,7 +81,7 @@ CHUNK_ELEMENTS = 1 << 22
 class NoiseModel:
     """Residual covariance per frequency for one model linearisation and set of channels."""
 
-    def __init__(self, spec: M.ModelSpec, lin: M.Linear, channels, levels: NoiseLevels, dt: float):
+    def __init__(self, spec: M.ModelSpec, lin: M.Linear, channels: Iterable[str], levels: NoiseLevels, dt: float):
         self.spec = spec
         self.lin = lin
         self.channels = tuple(channels)
@@ -339,7 +342,8 @@ class Block:
         return lam[keep], lam[keep] * np.abs(U[:, keep].conj().T @ z) ** 2
 
 
-def estimate_levels(rec, spec: M.ModelSpec, channels, cutoff: float = signals.GUST_CUTOFF) -> NoiseLevels:
+def estimate_levels(rec: Recording, spec: M.ModelSpec, channels: Iterable[str],
+                    cutoff: float = signals.GUST_CUTOFF) -> NoiseLevels:
     """White noise of each response channel and of the probe, read off the recording's
     high-frequency floor (nothing but noise lives there); the probe's in gust-angle units."""
     sig = {c: signals.white_noise_std(rec.channels[c], rec.dt) for c in channels}

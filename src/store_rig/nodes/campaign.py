@@ -200,13 +200,13 @@ class CampaignNode(RigNode):
             return Diagnostics.WARN, f"backed off: {self.camp.alarm.classification}", values
         return Diagnostics.OK, self.camp.state, values
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         if not self.camp.done:
             self._write_summary()
         super().destroy_node()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(CampaignNode, "campaign", args))

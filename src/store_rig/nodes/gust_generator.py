@@ -317,7 +317,7 @@ class GustGeneratorNode(RigNode):
         return Diagnostics.OK, "running", values
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(GustGeneratorNode, "gust_generator", args))

@@ -34,6 +34,7 @@ block b is acknowledged after its reports are published.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
@@ -57,6 +58,10 @@ from ..sensors import CHANNELS
 from . import common
 from .common import Diagnostics, RigNode
 
+if TYPE_CHECKING:
+    from ..flutter_margin import FlutterPrediction
+    from ..lco import CycleReport
+
 PLUNGE = "rvdt_plunge"
 PROBE = "gust_probe"
 
@@ -71,7 +76,7 @@ def thresholds_from_text(text: str) -> dict:
     return d
 
 
-def status_message(rep, channel: str, base_ns: int, prediction) -> LcoStatus:
+def status_message(rep: CycleReport, channel: str, base_ns: int, prediction: FlutterPrediction) -> LcoStatus:
     """LcoStatus for one :class:`store_rig.lco.CycleReport` (report time = run time, s)."""
     m = LcoStatus()
     m.header.stamp = common.to_time(base_ns + int(round(rep.t * 1e9)))
@@ -249,7 +254,7 @@ class LcoDetectorNode(RigNode):
         return Diagnostics.OK, self.last.classification, values
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(LcoDetectorNode, "lco_detector", args))

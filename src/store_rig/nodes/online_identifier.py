@@ -224,7 +224,7 @@ def report_message(rep, res, base_ns: int, fs: float) -> AeroCoefficients:
     return m
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(OnlineIdentifierNode, "online_identifier", args))

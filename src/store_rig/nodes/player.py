@@ -37,6 +37,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
+from typing import TYPE_CHECKING
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -55,6 +56,9 @@ from ..msg_layout import CYCLE_TYPES, legacy_layout
 from ..ros import names
 from ..ros import topics as T
 from ..ros.host import main_on_this_host
+
+if TYPE_CHECKING:
+    from rclpy.executors import Executor
 
 DEFAULT_EXCLUDE = [T.CLOCK, names.join("/", T.LOCKSTEP_ACK), "/rosout", "/parameter_events"]
 
@@ -203,7 +207,7 @@ class Player(Node):
         self.clock_ticks += 1
 
     # --------------------------------------------------------------------- play
-    def play(self, executor) -> int:
+    def play(self, executor: Executor) -> int:
         p = self.p
         log = self.get_logger()
         need = int(p["wait_for_subscribers"])
@@ -283,7 +287,7 @@ class Player(Node):
         return 130 if self.stop_reason else 0
 
 
-def run(overrides: dict | None = None, args=None) -> int:
+def run(overrides: dict | None = None, args: list[str] | None = None) -> int:
     """Replay in this process; returns the exit code (0 done, 2 bad input, 130 interrupted)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
@@ -315,7 +319,7 @@ def run(overrides: dict | None = None, args=None) -> int:
             rclpy.shutdown()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return main_on_this_host(run, args)
 
 

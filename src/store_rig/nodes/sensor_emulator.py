@@ -90,7 +90,7 @@ class SensorEmulatorNode(RigNode):
         return Diagnostics.OK, "sampling" if self.blocks else "waiting for state", values
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(SensorEmulatorNode, "sensor_emulator", args))

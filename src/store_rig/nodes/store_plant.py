@@ -201,7 +201,7 @@ class StorePlantNode(RigNode):
         return Diagnostics.OK, "integrating" if self.blocks else "waiting for gust", values
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(StorePlantNode, "store_plant", args))

@@ -9,12 +9,17 @@ entry) wins.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from rclpy.parameter import Parameter
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 USE_SIM_TIME = "use_sim_time"
 
 
-def follow_run_mode(node, sim_time: bool) -> bool:
+def follow_run_mode(node: Node, sim_time: bool) -> bool:
     """Set ``use_sim_time`` of ``node`` to ``sim_time`` unless given explicitly; returns the
     value in force.  (rclpy keeps the values given on the command line, in a parameters file
     or as ``parameter_overrides`` in ``Node._parameter_overrides``.)"""

@@ -14,15 +14,20 @@ Each sign is logged at ERROR level once per input; the node's /diagnostics statu
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from .names import join
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 
 class InputGuard:
     """Watches the inputs of ``node``; ``run_id``: this run's id ("" = take the first heard)."""
 
-    def __init__(self, node, run_id: str = ""):
+    def __init__(self, node: Node, run_id: str = ""):
         self.node = node
         self.run_id = run_id
         self.streams: list = []

@@ -11,6 +11,7 @@ import faulthandler
 import os
 import signal
 import sys
+from typing import Callable, MutableMapping
 
 VARIABLE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 DEFAULT = "LOCALHOST"
@@ -18,7 +19,7 @@ DEFAULT = "LOCALHOST"
 STACK_SIGNAL = signal.SIGUSR1
 
 
-def discovery_on_this_host(env=None) -> None:
+def discovery_on_this_host(env: MutableMapping[str, str] | None = None) -> None:
     """Set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST in ``env`` (default ``os.environ``) unless set."""
     (os.environ if env is None else env).setdefault(VARIABLE, DEFAULT)
 
@@ -42,7 +43,7 @@ def process_setup() -> None:
     stack_dump_on_signal()
 
 
-def main_on_this_host(run, args=None) -> int:
+def main_on_this_host(run: Callable[..., int], args: list[str] | None = None) -> int:
     """Entry point of an executable: :func:`process_setup`, then ``run(args=args)``
     (sys.argv by default)."""
     process_setup()
