@@ -25,10 +25,15 @@ is too short to resolve it (:data:`MIN_CYCLES`).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .csv_import import DECLARABLE, CsvError
+
+if TYPE_CHECKING:
+    from .csv_import import CsvData
+    from .mismatch.model import Linear, ModelSpec
 
 ACCEL_TOL = 2.0        # factor allowed between |A| and w^2 |X|
 GUST_TOL = 3.0         # factor allowed between the measured and the modelled gust response
@@ -97,7 +102,7 @@ def _refuse(data, columns: tuple, what: str, ratio: float, candidates: list) -> 
                     f"gives; {advice}")
 
 
-def check_time_base(data, mode_freqs: list, moving: tuple) -> None:
+def check_time_base(data: CsvData, mode_freqs: list, moving: tuple) -> None:
     """Sample rate and dominant displacement frequency against the model's modes (Hz)."""
     fs = 1.0 / data.dt
     top = max(mode_freqs)
@@ -122,7 +127,7 @@ def check_time_base(data, mode_freqs: list, moving: tuple) -> None:
                                 + _declare("t", unit))
 
 
-def check_accelerations(data, moving: tuple) -> None:
+def check_accelerations(data: CsvData, moving: tuple) -> None:
     """Each accelerometer column against its displacement: ``|A| = w^2 |X|`` at X's line."""
     for acc, disp in DISPLACEMENT_OF.items():
         if disp not in moving or acc not in data.columns or disp not in data.columns:
@@ -138,7 +143,7 @@ def check_accelerations(data, moving: tuple) -> None:
                     _candidates(data, acc, disp))
 
 
-def check_gust_response(data, spec, lin, channel_of: dict, moving: tuple) -> None:
+def check_gust_response(data: CsvData, spec: ModelSpec, lin: Linear, channel_of: dict, moving: tuple) -> None:
     """Each displacement's response at the gust's line against the nominal model's."""
     from .mismatch.model import gust_transfer
 
@@ -162,7 +167,7 @@ def check_gust_response(data, spec, lin, channel_of: dict, moving: tuple) -> Non
                     ratio, _candidates(data, col, "alpha_g"))
 
 
-def check(data, cfg: dict, channel_of: dict) -> None:
+def check(data: CsvData, cfg: dict, channel_of: dict) -> None:
     """All checks for a record (:class:`~store_rig.csv_import.CsvData`, SI columns) and the
     validated configuration of its run (conditions applied); raises :class:`UnitError`."""
     from .mismatch.model import linearisation, modes, nominal_spec

@@ -11,8 +11,12 @@ import math
 import os
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 SEED_VALUES = {  # seed 000 Sec. III.D, u = 25.7 m/s, theta0 = 0
     "L": {"lambda": 0.195, "delta": 1.615, "s": 2.51},
@@ -81,7 +85,7 @@ def _last_coefficients(doc: dict) -> dict:
     return {m: {n: (c["value"], c["stderr"]) for n, c in b["coefficients"].items()} for m, b in (block or {}).items()}
 
 
-def step_identification_table(ctx: dict, out=print) -> None:
+def step_identification_table(ctx: dict, out: Callable[..., object] = print) -> None:
     from .params import rig_params
 
     rows = []
@@ -113,7 +117,7 @@ def _lco_events(a) -> list:
     return (doc.get("lco") or {}).get("events") or []
 
 
-def schedule_airspeed(cfg: dict, t) -> np.ndarray:
+def schedule_airspeed(cfg: dict, t: NDArray[np.float64]) -> np.ndarray:
     """Tunnel airspeed (m/s) at times ``t`` (s) from the run's configured schedule.
 
     The recorded run conditions mark where a ramp starts and ends, not every sample of it,
@@ -129,7 +133,7 @@ def schedule_airspeed(cfg: dict, t) -> np.ndarray:
     return u[np.clip(np.round(t / dt).astype(int), 0, n - 1)]
 
 
-def step_lco_summary(ctx: dict, out=print) -> None:
+def step_lco_summary(ctx: dict, out: Callable[..., object] = print) -> None:
     from . import flutter
     from .params import rig_params
 
@@ -168,7 +172,7 @@ def step_lco_summary(ctx: dict, out=print) -> None:
         out("  predicted flutter speed: not available (too few identified sub-critical steps)")
 
 
-def step_diagnose(ctx: dict, out=print) -> None:
+def step_diagnose(ctx: dict, out: Callable[..., object] = print) -> None:
     from .config import load_run
     from .mismatch import report
     from .mismatch.bagio import read_recording
@@ -186,7 +190,7 @@ def step_diagnose(ctx: dict, out=print) -> None:
     out(f"  verdict: {d.verdict}; report: {os.path.join(rep_dir, 'report.md')}")
 
 
-def step_html(ctx: dict, out=print) -> None:
+def step_html(ctx: dict, out: Callable[..., object] = print) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

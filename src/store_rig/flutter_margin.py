@@ -41,8 +41,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 
 # -- identification ---------------------------------------------------------------------------
@@ -220,7 +225,8 @@ def identify_step(y: np.ndarray, dt: float, airspeed: float, rho: float,
 
 
 # -- flutter margin -------------------------------------------------------------------------
-def zw_margin(b1, w1, b2, w2):
+def zw_margin(b1: npt.ArrayLike, w1: npt.ArrayLike, b2: npt.ArrayLike,
+              w2: npt.ArrayLike) -> float | NDArray[np.float64]:
     """Zimmerman-Weissenburger flutter margin F of two modes (see module docstring), (rad/s)^4.
 
     Arguments may be arrays (broadcast).
@@ -405,7 +411,7 @@ class MarginMonitor:
         self._done = False
         self.prediction = FlutterPrediction()
 
-    def update(self, channels: np.ndarray, airspeed) -> StepModes | None:
+    def update(self, channels: np.ndarray, airspeed: float | np.ndarray) -> StepModes | None:
         """Feed samples (n x channels) and their airspeeds (m/s; NaN while the airspeed is
         changing or unknown); returns a step when one is identified."""
         y = np.asarray(channels, dtype=float)

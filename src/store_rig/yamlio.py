@@ -16,6 +16,7 @@ problem``) for a message to the user.
 from __future__ import annotations
 
 import re
+from typing import IO, Any
 
 import yaml
 from yaml.constructor import ConstructorError
@@ -30,7 +31,7 @@ _FLOAT_1_2 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]
 class SafeLoader(_Base):  # type: ignore[misc, valid-type]  # the C loader when built, else the Python one
     """The safe loader with the YAML 1.2 exponent floats and duplicate keys refused."""
 
-    def construct_mapping(self, node, deep=False):
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict:
         if isinstance(node, yaml.MappingNode):
             seen: dict = {}
             for key_node, _ in node.value:
@@ -53,7 +54,7 @@ SafeLoader.yaml_implicit_resolvers = {k: list(v) for k, v in _Base.yaml_implicit
 SafeLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_1_2, list("-+0123456789."))
 
 
-def safe_load(stream):
+def safe_load(stream: str | bytes | IO) -> Any:
     """Parse one YAML document from a string or stream (raises :class:`yaml.YAMLError`)."""
     return yaml.load(stream, Loader=SafeLoader)
 

@@ -21,9 +21,15 @@ import json
 import math
 import os
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
+
+    from ..ident.live_tolerance import LiveTolerance
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "analyze", help="identification and LCO detection over a recorded bag, offline",
         description="Feed the recorded sensor streams of a bag to the live identifier and LCO detector "
@@ -81,7 +87,7 @@ def _json_not_a_bag(args) -> None:
         args.json = "-"
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..errors import UserError
     from ..ident import live_tolerance
     from ..ident.replay import analyze_bag
@@ -131,7 +137,8 @@ def run(args) -> int:
     return 0
 
 
-def analyze_doc(bag: str, lco: bool, tolerance, excitation, per_cycle: bool = False) -> dict:
+def analyze_doc(bag: str, lco: bool, tolerance: LiveTolerance | str, excitation: str | None,
+                per_cycle: bool = False) -> dict:
     """The analysis document of one bag (worker side of a campaign)."""
     from ..ident.replay import analyze_bag
 
@@ -149,7 +156,7 @@ def _coefficients(doc: dict) -> str:
     return "; ".join(out) or "-"
 
 
-def run_many(bags: list, args, tolerance) -> int:
+def run_many(bags: list, args: argparse.Namespace, tolerance: LiveTolerance | str) -> int:
     """Every bag analysed as one task (local processes or Dask); one table, one JSON."""
     import functools
     import os

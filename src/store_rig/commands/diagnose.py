@@ -17,8 +17,16 @@ any bag that could not be diagnosed, the others still are).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def add_parser(subparsers) -> None:
+if TYPE_CHECKING:
+    import argparse
+
+    from ..mismatch.diagnose import Diagnosis
+    from ..mismatch.recording import Recording
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "diagnose", help="locate and name the physics missing from the model of a recording",
         description="Compare a recording with the nominal model driven by the measured gust, locate the "
@@ -37,7 +45,7 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def check_samples(rec, path: str) -> None:
+def check_samples(rec: Recording, path: str) -> None:
     """Every channel finite and within what the rig can produce (the import's limits),
     naming the channel and the first sample beyond (a model cannot be fitted to 1e300)."""
     import numpy as np
@@ -54,7 +62,7 @@ def check_samples(rec, path: str) -> None:
                             f"not a reading of this rig" + (f" (|value| <= {limit[ch]:g})" if ch in limit else ""))
 
 
-def note_integrity(path: str, rec) -> None:
+def note_integrity(path: str, rec: Recording) -> None:
     """Say so when the bag is not intact: the diagnosis then uses what could be read."""
     from ..bag.info import bag_info
 
@@ -64,7 +72,7 @@ def note_integrity(path: str, rec) -> None:
               f"of samples that could be read")
 
 
-def diagnose_bag(bag: str, model: str, progress: bool = False):
+def diagnose_bag(bag: str, model: str, progress: bool = False) -> Diagnosis:
     """The diagnosis of one bag against the model file (input checked as for one bag)."""
     import os
 
@@ -82,7 +90,7 @@ def diagnose_bag(bag: str, model: str, progress: bool = False):
     return diagnose(rec, cfg, progress=progress)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import os
 
     from .. import batch

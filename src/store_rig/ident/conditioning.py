@@ -42,10 +42,15 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from scipy import signal
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 #: decay to this fraction counts as "settled" after a filter (re)start
 SETTLE_FRACTION = 1.0e-4
@@ -86,7 +91,7 @@ def channel_elements(sensor_cfg: dict, dt: float) -> list[Element]:
 
 
 @njit(cache=True)
-def sos_run(sos, z, x):
+def sos_run(sos: NDArray[np.float64], z: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
     """Second-order sections, transposed direct form II; ``z`` (n_sections, 2) is updated."""
     y = np.empty(x.size)
     ns = sos.shape[0]
@@ -330,7 +335,7 @@ class Fusion:
         self.truncated = half_length > self.M
         self.taps = self._design()
 
-    def weight(self, w):
+    def weight(self, w: npt.ArrayLike) -> NDArray[np.float64]:
         """X(w): the displacement's share of the acceleration estimate (real, 0..1+)."""
         w = np.asarray(w, dtype=float)
         m, K, sy, sa = self.m, self.K, self.sigma_y, self.sigma_a

@@ -10,7 +10,9 @@ identification results written as the ``online_identifier`` node publishes them.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Collection, Iterable
 
 import numpy as np
 
@@ -18,6 +20,9 @@ from ..cdr import CdrWriter
 from ..config import dump_yaml
 from ..pipeline import blocks, build_rig
 from .replay import _sample_ns
+
+if TYPE_CHECKING:
+    from .streaming import OnlineIdentifier
 
 DOF_CODES = {"plunge_only": 0, "pitch_only": 1, "coupled": 2}
 
@@ -57,7 +62,7 @@ def sensor_blocks(cfg: dict, n_samples: int | None = None) -> list[Block]:
     return recording(cfg, n_samples)[0]
 
 
-def feed(identifier, blks) -> list:
+def feed(identifier: OnlineIdentifier, blks: Iterable[Block]) -> list:
     """Feed blocks to an :class:`~store_rig.ident.OnlineIdentifier`; all reports incl. finalize."""
     reps = []
     for b in blks:
@@ -116,7 +121,8 @@ def aero_cdr(f: dict, stamp_ns: int) -> bytes:
     return w.data()
 
 
-def write_bag(path, cfg: dict, blks: list[Block] | None = None, *, drop_topics=(), conditions: bool = True,
+def write_bag(path: str | os.PathLike[str], cfg: dict, blks: list[Block] | None = None, *,
+              drop_topics: Collection[str] = (), conditions: bool = True,
               results: list | None = None, run_config: bool = True, conditions_delay_s: float = 0.0) -> str:
     """Bag folder at ``path`` with the sensor blocks (and conditions) of ``cfg``'s run.
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 from scipy import interpolate, signal
@@ -26,6 +27,9 @@ from ..plant import N_STATE, X_H, X_HD, X_PD, X_PHI, derivs, simulate, static_eq
 from ..sensors import CHANNELS
 from . import signals
 from .recording import PROBE, Recording
+
+if TYPE_CHECKING:
+    pass
 
 #: true quantity of each response channel -> column of plant.OUTPUT_FIELDS
 _QUANTITY_COL = {"h": 0, "h_ddot": 2, "phi": 3, "phi_ddot": 5}
@@ -210,7 +214,7 @@ def gust_at_model(spec: ModelSpec, drive: Drive) -> tuple[np.ndarray, np.ndarray
     return drive.alpha_g + extra, drive.alpha_g_dot + signals.derivative(extra, drive.dt)
 
 
-def initial_state(spec: ModelSpec, u0: float, dx0=None) -> np.ndarray:
+def initial_state(spec: ModelSpec, u0: float, dx0: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
     """Static equilibrium of the model at u0 plus a perturbation [dh, dh', dphi, dphi']."""
     x = static_equilibrium(spec.rp, u0)
     if dx0 is not None:
@@ -260,13 +264,13 @@ def simulate_states(spec: ModelSpec, drive: Drive, x0: np.ndarray) -> np.ndarray
     return simulate(spec.rp, ag, agd, drive.u, drive.dt, spec.substeps, x0)
 
 
-def predict(spec: ModelSpec, drive: Drive, x0: np.ndarray, channels) -> dict:
+def predict(spec: ModelSpec, drive: Drive, x0: np.ndarray, channels: Iterable[str]) -> dict:
     """Noise-free predictions ``{channel: samples}`` of the response channels."""
     rows = simulate_states(spec, drive, x0)
     return predict_from_rows(spec, rows, drive.dt, channels)
 
 
-def predict_from_rows(spec: ModelSpec, rows: np.ndarray, dt: float, channels) -> dict:
+def predict_from_rows(spec: ModelSpec, rows: np.ndarray, dt: float, channels: Iterable[str]) -> dict:
     out = {}
     for c in channels:
         qty = CHANNELS[c][0]
@@ -355,7 +359,7 @@ def _outputs(lin: Linear, f: np.ndarray, B: np.ndarray, D_extra=None) -> dict:
     return {"h": X[:, X_H], "phi": X[:, X_PHI], "h_ddot": Xd[:, X_HD], "phi_ddot": Xd[:, X_PD]}
 
 
-def gust_transfer(spec: ModelSpec, lin: Linear, f: np.ndarray, dt: float, channels) -> dict:
+def gust_transfer(spec: ModelSpec, lin: Linear, f: np.ndarray, dt: float, channels: Iterable[str]) -> dict:
     """G_c(f): channel c per unit gust angle at the model (unit/rad), sensor model included."""
     s = 2j * math.pi * f
     B = lin.B_ag[None, :] + s[:, None] * lin.B_agd[None, :]
@@ -363,7 +367,7 @@ def gust_transfer(spec: ModelSpec, lin: Linear, f: np.ndarray, dt: float, channe
     return {c: out[CHANNELS[c][0]] * _sensor_response(spec.sensors[c], f, dt) for c in channels}
 
 
-def force_transfer(spec: ModelSpec, lin: Linear, f: np.ndarray, dt: float, channels, dof: int) -> dict:
+def force_transfer(spec: ModelSpec, lin: Linear, f: np.ndarray, dt: float, channels: Iterable[str], dof: int) -> dict:
     """Channel c per unit generalized force in Eq. (1) (dof 0, N) or Eq. (2) (dof 1, N m)."""
     B = np.repeat(lin.B_F[None, :, dof], len(f), axis=0).astype(complex)
     out = _outputs(lin, f, B)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Collection
 
 import numpy as np
 from scipy import optimize
@@ -33,6 +34,11 @@ from tqdm import tqdm
 
 from . import effects as E
 from .fit import FitResult, Problem
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from . import model as M
 
 HELD_THRESHOLD = 16.0     # chi^2 drop on the held-out segment
 INACTIVE = 4.0            # chi^2 size of a term's effect on the held-out prediction
@@ -76,7 +82,7 @@ def _gain(sw, bc, gc):
     return float(np.sum(sw * gc / d - np.log(d)))
 
 
-def psd_fisher(sw, bc) -> float:
+def psd_fisher(sw: float, bc: NDArray[np.float64]) -> float:
     """Fisher information of the unmeasured-gust PSD S_w over the bins (beta_k = ``bc``)."""
     return float(np.sum((bc / (1 + sw * bc)) ** 2))
 
@@ -101,7 +107,7 @@ def _ml_psd(bc, gc) -> tuple[float, float, float]:
     return sw, (1.0 / math.sqrt(info) if info > 0 else math.inf), g
 
 
-def turbulence_psd_all(problem: Problem, spec) -> tuple[float, float]:
+def turbulence_psd_all(problem: Problem, spec: M.ModelSpec) -> tuple[float, float]:
     """S_w and its stderr estimated on the whole record (the reported value: a variance
     parameter gives no prediction to hold out, and the estimate needs every modal cycle)."""
     keep = problem.s_w
@@ -166,7 +172,7 @@ def turbulence_candidate(problem: Problem, base: FitResult) -> Candidate:
     return Candidate(eff, res, d_fit, d_held, bic, bic > 0 and d_held > HELD_THRESHOLD)
 
 
-def rank(problem: Problem, base: FitResult, exclude=(), progress: bool = False,
+def rank(problem: Problem, base: FitResult, exclude: Collection[str] = (), progress: bool = False,
          prior_effects: tuple = ()) -> list[Candidate]:
     """All applicable candidates added to ``base`` (already holding ``prior_effects``), best first."""
     n = problem.segments["fit"].whitener.dof

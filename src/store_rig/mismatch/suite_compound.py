@@ -25,11 +25,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from statistics import NormalDist
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import effects as E
 from . import suite as SU
+
+if TYPE_CHECKING:
+    from .diagnose import Diagnosis
+    from .fit import Evaluation, Problem
 
 #: family-wise probability that a right answer fails one of a case's checks by chance; the
 #: checks of a case (parameters and the held-out chi^2, at most four) share it (Bonferroni)
@@ -123,7 +128,7 @@ def generate(c: CompoundCase, workdir: str) -> SU.Generated:
     return gen
 
 
-def truth_held_chi2(problem, c: CompoundCase):
+def truth_held_chi2(problem: Problem, c: CompoundCase) -> Evaluation:
     """Held-out evaluation of the true model (every component at its true value, nominal
     parameters otherwise, offsets from the fit part as for any model) on the recording's
     problem: what a perfect model reaches on that noise realization."""
@@ -132,7 +137,7 @@ def truth_held_chi2(problem, c: CompoundCase):
     return problem.evaluate_pair(spec)[1]
 
 
-def score(c: CompoundCase, gen: SU.Generated, diag) -> dict:
+def score(c: CompoundCase, gen: SU.Generated, diag: Diagnosis) -> dict:
     """Named terms against the truth, parameters in standard errors of the joint fit, and the
     held-out chi^2/dof of the final model against the true model's, in units of its scatter."""
     pb = diag.problem
@@ -166,13 +171,13 @@ def score(c: CompoundCase, gen: SU.Generated, diag) -> dict:
             "correct": bool(names_right and params_right and floor)}
 
 
-def contributions(diag) -> dict:
+def contributions(diag: Diagnosis) -> dict:
     """Each finding's chi^2 drop when it is removed from the joint model (fit, held out)."""
     return {f"{f.effect.name}@{f.equation}": list(f.contribution) for f in diag.findings
             if f.contribution is not None}
 
 
-def run_case(c: CompoundCase, workdir: str, progress: bool = False):
+def run_case(c: CompoundCase, workdir: str, progress: bool = False) -> tuple[SU.Generated, Diagnosis, dict]:
     """Generate, diagnose (the recording and nominal model only), score."""
     from ..config import load_run
     from .diagnose import diagnose

@@ -28,7 +28,7 @@ import math
 import os
 import tempfile
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -40,6 +40,10 @@ from ..response import ResponseSettings, measure_window, simulate_point
 from ..sensors import CHANNELS
 from . import suite as S
 from .recording import Recording
+
+if TYPE_CHECKING:
+    from ..params import RigParams
+    from .diagnose import Diagnosis, Finding
 
 RIG = os.path.join(S.CONFIG_DIR, "rig_flutter.yaml")
 #: s of the record's end on which the recorded and predicted limit cycles are measured
@@ -162,7 +166,7 @@ def window_lco(phi: np.ndarray, dt: float) -> dict:
     return {"amplitude_deg": m["amplitude_peak_deg"], "frequency_hz": cycle_frequency(w, dt)}
 
 
-def steady_lco(rp, u: float, release_deg: float) -> dict:
+def steady_lco(rp: RigParams, u: float, release_deg: float) -> dict:
     """The model's own gust-free limit cycle at airspeed ``u`` (m/s) after a release of
     ``release_deg``: amplitude (half peak-to-peak, deg), frequency (Hz), classification."""
     s = ResponseSettings(duration=STEADY_DURATION, window=STEADY_WINDOW, perturb_phi_deg=release_deg)
@@ -173,7 +177,7 @@ def steady_lco(rp, u: float, release_deg: float) -> dict:
             "classification": r.classification}
 
 
-def lco_table(gen: StallGenerated, diag) -> dict:
+def lco_table(gen: StallGenerated, diag: Diagnosis) -> dict:
     """Nominal / fitted / recorded limit cycles, on the record and steady (gust off)."""
     pb = diag.problem
     dt = pb.dt
@@ -206,7 +210,7 @@ REDUCED = [
 ]
 
 
-def stall_parameters(gen: StallGenerated, finding) -> dict:
+def stall_parameters(gen: StallGenerated, finding: Finding) -> dict:
     """Absolute (alpha_s rad, k_stall 1/rad^2) +- stderr of a stall finding: the nominal curve
     plus the estimated changes."""
     coef = "L" if finding.effect.name == "lift_stall" else "M"
@@ -217,12 +221,12 @@ def stall_parameters(gen: StallGenerated, finding) -> dict:
             "truth_k_stall": gen.truth["rig"][coef][1], "truth_alpha_s": gen.truth["rig"][coef][0]}
 
 
-def score(gen: StallGenerated, diag) -> dict:
+def score(gen: StallGenerated, diag: Diagnosis) -> dict:
     """Named first ``lift_stall`` (the stall the records' limit cycle hangs on; k_M = 0.25 is
     weak), its k_stall within 25 % of the rig's; the limit cycles."""
     first = diag.findings[0] if diag.findings else None
     named = first.effect.name if first else diag.status
-    out = {"case": gen.case.name, "named": named, "status": diag.status, "verdict": diag.verdict,
+    out: dict[str, Any] = {"case": gen.case.name, "named": named, "status": diag.status, "verdict": diag.verdict,
            "findings": [f.effect.key for f in diag.findings], "parameters": []}
     for f in diag.findings:
         if f.effect.name in ("lift_stall", "moment_stall"):

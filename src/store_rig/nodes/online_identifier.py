@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import array
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from store_rig_msgs.msg import AeroCoefficients, RunConditions, SensorSamples
@@ -35,12 +36,17 @@ from ..ros.lockstep import ParticipantGate
 from . import common
 from .common import Diagnostics, RigNode
 
+if TYPE_CHECKING:
+    from rclpy.node import Node
+
+    from ..ident.streaming import CycleReport, MethodResult
+
 DOF_NAMES = {RunConditions.PLUNGE_ONLY: "plunge_only", RunConditions.PITCH_ONLY: "pitch_only",
              RunConditions.COUPLED: "coupled"}
 TOPIC_FOR = {"L": topics.IDENT_LIFT, "M": topics.IDENT_MOMENT}
 
 
-def options_from_node(node) -> IdentOptions:
+def options_from_node(node: Node) -> IdentOptions:
     """Declare the identification parameters (with descriptors; read-only, the identifier is
     built from them at start) and build the options."""
     def d(*args, **kw):
@@ -180,7 +186,7 @@ class OnlineIdentifierNode(RigNode):
             return Diagnostics.WARN, self.last_reason, values
         return Diagnostics.OK, "identifying", values
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         try:
             for rep in self.ident.finalize():
                 self._publish(rep)
@@ -198,7 +204,7 @@ def _f64(a) -> array.array:
     return array.array("d", np.ascontiguousarray(a, dtype=np.float64).tobytes())
 
 
-def report_message(rep, res, base_ns: int, fs: float) -> AeroCoefficients:
+def report_message(rep: CycleReport, res: MethodResult, base_ns: int, fs: float) -> AeroCoefficients:
     """AeroCoefficients for one estimator's result of one cycle report."""
     m = AeroCoefficients()
     m.header.stamp = common.to_time(base_ns + common.sample_ns(rep.k1, fs))

@@ -16,6 +16,7 @@ import os
 import re
 import socket
 import time
+from typing import Iterable
 
 from ..errors import UserError
 
@@ -88,7 +89,7 @@ def _namespace_of(topic: str) -> str | None:
     return None
 
 
-def bag_namespace(topic_names, path="bag") -> str:
+def bag_namespace(topic_names: Iterable[str], path: str | os.PathLike[str] = "bag") -> str:
     """The namespace ("" for the root) under which a bag's run topics lie.
 
     Raises :class:`UserError` naming the namespaces when the bag holds runs of several (each
@@ -107,7 +108,7 @@ class BagTopics:
         self.ns = ns.rstrip("/")
 
     @classmethod
-    def of(cls, topic_names, path="bag") -> "BagTopics":
+    def of(cls, topic_names: Iterable[str], path: str | os.PathLike[str] = "bag") -> "BagTopics":
         return cls(bag_namespace(list(topic_names), path))
 
     def name(self, rel: str) -> str:
