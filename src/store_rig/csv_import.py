@@ -37,7 +37,7 @@ import os
 import re
 from array import array
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -45,6 +45,9 @@ import yaml
 from . import yamlio
 from .config import finite_number
 from .errors import UserError
+
+if TYPE_CHECKING:
+    from .mismatch.recording import Recording
 
 MODES = {"plunge": "plunge_only", "pitch": "pitch_only", "coupled": "coupled"}
 REQUIRED = {"plunge": ("h", "alpha_g"), "pitch": ("phi", "alpha_g"), "coupled": ("h", "phi", "alpha_g")}
@@ -249,7 +252,8 @@ def sidecar_path(path: str) -> str | None:
     return None
 
 
-def conditions(path: str, airspeed=None, theta0=None, mode=None) -> Conditions:
+def conditions(path: str, airspeed: float | None = None, theta0: float | None = None,
+               mode: str | None = None) -> Conditions:
     """Merge command-line conditions with the sidecar's; disagreement is an error."""
     side: dict[str, Any] = {}
     sp = sidecar_path(path)
@@ -294,7 +298,7 @@ def conditions(path: str, airspeed=None, theta0=None, mode=None) -> Conditions:
     return Conditions(u, th, out["mode"], src)
 
 
-def to_recording(data: CsvData, cond: Conditions, rig_cfg: dict):
+def to_recording(data: CsvData, cond: Conditions, rig_cfg: dict) -> Recording:
     """The CSV as a :class:`~store_rig.mismatch.recording.Recording` (channels in SI, the
     gust as the probe's pressure difference Delta p = probe_gain q alpha_G)."""
     from .mismatch.recording import Recording
@@ -316,7 +320,8 @@ def to_recording(data: CsvData, cond: Conditions, rig_cfg: dict):
     return Recording(data.dt, ch, cond_d, {}, source=data.path, t0=data.t0)
 
 
-def import_csv(path: str, out: str, rig_file: str, airspeed=None, theta0=None, mode=None,
+def import_csv(path: str, out: str, rig_file: str, airspeed: float | None = None, theta0: float | None = None,
+               mode: str | None = None,
                overwrite: bool = False) -> dict:
     """Read, check and write ``path`` as a bag at ``out``; returns a short account."""
     from . import csv_units

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 from scipy.optimize import brentq
@@ -46,6 +46,10 @@ from scipy.optimize import brentq
 from . import flutter, plant
 from . import params as P
 from .params import RigParams
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 
 def aero_coefficients(rp: RigParams, u: float, x_eq: np.ndarray | None = None) -> dict:
@@ -70,7 +74,7 @@ def aero_coefficients(rp: RigParams, u: float, x_eq: np.ndarray | None = None) -
     return out
 
 
-def transfer(coef: dict, p, aero_model: str):
+def transfer(coef: dict, p: npt.ArrayLike, aero_model: str) -> NDArray[np.complex128]:
     """Q_z(p) = C_z / alpha at reduced Laplace variable p = s l/u (array or scalar)."""
     p = np.asarray(p, dtype=complex)
     if aero_model == "quasi_steady":
@@ -80,7 +84,7 @@ def transfer(coef: dict, p, aero_model: str):
     return c1 + c2 + coef["s"] * p
 
 
-def force_matrix(rp: RigParams, u: float, s, coefs: dict | None = None) -> np.ndarray:
+def force_matrix(rp: RigParams, u: float, s: complex, coefs: dict | None = None) -> np.ndarray:
     """q S0 G(s): generalised aerodynamic force on (h, phi) per unit (h, phi), exact in s."""
     rp = flutter.coupled(rp)
     coefs = coefs or aero_coefficients(rp, u)
@@ -106,7 +110,8 @@ def _roots(Ms, Cs, Ks):
     return np.linalg.eigvals(A)
 
 
-def pk_matrices(rp: RigParams, u: float, omega: float, coefs: dict, continuation: str = "a"):
+def pk_matrices(rp: RigParams, u: float, omega: float, coefs: dict,
+                continuation: str = "a") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mass, damping, stiffness of the p-k eigenproblem at frequency ``omega`` (rad/s)."""
     M, C, K = flutter.structural_matrices(rp)
     G = force_matrix(rp, u, 1j * omega, coefs)
@@ -161,7 +166,7 @@ class PKSweep:
     continuation: str
 
 
-def pk_sweep(rp: RigParams, speeds, continuation: str = "a") -> PKSweep:
+def pk_sweep(rp: RigParams, speeds: npt.ArrayLike, continuation: str = "a") -> PKSweep:
     """Follow each in-vacuo mode through ``speeds`` (m/s, increasing) by the p-k method."""
     rp = flutter.coupled(rp)
     speeds = np.asarray(speeds, dtype=float)
@@ -224,7 +229,8 @@ def pk_crossing(rp: RigParams, u_lo: float, u_hi: float, guess: complex, continu
     return float(uc), float(s.imag)
 
 
-def cross_check(rp: RigParams, sweep, continuations=("a", "b"), half_width: float = 1.0) -> list:
+def cross_check(rp: RigParams, sweep: flutter.EigenSweep, continuations: Iterable[str] = ("a", "b"),
+                half_width: float = 1.0) -> list:
     """p-k solution of every structural flutter crossing of a state-space ``sweep``.
 
     For each crossing the p-k root is started from the state-space eigenvalue and Re(s) = 0

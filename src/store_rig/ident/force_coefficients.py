@@ -21,11 +21,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..params import RigParams
 from .conditioning import d1
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 #: channels each coefficient is identified from
 CHANNELS = {
@@ -74,28 +79,32 @@ class DofModel:
         """Factor turning the structural force (N or N m) into C_z: sign / (q S0 arm)."""
         return self.sign / (q * self.S0 * self.arm)
 
-    def force_coefficient(self, z, z_dot, z_ddot, q: float):
+    def force_coefficient(self, z: NDArray[np.float64], z_dot: NDArray[np.float64], z_ddot: NDArray[np.float64],
+                          q: float) -> NDArray[np.float64]:
         """C_z of Eq. (5) or (6) from displacement, velocity and acceleration."""
         return self.scale(q) * (self.inertia * z_ddot + self.damping * z_dot + self.stiffness * z)
 
-    def gust_angle(self, delta_p, q: float):
+    def gust_angle(self, delta_p: npt.ArrayLike, q: float) -> NDArray[np.float64]:
         """alpha_G = Delta p / (probe_gain q), rad."""
         return np.asarray(delta_p) / (self.probe_gain * q)
 
-    def angle_of_attack(self, z, z_dot, alpha_g, u: float, theta0: float):
+    def angle_of_attack(self, z: NDArray[np.float64], z_dot: NDArray[np.float64], alpha_g: NDArray[np.float64],
+                        u: float, theta0: float) -> NDArray[np.float64]:
         """alpha = theta0 + h'/u + alpha_G (plunge) or theta0 + phi + alpha_G (pitch)."""
         if self.coefficient == "L":
             return theta0 + np.asarray(z_dot) / u + alpha_g
         return theta0 + np.asarray(z) + alpha_g
 
-    def alpha_rate(self, z_dot, z_ddot, alpha_g_dot, u: float):
+    def alpha_rate(self, z_dot: NDArray[np.float64], z_ddot: NDArray[np.float64], alpha_g_dot: NDArray[np.float64],
+                   u: float) -> NDArray[np.float64]:
         """alpha' = h''/u + alpha_G' (plunge) or phi' + alpha_G' (pitch), rad/s."""
         if self.coefficient == "L":
             return np.asarray(z_ddot) / u + alpha_g_dot
         return np.asarray(z_dot) + alpha_g_dot
 
 
-def coefficient_series(model: DofModel, z, z_ddot, delta_p, u: float, theta0: float, rho: float,
+def coefficient_series(model: DofModel, z: npt.ArrayLike, z_ddot: npt.ArrayLike, delta_p: npt.ArrayLike, u: float,
+                       theta0: float, rho: float,
                        dt: float) -> dict:
     """Seed 000 Sec. III.C time series from one record of samples (no filtering here).
 

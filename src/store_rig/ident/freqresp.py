@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -37,6 +38,10 @@ from scipy import special
 
 from .. import params as P
 from ..plant import stall_delta, static_coefficient
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 N_TRIMS = 50
 TRIM_START = (0.30, 0.50)
@@ -69,7 +74,7 @@ class CkPoint:
         return asdict(self)
 
 
-def theodorsen(k):
+def theodorsen(k: npt.ArrayLike) -> NDArray[np.complex128]:
     """Theodorsen's function C(k) = H1(2)(k) / (H1(2)(k) + i H0(2)(k))."""
     k = np.asarray(k, dtype=float)
     h1 = special.hankel2(1, k)
@@ -77,7 +82,7 @@ def theodorsen(k):
     return h1 / (h1 + 1j * h0)
 
 
-def onera_ck(k, lam: float, delta: float, a: float):
+def onera_ck(k: npt.ArrayLike, lam: float, delta: float, a: float) -> NDArray[np.complex128]:
     """Circulatory C(k) of Eq. (8): C_z1 / (a alpha) = (lambda + 2 i k delta / a) / (lambda + 2 i k)."""
     k = np.asarray(k, dtype=float)
     return (lam + 2j * k * delta / a) / (lam + 2j * k)
@@ -99,13 +104,13 @@ def _stall_array(alpha, p, base):
     return out
 
 
-def static_curve(rp: P.RigParams, coefficient: str, alpha) -> np.ndarray:
+def static_curve(rp: P.RigParams, coefficient: str, alpha: npt.ArrayLike) -> np.ndarray:
     """C_z0(alpha) of Eq. (10) for the configured static curve (vectorised plant function)."""
     base = P.P_L_BASE if coefficient == "L" else P.P_M_BASE
     return _static_array(np.ascontiguousarray(alpha, dtype=float), rp.vector(), base)
 
 
-def stall_increment(rp: P.RigParams, coefficient: str, alpha) -> np.ndarray:
+def stall_increment(rp: P.RigParams, coefficient: str, alpha: npt.ArrayLike) -> np.ndarray:
     """Delta C_z(alpha) of Eq. (10) (0 for |alpha| <= alpha_s)."""
     base = P.P_L_BASE if coefficient == "L" else P.P_M_BASE
     return _stall_array(np.ascontiguousarray(alpha, dtype=float), rp.vector(), base)
@@ -115,7 +120,8 @@ def _upward_crossings(x: np.ndarray) -> np.ndarray:
     return np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0] + 1
 
 
-def transfer_at(c_us: np.ndarray, c_qs: np.ndarray, start: int, end: int, pad: int = PAD_FACTOR):
+def transfer_at(c_us: np.ndarray, c_qs: np.ndarray, start: int, end: int,
+                pad: int = PAD_FACTOR) -> tuple[complex, float, int] | None:
     """C at the excitation bin for one trim [start, end); None if fewer than 2 whole cycles.
 
     Returns (complex C, frequency in cycles per sample, number of cycles).
@@ -152,8 +158,9 @@ def _dft_bin(u, y, kb, npad):
     return complex(ur, ui), complex(yr, yi)
 
 
-def transfer_function(c_us, c_qs, fs: float, *, n_trims: int = N_TRIMS, trim_start=TRIM_START,
-                      trim_end: float = TRIM_END, pad: int = PAD_FACTOR, instrument: float = INSTRUMENT):
+def transfer_function(c_us: NDArray[np.float64], c_qs: NDArray[np.float64], fs: float, *, n_trims: int = N_TRIMS,
+                      trim_start: tuple[float, float] = TRIM_START, trim_end: float = TRIM_END,
+                      pad: int = PAD_FACTOR, instrument: float = INSTRUMENT) -> dict | None:
     """Seed 001's C(k) at the excitation frequency of one constant-frequency record.
 
     Returns a dict (value, gain, phase, sigmas, frequency in Hz, cycles) or None when no trim

@@ -30,8 +30,13 @@ infinity.  A number ``REL`` instead applies one relative bound to every numeric 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 #: identification fields by how they are computed (see the module docstring)
 FITTED = ("stderr", "scatter", "condition_number", "loop_simulated")
@@ -58,7 +63,8 @@ class LiveTolerance:
                 "values_stderr_fraction": self.values_stderr, "values_rel": self.values_rel,
                 "reason": self.reason}
 
-    def field_within(self, key: str, live, offline, stderr=None) -> bool:
+    def field_within(self, key: str, live: npt.ArrayLike, offline: npt.ArrayLike,
+                     stderr: NDArray[np.float64] | None = None) -> bool:
         """Whether identification field ``key`` agrees (``stderr``: the values' standard errors)."""
         if key == "values":
             return within(live, offline, self.values_rel, elementwise=True,
@@ -89,7 +95,8 @@ def parse(text: str) -> LiveTolerance | str:
     return uniform(rel)
 
 
-def within(a, b, rel: float, *, elementwise: bool = False, floor=None) -> bool:
+def within(a: npt.ArrayLike, b: npt.ArrayLike, rel: float, *, elementwise: bool = False,
+           floor: npt.ArrayLike | None = None) -> bool:
     """``a`` and ``b`` (numbers or arrays) agree within ``rel`` of the larger magnitude (of each
     element with ``elementwise``, else of the whole array) or within ``floor`` (absolute, per
     element); NaN equals NaN, an infinity the same infinity, -0.0 equals 0.0."""

@@ -48,11 +48,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
 from .linalg import normalised_cond, ols_covariance
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 LINEAR_NAMES = ("lambda", "delta", "s")
 NONLINEAR_NAMES = ("w", "d", "e")
@@ -78,7 +82,8 @@ def rows_every_third(k0: int, k1: int, margin: int = 2) -> np.ndarray:
     return np.arange(k0 + margin, k1 - margin, 3)
 
 
-def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, rows: np.ndarray) -> CycleFit:
+def fit_linear(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float,
+               t_tau: float, dt: float, rows: np.ndarray) -> CycleFit:
     """Step 1 on the sample indices ``rows`` (centres j) of the arrays.
 
     ``c``: C_z, ``alpha``: rad, ``alpha_dot``: rad/s, ``a``: static slope (1/rad),
@@ -133,7 +138,7 @@ def _step1_rows(c, alpha, alpha_dot, a, t_tau, dt, rows):
     return Y, Z
 
 
-def simulate_c1(alpha, a: float, lam: float, delta: float, t_tau: float, dt: float) -> np.ndarray:
+def simulate_c1(alpha: NDArray[np.float64], a: float, lam: float, delta: float, t_tau: float, dt: float) -> np.ndarray:
     """C_z1 of Eq. (8) driven by ``alpha``, trapezoidal (Tustin) rule, from rest at alpha[0].
 
     Written C_z1 = delta alpha + x with t_tau x' + lambda x = lambda (a - delta) alpha, so
@@ -146,7 +151,8 @@ def simulate_c1(alpha, a: float, lam: float, delta: float, t_tau: float, dt: flo
     return delta * alpha + (a - delta) * X
 
 
-def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: float, dt: float,
+def fit_nonlinear(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64],
+                  delta_c: NDArray[np.float64], a: float, linear: tuple, t_tau: float, dt: float,
                   rows: np.ndarray, start: int = 0) -> CycleFit:
     """Step 2 (Eqs. 15-18) on the centre samples ``rows``; ``linear`` = (lambda, delta, s).
 

@@ -41,6 +41,7 @@ import copy
 import math
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -49,6 +50,9 @@ from . import model as M
 from . import rank as RK
 from .fit import Problem
 from .recording import from_run
+
+if TYPE_CHECKING:
+    from .fit import FitResult
 
 #: one-sided normal quantile of the 95 % probability of a decisive run
 Z_DECISIVE = 1.645
@@ -158,7 +162,7 @@ def _lambda(truth: np.ndarray, basis: np.ndarray, n_fit: int) -> float:
     return float(r @ r)
 
 
-def separations(pb: Problem, base, a, b) -> tuple[float, float]:
+def separations(pb: Problem, base: FitResult, a: RK.Candidate, b: RK.Candidate) -> tuple[float, float]:
     """(lambda_{A|B}, lambda_{B|A}) on ``pb`` about ``base`` for candidates ``a``, ``b``."""
     va = a.result.params_of(len(a.result.effects) - 1)[0]
     vb = b.result.params_of(len(b.result.effects) - 1)[0]
@@ -181,7 +185,8 @@ def program_config(cfg: dict, program: Program, duration: float) -> dict:
     return out
 
 
-def realization(pb: Problem, cfg: dict, program: Program, duration: float, a, b) -> tuple[float, float]:
+def realization(pb: Problem, cfg: dict, program: Program, duration: float, a: RK.Candidate,
+                b: RK.Candidate) -> tuple[float, float]:
     """(lambda_{A|B}, lambda_{B|A}) on the run of ``program`` for ``duration`` s at the seed of ``cfg``."""
     from ..pipeline import simulate_run
 
@@ -191,7 +196,7 @@ def realization(pb: Problem, cfg: dict, program: Program, duration: float, a, b)
     return separations(sim, sim.nominal(), a, b)
 
 
-def expected(pb: Problem, cfg: dict, program: Program, duration: float, a, b,
+def expected(pb: Problem, cfg: dict, program: Program, duration: float, a: RK.Candidate, b: RK.Candidate,
              realizations: int = REALIZATIONS) -> tuple[tuple, list]:
     """(mean (lambda_{A|B}, lambda_{B|A}) over the wander's realizations, each realization's);
     the first realization is the run at the seed of ``cfg`` (what the written run file does)."""
@@ -266,7 +271,8 @@ def _required(lam: float, target: float, cycle: float) -> float:
     return float(t) if t <= MAX_DURATION_S else math.inf
 
 
-def propose(pb: Problem, base, cfg: dict, a, b, progress: bool = False) -> Proposal:
+def propose(pb: Problem, base: FitResult, cfg: dict, a: RK.Candidate, b: RK.Candidate,
+            progress: bool = False) -> Proposal:
     """Search :func:`programs` for the shortest run that separates candidates ``a`` and ``b``."""
     from tqdm import tqdm
 

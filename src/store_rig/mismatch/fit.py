@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 from scipy import optimize
@@ -29,6 +30,11 @@ from . import signals
 from .effects import Context
 from .recording import DOF_CHANNELS, Recording
 from .spectra import NoiseLevels, NoiseModel, Whitener, estimate_levels
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from .effects import Effect
 
 #: share of the record used for fitting; the rest is held out for judging
 FIT_SHARE = 0.6
@@ -255,7 +261,8 @@ class Problem:
                 for c in self.channels}
 
     # -- fitting ------------------------------------------------------------------------------------
-    def build(self, effects, values, base: M.ModelSpec | None = None) -> M.ModelSpec:
+    def build(self, effects: Iterable[Effect], values: NDArray[np.float64],
+              base: M.ModelSpec | None = None) -> M.ModelSpec:
         spec = base or self.spec0
         o = 0
         for e in effects:
@@ -264,7 +271,8 @@ class Problem:
             o += k
         return spec
 
-    def fit(self, effects, starts=None, base: M.ModelSpec | None = None, max_nfev: int = 60) -> FitResult:
+    def fit(self, effects: Iterable[Effect], starts: Sequence[np.ndarray] | None = None,
+            base: M.ModelSpec | None = None, max_nfev: int = 60) -> FitResult:
         """Least-squares estimate of the parameters of ``effects`` (jointly) on ``fit``."""
         effects = tuple(effects)
         params = [p for e in effects for p in e.params]
@@ -390,7 +398,7 @@ class FinalModel:
     note: str
 
 
-def nominal_refit_terms(problem: Problem, effects) -> tuple:
+def nominal_refit_terms(problem: Problem, effects: Iterable[Effect]) -> tuple:
     """Stiffness and damping of the equations the model moves, unless already chosen."""
     from . import effects as E
 
@@ -405,7 +413,7 @@ def nominal_refit_terms(problem: Problem, effects) -> tuple:
     return tuple(out)
 
 
-def final_fit(problem: Problem, effects, values) -> FinalModel:
+def final_fit(problem: Problem, effects: Sequence[Effect], values: NDArray[np.float64]) -> FinalModel:
     """Joint estimate of the chosen terms, then with the nominal stiffness and damping
     re-fitted too; the re-fit is adopted when the data ask for it (its chi^2 gain on the fit
     part exceeds the BIC penalty k ln N of the re-fitted parameters), it is well conditioned

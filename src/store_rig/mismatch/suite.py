@@ -32,7 +32,7 @@ import copy
 import math
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -48,6 +48,11 @@ from ..params import RigParams, rig_params
 from ..pipeline import initial_state
 from ..sensors import CHANNELS, SensorBank
 from .recording import Recording
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from .diagnose import Diagnosis
 
 REPO = os.environ.get("STORE_RIG_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.realpath(__file__)))))
 CONFIG_DIR = os.path.join(REPO, "config")
@@ -284,7 +289,8 @@ def _rhs_sampled(t, x, ag, agd, u, dt, p):
     return xd
 
 
-def integrate_dop853(rp, ag, agd, u, dt, x0, rtol: float = 1e-10) -> np.ndarray:
+def integrate_dop853(rp: RigParams, ag: npt.ArrayLike, agd: npt.ArrayLike, u: npt.ArrayLike, dt: float,
+                     x0: npt.ArrayLike, rtol: float = 1e-10) -> np.ndarray:
     """Plant rows (OUTPUT_FIELDS) by the adaptive 8th-order Dormand-Prince method (Hairer's
     DOP853 through scipy.integrate.ode) on :func:`store_rig.plant.derivs`, stopped at every
     sample time.  Only the integration scheme differs from the plant's RK4."""
@@ -451,7 +457,7 @@ def case(name: str) -> Case:
 
 # -- scoring ---------------------------------------------------------------------------------------
 
-def score(gen: Generated, diag) -> dict:
+def score(gen: Generated, diag: Diagnosis) -> dict:
     """Did the diagnosis name the right effect first, estimate its parameter within 25 %,
     say ``none`` on a control and ``unexplained`` outside the library?"""
     t = gen.truth

@@ -14,17 +14,22 @@ namespace, so a run in ``/rig1`` waits only for the nodes of ``/rig1``.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Iterable
 
 from store_rig_msgs.msg import LockstepAck
 
 from . import topics
 from .names import join
 
+if TYPE_CHECKING:
+    from rclpy.node import Node
+    from rclpy.subscription import Subscription
+
 
 class LockstepParticipant:
     """Acknowledges processed blocks on behalf of ``node``."""
 
-    def __init__(self, node, resend_period: float = 0.5):
+    def __init__(self, node: Node, resend_period: float = 0.5):
         self.node = node
         self.name = node.get_fully_qualified_name()
         self.blocks_done = 0
@@ -57,7 +62,8 @@ class ParticipantGate:
     already received) joins at once.
     """
 
-    def __init__(self, node, required, optional=(), optional_timeout: float = 5.0):
+    def __init__(self, node: Node, required: Iterable[Subscription], optional: Iterable[Subscription] = (),
+                 optional_timeout: float = 5.0):
         self.node = node
         self.required = list(required)
         self.optional = list(optional)
@@ -94,7 +100,7 @@ class ParticipantGate:
 class LockstepMaster:
     """Tracks participants' acknowledgements for the time master."""
 
-    def __init__(self, node, participants, window: int = 8):
+    def __init__(self, node: Node, participants: Iterable[str], window: int = 8):
         self.node = node
         self.participants: dict[str, int | None] = {_fq(p, node.get_namespace()): None for p in participants}
         self.window = int(window)
