@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy import stats
@@ -35,12 +36,17 @@ from . import locate as L
 from . import signals
 from .design import DESIGN_S
 
+if TYPE_CHECKING:
+    from .ambiguity import Ambiguity
+    from .diagnose import Diagnosis
+    from .fit import Evaluation, FitResult, Problem
+
 LJUNG_BOX_LAGS = 20
 
 
-def to_json(d) -> dict:
+def to_json(d: Diagnosis) -> dict:
     """The diagnosis in the schema of the issue (findings ranked, most significant first)."""
-    out = {"verdict": d.verdict, "findings": []}
+    out: dict[str, Any] = {"verdict": d.verdict, "findings": []}
     for f in d.findings:
         out["findings"].append({
             "effect": f.effect.name,
@@ -62,7 +68,7 @@ def to_json(d) -> dict:
     return out
 
 
-def write_json(d, path: str) -> None:
+def write_json(d: Diagnosis, path: str) -> None:
     os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
     with open(path, "w") as fh:
         json.dump(to_json(d), fh, indent=2)
@@ -71,13 +77,13 @@ def write_json(d, path: str) -> None:
 
 # -- numbers --------------------------------------------------------------------------------------
 
-def final_result(d):
+def final_result(d: Diagnosis) -> FitResult:
     if d.final is not None:
         return d.final.result
     return d.nominal
 
 
-def nrmse_table(d) -> list[dict]:
+def nrmse_table(d: Diagnosis) -> list[dict]:
     pb = d.problem
     nom, fin = d.nominal, final_result(d)
     rows = []
@@ -89,7 +95,7 @@ def nrmse_table(d) -> list[dict]:
     return rows
 
 
-def information(d) -> dict:
+def information(d: Diagnosis) -> dict:
     pb = d.problem
     nom, fin = d.nominal, final_result(d)
     n = pb.segments["fit"].whitener.dof
@@ -102,7 +108,7 @@ def information(d) -> dict:
             "dof_held": pb.segments["held"].whitener.dof}
 
 
-def whitened_series(pb, ev, segment: str = "all") -> dict:
+def whitened_series(pb: Problem, ev: Evaluation, segment: str = "all") -> dict:
     """Per-channel residual divided by its noise model in frequency, back in time (unit variance)."""
     seg = pb.segments[segment]
     wh = seg.whitener
@@ -126,7 +132,7 @@ def ljung_box(x: np.ndarray, lags: int = LJUNG_BOX_LAGS) -> tuple[float, float]:
     return q, float(stats.chi2.sf(q, lags))
 
 
-def whiteness(d) -> dict:
+def whiteness(d: Diagnosis) -> dict:
     pb = d.problem
     out = {}
     s_w = pb.s_w
@@ -154,7 +160,7 @@ def _plt():
 UNITS = {"rvdt_plunge": "m", "rvdt_pitch": "rad", "accel_plunge": "m/s^2", "accel_pitch": "rad/s^2"}
 
 
-def fig_overlay(d, path: str) -> None:
+def fig_overlay(d: Diagnosis, path: str) -> None:
     plt = _plt()
     pb = d.problem
     nom = pb.evaluate(d.nominal.spec, "all")
@@ -189,7 +195,7 @@ def fig_overlay(d, path: str) -> None:
     plt.close(fig)
 
 
-def fig_state(d, path: str) -> None:
+def fig_state(d: Diagnosis, path: str) -> None:
     plt = _plt()
     loc = d.location
     eqs = [e for e in ("plunge", "pitch") if e in loc.surface]
@@ -237,7 +243,7 @@ def _smooth_spectrum(z2: np.ndarray, k: int = 9) -> np.ndarray:
     return np.convolve(z2, ker, mode="same")
 
 
-def fig_spectrum(d, path: str) -> None:
+def fig_spectrum(d: Diagnosis, path: str) -> None:
     plt = _plt()
     pb = d.problem
     seg = pb.segments["all"]
@@ -274,7 +280,7 @@ def fig_spectrum(d, path: str) -> None:
 
 # -- the written report ----------------------------------------------------------------------------
 
-def markdown(d) -> str:
+def markdown(d: Diagnosis) -> str:
     pb = d.problem
     a = d.step1.alignment
     lines = ["# Model-mismatch diagnosis", "", f"Recording: {pb.rec.source}  ",
@@ -347,9 +353,9 @@ def markdown(d) -> str:
     return "\n".join(lines)
 
 
-def ambiguity_rows(d) -> tuple[list, list]:
+def ambiguity_rows(d: Diagnosis) -> tuple[list, list]:
     """(candidate rows, searched-program rows) of an ambiguous diagnosis."""
-    a = d.ambiguity
+    a: Ambiguity = d.ambiguity  # type: ignore[assignment]  # an ambiguous diagnosis has one
     cands = []
     for c in (a.leader, a.runner):
         pars = ", ".join(f"{k} {v:.4g} +- {e:.2g} {u}" for k, (v, e, u) in
@@ -363,7 +369,7 @@ def ambiguity_rows(d) -> tuple[list, list]:
     return cands, progs
 
 
-def ambiguity_markdown(d) -> list[str]:
+def ambiguity_markdown(d: Diagnosis) -> list[str]:
     if d.ambiguity is None:
         return []
     a = d.ambiguity
@@ -383,7 +389,7 @@ def ambiguity_markdown(d) -> list[str]:
     return out
 
 
-def write_html(d, folder: str) -> str:
+def write_html(d: Diagnosis, folder: str) -> str:
     """``index.html``: summary, verdict, ambiguity and proposed run, fit table, figures."""
     from ..htmlreport import Report
 
@@ -397,7 +403,7 @@ def write_html(d, folder: str) -> str:
         r.table(["term", "chi2 drop fit", "held-out", "score", "parameters"], cands)
         if progs:
             r.heading("Proposed run to separate them")
-            r.paragraph(d.ambiguity.proposal.phrase())
+            r.paragraph(d.ambiguity.proposal.phrase())  # type: ignore[union-attr]  # programs: a proposal
             r.table(["program", f"expected separation, leader true ({DESIGN_S:g} s)", "runner-up true",
                      "required duration, s"], progs)
     r.heading("Fit before and after")
@@ -413,7 +419,7 @@ def write_html(d, folder: str) -> str:
     return r.write()
 
 
-def write_report(d, folder: str) -> list[str]:
+def write_report(d: Diagnosis, folder: str) -> list[str]:
     os.makedirs(folder, exist_ok=True)
     files = []
     for name, fn in (("overlay.png", fig_overlay), ("residual_state.png", fig_state),

@@ -27,7 +27,7 @@ import signal
 import struct
 import sys
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any, Callable, Collection, Iterable, Sequence
 
 import numpy as np
 import rclpy
@@ -50,6 +50,15 @@ from ..ros import topics
 from ..ros.clock import follow_run_mode
 from ..ros.host import process_setup
 from ..run_files import resolve_run_file
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
+    from rclpy.context import Context
+    from rclpy.executors import Executor
+
+    from ..pipeline import Rig
+    from ..ros.crosstalk import InputGuard
 
 EXIT_OK = 0
 EXIT_FAILED = 1      # the run broke (lost block in lockstep, internal error)
@@ -80,7 +89,7 @@ def parse_overrides(text: str) -> dict:
     return yaml_mapping(text, "overrides")
 
 
-def load_rig(path: str, overrides: dict | None = None):
+def load_rig(path: str, overrides: dict | None = None) -> tuple[dict, Rig]:
     """Validated configuration and built stages: ``(cfg, rig)`` of the run file ``path`` (a
     path or an installed run's name, :func:`store_rig.run_files.resolve_run_file`).
 
@@ -92,7 +101,7 @@ def load_rig(path: str, overrides: dict | None = None):
     return cfg, build_stages(cfg, path)
 
 
-def build_stages(cfg: dict, path: str = ""):
+def build_stages(cfg: dict, path: str = "") -> Rig:
     """:func:`store_rig.pipeline.build_rig` of a validated ``cfg``; a stage's refusal as a
     :class:`ConfigError` naming the key."""
     try:
@@ -157,7 +166,8 @@ def n_blocks(cfg: dict, n_samples: int) -> int:
 _INT64 = 2 ** 63 - 1
 
 
-def describe(description: str, *, low=None, high=None, step=None, read_only: bool = False,
+def describe(description: str, *, low: float | None = None, high: float | None = None, step: float | None = None,
+             read_only: bool = False,
              integer: bool = False, additional: str = "") -> ParameterDescriptor:
     """ParameterDescriptor with an optional range (float or integer; one bound alone leaves the
     other open)."""
@@ -174,7 +184,7 @@ def describe(description: str, *, low=None, high=None, step=None, read_only: boo
     return d
 
 
-def declare(node: Node, name: str, default, description: str, **kw):
+def declare(node: Node, name: str, default: Any, description: str, **kw) -> Any:
     """Declare ``name`` with ``default`` and a descriptor; return its (possibly overridden) value.
 
     A value of the wrong type or out of range (from a params file or ``-p``) raises
@@ -193,7 +203,7 @@ def declare(node: Node, name: str, default, description: str, **kw):
         raise ConfigError(name, str(exc)) from None
 
 
-def declare_string_array(node: Node, name: str, default: list, description: str, read_only=True) -> list:
+def declare_string_array(node: Node, name: str, default: list, description: str, read_only: bool = True) -> list:
     d = describe(description, read_only=read_only)
     d.type = ParameterType.PARAMETER_STRING_ARRAY
     return list(node.declare_parameter(name, list(default), d).value)
@@ -231,7 +241,7 @@ def _put(tree: dict, key: str, value) -> None:
     tree[last] = value
 
 
-def declare_run_parameters(node: Node, writable=()) -> dict:
+def declare_run_parameters(node: Node, writable: Collection[str] = ()) -> dict:
     """Declare ``run_config``, ``overrides`` and the run's settings (:func:`run_fields`) on
     ``node``; return the validated configuration with the parameters' values applied.
 
@@ -246,7 +256,7 @@ def declare_run_parameters(node: Node, writable=()) -> dict:
     return run_settings(node, path, parse_overrides(text), writable)
 
 
-def run_settings(node: Node, path: str, overrides: dict, writable=()) -> dict:
+def run_settings(node: Node, path: str, overrides: dict, writable: Collection[str] = ()) -> dict:
     """The part of :func:`declare_run_parameters` after ``run_config`` and ``overrides``: declare
     the run's settings with the values of the run file ``path`` (after ``overrides``), return
     the validated configuration with the parameters' values applied."""
@@ -342,7 +352,7 @@ _PRIM = {"double": ("d", 8), "float": ("f", 4), "uint64": ("Q", 8), "int64": ("q
          "int32": ("i", 4), "uint16": ("H", 2), "int16": ("h", 2), "uint8": ("B", 1), "int8": ("b", 1),
          "octet": ("B", 1), "boolean": ("?", 1)}
 
-def serialize(msg_type, values: dict) -> bytes:
+def serialize(msg_type: Any, values: dict) -> bytes:
     """CDR bytes of a ``msg_type`` message with field ``values`` (every field given).
 
     Supported field types: std_msgs/Header (value: stamp in integer ns, or
@@ -365,7 +375,7 @@ def serialize(msg_type, values: dict) -> bytes:
     return w.data()
 
 
-def deserialize(msg_type, data: bytes) -> dict:
+def deserialize(msg_type: Any, data: bytes) -> dict:
     """Field values of a CDR (little-endian) ``msg_type`` message: the inverse of
     :func:`serialize` for the same field types; sequences come back as float64 numpy
     arrays, the header as ``(stamp_ns, frame_id)``."""
@@ -412,7 +422,7 @@ def deserialize(msg_type, data: bytes) -> dict:
     return out
 
 
-def gust_cdr(g: dict, k0: int, dt: float, stamp_ns: int, airspeed) -> bytes:
+def gust_cdr(g: dict, k0: int, dt: float, stamp_ns: int, airspeed: float | NDArray[np.float64]) -> bytes:
     """GustState for one block of :meth:`store_rig.gust.GustGenerator.block`.
 
     ``airspeed`` (m/s, per sample) gives the lateral velocity u_y = alpha_G u (seed 000 Eq. 5).
@@ -432,7 +442,7 @@ def state_cdr(st: dict, k0: int, dt: float, stamp_ns: int, theta0: float, h_bar:
     return serialize(PlantState, values)
 
 
-def sensor_cdr(channel: str, unit: str, samples, k0: int, dt: float, stamp_ns: int, noise_std: float,
+def sensor_cdr(channel: str, unit: str, samples: npt.ArrayLike, k0: int, dt: float, stamp_ns: int, noise_std: float,
                quantization: float) -> bytes:
     return serialize(SensorSamples, {
         "header": int(stamp_ns), "first_sample": int(k0), "sample_period": float(dt), "channel": channel,
@@ -445,7 +455,7 @@ class StreamPublisher:
     knows of is matched, so a lockstep reader that has just joined loses nothing.
     After the first message is out it publishes straight through."""
 
-    def __init__(self, node: Node, msg_type, topic: str, qos):
+    def __init__(self, node: Node, msg_type: Any, topic: str, qos: QoSProfile | int):
         self.node = node
         self.pub = node.create_publisher(msg_type, topic, qos)
         self.held: list = []
@@ -455,7 +465,7 @@ class StreamPublisher:
     def matched(self) -> bool:
         return self.pub.get_subscription_count() >= self.node.count_subscribers(self.pub.topic_name)
 
-    def publish(self, msg) -> None:
+    def publish(self, msg: object) -> None:
         if not self.open:
             self.held.append(msg)
             self.flush()
@@ -483,7 +493,8 @@ class Diagnostics:
 
     OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
-    def __init__(self, node: Node, status, period: float = 1.0, guard=None):
+    def __init__(self, node: Node, status: Callable[[], tuple[Any, str, dict]], period: float = 1.0,
+                 guard: InputGuard | None = None):
         from rclpy.clock import Clock, ClockType
 
         self.node = node
@@ -516,7 +527,7 @@ def _fmt(v) -> str:
 _SLEEP_BELOW = 0.002
 
 
-def make_executor(deterministic: bool = True, context=None):
+def make_executor(deterministic: bool = True, context: Context | None = None) -> Executor:
     """The executor of a node process.
 
     Sim time (throughput): rclpy's EventsExecutor, which hands callbacks over without
@@ -540,7 +551,7 @@ def make_executor(deterministic: bool = True, context=None):
     return SingleThreadedExecutor(**kw)
 
 
-def events_executor_ok(nodes) -> bool:
+def events_executor_ok(nodes: Iterable[Node]) -> bool:
     """Whether ``nodes`` may share an EventsExecutor: all in sim time and all declaring
     ``EVENTS_EXECUTOR_OK`` (checked with it: the suite's three stream nodes; a callback with
     message info, as the recorder's, is not supported by it)."""
@@ -562,7 +573,7 @@ def install_stop_handlers() -> None:
         signal.signal(sig, _request_stop)
 
 
-def poll_and_spin(executor, nodes) -> bool:
+def poll_and_spin(executor: Executor, nodes: Sequence[Node]) -> bool:
     """One step of a composed run: poll the nodes (``poll()`` returns the seconds until a node
     next needs the CPU, or None), then spin the executor, or sleep when the wait is shorter than
     an executor wake-up (``_SLEEP_BELOW`` s).  True when a node has finished."""
@@ -579,7 +590,7 @@ def poll_and_spin(executor, nodes) -> bool:
     return False
 
 
-def spin(nodes, executor=None) -> int:
+def spin(nodes: Sequence[Node], executor: Executor | None = None) -> int:
     """Run ``nodes`` until Ctrl-C / SIGTERM or until one of them is ``finished``.
 
     ``while rclpy.ok(): executor.spin_once(timeout)`` with the timeout set by the nodes'
@@ -603,7 +614,7 @@ def spin(nodes, executor=None) -> int:
     return max((getattr(n, "exit_code", 0) for n in nodes), default=0)
 
 
-def run_node(cls, name: str, args=None) -> int:
+def run_node(cls: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
     """``main()`` of a node executable: init (DDS on this host unless set), build (refusing a
     bad config), spin, shut down."""
     process_setup()
@@ -622,5 +633,5 @@ def run_node(cls, name: str, args=None) -> int:
         rclpy.try_shutdown()
 
 
-def percentile(values, q: float) -> float:
+def percentile(values: Sequence[float] | np.ndarray, q: float) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else math.nan

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from typing import TYPE_CHECKING
 
 from rcl_interfaces.msg import SetParametersResult
 from rosgraph_msgs.msg import Clock
@@ -45,6 +46,9 @@ from ..ros import topics
 from ..ros.lockstep import LockstepMaster
 from . import common
 from .common import Diagnostics, RigNode, StreamPublisher
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: the first block waits this long (steady clock) after every participant and reader is
 #: there, so that late endpoint discovery cannot swallow it
@@ -159,7 +163,7 @@ class GustGeneratorNode(RigNode):
             self.get_logger().warn(f"airspeed command ignored for u_y: {exc}")
 
     # -- publishing ---------------------------------------------------------------------
-    def _make_block(self) -> tuple[int, int, dict, object]:
+    def _make_block(self) -> tuple[int, int, dict, np.ndarray]:
         """The next block: (first sample, length, gust block, airspeed); advances the stages."""
         k0 = self._made_k
         n = min(self.block_size, self.n_samples - k0)
