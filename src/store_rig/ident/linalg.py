@@ -10,19 +10,23 @@ unless its arguments carry units.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
 
 @njit(cache=True)
-def gram(A):
+def gram(A: NDArray[np.float64]) -> NDArray[np.float64]:
     """A^T A (p x p) of a C-contiguous A (n x p), by BLAS."""
     return A.T @ A
 
 
 @njit(cache=True)
-def column_norms(A):
+def column_norms(A: NDArray[np.float64]) -> NDArray[np.float64]:
     """Euclidean norm of each column of A (n x p)."""
     n, p = A.shape
     out = np.zeros(p)
@@ -43,19 +47,19 @@ def _safe_norms(G):
 
 
 @njit(cache=True)
-def scaled_gram(A, norms):
+def scaled_gram(A: NDArray[np.float64], norms: NDArray[np.float64]) -> NDArray[np.float64]:
     """G = As^T As with As = A / norms (columns scaled to unit norm)."""
     return gram(A) / np.outer(norms, norms)
 
 
 @njit(cache=True)
-def scaled_rhs(A, norms, y):
+def scaled_rhs(A: NDArray[np.float64], norms: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
     """As^T y with As = A / norms (A C-contiguous)."""
     return (A.T @ y) / norms
 
 
 @njit(cache=True)
-def inv_or_pinv(G):
+def inv_or_pinv(G: NDArray[np.float64]) -> NDArray[np.floating]:
     """Inverse of a symmetric Gram matrix, the pseudo-inverse if it is singular."""
     try:
         return np.linalg.inv(G)
@@ -64,7 +68,7 @@ def inv_or_pinv(G):
 
 
 @njit(cache=True)
-def solve_normal(A, y):
+def solve_normal(A: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
     """Least squares by the normal equations on unit-norm columns (zero columns kept at zero);
     ``lstsq`` (rcond 1e-12) if the normal matrix is singular."""
     G = gram(A)
@@ -78,7 +82,7 @@ def solve_normal(A, y):
 
 
 @njit(cache=True)
-def cond_from_gram(G):
+def cond_from_gram(G: NDArray[np.float64]) -> float:
     """Condition number of A with unit-norm columns from its Gram matrix G = A^T A (the
     square root of that of the scaled G); inf for a zero column or a singular matrix."""
     d = np.diag(G)
@@ -93,7 +97,7 @@ def cond_from_gram(G):
 
 
 @njit(cache=True)
-def normalised_cond(A):
+def normalised_cond(A: NDArray[np.float64]) -> float:
     """Condition number of A with unit-norm columns; inf for a zero or non-finite column,
     or a singular Gram matrix."""
     for v in A.flat:
@@ -103,7 +107,8 @@ def normalised_cond(A):
 
 
 @njit(cache=True)
-def ols_covariance(Y, Z):
+def ols_covariance(Y: NDArray[np.float64],
+                   Z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Eq. (14) of seed 000: Q = (Y^T Y)^-1 Y^T Z, its covariance s^2 (Y^T Y)^-1 with
     s^2 = r.r / (n - p), and the residual r = Z - Y Q.  A zero regressor makes the normal
     matrix singular; it is then solved by the pseudo-inverse."""
@@ -119,7 +124,7 @@ def ols_covariance(Y, Z):
 
 
 @njit(cache=True)
-def bartlett_meat(U, lags):
+def bartlett_meat(U: NDArray[np.float64], lags: int) -> NDArray[np.float64]:
     """sum_t u_t v_t^T with v_t = sum_|l|<=L (1 - |l| / (L + 1)) u_(t-l) (zero outside), the
     Bartlett-weighted sum formed as a box sum of a box sum (two running sums)."""
     n, p = U.shape
@@ -150,7 +155,7 @@ def bartlett_meat(U, lags):
 
 
 @njit(cache=True)
-def hac_covariance(J, r, lags):
+def hac_covariance(J: NDArray[np.float64], r: NDArray[np.float64], lags: int) -> NDArray[np.float64]:
     """Newey-West sandwich covariance (J^T J)^-1 S (J^T J)^-1 of least-squares parameters,
     S with Bartlett weights over lags up to ``lags`` (capped at n / 3); J (n x p) the
     Jacobian of the model output, r (n) the residual, in their own units."""
@@ -158,7 +163,8 @@ def hac_covariance(J, r, lags):
 
 
 @njit(cache=True)
-def hac_from_gram(J, r, G, lags):
+def hac_from_gram(J: NDArray[np.float64], r: NDArray[np.float64], G: NDArray[np.float64],
+                  lags: int) -> NDArray[np.float64]:
     """:func:`hac_covariance` with the Gram matrix G = J^T J already formed."""
     n, p = J.shape
     norms = _safe_norms(G)

@@ -40,6 +40,7 @@ u_t = J_t r_t, over lags up to the correlation length of the conditioning filter
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from numba import njit
@@ -58,13 +59,18 @@ from .linalg import (
 )
 from .lsp import LINEAR_NAMES, NONLINEAR_NAMES, CycleFit, simulate_c1
 
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
+
 LAMBDA_RANGE = (1.0e-3, 20.0)
 _GRID = np.geomspace(*LAMBDA_RANGE, 28)
 
 
 # -- linear step ----------------------------------------------------------------------------
 @njit(cache=True)
-def lag_response_and_slope(alpha, lam, t_tau, dt):
+def lag_response_and_slope(alpha: NDArray[np.float64], lam: float, t_tau: float,
+                           dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """X of :func:`lag_response` and dX/dlambda (recursion differentiated), from rest."""
     n = alpha.size
     X = np.empty(n)
@@ -84,7 +90,7 @@ def lag_response_and_slope(alpha, lam, t_tau, dt):
 
 
 @njit(cache=True)
-def lag_response(alpha, lam, t_tau, dt):
+def lag_response(alpha: NDArray[np.float64], lam: float, t_tau: float, dt: float) -> NDArray[np.float64]:
     """X = lambda / (t_tau s + lambda) of alpha by the trapezoidal rule, from rest at alpha[0]."""
     n = alpha.size
     X = np.empty(n)
@@ -197,7 +203,8 @@ def _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, lo, hi, tol):
     return x
 
 
-def linear_model(alpha, alpha_dot, a, lam, delta, s, t_tau, dt, c0=0.0, x0=0.0):
+def linear_model(alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float, lam: float, delta: float,
+                 s: float, t_tau: float, dt: float, c0: float = 0.0, x0: float = 0.0) -> NDArray[np.float64]:
     """C_z of Eqs. (7)-(8) for inputs alpha (rad), alpha' (rad/s): a X + delta (alpha - X)
     + s t_tau alpha' + c0 + x0 p^k (re-simulation for hysteresis loops)."""
     alpha = np.ascontiguousarray(alpha, float)
@@ -249,7 +256,8 @@ def _linear_solution(c, alpha, alpha_dot, a, lam, t_tau, dt, lags):
     return th, r, J, cov, cond
 
 
-def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, lags: int,
+def fit_linear(c: npt.ArrayLike, alpha: npt.ArrayLike, alpha_dot: npt.ArrayLike, a: float, t_tau: float, dt: float,
+               lags: int,
                lam0: float | None = None) -> tuple[CycleFit, dict]:
     """Output-error fit of (lambda, delta, s) over the whole arrays given.
 
@@ -336,7 +344,8 @@ def _stall_tf(w, d, e, t_tau, dt):
     return b, a
 
 
-def stall_model(delta_c, w, d, e, t_tau, dt):
+def stall_model(delta_c: NDArray[np.float64], w: float, d: float, e: float, t_tau: float,
+                dt: float) -> NDArray[np.float64]:
     """C_z2 of Eq. (9) driven by Delta C_z, from steady state at the first sample."""
     b, a = _stall_tf(w, d, e, t_tau, dt)
     zi = signal.lfilter_zi(b, a) * delta_c[0]
@@ -353,8 +362,9 @@ def _stall_basis(delta_c, w, d, e, t_tau, dt):
     return base, A
 
 
-def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: float, dt: float,
-                  window: slice, lags: int, x0=None) -> CycleFit:
+def fit_nonlinear(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64],
+                  delta_c: NDArray[np.float64], a: float, linear: tuple, t_tau: float, dt: float,
+                  window: slice, lags: int, x0: Sequence[float] | np.ndarray | None = None) -> CycleFit:
     """Output-error fit of (w, d, e) of Eq. (9) on ``window`` of the arrays.
 
     C_z1 is simulated from the first sample of the arrays (the margin before the window
