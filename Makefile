@@ -9,8 +9,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 venv build:
 	@scripts/bootstrap.sh
 
-# ruff (pyflakes, import order, bugbear, line length, annotations in the core) over all Python code, then mypy over the
-# core package; settings in pyproject.toml
+# ruff (pyflakes, import order, bugbear, line length, annotations in the core) over all Python
+# code, then mypy over the core package; settings in pyproject.toml
 LINT_PATHS := src tests bench scripts
 lint: build
 	@$(ENV) ruff check $(LINT_PATHS) && mypy

@@ -143,7 +143,7 @@ class Campaign:
         if aero_model is not None and aero_model != self.s.aero_model:
             raise ConfigError("campaign.aero_model", f"{self.s.aero_model}, but the run uses {aero_model}")
 
-    def _go(self, t: float, state: str, u: float, why: str, target=math.nan, rate=0.0):
+    def _go(self, t: float, state: str, u: float, why: str, target: float = math.nan, rate: float = 0.0):
         self.state = state
         self.t_state = t
         cmd = None
@@ -205,7 +205,7 @@ class Campaign:
                 self._go(t, "done", u, "campaign complete")
         return [c for c in cmds if c is not None]
 
-    def _climb(self, t, u):
+    def _climb(self, t: float, u: float):
         s = self.s
         if s.mode == "ramp":
             return self._go(t, "climb", u, f"ramp to {s.u_max:g} m/s at {s.rate:g} m/s^2", s.u_max, s.rate)

@@ -328,7 +328,7 @@ def finite_number(value: object) -> bool:
         return False
 
 
-def _number(key: str, value, low: float, high: float, source: str | None) -> float:
+def _number(key: str, value: Any, low: float, high: float, source: str | None) -> float:
     """``value`` as a finite float within [low, high], else :class:`ConfigError` at ``key``."""
     if not finite_number(value):
         raise ConfigError(key, f"expected a finite number, got {value!r}", source)

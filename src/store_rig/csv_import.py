@@ -37,7 +37,7 @@ import os
 import re
 from array import array
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Iterator
 
 import numpy as np
 import yaml
@@ -146,7 +146,7 @@ def _first_non_utf8(path: str) -> tuple[int, int]:
     return 0, 0
 
 
-def _header(path: str, reader) -> tuple[list, dict]:
+def _header(path: str, reader: Iterator[list[str]]) -> tuple[list, dict]:
     """Column names of the header row and ``{column: unit}`` for the units it declares."""
     try:
         raw = next(reader)

@@ -79,7 +79,7 @@ def _nearest_unit(ratio: float, candidates: list) -> tuple | None:
     return best
 
 
-def _candidates(data, numerator: str, denominator: str) -> list:
+def _candidates(data: CsvData, numerator: str, denominator: str) -> list:
     """(column, unit, ratio the unit would give) for a ratio numerator / denominator of
     columns whose unit the header did not declare: a column in unit u (SI factor F) reads
     1/F times its SI value."""
@@ -93,7 +93,7 @@ def _candidates(data, numerator: str, denominator: str) -> list:
     return out
 
 
-def _refuse(data, columns: tuple, what: str, ratio: float, candidates: list) -> None:
+def _refuse(data: CsvData, columns: tuple, what: str, ratio: float, candidates: list) -> None:
     """Raise :class:`UnitError` naming the column the ratio points at, or both columns."""
     best = _nearest_unit(ratio, candidates)
     names = f"'{best[0]}'" if best else " or ".join(f"'{c}'" for c in columns)

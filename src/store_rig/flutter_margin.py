@@ -203,7 +203,7 @@ def identify_step(y: np.ndarray, dt: float, airspeed: float, rho: float,
     segs = np.stack([correlations(z[i * nseg:(i + 1) * nseg], n_lags) for i in range(k)])
     rows = cols = (n_lags - 3) // 2
 
-    def fit(R):
+    def fit(R: NDArray[np.float64]):
         return _pick_two(era_modes(R, h, s.order, rows, cols), s)
 
     two = fit(correlations(z, n_lags))
@@ -240,7 +240,8 @@ def zw_margin(b1: npt.ArrayLike, w1: npt.ArrayLike, b2: npt.ArrayLike,
     return f if f.ndim else float(f)
 
 
-def _root_beyond(x: np.ndarray, yv: np.ndarray, degree: int, x_last: float, w=None) -> float:
+def _root_beyond(x: np.ndarray, yv: np.ndarray, degree: int, x_last: float,
+                 w: NDArray[np.float64] | None = None) -> float:
     """Smallest root > x_last of the (weighted) least-squares polynomial; NaN if none."""
     deg = min(degree, x.size - 1)
     if deg < 1:

@@ -103,7 +103,7 @@ def characteristic_residual(rp: RigParams, u: float, s: complex, coefs: dict | N
     return float(abs(np.linalg.det(D)) / max(abs(np.linalg.det(S)), 1e-300))
 
 
-def _roots(Ms, Cs, Ks):
+def _roots(Ms: np.ndarray, Cs: np.ndarray, Ks: np.ndarray) -> np.ndarray:
     """Eigenvalues of Ms s^2 + Cs s + Ks = 0 (2 DOF, complex matrices)."""
     Mi = np.linalg.inv(Ms)
     A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Mi @ Ks, -Mi @ Cs]])
@@ -216,7 +216,7 @@ def pk_crossing(rp: RigParams, u_lo: float, u_hi: float, guess: complex, continu
     rp = flutter.coupled(rp)
     cache = {"s": complex(guess)}
 
-    def f(u):
+    def f(u: float):
         s = pk_root(rp, u, cache["s"], continuation)
         cache["s"] = s
         return s.real

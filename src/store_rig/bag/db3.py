@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import sqlite3
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Sequence
 
 from mcap.records import Channel, Message, Schema
 
@@ -51,7 +51,7 @@ class Db3File:
         self._decoders: dict = {}
         self._stats: tuple | None = None
 
-    def _query(self, sql: str, args=(), columns: bool = False):
+    def _query(self, sql: str, args: Sequence[object] = (), columns: bool = False):
         """Rows of a query (and its column names, with ``columns``); BagError on failure."""
         try:
             cur = self._db.execute(sql, args)

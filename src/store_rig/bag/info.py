@@ -28,6 +28,7 @@ import os
 import shlex
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from . import runs
 from .reader import BagReader, ScanResult
@@ -99,7 +100,7 @@ class BagInfo:
         return d
 
 
-def _check_file(f, res: ScanResult) -> tuple[str, str]:
+def _check_file(f: Any, res: ScanResult) -> tuple[str, str]:
     """(integrity, detail) of one storage file from its scan."""
     if f.storage == "sqlite3":
         return ("damaged", res.problem) if res.problem else ("ok", "sqlite3: quick_check ok")
@@ -149,8 +150,8 @@ def _scan_all(reader: BagReader, progress: bool) -> list[ScanResult]:
         for f in reader.files:
             last = [0]
 
-            def advance(pos, last=last):
-                bar.update(pos - last[0])
+            def advance(pos: int, last: list[int] = last) -> None:
+                bar.update(pos - last[0])  # type: ignore[union-attr]  # passed only with a bar
                 last[0] = pos
 
             out.append(f.scan(progress=advance if bar is not None else None))
@@ -261,7 +262,7 @@ def _installed(type_name: str) -> bool:
         return False
 
 
-def _recover_command(path, reader: BagReader) -> str:
+def _recover_command(path: str | os.PathLike[str], reader: BagReader) -> str:
     """``store-rig info BAG --recover NEW`` with a NEW that does not exist yet."""
     base = Path(str(reader.folder or reader.mcap_path.with_suffix(""))).as_posix().rstrip("/")
     new, k = f"{base}_recovered", 2

@@ -39,7 +39,7 @@ DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unkn
 LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "manual_by_topic", 4: "unknown", 5: "best_available"}
 
 
-def _duration(value) -> dict:
+def _duration(value: Any) -> dict:
     """rclpy Duration (``.nanoseconds``), int ns or None -> {sec, nsec}; >= 2**63-1 ns is infinite."""
     if value is None:
         ns = 0
@@ -52,7 +52,7 @@ def _duration(value) -> dict:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _name(table: dict, value) -> str:
+def _name(table: dict, value: int) -> str:
     return table.get(int(value), "unknown")
 
 

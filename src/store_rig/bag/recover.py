@@ -13,9 +13,14 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .reader import BagReader, Damage
 from .writer import BagWriter
+
+if TYPE_CHECKING:
+    from .db3 import Db3File
+    from .reader import McapFile
 
 RECOVERY_RECORD = "store_rig.recovery"
 
@@ -66,7 +71,7 @@ def _lost_total(damaged: list, truncated: list) -> str:
     return " and ".join(parts) or "no message, but a record outside the chunks is damaged"
 
 
-def _truncation(f) -> str | None:
+def _truncation(f: McapFile | Db3File) -> str | None:
     """The lost tail of a file that is not closed (None if it is)."""
     res = f.scan()
     if res.truncated_at is None or res.data_end:    # complete, or cut only in the summary

@@ -6,6 +6,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import argparse
 
+    from ..bag.reader import BagReader
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -73,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     return run_player(overrides, args=[])
 
 
-def _serve_live(reader, args) -> int:
+def _serve_live(reader: BagReader, args: argparse.Namespace) -> int:
     import time
 
     from ..live_replay import bag_channels, serve_bag, wait_for_clients

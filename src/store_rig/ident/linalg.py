@@ -37,7 +37,7 @@ def column_norms(A: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 @njit(cache=True)
-def _safe_norms(G):
+def _safe_norms(G: NDArray[np.float64]) -> NDArray[np.float64]:
     """Column norms from the diagonal of a Gram matrix, zero norms replaced by 1."""
     norms = np.sqrt(np.diag(G).copy())
     for j in range(norms.size):

@@ -55,7 +55,7 @@ def _typestore():
     return ts
 
 
-def _header(ts, ns: int):
+def _header(ts: Any, ns: int):
     Time = ts.types["builtin_interfaces/msg/Time"]
     Header = ts.types["std_msgs/msg/Header"]
     return Header(stamp=Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000)), frame_id="")

@@ -100,7 +100,7 @@ def _turbulence_limit(problem: Problem, base: FitResult, n_fit: int) -> Limit:
     b_held, _ = RK._turbulence_stats(problem, "held", base.held)
     scale = 1.0 / max(float(np.median(b_fit)), 1e-300)
 
-    def first(cond) -> float:
+    def first(cond: Callable[[float], float]) -> float:
         lo, hi = math.log(scale * 1e-8), math.log(scale * 1e8)
         if cond(math.exp(hi)) <= 0:
             return math.inf

@@ -63,7 +63,7 @@ def self_excited(spec: M.ModelSpec, u: float) -> bool:
     return bool(np.max(np.linalg.eigvals(lin.A).real) > 0.0)
 
 
-def _refits(problem: Problem, result, draws: int) -> list:
+def _refits(problem: Problem, result: FitResult, draws: int) -> list:
     """``result``'s terms re-fitted with the model driven by the measured gust plus each of
     ``draws`` synthetic probe-noise draws (:meth:`.fit.Problem._synthetic_noise_drives`)."""
     out = []

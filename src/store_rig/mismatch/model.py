@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Iterable, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 from scipy import interpolate, signal
@@ -27,9 +27,6 @@ from ..plant import N_STATE, X_H, X_HD, X_PD, X_PHI, derivs, simulate, static_eq
 from ..sensors import CHANNELS
 from . import signals
 from .recording import PROBE, Recording
-
-if TYPE_CHECKING:
-    pass
 
 #: true quantity of each response channel -> column of plant.OUTPUT_FIELDS
 _QUANTITY_COL = {"h": 0, "h_ddot": 2, "phi": 3, "phi_ddot": 5}

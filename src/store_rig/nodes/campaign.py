@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict
+from typing import Iterable
 
 import numpy as np
 import yaml
@@ -59,7 +60,7 @@ def report_from_status(msg: LcoStatus) -> CycleReport:
                        airspeed=float(msg.airspeed), reason=f"{cls} (from {topics.LCO_STATUS})")
 
 
-def _finite(v):
+def _finite(v: object) -> object:
     """JSON-safe copy: NaN/inf become null."""
     if isinstance(v, dict):
         return {k: _finite(x) for k, x in v.items()}
@@ -149,7 +150,7 @@ class CampaignNode(RigNode):
             self.t0 = 0 if self.deterministic else ns
         return (ns - self.t0) * 1e-9
 
-    def _send(self, cmds) -> None:
+    def _send(self, cmds: Iterable[tuple[float, float]]) -> None:
         for target, rate in cmds:
             m = AirspeedCommand()
             m.header.stamp = self.get_clock().now().to_msg()

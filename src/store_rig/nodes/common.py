@@ -234,7 +234,7 @@ def _get(tree: dict, key: str):
     return tree
 
 
-def _put(tree: dict, key: str, value) -> None:
+def _put(tree: dict, key: str, value: object) -> None:
     *parents, last = key.split(".")
     for part in parents:
         tree = tree.setdefault(part, {})
@@ -516,7 +516,7 @@ class Diagnostics:
         self.pub.publish(arr)
 
 
-def _fmt(v) -> str:
+def _fmt(v: object) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
     return str(v)

@@ -49,6 +49,7 @@ from .common import Diagnostics, RigNode, StreamPublisher
 
 if TYPE_CHECKING:
     import numpy as np
+    from rclpy.parameter import Parameter
 
 #: the first block waits this long (steady clock) after every participant and reader is
 #: there, so that late endpoint discovery cannot swallow it
@@ -115,7 +116,7 @@ class GustGeneratorNode(RigNode):
             f"{self.fs:g} Hz, participants {self.participants or 'none'}")
 
     # -- set-points ---------------------------------------------------------------------
-    def _validate_parameters(self, params) -> SetParametersResult:
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
             if p.name == FREQUENCY and not (0 < p.value <= self.max_frequency):
                 return SetParametersResult(successful=False,
@@ -123,7 +124,7 @@ class GustGeneratorNode(RigNode):
                                                   "(vane drive limit)")
         return SetParametersResult(successful=True)
 
-    def _parameters_set(self, params) -> None:
+    def _parameters_set(self, params: list[Parameter]) -> None:
         """A set-point parameter changed: send it as a GustCommand (applied on receipt)."""
         values = {p.name: p.value for p in params if p.name in self.SETPOINTS}
         if self._mirroring or not values:
@@ -172,7 +173,7 @@ class GustGeneratorNode(RigNode):
         self._made_k = k0 + n
         return k0, n, g, u
 
-    def _publish_block(self, made=None) -> None:
+    def _publish_block(self, made: tuple[int, int, dict, np.ndarray] | None = None) -> None:
         k0, n, g, u = made or self._make_block()
         assert k0 == self.k
         stamp = self.base_ns + common.sample_ns(k0, self.fs)

@@ -37,6 +37,7 @@ from . import common
 from .common import Diagnostics, RigNode
 
 if TYPE_CHECKING:
+    import numpy.typing as npt
     from rclpy.node import Node
 
     from ..ident.streaming import CycleReport, MethodResult
@@ -153,7 +154,7 @@ class OnlineIdentifierNode(RigNode):
         self.lockstep.done(min(self.blocks_in.values()))
 
     # -- outputs ---------------------------------------------------------------------------
-    def _publish(self, rep) -> None:
+    def _publish(self, rep: CycleReport) -> None:
         self.reports += 1
         if rep.reason:
             self.last_reason = rep.reason
@@ -199,7 +200,7 @@ class OnlineIdentifierNode(RigNode):
         super().destroy_node()
 
 
-def _f64(a) -> array.array:
+def _f64(a: npt.ArrayLike) -> array.array:
     """float64 sequence field from an array (one copy)."""
     return array.array("d", np.ascontiguousarray(a, dtype=np.float64).tobytes())
 

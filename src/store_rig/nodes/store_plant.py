@@ -29,6 +29,7 @@ step too large for stability) is refused at start with the offending key and exi
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from store_rig_msgs.msg import AirspeedCommand, GustState, PlantState, RunConditions
@@ -42,6 +43,9 @@ from ..ros.lockstep import ParticipantGate
 from ..ros.names import new_run_id
 from . import common
 from .common import Diagnostics, RigNode, StreamPublisher
+
+if TYPE_CHECKING:
+    from rclpy.parameter import Parameter
 
 TARGET, RATE = "airspeed_target", "airspeed_rate"
 
@@ -98,7 +102,7 @@ class StorePlantNode(RigNode):
         self._mirroring = False
         self.add_post_set_parameters_callback(self._setpoints_set)
 
-    def _setpoints_set(self, params) -> None:
+    def _setpoints_set(self, params: list[Parameter]) -> None:
         """airspeed_target / airspeed_rate changed: send them as an AirspeedCommand."""
         if self._mirroring or not any(p.name in (TARGET, RATE) for p in params):
             return
@@ -174,7 +178,7 @@ class StorePlantNode(RigNode):
             self._eq_cache[u] = eq
         return eq
 
-    def _publish_conditions(self, stamp, u: np.ndarray) -> None:
+    def _publish_conditions(self, stamp: int, u: np.ndarray) -> None:
         """RunConditions when they change: steady, the airspeed now held; in a ramp, the
         airspeed at the stamped (first) sample of the block, from which receivers follow the
         ramp at its rate (:func:`store_rig.airspeed.ramp_airspeed`)."""

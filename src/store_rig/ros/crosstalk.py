@@ -61,7 +61,7 @@ class InputGuard:
             self._report(("run_id", topic), f"{topic}: RunConditions of run {run_id!r}, this run is "
                          f"{self.run_id!r}: another run publishes on this input")
 
-    def _report(self, key, text: str) -> None:
+    def _report(self, key: tuple[str, str], text: str) -> None:
         self.count += 1
         if key not in self.problems:
             self.node.get_logger().error(text)
