@@ -18,6 +18,8 @@ import numpy as np
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
+    from .ident.replay import Analysis
+
 SEED_VALUES = {  # seed 000 Sec. III.D, u = 25.7 m/s, theta0 = 0
     "L": {"lambda": 0.195, "delta": 1.615, "s": 2.51},
     "M": {"lambda": 0.32, "delta": -3.1, "s": 1.2},
@@ -112,7 +114,7 @@ def step_identification_table(ctx: dict, out: Callable[..., object] = print) -> 
         out(f"  {row[0]:9s} {row[1]:10.4f} {row[2]:9.4f}  " + "  ".join(cells))
 
 
-def _lco_events(a) -> list:
+def _lco_events(a: Analysis) -> list:
     doc = a.to_json()
     return (doc.get("lco") or {}).get("events") or []
 
@@ -253,7 +255,7 @@ def _time_history(ax, analysis, channel, scale, label):
     ax.grid(alpha=0.3)
 
 
-def _lco_figure(a, summary: dict):
+def _lco_figure(a: Analysis, summary: dict):
     import matplotlib.pyplot as plt
 
     from .lco import CLASSES

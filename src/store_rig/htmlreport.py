@@ -47,7 +47,7 @@ class Report:
 
     def table(self, header: Sequence[object], rows: Iterable[Sequence[object]]) -> None:
         """A table; cells are formatted with ``str`` (format numbers before passing them)."""
-        def cell(tag, v, i):
+        def cell(tag: str, v: object, i: int) -> str:
             cls = ' class="l"' if i == 0 else ""
             return f"<{tag}{cls}>{html.escape(str(v))}</{tag}>"
         head = "".join(cell("th", h, i) for i, h in enumerate(header))

@@ -206,7 +206,7 @@ def rows(branches: list, results: list) -> list:
     return out
 
 
-def _deg(v):
+def _deg(v: float | None) -> float | None:
     return None if v is None else math.degrees(float(v))
 
 
@@ -230,7 +230,7 @@ def write_results(branches: list, results: list, out_dir: str, meta: dict | None
     return paths
 
 
-def _json_default(v):
+def _json_default(v: object):
     if isinstance(v, (np.floating, np.integer)):
         return v.item()
     if isinstance(v, np.ndarray):

@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     import argparse
 
     from ..ident.live_tolerance import LiveTolerance
+    from ..ident.replay import Analysis
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -70,14 +71,14 @@ def _progress():
     bar = tqdm(desc="analyze", unit=" msg", file=sys.stderr, mininterval=0.5, leave=False)
     state = {"n": 0}
 
-    def step(n):
+    def step(n: int) -> None:
         bar.update(n - state["n"])
         state["n"] = n
 
     return step, bar
 
 
-def _json_not_a_bag(args) -> None:
+def _json_not_a_bag(args: argparse.Namespace) -> None:
     """``--json`` takes an optional FILE, so in ``--json run_a run_b`` argparse reads run_a as
     FILE.  A bag (a folder, .mcap, .db3 or metadata.yaml) is never a JSON destination -- writing
     there would overwrite a recording -- so it is handed back to the bags and JSON goes to stdout."""
@@ -208,7 +209,7 @@ def _policy(cmp: dict | None) -> str:
     return f"tolerance {p.get('name', '?')}: {p.get('reason') or 'as given'}"
 
 
-def _default(o):
+def _default(o: object):
     import numpy as np
 
     if isinstance(o, np.generic):
@@ -219,7 +220,7 @@ def _default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def _fmt(v, spec=".4g") -> str:
+def _fmt(v: float | None, spec: str = ".4g") -> str:
     return "-" if v is None else format(v, spec)
 
 
@@ -287,7 +288,7 @@ def format_text(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def _bode(a, path: str) -> None:
+def _bode(a: Analysis, path: str) -> None:
     from ..ident.freqresp import bode_plot, onera_ck
     from ..params import rig_params
 
@@ -302,7 +303,7 @@ def _bode(a, path: str) -> None:
     print(f"Bode plot: {path}")
 
 
-def _loops(a, path: str) -> None:
+def _loops(a: Analysis, path: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

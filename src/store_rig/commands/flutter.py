@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from ..errors import UserError
 if TYPE_CHECKING:
     import argparse
 
+    from ..flutter import Crossing
     from ..params import RigParams
 
 MODELS = ("unsteady", "quasi_steady")
@@ -113,7 +114,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _crossing_rows(model, theta0, crossings):
+def _crossing_rows(model: str, theta0: float, crossings: Iterable[Crossing]) -> list[dict]:
     return [dict(model=model, theta0_deg=theta0, **c.as_dict()) for c in crossings]
 
 

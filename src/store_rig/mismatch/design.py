@@ -52,6 +52,10 @@ from .fit import Problem
 from .recording import from_run
 
 if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
+
+    from .effects import Effect
     from .fit import FitResult
 
 #: one-sided normal quantile of the 95 % probability of a decisive run
@@ -133,7 +137,7 @@ def programs(cfg: dict, pb: Problem) -> list[Program]:
 
 # -- expected separation ------------------------------------------------------------------------
 
-def _change(pb: Problem, base, e, values) -> np.ndarray:
+def _change(pb: Problem, base: FitResult, e: Effect, values: npt.ArrayLike) -> np.ndarray:
     """Whitened, nuisance-projected change (fit part, then held-out part) the term makes."""
     spec = e.apply(base.spec, np.asarray(values, dtype=float))
     pred = pb.predict(spec)
@@ -142,7 +146,7 @@ def _change(pb: Problem, base, e, values) -> np.ndarray:
     return np.concatenate((base.fit.z - ef.z, base.held.z - eh.z))
 
 
-def _columns(pb: Problem, base, e, values) -> tuple[np.ndarray, np.ndarray]:
+def _columns(pb: Problem, base: FitResult, e: Effect, values: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray]:
     """(change at ``values``, one column per parameter): for one parameter the same vector."""
     full = _change(pb, base, e, values)
     if len(values) == 1:
@@ -288,7 +292,7 @@ def propose(pb: Problem, base: FitResult, cfg: dict, a: RK.Candidate, b: RK.Cand
                     each)
 
 
-def _confirm(pb: Problem, cfg: dict, best: Option, target: float, a, b, tries: int = 3):
+def _confirm(pb: Problem, cfg: dict, best: Option, target: float, a: RK.Candidate, b: RK.Candidate, tries: int = 3):
     """(duration, expected separations, simulated?) of the chosen option: a duration up to
     CONFIRM_MAX_S is simulated and lengthened (whole cycles) while the separation falls short;
     a longer one is extrapolated in proportion to its length."""

@@ -279,7 +279,7 @@ class Problem:
         scale = np.array([p.scale for p in params])
         lo = np.array([p.lower for p in params]) / scale
         hi = np.array([p.upper for p in params]) / scale
-        def fun(xi):
+        def fun(xi: NDArray[np.float64]) -> NDArray[np.float64]:
             spec = self.build(effects, xi * scale, base)
             return self.evaluate(spec, "fit").z
 
@@ -358,7 +358,7 @@ class Problem:
         return FitResult((), np.zeros(0), np.zeros((0, 0)), spec, ef, eh, 0, True, "nominal", self.s_w)
 
 
-def _covariance(J, ev: Evaluation, scale: np.ndarray) -> np.ndarray:
+def _covariance(J: NDArray[np.float64], ev: Evaluation, scale: np.ndarray) -> np.ndarray:
     if J is None or J.size == 0:
         return np.full((len(scale), len(scale)), np.nan)
     JtJ = J.T @ J
@@ -370,7 +370,7 @@ def _covariance(J, ev: Evaluation, scale: np.ndarray) -> np.ndarray:
     return c * np.outer(scale, scale)
 
 
-def _start_grid(effects, ctx: Context) -> list:
+def _start_grid(effects: Iterable[Effect], ctx: Context) -> list:
     """Cartesian product of each effect's starting values (one effect: its own list)."""
     grids = []
     for e in effects:

@@ -345,7 +345,7 @@ def _sensor_response(sm: SensorModel, f: np.ndarray, dt: float) -> np.ndarray:
     return h
 
 
-def _outputs(lin: Linear, f: np.ndarray, B: np.ndarray, D_extra=None) -> dict:
+def _outputs(lin: Linear, f: np.ndarray, B: np.ndarray, D_extra: np.ndarray | None = None) -> dict:
     """Responses of h, h'', phi, phi'' per unit input with input vector B(f) (n_f, N_STATE)."""
     s = 2j * math.pi * f
     eye = np.eye(N_STATE)

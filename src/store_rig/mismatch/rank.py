@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
     from . import model as M
+    from .fit import Evaluation
 
 HELD_THRESHOLD = 16.0     # chi^2 drop on the held-out segment
 INACTIVE = 4.0            # chi^2 size of a term's effect on the held-out prediction
@@ -69,7 +70,7 @@ class Candidate:
         return self.effect.key
 
 
-def _turbulence_stats(problem: Problem, name: str, ev):
+def _turbulence_stats(problem: Problem, name: str, ev: Evaluation):
     seg = problem.segments[name]
     wh = seg.whitener
     sel = structural_band(problem, wh.f)

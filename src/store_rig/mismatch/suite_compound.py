@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from statistics import NormalDist
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 
@@ -81,7 +81,8 @@ def variant(c: CompoundCase, seed: int | None = None, **opts) -> CompoundCase:
                         c.seed if seed is None else seed, tuple(sorted(o.items())))
 
 
-def _cc(name, run, components, integrator="rk4", seed=11, **opts):
+def _cc(name: str, run: str, components: Iterable[tuple[str, str, float]], integrator: str = "rk4", seed: int = 11,
+        **opts) -> CompoundCase:
     comps = tuple((e, q, float(v)) for e, q, v in components)
     return CompoundCase(name, run, comps, integrator, seed, tuple(sorted(opts.items())))
 

@@ -52,6 +52,8 @@ from ..ros.host import process_setup
 from ..run_files import resolve_run_file
 
 if TYPE_CHECKING:
+    from types import FrameType
+
     import numpy.typing as npt
     from numpy.typing import NDArray
     from rclpy.context import Context
@@ -561,7 +563,7 @@ def events_executor_ok(nodes: Iterable[Node]) -> bool:
 _stop_requested: list[str] = []
 
 
-def _request_stop(signum, frame) -> None:
+def _request_stop(signum: int, frame: FrameType | None) -> None:
     _stop_requested.append(signal.Signals(signum).name)
 
 
