@@ -238,7 +238,7 @@ def _json_default(v: object):
     raise TypeError(type(v))
 
 
-def _groups(table):
+def _groups(table: Iterable[dict]) -> dict:
     g: dict = {}
     for r in table:
         g.setdefault((r["aero_model"], r["theta0_deg"]), []).append(r)

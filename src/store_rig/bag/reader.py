@@ -35,7 +35,7 @@ import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Collection, Iterable, Iterator, NamedTuple
+from typing import TYPE_CHECKING, Any, BinaryIO, Callable, Collection, Iterable, Iterator, NamedTuple
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -306,7 +306,7 @@ def scan(mcap_path: str | os.PathLike[str], progress: Callable[[int], object] | 
     return res
 
 
-def _scan_one(f, res: ScanResult, path: str, pos: int) -> tuple:
+def _scan_one(f: BinaryIO, res: ScanResult, path: str, pos: int) -> tuple:
     """Read the record at ``pos`` (``res.last_record``: the parsed record, or for a chunk its
     Damage or None); returns (problem or None, opcode, length)."""
     head = f.read(9)
@@ -359,7 +359,7 @@ def _scan_chunk(res: ScanResult, path: str, pos: int, length: int, body: bytes) 
     return d
 
 
-def _scan_record(res: ScanResult, rec, in_summary: bool) -> bool:
+def _scan_record(res: ScanResult, rec: Any, in_summary: bool) -> bool:
     """Fold one non-chunk record into ``res``; returns whether the summary section began."""
     if isinstance(rec, Message) and not in_summary:
         res.loose_count += 1
@@ -386,7 +386,7 @@ def _scan_record(res: ScanResult, rec, in_summary: bool) -> bool:
     return in_summary
 
 
-def _summary_problem(path, size: int) -> str:
+def _summary_problem(path: str | os.PathLike[str], size: int) -> str:
     """Why the summary section cannot be trusted ('' if its CRC matches or none is stored).
 
     MCAP spec: the footer's summary_crc covers every byte from the summary start through the
@@ -415,7 +415,7 @@ def _summary_problem(path, size: int) -> str:
     return ""
 
 
-def _ends_with_magic(path, size: int) -> bool:
+def _ends_with_magic(path: str | os.PathLike[str], size: int) -> bool:
     if size < 2 * MAGIC_SIZE:
         return False
     with open(path, "rb") as f:
@@ -522,7 +522,7 @@ class McapFile:
                         self._region_losses(f, d, index)
         return self._scan
 
-    def _region_losses(self, f, d: Damage, index: list) -> None:
+    def _region_losses(self, f: BinaryIO, d: Damage, index: list) -> None:
         """What the chunks indexed inside an unreadable region held."""
         for ci in index:
             if d.offset <= ci.chunk_start_offset < d.region_end:
@@ -626,7 +626,7 @@ class McapFile:
             ch = channels[m.channel_id]
             yield self._make(schemas.get(ch.schema_id), ch, m, decode)
 
-    def _make(self, schema, channel, m: Message, decode: bool) -> BagMessage:
+    def _make(self, schema: Schema | None, channel: Channel, m: Message, decode: bool) -> BagMessage:
         data = bytes(m.data)
         if self.decompress:
             data = _zstd_message(data, self.path, channel.topic, m.log_time)
@@ -634,7 +634,8 @@ class McapFile:
         return BagMessage(channel.topic, schema.name if schema else "", m.log_time,
                           m.publish_time, m.sequence, data, msg)
 
-    def _merged(self, refs, loose, channels, wanted, damage):
+    def _merged(self, refs: list[tuple[int, int, ChunkIndex | None]], loose: Iterator[Message],
+                channels: dict[int, Channel], wanted: Collection[str] | None, damage: list | None):
         """Message records of the chunks at ``refs`` ((first log time, offset, chunk index))
         and of ``loose`` (messages outside chunks, an iterator in log-time order), merged into
         log-time order (ties: file order); a chunk is read only once every message before its
@@ -676,7 +677,7 @@ class McapFile:
         while heap:
             yield heapq.heappop(heap)[2]
 
-    def _read_chunk(self, f, offset: int, ids) -> list:
+    def _read_chunk(self, f: BinaryIO, offset: int, ids: Collection[int] | None) -> list:
         f.seek(offset)
         head = f.read(_RECORD_HEAD.size)
         if len(head) < _RECORD_HEAD.size:
@@ -691,7 +692,7 @@ class McapFile:
             raise ChunkDamaged(f"malformed chunk header ({exc.__class__.__name__}: {exc})") from None
         return chunk_messages(chunk, ids)
 
-    def _damage(self, f, offset: int, index, reason: str) -> Damage:
+    def _damage(self, f: BinaryIO, offset: int, index: ChunkIndex | None, reason: str) -> Damage:
         """The Damage of an indexed chunk: lost messages per topic from its message indexes."""
         d = Damage(str(self.path), offset, reason,
                    index.message_start_time if index else None, index.message_end_time if index else None)
@@ -710,7 +711,7 @@ class McapFile:
         return BagError(f"{self.bag}: damaged: {d.describe()}; {damage_hint(self.bag)}")
 
 
-def _loose_messages(path, end: int) -> Iterator[Message]:
+def _loose_messages(path: str | os.PathLike[str], end: int) -> Iterator[Message]:
     """The Message records outside chunks of an MCAP file, in file order, up to byte ``end``
     (chunks are skipped by seeking)."""
     with open(path, "rb") as f:
@@ -727,7 +728,7 @@ def _loose_messages(path, end: int) -> Iterator[Message]:
             pos += 9 + length
 
 
-def _zstd_message(data: bytes, path, topic: str, log_time: int) -> bytes:
+def _zstd_message(data: bytes, path: str | os.PathLike[str], topic: str, log_time: int) -> bytes:
     """A message's CDR from rosbag2 per-message zstd compression."""
     import zstandard
 
@@ -868,7 +869,7 @@ class BagReader:
                          key=lambda x: (x[0], x[1]))
         heap: list = []
 
-        def advance(i, it):
+        def advance(i: int, it: Iterator[BagMessage]) -> None:
             m = next(it, None)
             if m is not None:
                 heapq.heappush(heap, (m.log_time, i, m, it))
@@ -883,7 +884,7 @@ class BagReader:
                 advance(i, it)
 
 
-def _opt(fn, a, b):
+def _opt(fn: Callable[[list[int]], int], a: int | None, b: int | None) -> int | None:
     vals = [v for v in (a, b) if v is not None]
     return fn(vals) if vals else None
 

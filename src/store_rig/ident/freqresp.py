@@ -89,7 +89,7 @@ def onera_ck(k: npt.ArrayLike, lam: float, delta: float, a: float) -> NDArray[np
 
 
 @njit(cache=True)
-def _static_array(alpha, p, base):
+def _static_array(alpha: NDArray[np.float64], p: NDArray[np.float64], base: int) -> NDArray[np.float64]:
     out = np.empty(alpha.size)
     for i in range(alpha.size):
         out[i] = static_coefficient(alpha[i], p, base)
@@ -97,7 +97,7 @@ def _static_array(alpha, p, base):
 
 
 @njit(cache=True)
-def _stall_array(alpha, p, base):
+def _stall_array(alpha: NDArray[np.float64], p: NDArray[np.float64], base: int) -> NDArray[np.float64]:
     out = np.empty(alpha.size)
     for i in range(alpha.size):
         out[i] = stall_delta(alpha[i], p, base)[0]
@@ -144,7 +144,7 @@ def transfer_at(c_us: np.ndarray, c_qs: np.ndarray, start: int, end: int,
 
 
 @njit(cache=True)
-def _dft_bin(u, y, kb, npad):
+def _dft_bin(u: NDArray[np.float64], y: NDArray[np.float64], kb: int, npad: int) -> tuple[complex, complex]:
     """Bin kb of the npad-point DFTs of u and y (zero-padded): sum_k x_k exp(-2 pi i kb k / npad)."""
     ur = ui = yr = yi = 0.0
     w = 2.0 * math.pi * kb / npad

@@ -123,7 +123,8 @@ def _delta_method(g: np.ndarray, cov: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _step1_rows(c, alpha, alpha_dot, a, t_tau, dt, rows):
+def _step1_rows(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float,
+                t_tau: float, dt: float, rows: np.ndarray):
     """Rows [Y] and {Z} of the three-point step-1 equation (module docstring), one per centre j."""
     m = rows.size
     Y = np.empty((m, 4))

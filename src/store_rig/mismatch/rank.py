@@ -78,7 +78,7 @@ def _turbulence_stats(problem: Problem, name: str, ev: Evaluation):
     return wh.turbulence_terms(wh.spectra(ev.resid), sel, c)
 
 
-def _gain(sw, bc, gc):
+def _gain(sw: float, bc: NDArray[np.float64], gc: NDArray[np.float64]) -> float:
     d = 1.0 + sw * bc
     return float(np.sum(sw * gc / d - np.log(d)))
 
@@ -88,7 +88,7 @@ def psd_fisher(sw: float, bc: NDArray[np.float64]) -> float:
     return float(np.sum((bc / (1 + sw * bc)) ** 2))
 
 
-def _ml_search(bc, gc) -> tuple[float, float]:
+def _ml_search(bc: NDArray[np.float64], gc: NDArray[np.float64]) -> tuple[float, float]:
     """(S_w maximising :func:`_gain`, its scale 1 / median(beta)): bounded search on log S_w
     over 16 decades about the scale."""
     scale = 1.0 / max(float(np.median(bc)), 1e-300)
@@ -98,7 +98,7 @@ def _ml_search(bc, gc) -> tuple[float, float]:
     return math.exp(res.x) * scale, scale
 
 
-def _ml_psd(bc, gc) -> tuple[float, float, float]:
+def _ml_psd(bc: NDArray[np.float64], gc: NDArray[np.float64]) -> tuple[float, float, float]:
     """(S_w, stderr from the Fisher information, log-likelihood gain)."""
     sw, _ = _ml_search(bc, gc)
     g = _gain(sw, bc, gc)

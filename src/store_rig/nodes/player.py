@@ -37,7 +37,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -186,7 +186,8 @@ class Player(Node):
         return ("interface not installed here for " + ", ".join(
             f"{t} ({typ})" for t, typ in sorted(self.skipped.items())))
 
-    def _spin_until(self, executor, done, timeout: float | None, step: float = 0.01) -> bool:
+    def _spin_until(self, executor: Executor, done: Callable[[], object], timeout: float | None,
+                    step: float = 0.01) -> bool:
         """Spin until ``done()`` or ``timeout`` (s, None: forever) or a stop signal."""
         t_end = None if timeout is None else time.monotonic() + timeout
         while not done():
@@ -223,7 +224,7 @@ class Player(Node):
         if need:
             log.info(f"subscribers matched after {time.monotonic() - t_wait:.2f} s")
         if self.master is not None and not self._spin_until(
-                executor, lambda: self.master.ready, float(p["wait_timeout"]) or None):
+                executor, lambda: self.master.ready, float(p["wait_timeout"]) or None):  # type: ignore[union-attr]
             if self.stop_reason:
                 return 130
             raise UserError("player: no lockstep acknowledgement from "
@@ -245,7 +246,7 @@ class Player(Node):
             if self.master is not None and m.topic in ordinal:
                 k = ordinal[m.topic]
                 if not self.master.may_publish(k):
-                    ok = self._spin_until(executor, lambda: self.master.may_publish(k), window_timeout,  # noqa: B023  (called before k changes)
+                    ok = self._spin_until(executor, lambda: self.master.may_publish(k), window_timeout,  # type: ignore[union-attr]  # noqa: B023  (called before k changes)
                                           step=0.005)
                     if not ok and not self.stop_reason:
                         log.warn(f"lockstep: no progress for {window_timeout} s at {m.topic} message {k} "
@@ -272,7 +273,7 @@ class Player(Node):
         elapsed = time.monotonic() - t_start
         if self.master is not None and not self.stop_reason and self.gated:
             blocks = min(self.totals[t] for t in self.gated)
-            self._spin_until(executor, lambda: self.master.all_done(blocks), window_timeout or 5.0)
+            self._spin_until(executor, lambda: self.master.all_done(blocks), window_timeout or 5.0)  # type: ignore[union-attr]
         # let reliable subscribers receive the tail before the publishers go away
         # (acknowledgements come with the writer heartbeat, about every 3 s)
         pending = [pub for pub in list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
