@@ -22,7 +22,7 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -160,7 +160,7 @@ def _connect(scheduler: str):
         raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
 
 
-def _run_dask(branches, scheduler, results, bar) -> None:
+def _run_dask(branches: list[Branch], scheduler: str, results: list, bar: Any) -> None:
     from distributed import as_completed
 
     client = _connect(scheduler)

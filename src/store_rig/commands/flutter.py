@@ -177,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _theta0_sweep(cfg, models, th, speeds, workers):
+def _theta0_sweep(cfg: dict, models: Sequence[str], th: np.ndarray, speeds: np.ndarray, workers: int | None):
     from concurrent.futures import ProcessPoolExecutor
 
     from tqdm import tqdm

@@ -46,7 +46,7 @@ from __future__ import annotations
 import cmath
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Callable, Iterable
 
 import numpy as np
 
@@ -118,14 +118,14 @@ class Context:
 # -- helpers ----------------------------------------------------------------------------------
 
 def _extra(**kw):
-    def apply(spec: ModelSpec, v):
+    def apply(spec: ModelSpec, v: NDArray[np.float64]):
         vals = {k: (f(v) if callable(f) else float(v[f])) for k, f in kw.items()}
         return spec.with_(rp=spec.rp.with_extra(**vals))
     return apply
 
 
 def _stiffness(dof: str):
-    def apply(spec: ModelSpec, v):
+    def apply(spec: ModelSpec, v: NDArray[np.float64]):
         e = float(v[0])
         if e <= -0.9:
             e = -0.9
@@ -140,7 +140,7 @@ def _stiffness(dof: str):
 
 
 def _damping(dof: str):
-    def apply(spec: ModelSpec, v):
+    def apply(spec: ModelSpec, v: NDArray[np.float64]):
         e = max(float(v[0]), -0.99)
         rp = spec.rp
         if dof == "pitch":
@@ -156,7 +156,7 @@ def _apparent_mass(dof: str):
     alpha' = phi' + h''/u + alpha_G' this is an added mass (1/2) rho S0 l ds on h'' in Eq. (1)
     together with the matching gust-rate force, or for the moment the non-circulatory
     pitch-rate and gust-rate terms (seed 001 Eq. 1-3 "added mass", C1/C3 of Eq. 11)."""
-    def apply(spec: ModelSpec, v):
+    def apply(spec: ModelSpec, v: NDArray[np.float64]):
         ds = float(v[0])
         rp = spec.rp
         rp = rp.with_(s_L=rp.s_L + ds) if dof == "plunge" else rp.with_(s_M=rp.s_M + ds)
@@ -171,7 +171,7 @@ def _has_unsteady(spec: ModelSpec) -> bool:
 TAU_QS = 2.0e-5   # s: below this a lag state is the quasi-steady model
 
 
-def _aero_lag(spec: ModelSpec, v):
+def _aero_lag(spec: ModelSpec, v: NDArray[np.float64]):
     """Quasi-steady model -> ONERA Eq. (8) with delta_z = s_z = 0: t_tau C' + lambda C =
     lambda a alpha, i.e. a first-order lag tau = t_tau / lambda of the static curve, for
     lift and moment alike (one wake lag)."""
@@ -188,7 +188,7 @@ def _aero_lag(spec: ModelSpec, v):
 
 
 def _sensor(channel: str, what: str):
-    def apply(spec: ModelSpec, v):
+    def apply(spec: ModelSpec, v: NDArray[np.float64]):
         sm = spec.sensors[channel]
         if what == "gain":
             return spec.with_sensor(channel, gain=sm.gain * (1.0 + float(v[0])))
@@ -196,11 +196,11 @@ def _sensor(channel: str, what: str):
     return apply
 
 
-def _gust_h2(spec: ModelSpec, v):
+def _gust_h2(spec: ModelSpec, v: NDArray[np.float64]):
     return spec.with_(gust_h2=complex(float(v[0]), float(v[1])))
 
 
-def _gust_report(v, cov):
+def _gust_report(v: NDArray[np.float64], cov: NDArray[np.float64]):
     c = complex(v[0], v[1])
     r = abs(c)
     ph = cmath.phase(c)
@@ -214,7 +214,7 @@ def _gust_report(v, cov):
     return {"ratio": (r, er, "1"), "phase": (math.degrees(ph) % 360.0, math.degrees(ep), "deg")}
 
 
-def _grid(values):
+def _grid(values: Iterable[object]):
     return lambda ctx: [np.atleast_1d(np.asarray(x, dtype=float)) for x in values]
 
 
@@ -224,7 +224,7 @@ def _stop_starts(ctx: Context):
                                         0.996, 0.998, 1.0, 1.003)]
 
 
-def _stops(spec: ModelSpec, v):
+def _stops(spec: ModelSpec, v: NDArray[np.float64]):
     """Stops at phi_bar +- phi_s; the contact (stop_stiffness K_phi) is stiff, so the model
     integrates it with 4 RK4 steps per sample."""
     return spec.with_(rp=spec.rp.with_extra(amplitude_stops=float(v[0])), substeps=max(spec.substeps, 4))
@@ -275,7 +275,7 @@ def _stall(coef: str):
     Delta C_z also drives the Eq. (9) C_z2 state (w, d, e of the nominal configuration)."""
     field_name = "stall_" + coef
 
-    def apply(spec: ModelSpec, v):
+    def apply(spec: ModelSpec, v: NDArray[np.float64]):
         st = getattr(spec.rp, field_name)
         st = replace(st, k_stall=max(st.k_stall + float(v[0]), 0.0), alpha_s=max(st.alpha_s + float(v[1]), 0.0))
         return spec.with_(rp=spec.rp.with_(**{field_name: st}))
@@ -290,7 +290,7 @@ def _near_stall(coef: str):
     return needs
 
 
-def _stall_starts(dks):
+def _stall_starts(dks: Iterable[float]):
     def starts(ctx: Context):
         return [np.array([dk, math.radians(da)]) for dk in dks for da in (-1.5, 0.0, 1.5)]
     return starts

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 from scipy import interpolate, signal
@@ -27,6 +27,9 @@ from ..plant import N_STATE, X_H, X_HD, X_PD, X_PHI, derivs, simulate, static_eq
 from ..sensors import CHANNELS
 from . import signals
 from .recording import PROBE, Recording
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
 
 #: true quantity of each response channel -> column of plant.OUTPUT_FIELDS
 _QUANTITY_COL = {"h": 0, "h_ddot": 2, "phi": 3, "phi_ddot": 5}
@@ -301,7 +304,7 @@ def linearisation(spec: ModelSpec, u: float) -> Linear:
     p = rp.vector()
     aux = np.empty(6)
 
-    def f(x, ag, agd, pv=p):
+    def f(x: NDArray[np.float64], ag: float, agd: float, pv: NDArray[np.float64] = p) -> NDArray[np.float64]:
         out = np.empty(N_STATE)
         derivs(x, ag, agd, u, pv, out, aux)
         return out

@@ -51,6 +51,7 @@ from .recording import Recording
 
 if TYPE_CHECKING:
     import numpy.typing as npt
+    from numpy.typing import NDArray
 
     from .diagnose import Diagnosis
 
@@ -272,7 +273,8 @@ def wake_std(psd: float, tau: float, dt: float, f_ref: float) -> float:
 
 
 @njit(cache=True)
-def _rhs_sampled(t, x, ag, agd, u, dt, p):
+def _rhs_sampled(t: float, x: NDArray[np.float64], ag: NDArray[np.float64], agd: NDArray[np.float64],
+                 u: NDArray[np.float64], dt: float, p: NDArray[np.float64]) -> NDArray[np.float64]:
     """derivs() with the gust and airspeed interpolated between samples (cubic Hermite in
     alpha_G, linear in u), as the plant's own integrator interpolates them."""
     k = int(t / dt)
@@ -317,7 +319,8 @@ def integrate_dop853(rp: RigParams, ag: npt.ArrayLike, agd: npt.ArrayLike, u: np
     return rows
 
 
-def _plant_rows(cfg: dict, ag, agd, u, dt, integrator: str) -> tuple[np.ndarray, RigParams]:
+def _plant_rows(cfg: dict, ag: NDArray[np.float64], agd: NDArray[np.float64], u: NDArray[np.float64], dt: float,
+                integrator: str) -> tuple[np.ndarray, RigParams]:
     """Plant rows of the run from its start (equilibrium + run.initial_perturbation)."""
     rp = rig_params(cfg)
     x_eq = PL.static_equilibrium(rp, cfg["run"]["airspeed"])
@@ -328,7 +331,7 @@ def _plant_rows(cfg: dict, ag, agd, u, dt, integrator: str) -> tuple[np.ndarray,
     return PL.simulate(rp, ag, agd, u, dt, cfg["plant"]["substeps"], x0), rp
 
 
-def _sensors(cfg: dict, rows: np.ndarray, ag_probe: np.ndarray, u: np.ndarray, dt: float, rp,
+def _sensors(cfg: dict, rows: np.ndarray, ag_probe: np.ndarray, u: np.ndarray, dt: float, rp: RigParams,
              noiseless: bool = False) -> dict:
     sc = copy.deepcopy(cfg["sensors"])
     if noiseless:
@@ -395,7 +398,8 @@ def generate(case: Case, workdir: str) -> Generated:
 
 # -- the suites ------------------------------------------------------------------------------------
 
-def _c(name, run, effect, equation, value, integrator="rk4", seed=11, **opts):
+def _c(name: str, run: str, effect: str | None, equation: str | None, value: float, integrator: str = "rk4",
+       seed: int = 11, **opts) -> Case:
     return Case(name, run, effect, equation, float(value), integrator, seed, tuple(sorted(opts.items())))
 
 
