@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from numpy.typing import NDArray
 
     from .ident.replay import Analysis
@@ -236,7 +237,7 @@ def step_html(ctx: dict, out: Callable[..., object] = print) -> None:
     out(f"\nreport: {path}")
 
 
-def _time_history(ax, analysis, channel, scale, label):
+def _time_history(ax: Axes, analysis: Analysis, channel: str, scale: float, label: str) -> None:
     from .bag import BagReader
     from .ident.replay import decode_sensor_samples
     from .ros.names import BagTopics

@@ -104,7 +104,8 @@ def lag_response(alpha: NDArray[np.float64], lam: float, t_tau: float, dt: float
 
 
 @njit(cache=True)
-def _vp_cost(c, alpha, alpha_dot, a, lam, t_tau, dt):
+def _vp_cost(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float, lam: float,
+             t_tau: float, dt: float) -> float:
     """Residual sum of squares of the linear model for one lambda, linear parameters
     (delta, s, c0, x0) projected out by normal equations on unit-norm columns.
 
@@ -152,7 +153,8 @@ def _vp_cost(c, alpha, alpha_dot, a, lam, t_tau, dt):
 
 
 @njit(cache=True)
-def _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, lo, hi, tol):
+def _brent_loglam(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float,
+                  t_tau: float, dt: float, lo: float, hi: float, tol: float) -> float:
     """Brent's minimisation of the projected cost over log lambda in [lo, hi]."""
     golden = 0.3819660112501051
     x = w = v = lo + golden * (hi - lo)
@@ -217,7 +219,8 @@ def linear_model(alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: 
 
 
 @njit(cache=True)
-def _linear_solution(c, alpha, alpha_dot, a, lam, t_tau, dt, lags):
+def _linear_solution(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float,
+                     lam: float, t_tau: float, dt: float, lags: int):
     """For a given lambda: the linear parameters (delta, s, c0, x0), the residual, the
     Jacobian (columns lambda, delta, s, c0, x0), its HAC covariance and the condition number
     of its first three columns."""
@@ -273,7 +276,7 @@ def fit_linear(c: npt.ArrayLike, alpha: npt.ArrayLike, alpha_dot: npt.ArrayLike,
         return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, c.size, math.nan, False,
                         "non-finite samples in the fit window"), {}
 
-    def cost(loglam):
+    def cost(loglam: float) -> float:
         return _vp_cost(c, alpha, alpha_dot, a, math.exp(loglam), t_tau, dt)
 
     lo, hi = math.log(LAMBDA_RANGE[0]), math.log(LAMBDA_RANGE[1])
@@ -316,7 +319,8 @@ def one_step(J: np.ndarray, r: np.ndarray, theta: np.ndarray, sl: slice) -> np.n
 
 
 @njit(cache=True)
-def _one_step(J, r, theta, start, stop):
+def _one_step(J: NDArray[np.float64], r: NDArray[np.float64], theta: NDArray[np.float64], start: int,
+              stop: int) -> NDArray[np.float64]:
     Jc = J[start:stop]
     norms = column_norms(Jc)
     keep = np.nonzero(norms > 1e-6 * max(norms.max(), 1e-300))[0]
@@ -333,7 +337,7 @@ def _one_step(J, r, theta, start, stop):
 
 
 # -- nonlinear step -------------------------------------------------------------------------
-def _stall_tf(w, d, e, t_tau, dt):
+def _stall_tf(w: float, d: float, e: float, t_tau: float, dt: float):
     """Eq. (9) transfer -w (1 + e t s) / (t^2 s^2 + d t s + w), trapezoidal rule: (b, a)."""
     c = 2.0 / dt
     n1, n0 = -w * e * t_tau, -w
@@ -352,7 +356,7 @@ def stall_model(delta_c: NDArray[np.float64], w: float, d: float, e: float, t_ta
     return signal.lfilter(b, a, delta_c, zi=zi)[0]
 
 
-def _stall_basis(delta_c, w, d, e, t_tau, dt):
+def _stall_basis(delta_c: NDArray[np.float64], w: float, d: float, e: float, t_tau: float, dt: float):
     b, a = _stall_tf(w, d, e, t_tau, dt)
     base = signal.lfilter(b, a, delta_c, zi=signal.lfilter_zi(b, a) * delta_c[0])[0]
     n = delta_c.size
@@ -382,7 +386,7 @@ def fit_nonlinear(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot:
         return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, z2.size, math.nan, False,
                         "Delta C_z constant over the window: no stall excursion to fit")
 
-    def resid(p):
+    def resid(p: NDArray[np.float64]) -> NDArray[np.float64]:
         base, A = _stall_basis(dcw, p[0], p[1], p[2], t_tau, dt)
         y = z2 - base
         th = solve_normal(A, y)

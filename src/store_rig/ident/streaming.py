@@ -68,6 +68,7 @@ from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF, DOF_FOR, DofModel
 
 if TYPE_CHECKING:
     import numpy.typing as npt
+    from numpy.typing import NDArray
 
 METHOD_LSP = "lsp_seed000"
 METHOD_OE = "output_error"
@@ -228,7 +229,8 @@ class _Channel:
 
 # -- cycle detection ----------------------------------------------------------------------
 @njit(cache=True)
-def _crossings(x, ok, state, k0, out):
+def _crossings(x: NDArray[np.float64], ok: NDArray[np.bool_], state: NDArray[np.float64], k0: int,
+               out: NDArray[np.int64]) -> int:
     """Upward zero crossings of x - running mean, with hysteresis on a running amplitude.
 
     state = [mean, amplitude, armed, initialised, alpha_ema, floor, last_boundary, min_period,
@@ -628,7 +630,7 @@ class OnlineIdentifier:
         self._break_segment_runs()
         return self._invalid_report(a, b, math.nan, cond, snr, reason)
 
-    def _invalid_report(self, k0, k1, f, cond, snr, reason) -> CycleReport:
+    def _invalid_report(self, k0: int, k1: int, f: float, cond: Conditions, snr: float, reason: str) -> CycleReport:
         methods = {m: MethodResult(m, False, reason) for m in METHODS}
         rep = CycleReport(self.coefficient, self.reports_made, k0, k1, self.dt, f, cond.airspeed, cond.theta0,
                           snr, reason, methods)
@@ -715,7 +717,7 @@ class OnlineIdentifier:
         rp = self.rp
         return (rp.lambda_L, rp.delta_L, rp.s_L) if self.coefficient == "L" else (rp.lambda_M, rp.delta_M, rp.s_M)
 
-    def _lsp(self, entry, dw, off, c0, c1, cond, step_nl) -> MethodResult:
+    def _lsp(self, entry: dict, dw: dict, off: int, c0: int, c1: int, cond: Conditions, step_nl: bool) -> MethodResult:
         t_tau = self._t_tau(cond)
         rows = np.arange(c0 + 2, c1 - 2, 3)
         if step_nl:
@@ -741,7 +743,8 @@ class OnlineIdentifier:
                                                                            fused=False)
         return res
 
-    def _oe(self, entry, win, dw, off, c0, cond, step_nl) -> MethodResult:
+    def _oe(self, entry: dict, win: list[dict], dw: dict, off: int, c0: int, cond: Conditions,
+            step_nl: bool) -> MethodResult:
         t_tau = self._t_tau(cond)
         sl = slice(off, None)
         c = dw["c_fused"]
@@ -784,7 +787,7 @@ class OnlineIdentifier:
     def _nl_start(self):
         return getattr(self, "_nl_prev", None)
 
-    def _loop(self, dw, off, values, step_nl, cond, fused: bool):
+    def _loop(self, dw: dict, off: int, values: NDArray[np.float64], step_nl: bool, cond: Conditions, fused: bool):
         """Hysteresis loop over the window: alpha, C_z measured, C_z re-simulated."""
         t_tau = self._t_tau(cond)
         a = self.model.slope
@@ -802,7 +805,7 @@ class OnlineIdentifier:
         return dw["alpha"][off:].copy(), c[off:].copy(), sim[off:].copy()
 
     # ------------------------------------------------------------------ C(k)
-    def _ck_add(self, k0, k1, f, cond) -> None:
+    def _ck_add(self, k0: int, k1: int, f: float, cond: Conditions) -> None:
         if not self.opt.frequency_response:
             return
         run = self.ck_run
