@@ -58,17 +58,20 @@ from ..ros import topics as T
 from ..ros.host import main_on_this_host
 
 if TYPE_CHECKING:
+    from types import FrameType
+
     from rclpy.executors import Executor
 
 DEFAULT_EXCLUDE = [T.CLOCK, names.join("/", T.LOCKSTEP_ACK), "/rosout", "/parameter_events"]
 
 
-def _descr(text, ptype, *, fmin=None, fmax=None, imin=None, imax=None):
+def _descr(text: str, ptype: int, *, fmin: float | None = None, fmax: float | None = None, imin: int | None = None,
+           imax: int | None = None) -> ParameterDescriptor:
     d = ParameterDescriptor(description=text, type=ptype, read_only=True)
     if fmin is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
+        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]  # type: ignore[arg-type]  # given with fmin
     if imin is not None:
-        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
+        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]  # type: ignore[arg-type]  # given with imin
     return d
 
 
@@ -300,7 +303,7 @@ def run(overrides: dict | None = None, args: list[str] | None = None) -> int:
             print(f"player: error: {exc}", file=sys.stderr)
             return 2
 
-        def on_signal(signum, frame):
+        def on_signal(signum: int, frame: FrameType | None) -> None:
             node.stop_reason = signal.Signals(signum).name
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
