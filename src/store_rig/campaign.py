@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
+from typing import Iterable
 
 import numpy as np
 
@@ -142,7 +143,7 @@ class Campaign:
         if aero_model is not None and aero_model != self.s.aero_model:
             raise ConfigError("campaign.aero_model", f"{self.s.aero_model}, but the run uses {aero_model}")
 
-    def _go(self, t: float, state: str, u: float, why: str, target=math.nan, rate=0.0):
+    def _go(self, t: float, state: str, u: float, why: str, target: float = math.nan, rate: float = 0.0):
         self.state = state
         self.t_state = t
         cmd = None
@@ -158,7 +159,8 @@ class Campaign:
                        self.s.u_start, self.s.rate)
         return [cmd]
 
-    def update(self, t: float, u: float, reports=(), prediction: FlutterPrediction | None = None):
+    def update(self, t: float, u: float, reports: Iterable[CycleReport] = (),
+               prediction: FlutterPrediction | None = None) -> list:
         """Advance to time ``t`` (s) with the current airspeed ``u`` (m/s) and new reports.
 
         Returns the airspeed commands to send now (possibly none).
@@ -203,7 +205,7 @@ class Campaign:
                 self._go(t, "done", u, "campaign complete")
         return [c for c in cmds if c is not None]
 
-    def _climb(self, t, u):
+    def _climb(self, t: float, u: float):
         s = self.s
         if s.mode == "ramp":
             return self._go(t, "climb", u, f"ramp to {s.u_max:g} m/s at {s.rate:g} m/s^2", s.u_max, s.rate)

@@ -318,7 +318,7 @@ def _check_consistency(cfg: dict, source: str | None) -> None:
 MAX_RUN_SAMPLES = 10 ** 8
 
 
-def finite_number(value) -> bool:
+def finite_number(value: object) -> bool:
     """True for an int or float (not a bool) that is finite as a float."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return False
@@ -328,7 +328,7 @@ def finite_number(value) -> bool:
         return False
 
 
-def _number(key: str, value, low: float, high: float, source: str | None) -> float:
+def _number(key: str, value: Any, low: float, high: float, source: str | None) -> float:
     """``value`` as a finite float within [low, high], else :class:`ConfigError` at ``key``."""
     if not finite_number(value):
         raise ConfigError(key, f"expected a finite number, got {value!r}", source)

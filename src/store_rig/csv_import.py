@@ -37,6 +37,7 @@ import os
 import re
 from array import array
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Iterator
 
 import numpy as np
 import yaml
@@ -44,6 +45,9 @@ import yaml
 from . import yamlio
 from .config import finite_number
 from .errors import UserError
+
+if TYPE_CHECKING:
+    from .mismatch.recording import Recording
 
 MODES = {"plunge": "plunge_only", "pitch": "pitch_only", "coupled": "coupled"}
 REQUIRED = {"plunge": ("h", "alpha_g"), "pitch": ("phi", "alpha_g"), "coupled": ("h", "phi", "alpha_g")}
@@ -125,7 +129,7 @@ def read_csv(path: str) -> CsvData:
                        f"another encoding such as latin-1: save the export as UTF-8)") from None
     except csv.Error as exc:
         raise CsvError(f"{path}: line {line_no + 1}: not readable as CSV ({exc})") from None
-    cols = {h: np.array(v, dtype=float) * DECLARABLE[h].get(units.get(h), 1.0) for h, v in data.items()}
+    cols = {h: np.array(v, dtype=float) * DECLARABLE[h].get(units.get(h), 1.0) for h, v in data.items()}  # type: ignore[arg-type]
     t, dt = _check_time(path, cols["t"])
     _check_magnitudes(path, cols, units)
     return CsvData(path, cols, ignored, dt, len(t), float(t[0]), units)
@@ -142,7 +146,7 @@ def _first_non_utf8(path: str) -> tuple[int, int]:
     return 0, 0
 
 
-def _header(path: str, reader) -> tuple[list, dict]:
+def _header(path: str, reader: Iterator[list[str]]) -> tuple[list, dict]:
     """Column names of the header row and ``{column: unit}`` for the units it declares."""
     try:
         raw = next(reader)
@@ -248,9 +252,10 @@ def sidecar_path(path: str) -> str | None:
     return None
 
 
-def conditions(path: str, airspeed=None, theta0=None, mode=None) -> Conditions:
+def conditions(path: str, airspeed: float | None = None, theta0: float | None = None,
+               mode: str | None = None) -> Conditions:
     """Merge command-line conditions with the sidecar's; disagreement is an error."""
-    side = {}
+    side: dict[str, Any] = {}
     sp = sidecar_path(path)
     if sp:
         try:
@@ -293,7 +298,7 @@ def conditions(path: str, airspeed=None, theta0=None, mode=None) -> Conditions:
     return Conditions(u, th, out["mode"], src)
 
 
-def to_recording(data: CsvData, cond: Conditions, rig_cfg: dict):
+def to_recording(data: CsvData, cond: Conditions, rig_cfg: dict) -> Recording:
     """The CSV as a :class:`~store_rig.mismatch.recording.Recording` (channels in SI, the
     gust as the probe's pressure difference Delta p = probe_gain q alpha_G)."""
     from .mismatch.recording import Recording
@@ -315,7 +320,8 @@ def to_recording(data: CsvData, cond: Conditions, rig_cfg: dict):
     return Recording(data.dt, ch, cond_d, {}, source=data.path, t0=data.t0)
 
 
-def import_csv(path: str, out: str, rig_file: str, airspeed=None, theta0=None, mode=None,
+def import_csv(path: str, out: str, rig_file: str, airspeed: float | None = None, theta0: float | None = None,
+               mode: str | None = None,
                overwrite: bool = False) -> dict:
     """Read, check and write ``path`` as a bag at ``out``; returns a short account."""
     from . import csv_units

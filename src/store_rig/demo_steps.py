@@ -11,8 +11,15 @@ import math
 import os
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from numpy.typing import NDArray
+
+    from .ident.replay import Analysis
 
 SEED_VALUES = {  # seed 000 Sec. III.D, u = 25.7 m/s, theta0 = 0
     "L": {"lambda": 0.195, "delta": 1.615, "s": 2.51},
@@ -54,6 +61,7 @@ def run_recorded(ctx: dict, key: str) -> str:
     if res.exit_code != 0:
         raise UserError(f"the {name} run failed (exit {res.exit_code}); node logs in {res.run_dir}")
     ctx.setdefault("bags", {})[key] = plan.bag
+    assert plan.bag is not None      # record=True: plan_run names the bag
     return plan.bag
 
 
@@ -80,7 +88,7 @@ def _last_coefficients(doc: dict) -> dict:
     return {m: {n: (c["value"], c["stderr"]) for n, c in b["coefficients"].items()} for m, b in (block or {}).items()}
 
 
-def step_identification_table(ctx: dict, out=print) -> None:
+def step_identification_table(ctx: dict, out: Callable[..., object] = print) -> None:
     from .params import rig_params
 
     rows = []
@@ -107,12 +115,12 @@ def step_identification_table(ctx: dict, out=print) -> None:
         out(f"  {row[0]:9s} {row[1]:10.4f} {row[2]:9.4f}  " + "  ".join(cells))
 
 
-def _lco_events(a) -> list:
+def _lco_events(a: Analysis) -> list:
     doc = a.to_json()
     return (doc.get("lco") or {}).get("events") or []
 
 
-def schedule_airspeed(cfg: dict, t) -> np.ndarray:
+def schedule_airspeed(cfg: dict, t: NDArray[np.float64]) -> np.ndarray:
     """Tunnel airspeed (m/s) at times ``t`` (s) from the run's configured schedule.
 
     The recorded run conditions mark where a ramp starts and ends, not every sample of it,
@@ -128,7 +136,7 @@ def schedule_airspeed(cfg: dict, t) -> np.ndarray:
     return u[np.clip(np.round(t / dt).astype(int), 0, n - 1)]
 
 
-def step_lco_summary(ctx: dict, out=print) -> None:
+def step_lco_summary(ctx: dict, out: Callable[..., object] = print) -> None:
     from . import flutter
     from .params import rig_params
 
@@ -167,7 +175,7 @@ def step_lco_summary(ctx: dict, out=print) -> None:
         out("  predicted flutter speed: not available (too few identified sub-critical steps)")
 
 
-def step_diagnose(ctx: dict, out=print) -> None:
+def step_diagnose(ctx: dict, out: Callable[..., object] = print) -> None:
     from .config import load_run
     from .mismatch import report
     from .mismatch.bagio import read_recording
@@ -185,7 +193,7 @@ def step_diagnose(ctx: dict, out=print) -> None:
     out(f"  verdict: {d.verdict}; report: {os.path.join(rep_dir, 'report.md')}")
 
 
-def step_html(ctx: dict, out=print) -> None:
+def step_html(ctx: dict, out: Callable[..., object] = print) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -229,7 +237,7 @@ def step_html(ctx: dict, out=print) -> None:
     out(f"\nreport: {path}")
 
 
-def _time_history(ax, analysis, channel, scale, label):
+def _time_history(ax: Axes, analysis: Analysis, channel: str, scale: float, label: str) -> None:
     from .bag import BagReader
     from .ident.replay import decode_sensor_samples
     from .ros.names import BagTopics
@@ -248,7 +256,7 @@ def _time_history(ax, analysis, channel, scale, label):
     ax.grid(alpha=0.3)
 
 
-def _lco_figure(a, summary: dict):
+def _lco_figure(a: Analysis, summary: dict):
     import matplotlib.pyplot as plt
 
     from .lco import CLASSES

@@ -41,8 +41,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 
 # -- identification ---------------------------------------------------------------------------
@@ -198,7 +203,7 @@ def identify_step(y: np.ndarray, dt: float, airspeed: float, rho: float,
     segs = np.stack([correlations(z[i * nseg:(i + 1) * nseg], n_lags) for i in range(k)])
     rows = cols = (n_lags - 3) // 2
 
-    def fit(R):
+    def fit(R: NDArray[np.float64]):
         return _pick_two(era_modes(R, h, s.order, rows, cols), s)
 
     two = fit(correlations(z, n_lags))
@@ -220,7 +225,8 @@ def identify_step(y: np.ndarray, dt: float, airspeed: float, rho: float,
 
 
 # -- flutter margin -------------------------------------------------------------------------
-def zw_margin(b1, w1, b2, w2):
+def zw_margin(b1: npt.ArrayLike, w1: npt.ArrayLike, b2: npt.ArrayLike,
+              w2: npt.ArrayLike) -> float | NDArray[np.float64]:
     """Zimmerman-Weissenburger flutter margin F of two modes (see module docstring), (rad/s)^4.
 
     Arguments may be arrays (broadcast).
@@ -234,7 +240,8 @@ def zw_margin(b1, w1, b2, w2):
     return f if f.ndim else float(f)
 
 
-def _root_beyond(x: np.ndarray, yv: np.ndarray, degree: int, x_last: float, w=None) -> float:
+def _root_beyond(x: np.ndarray, yv: np.ndarray, degree: int, x_last: float,
+                 w: NDArray[np.float64] | None = None) -> float:
     """Smallest root > x_last of the (weighted) least-squares polynomial; NaN if none."""
     deg = min(degree, x.size - 1)
     if deg < 1:
@@ -397,7 +404,7 @@ class MarginMonitor:
                              f"(2 x {seg:g} s)")
         if max_duration < min_duration:
             raise ValueError(f"max_duration {max_duration:g} s is below min_duration {min_duration:g} s")
-        self._u = None
+        self._u: float | None = None
         self._u_last = math.nan
         self._seen = 0
         self._buf: list = []
@@ -405,7 +412,7 @@ class MarginMonitor:
         self._done = False
         self.prediction = FlutterPrediction()
 
-    def update(self, channels: np.ndarray, airspeed) -> StepModes | None:
+    def update(self, channels: np.ndarray, airspeed: float | np.ndarray) -> StepModes | None:
         """Feed samples (n x channels) and their airspeeds (m/s; NaN while the airspeed is
         changing or unknown); returns a step when one is identified."""
         y = np.asarray(channels, dtype=float)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 from scipy.optimize import brentq
@@ -45,6 +46,10 @@ from scipy.optimize import brentq
 from . import flutter, plant
 from . import params as P
 from .params import RigParams
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 
 def aero_coefficients(rp: RigParams, u: float, x_eq: np.ndarray | None = None) -> dict:
@@ -59,7 +64,7 @@ def aero_coefficients(rp: RigParams, u: float, x_eq: np.ndarray | None = None) -
         x_eq = flutter.equilibrium(rp, u)
     alpha = rp.theta0 + x_eq[plant.X_PHI]
     pv = rp.vector()
-    out = {"alpha_bar": float(alpha)}
+    out: dict[str, Any] = {"alpha_bar": float(alpha)}
     for z, base, st in (("L", P.P_L_BASE, rp.stall_L), ("M", P.P_M_BASE, rp.stall_M)):
         dc, ddc = plant.stall_delta(alpha, pv, base)
         dc2 = dc * dc
@@ -69,7 +74,7 @@ def aero_coefficients(rp: RigParams, u: float, x_eq: np.ndarray | None = None) -
     return out
 
 
-def transfer(coef: dict, p, aero_model: str):
+def transfer(coef: dict, p: npt.ArrayLike, aero_model: str) -> NDArray[np.complex128]:
     """Q_z(p) = C_z / alpha at reduced Laplace variable p = s l/u (array or scalar)."""
     p = np.asarray(p, dtype=complex)
     if aero_model == "quasi_steady":
@@ -79,7 +84,7 @@ def transfer(coef: dict, p, aero_model: str):
     return c1 + c2 + coef["s"] * p
 
 
-def force_matrix(rp: RigParams, u: float, s, coefs: dict | None = None) -> np.ndarray:
+def force_matrix(rp: RigParams, u: float, s: complex, coefs: dict | None = None) -> np.ndarray:
     """q S0 G(s): generalised aerodynamic force on (h, phi) per unit (h, phi), exact in s."""
     rp = flutter.coupled(rp)
     coefs = coefs or aero_coefficients(rp, u)
@@ -98,14 +103,15 @@ def characteristic_residual(rp: RigParams, u: float, s: complex, coefs: dict | N
     return float(abs(np.linalg.det(D)) / max(abs(np.linalg.det(S)), 1e-300))
 
 
-def _roots(Ms, Cs, Ks):
+def _roots(Ms: np.ndarray, Cs: np.ndarray, Ks: np.ndarray) -> np.ndarray:
     """Eigenvalues of Ms s^2 + Cs s + Ks = 0 (2 DOF, complex matrices)."""
     Mi = np.linalg.inv(Ms)
     A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Mi @ Ks, -Mi @ Cs]])
     return np.linalg.eigvals(A)
 
 
-def pk_matrices(rp: RigParams, u: float, omega: float, coefs: dict, continuation: str = "a"):
+def pk_matrices(rp: RigParams, u: float, omega: float, coefs: dict,
+                continuation: str = "a") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mass, damping, stiffness of the p-k eigenproblem at frequency ``omega`` (rad/s)."""
     M, C, K = flutter.structural_matrices(rp)
     G = force_matrix(rp, u, 1j * omega, coefs)
@@ -160,7 +166,7 @@ class PKSweep:
     continuation: str
 
 
-def pk_sweep(rp: RigParams, speeds, continuation: str = "a") -> PKSweep:
+def pk_sweep(rp: RigParams, speeds: npt.ArrayLike, continuation: str = "a") -> PKSweep:
     """Follow each in-vacuo mode through ``speeds`` (m/s, increasing) by the p-k method."""
     rp = flutter.coupled(rp)
     speeds = np.asarray(speeds, dtype=float)
@@ -210,7 +216,7 @@ def pk_crossing(rp: RigParams, u_lo: float, u_hi: float, guess: complex, continu
     rp = flutter.coupled(rp)
     cache = {"s": complex(guess)}
 
-    def f(u):
+    def f(u: float):
         s = pk_root(rp, u, cache["s"], continuation)
         cache["s"] = s
         return s.real
@@ -223,7 +229,8 @@ def pk_crossing(rp: RigParams, u_lo: float, u_hi: float, guess: complex, continu
     return float(uc), float(s.imag)
 
 
-def cross_check(rp: RigParams, sweep, continuations=("a", "b"), half_width: float = 1.0) -> list:
+def cross_check(rp: RigParams, sweep: flutter.EigenSweep, continuations: Iterable[str] = ("a", "b"),
+                half_width: float = 1.0) -> list:
     """p-k solution of every structural flutter crossing of a state-space ``sweep``.
 
     For each crossing the p-k root is started from the state-space eigenvalue and Re(s) = 0

@@ -22,6 +22,7 @@ import json
 import math
 import os
 from dataclasses import dataclass
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -87,7 +88,7 @@ def check_settings(s: response.ResponseSettings, n_points: int) -> None:
                         f"{MAX_RESULT_BYTES / 1024 ** 3:g} GiB; use fewer points or a shorter --window")
 
 
-def make_branches(rps: list, speeds, settings: response.ResponseSettings, down: bool = False,
+def make_branches(rps: list, speeds: Iterable[float], settings: response.ResponseSettings, down: bool = False,
                   up: bool = True, independent: bool = False) -> list:
     """Tasks for every RigParams in ``rps`` (one per model/theta0 combination).
 
@@ -159,7 +160,7 @@ def _connect(scheduler: str):
         raise UserError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
 
 
-def _run_dask(branches, scheduler, results, bar) -> None:
+def _run_dask(branches: list[Branch], scheduler: str, results: list, bar: Any) -> None:
     from distributed import as_completed
 
     client = _connect(scheduler)
@@ -205,7 +206,7 @@ def rows(branches: list, results: list) -> list:
     return out
 
 
-def _deg(v):
+def _deg(v: float | None) -> float | None:
     return None if v is None else math.degrees(float(v))
 
 
@@ -229,7 +230,7 @@ def write_results(branches: list, results: list, out_dir: str, meta: dict | None
     return paths
 
 
-def _json_default(v):
+def _json_default(v: object):
     if isinstance(v, (np.floating, np.integer)):
         return v.item()
     if isinstance(v, np.ndarray):
@@ -237,7 +238,7 @@ def _json_default(v):
     raise TypeError(type(v))
 
 
-def _groups(table):
+def _groups(table: Iterable[dict]) -> dict:
     g: dict = {}
     for r in table:
         g.setdefault((r["aero_model"], r["theta0_deg"]), []).append(r)

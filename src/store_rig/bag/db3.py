@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import sqlite3
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator, Sequence
 
 from mcap.records import Channel, Message, Schema
 
@@ -31,7 +31,8 @@ class Db3File:
     problem = ""
     summary = None
 
-    def __init__(self, path, bag: str = "", meta_topics: dict | None = None, decompress: bool = False):
+    def __init__(self, path: str | os.PathLike[str], bag: str = "", meta_topics: dict | None = None,
+                 decompress: bool = False):
         self.path = Path(path)
         self.bag = bag or str(path)
         self.decompress = decompress
@@ -50,7 +51,7 @@ class Db3File:
         self._decoders: dict = {}
         self._stats: tuple | None = None
 
-    def _query(self, sql: str, args=(), columns: bool = False):
+    def _query(self, sql: str, args: Sequence[object] = (), columns: bool = False):
         """Rows of a query (and its column names, with ``columns``); BagError on failure."""
         try:
             cur = self._db.execute(sql, args)
@@ -65,7 +66,8 @@ class Db3File:
         if "message_definitions" in tables:
             defs = {t: (enc, text) for t, enc, text in self._query(
                 "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions")}
-        schemas, channels = {}, {}
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
         for row in rows:
             t = dict(zip(cols, row))
             typ = str(t.get("type") or "")
@@ -95,7 +97,7 @@ class Db3File:
     def start(self) -> int | None:
         return min(self._per_topic()[1].values(), default=None)
 
-    def schemas_channels(self):
+    def schemas_channels(self) -> tuple[dict[int, Schema], dict[int, Channel]]:
         return self._schemas, self._channels
 
     def topic_infos(self) -> list[TopicInfo]:
@@ -115,7 +117,7 @@ class Db3File:
     def metadata_records(self) -> dict:
         return {}
 
-    def scan(self, progress=None) -> ScanResult:
+    def scan(self, progress: Callable[[int], object] | None = None) -> ScanResult:
         """Counts and spans per topic, and sqlite's own integrity check."""
         counts, first, last = self._per_topic()
         res = ScanResult(file_size=self.size, header_profile="sqlite3", header_library="rosbag2_storage_default_plugins",
@@ -145,7 +147,7 @@ class Db3File:
             cursor = self._db.execute(sql, ids)
             for cid, t, data in cursor:
                 ch = self._channels[cid]
-                yield self._make(self._schemas[ch.schema_id], ch,
+                yield self._make(self._schemas[ch.schema_id], ch,  # type: ignore[misc]  # McapFile's, borrowed
                                  Message(channel_id=cid, log_time=t, data=bytes(data),
                                          publish_time=t, sequence=0), decode)
         except sqlite3.Error as exc:

@@ -24,9 +24,11 @@ time for a sim-time run), i.e. the mean message rate over the topic's own span.
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import shlex
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from . import runs
 from .reader import BagReader, ScanResult
@@ -98,7 +100,7 @@ class BagInfo:
         return d
 
 
-def _check_file(f, res: ScanResult) -> tuple[str, str]:
+def _check_file(f: Any, res: ScanResult) -> tuple[str, str]:
     """(integrity, detail) of one storage file from its scan."""
     if f.storage == "sqlite3":
         return ("damaged", res.problem) if res.problem else ("ok", "sqlite3: quick_check ok")
@@ -148,8 +150,8 @@ def _scan_all(reader: BagReader, progress: bool) -> list[ScanResult]:
         for f in reader.files:
             last = [0]
 
-            def advance(pos, last=last):
-                bar.update(pos - last[0])
+            def advance(pos: int, last: list[int] = last) -> None:
+                bar.update(pos - last[0])  # type: ignore[union-attr]  # passed only with a bar
                 last[0] = pos
 
             out.append(f.scan(progress=advance if bar is not None else None))
@@ -159,7 +161,7 @@ def _scan_all(reader: BagReader, progress: bool) -> list[ScanResult]:
     return out
 
 
-def bag_info(path, progress: bool = False) -> BagInfo:
+def bag_info(path: str | os.PathLike[str], progress: bool = False) -> BagInfo:
     """Inspect the bag at ``path`` (folder, metadata.yaml or storage file); see module docstring.
 
     Raises :class:`store_rig.bag.reader.BagError` for a missing path or a non-bag.
@@ -216,7 +218,7 @@ def _metadata_state(reader: BagReader, count: int) -> str:
     if meta is None:
         return "missing" if reader.folder is not None else "n/a (bare storage file)"
     status = (meta.get("custom_data") or {}).get(STATUS_KEY)
-    state = {"closed": "closed", "recording": "provisional (written while recording)"}.get(status, "present")
+    state = {"closed": "closed", "recording": "provisional (written while recording)"}.get(status, "present")  # type: ignore[arg-type]
     if reader.layout.version is not None:
         state += f", version {reader.layout.version}"
     if reader.layout.ros_distro:
@@ -260,7 +262,7 @@ def _installed(type_name: str) -> bool:
         return False
 
 
-def _recover_command(path, reader: BagReader) -> str:
+def _recover_command(path: str | os.PathLike[str], reader: BagReader) -> str:
     """``store-rig info BAG --recover NEW`` with a NEW that does not exist yet."""
     base = Path(str(reader.folder or reader.mcap_path.with_suffix(""))).as_posix().rstrip("/")
     new, k = f"{base}_recovered", 2
@@ -279,7 +281,7 @@ def _stamp(ns: int | None) -> str:
     return f"{s:.6f} s (sim time)"
 
 
-def _size(n: int) -> str:
+def _size(n: float) -> str:
     for unit in ("B", "KiB", "MiB", "GiB"):
         if n < 1024 or unit == "GiB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"

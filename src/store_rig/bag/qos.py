@@ -22,6 +22,8 @@ arguments for ``QoSProfile``.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import yaml
 
 from .. import yamlio
@@ -37,7 +39,7 @@ DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unkn
 LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "manual_by_topic", 4: "unknown", 5: "best_available"}
 
 
-def _duration(value) -> dict:
+def _duration(value: Any) -> dict:
     """rclpy Duration (``.nanoseconds``), int ns or None -> {sec, nsec}; >= 2**63-1 ns is infinite."""
     if value is None:
         ns = 0
@@ -50,11 +52,11 @@ def _duration(value) -> dict:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _name(table: dict, value) -> str:
+def _name(table: dict, value: int) -> str:
     return table.get(int(value), "unknown")
 
 
-def from_profile(profile) -> dict:
+def from_profile(profile: Any) -> dict:
     """A QoSProfile-like object -> rosbag2 v9 profile dict."""
     return {
         "history": _name(HISTORY, profile.history),
@@ -72,7 +74,7 @@ def from_profile(profile) -> dict:
 class NoAliasDumper(yaml.SafeDumper):
     """Safe YAML dumper that writes repeated objects in full (no &anchors / *aliases)."""
 
-    def ignore_aliases(self, data):
+    def ignore_aliases(self, data: object) -> bool:
         return True
 
 
@@ -91,7 +93,7 @@ _POLICIES = {"history": HISTORY, "reliability": RELIABILITY, "durability": DURAB
 _DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
 
 
-def load(value) -> list[dict]:
+def load(value: object) -> list[dict]:
     """A profile list from metadata.yaml (sequence, or YAML text before version 9) or MCAP
     user data (YAML text), normalised to the version 9 form (policy names, {sec, nsec}).
 

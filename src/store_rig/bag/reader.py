@@ -35,7 +35,7 @@ import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator, NamedTuple
+from typing import TYPE_CHECKING, Any, BinaryIO, Callable, Collection, Iterable, Iterator, NamedTuple
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -47,6 +47,13 @@ from . import qos as qosmod
 from .layout import MCAP_MAGIC as MAGIC
 from .layout import BagError, Layout, resolve
 from .writer import RUN_CONFIG_RECORD
+
+if TYPE_CHECKING:
+    import tempfile
+
+    from mcap.records import ChunkIndex
+
+    from .db3 import Db3File
 
 __all__ = ["BagError", "BagMessage", "BagReader", "Damage", "McapFile", "TopicInfo", "resolve"]
 
@@ -95,7 +102,7 @@ class Damage:
     def describe(self) -> str:
         """One line: where, when, what was lost, why."""
         span = ("" if self.start is None else
-                f", log time {self.start * 1e-9:.6f}-{self.end * 1e-9:.6f} s")
+                f", log time {self.start * 1e-9:.6f}-{self.end * 1e-9:.6f} s")  # type: ignore[operator]  # set with start
         if self.lost:
             what = f"{self.lost_count} messages (" + ", ".join(
                 f"{t} {n}" for t, n in sorted(self.lost.items())) + ")"
@@ -138,7 +145,7 @@ class ScanResult:
     truncated_at: int | None = None                     # byte offset where reading stopped
     problem: str = ""                                    # why it stopped early ("" if clean)
     valid_end: int = 0                                   # end offset of the last good record
-    last_record: object = None                           # (during the pass) the record just read
+    last_record: Any = None                              # (during the pass) the record just read
     data_crc: int = 0                                    # CRC32 of the data section read so far
     data_problem: str = ""                               # data section CRC mismatch ("" if none)
 
@@ -155,7 +162,7 @@ class ChunkDamaged(Exception):
     """A chunk record that cannot be used (internal: turned into :class:`Damage`)."""
 
 
-def chunk_messages(chunk: Chunk, channel_ids=None) -> list:
+def chunk_messages(chunk: Chunk, channel_ids: Collection[int] | None = None) -> list:
     """The Message records of a chunk, in file order (those of ``channel_ids`` if given).
 
     The chunk is decompressed and its CRC checked by the mcap library
@@ -194,7 +201,7 @@ def _damaged(exc: Exception, chunk: Chunk) -> ChunkDamaged:
                         f"({exc.__class__.__name__}: {exc})")
 
 
-_READERS = {Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read, Opcode.METADATA: Metadata.read,
+_READERS: dict[int, Callable[[ReadDataStream], Any]] = {Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read, Opcode.METADATA: Metadata.read,
             Opcode.HEADER: Header.read, Opcode.DATA_END: DataEnd.read, Opcode.FOOTER: Footer.read,
             Opcode.STATISTICS: Statistics.read, Opcode.MESSAGE_INDEX: MessageIndex.read}
 
@@ -230,6 +237,7 @@ def _index_into(damage: Damage, index: MessageIndex, channels: dict | None) -> N
     topic (per channel id when ``channels`` is None: :func:`_name_losses` names them)."""
     if not index.records:
         return
+    topic: int | str
     if channels is None:
         topic = index.channel_id
     else:
@@ -238,12 +246,13 @@ def _index_into(damage: Damage, index: MessageIndex, channels: dict | None) -> N
     damage.lost[topic] = damage.lost.get(topic, 0) + len(index.records)
     times = [t for t, _ in index.records]
     exact = damage.exact_span
-    damage.start = min(times) if not exact else min(damage.start, min(times))
-    damage.end = max(times) if not exact else max(damage.end, max(times))
+    damage.start = min(times) if not exact else min(damage.start, min(times))  # type: ignore[type-var]  # exact: set
+    damage.end = max(times) if not exact else max(damage.end, max(times))  # type: ignore[type-var]
     damage.exact_span = True
 
 
-def scan(mcap_path, progress=None, resume=()) -> ScanResult:
+def scan(mcap_path: str | os.PathLike[str], progress: Callable[[int], object] | None = None,
+         resume: Iterable[int] = ()) -> ScanResult:
     """One linear pass: every record, chunk CRCs checked, counts and time spans per channel.
 
     ``progress``, if given, is called with the number of bytes consumed so far.  A chunk
@@ -297,7 +306,7 @@ def scan(mcap_path, progress=None, resume=()) -> ScanResult:
     return res
 
 
-def _scan_one(f, res: ScanResult, path: str, pos: int) -> tuple:
+def _scan_one(f: BinaryIO, res: ScanResult, path: str, pos: int) -> tuple:
     """Read the record at ``pos`` (``res.last_record``: the parsed record, or for a chunk its
     Damage or None); returns (problem or None, opcode, length)."""
     head = f.read(9)
@@ -350,7 +359,7 @@ def _scan_chunk(res: ScanResult, path: str, pos: int, length: int, body: bytes) 
     return d
 
 
-def _scan_record(res: ScanResult, rec, in_summary: bool) -> bool:
+def _scan_record(res: ScanResult, rec: Any, in_summary: bool) -> bool:
     """Fold one non-chunk record into ``res``; returns whether the summary section began."""
     if isinstance(rec, Message) and not in_summary:
         res.loose_count += 1
@@ -377,7 +386,7 @@ def _scan_record(res: ScanResult, rec, in_summary: bool) -> bool:
     return in_summary
 
 
-def _summary_problem(path, size: int) -> str:
+def _summary_problem(path: str | os.PathLike[str], size: int) -> str:
     """Why the summary section cannot be trusted ('' if its CRC matches or none is stored).
 
     MCAP spec: the footer's summary_crc covers every byte from the summary start through the
@@ -406,7 +415,7 @@ def _summary_problem(path, size: int) -> str:
     return ""
 
 
-def _ends_with_magic(path, size: int) -> bool:
+def _ends_with_magic(path: str | os.PathLike[str], size: int) -> bool:
     if size < 2 * MAGIC_SIZE:
         return False
     with open(path, "rb") as f:
@@ -448,7 +457,7 @@ class McapFile:
 
     storage = "mcap"
 
-    def __init__(self, path, bag: str = "", decompress: bool = False):
+    def __init__(self, path: str | os.PathLike[str], bag: str = "", decompress: bool = False):
         self.path = Path(path)
         self.bag = bag or str(path)
         self.decompress = decompress
@@ -483,13 +492,13 @@ class McapFile:
 
     @property
     def truncated_at(self) -> int | None:
-        return None if self.summary is not None else self._scan.truncated_at
+        return None if self.summary is not None else self._scan.truncated_at  # type: ignore[union-attr]  # scanned when no summary
 
     @property
     def problem(self) -> str:
         if self.summary is not None:
             return ""
-        return self.summary_problem or self._scan.problem
+        return self.summary_problem or self._scan.problem  # type: ignore[union-attr]  # scanned when no summary
 
     @property
     def start(self) -> int | None:
@@ -499,13 +508,13 @@ class McapFile:
             if stats is not None and stats.message_count:
                 return stats.message_start_time
             return min((ci.message_start_time for ci in self.summary.chunk_indexes), default=None)
-        return min(self._scan.first.values(), default=None)
+        return min(self._scan.first.values(), default=None)  # type: ignore[union-attr]  # scanned when no summary
 
-    def scan(self, progress=None) -> ScanResult:
+    def scan(self, progress: Callable[[int], object] | None = None) -> ScanResult:
         """Full linear pass (CRC check of every chunk), resuming after unreadable records at
         the next chunk the chunk index knows; cached."""
         if self._scan is None:
-            index = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+            index = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)  # type: ignore[union-attr]  # not scanned: a summary
             self._scan = scan(self.path, progress, [c.chunk_start_offset for c in index])
             with open(self.path, "rb") as f:
                 for d in self._scan.damaged:
@@ -513,7 +522,7 @@ class McapFile:
                         self._region_losses(f, d, index)
         return self._scan
 
-    def _region_losses(self, f, d: Damage, index: list) -> None:
+    def _region_losses(self, f: BinaryIO, d: Damage, index: list) -> None:
         """What the chunks indexed inside an unreadable region held."""
         for ci in index:
             if d.offset <= ci.chunk_start_offset < d.region_end:
@@ -523,20 +532,22 @@ class McapFile:
                 d.start = _opt(min, d.start, lost.start)
                 d.end = _opt(max, d.end, lost.end)
 
-    def schemas_channels(self):
+    def schemas_channels(self) -> tuple[dict[int, Schema], dict[int, Channel]]:
         if self.summary is not None:
             return self.summary.schemas, self.summary.channels
-        return self._scan.schemas, self._scan.channels
+        return self._scan.schemas, self._scan.channels  # type: ignore[union-attr]  # scanned when no summary
 
     def topic_infos(self) -> list[TopicInfo]:
         """The file's topics (counts from the summary, or from the scan if not indexed)."""
         schemas, channels = self.schemas_channels()
+        first: dict[int, int]
+        last: dict[int, int]
         if self.summary is not None:
             stats = self.summary.statistics
             counts = dict(stats.channel_message_counts) if stats else {}
             first = last = {}
         else:
-            counts, first, last = self._scan.counts, self._scan.first, self._scan.last
+            counts, first, last = self._scan.counts, self._scan.first, self._scan.last  # type: ignore[union-attr]
         out = []
         for cid, ch in sorted(channels.items()):
             schema = schemas.get(ch.schema_id)
@@ -556,7 +567,7 @@ class McapFile:
     def metadata_records(self) -> dict:
         """Metadata records, name -> dict."""
         if self.summary is None:
-            return self._scan.metadata
+            return self._scan.metadata  # type: ignore[union-attr]  # scanned when no summary
         out = {}
         try:
             with open(self.path, "rb") as f:
@@ -594,6 +605,7 @@ class McapFile:
         (:meth:`scan`), not those the summary indexes, so a damaged summary loses nothing.
         """
         res = self._scan
+        refs: list[tuple[int, int, ChunkIndex | None]]
         if self.summary is not None and damage is None:
             refs = [(ci.message_start_time, ci.chunk_start_offset, ci)
                     for ci in self.summary.chunk_indexes]
@@ -604,7 +616,7 @@ class McapFile:
                     raise self._error(res.damaged[0])
                 damage.extend(res.damaged)
             refs = [(c.start, c.offset, None) for c in res.chunks]
-        loose = iter(())
+        loose: Iterator[Message] = iter(())
         if res is not None and res.loose_count:
             loose = _loose_messages(self.path, res.valid_end)
             if not res.loose_sorted:       # out of order in the file: sorted in memory
@@ -614,7 +626,7 @@ class McapFile:
             ch = channels[m.channel_id]
             yield self._make(schemas.get(ch.schema_id), ch, m, decode)
 
-    def _make(self, schema, channel, m: Message, decode: bool) -> BagMessage:
+    def _make(self, schema: Schema | None, channel: Channel, m: Message, decode: bool) -> BagMessage:
         data = bytes(m.data)
         if self.decompress:
             data = _zstd_message(data, self.path, channel.topic, m.log_time)
@@ -622,7 +634,8 @@ class McapFile:
         return BagMessage(channel.topic, schema.name if schema else "", m.log_time,
                           m.publish_time, m.sequence, data, msg)
 
-    def _merged(self, refs, loose, channels, wanted, damage):
+    def _merged(self, refs: list[tuple[int, int, ChunkIndex | None]], loose: Iterator[Message],
+                channels: dict[int, Channel], wanted: Collection[str] | None, damage: list | None):
         """Message records of the chunks at ``refs`` ((first log time, offset, chunk index))
         and of ``loose`` (messages outside chunks, an iterator in log-time order), merged into
         log-time order (ties: file order); a chunk is read only once every message before its
@@ -664,7 +677,7 @@ class McapFile:
         while heap:
             yield heapq.heappop(heap)[2]
 
-    def _read_chunk(self, f, offset: int, ids) -> list:
+    def _read_chunk(self, f: BinaryIO, offset: int, ids: Collection[int] | None) -> list:
         f.seek(offset)
         head = f.read(_RECORD_HEAD.size)
         if len(head) < _RECORD_HEAD.size:
@@ -679,7 +692,7 @@ class McapFile:
             raise ChunkDamaged(f"malformed chunk header ({exc.__class__.__name__}: {exc})") from None
         return chunk_messages(chunk, ids)
 
-    def _damage(self, f, offset: int, index, reason: str) -> Damage:
+    def _damage(self, f: BinaryIO, offset: int, index: ChunkIndex | None, reason: str) -> Damage:
         """The Damage of an indexed chunk: lost messages per topic from its message indexes."""
         d = Damage(str(self.path), offset, reason,
                    index.message_start_time if index else None, index.message_end_time if index else None)
@@ -698,7 +711,7 @@ class McapFile:
         return BagError(f"{self.bag}: damaged: {d.describe()}; {damage_hint(self.bag)}")
 
 
-def _loose_messages(path, end: int) -> Iterator[Message]:
+def _loose_messages(path: str | os.PathLike[str], end: int) -> Iterator[Message]:
     """The Message records outside chunks of an MCAP file, in file order, up to byte ``end``
     (chunks are skipped by seeking)."""
     with open(path, "rb") as f:
@@ -715,7 +728,7 @@ def _loose_messages(path, end: int) -> Iterator[Message]:
             pos += 9 + length
 
 
-def _zstd_message(data: bytes, path, topic: str, log_time: int) -> bytes:
+def _zstd_message(data: bytes, path: str | os.PathLike[str], topic: str, log_time: int) -> bytes:
     """A message's CDR from rosbag2 per-message zstd compression."""
     import zstandard
 
@@ -726,7 +739,7 @@ def _zstd_message(data: bytes, path, topic: str, log_time: int) -> bytes:
                        f"decompress (compression_mode message, zstd: {exc})") from None
 
 
-def open_file(path: Path, layout: Layout, bag: str):
+def open_file(path: Path, layout: Layout, bag: str) -> McapFile | Db3File:
     """The storage reader of one file of ``layout`` (:class:`McapFile` or db3.Db3File)."""
     decompress = layout.compression_mode == "message"
     if layout.storage == "sqlite3":
@@ -744,11 +757,12 @@ class BagReader:
     path : bag folder, its metadata.yaml, or one storage file (.mcap, .db3).
     """
 
-    def __init__(self, path):
+    def __init__(self, path: str | os.PathLike[str]):
         self.layout = resolve(path)
         self.folder, self.metadata = self.layout.folder, self.layout.metadata
         self.bag = str(path)
-        self._tmp = None          # the decompressed copies of a compression_mode: file bag
+        # the decompressed copies of a compression_mode: file bag
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
         try:
             paths = self._decompressed() if self.layout.compression_mode == "file" else self.layout.files
             self.files = [open_file(p, self.layout, self.bag) for p in paths]
@@ -855,7 +869,7 @@ class BagReader:
                          key=lambda x: (x[0], x[1]))
         heap: list = []
 
-        def advance(i, it):
+        def advance(i: int, it: Iterator[BagMessage]) -> None:
             m = next(it, None)
             if m is not None:
                 heapq.heappush(heap, (m.log_time, i, m, it))
@@ -870,12 +884,12 @@ class BagReader:
                 advance(i, it)
 
 
-def _opt(fn, a, b):
+def _opt(fn: Callable[[list[int]], int], a: int | None, b: int | None) -> int | None:
     vals = [v for v in (a, b) if v is not None]
     return fn(vals) if vals else None
 
 
-def ros_message_class(type_name: str):
+def ros_message_class(type_name: str) -> type:
     """The rclpy message class of ``'pkg/msg/Name'`` (imports ``pkg.msg``)."""
     import importlib
 

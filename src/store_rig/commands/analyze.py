@@ -21,9 +21,16 @@ import json
 import math
 import os
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
+
+    from ..ident.live_tolerance import LiveTolerance
+    from ..ident.replay import Analysis
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "analyze", help="identification and LCO detection over a recorded bag, offline",
         description="Feed the recorded sensor streams of a bag to the live identifier and LCO detector "
@@ -64,14 +71,14 @@ def _progress():
     bar = tqdm(desc="analyze", unit=" msg", file=sys.stderr, mininterval=0.5, leave=False)
     state = {"n": 0}
 
-    def step(n):
+    def step(n: int) -> None:
         bar.update(n - state["n"])
         state["n"] = n
 
     return step, bar
 
 
-def _json_not_a_bag(args) -> None:
+def _json_not_a_bag(args: argparse.Namespace) -> None:
     """``--json`` takes an optional FILE, so in ``--json run_a run_b`` argparse reads run_a as
     FILE.  A bag (a folder, .mcap, .db3 or metadata.yaml) is never a JSON destination -- writing
     there would overwrite a recording -- so it is handed back to the bags and JSON goes to stdout."""
@@ -81,7 +88,7 @@ def _json_not_a_bag(args) -> None:
         args.json = "-"
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..errors import UserError
     from ..ident import live_tolerance
     from ..ident.replay import analyze_bag
@@ -131,7 +138,8 @@ def run(args) -> int:
     return 0
 
 
-def analyze_doc(bag: str, lco: bool, tolerance, excitation, per_cycle: bool = False) -> dict:
+def analyze_doc(bag: str, lco: bool, tolerance: LiveTolerance | str, excitation: str | None,
+                per_cycle: bool = False) -> dict:
     """The analysis document of one bag (worker side of a campaign)."""
     from ..ident.replay import analyze_bag
 
@@ -149,7 +157,7 @@ def _coefficients(doc: dict) -> str:
     return "; ".join(out) or "-"
 
 
-def run_many(bags: list, args, tolerance) -> int:
+def run_many(bags: list, args: argparse.Namespace, tolerance: LiveTolerance | str) -> int:
     """Every bag analysed as one task (local processes or Dask); one table, one JSON."""
     import functools
     import os
@@ -201,7 +209,7 @@ def _policy(cmp: dict | None) -> str:
     return f"tolerance {p.get('name', '?')}: {p.get('reason') or 'as given'}"
 
 
-def _default(o):
+def _default(o: object):
     import numpy as np
 
     if isinstance(o, np.generic):
@@ -212,7 +220,7 @@ def _default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def _fmt(v, spec=".4g") -> str:
+def _fmt(v: float | None, spec: str = ".4g") -> str:
     return "-" if v is None else format(v, spec)
 
 
@@ -280,7 +288,7 @@ def format_text(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def _bode(a, path: str) -> None:
+def _bode(a: Analysis, path: str) -> None:
     from ..ident.freqresp import bode_plot, onera_ck
     from ..params import rig_params
 
@@ -295,7 +303,7 @@ def _bode(a, path: str) -> None:
     print(f"Bode plot: {path}")
 
 
-def _loops(a, path: str) -> None:
+def _loops(a: Analysis, path: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

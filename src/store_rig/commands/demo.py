@@ -24,11 +24,14 @@ import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable, TextIO
 
 import numpy as np
 
 from .. import demo_steps
+
+if TYPE_CHECKING:
+    import argparse
 
 DEFAULT_RUN = "config/runs/identification_lift.yaml"
 
@@ -40,7 +43,7 @@ class Step:
     fn: Callable[[dict], None]
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("demo", help="the main job (~3 min): lift and moment identification runs, C(k) sweep, "
                                            "flutter/LCO run, analyses, diagnosis, HTML report",
                               description=__doc__.split("\n\n")[0])
@@ -107,7 +110,7 @@ def _harmonic_fit(t: np.ndarray, y: np.ndarray, f: float) -> tuple[float, float,
     return math.hypot(c[0], c[1]), math.hypot(c[2], c[3]), float(np.sqrt(np.mean(resid ** 2)))
 
 
-def step_report(ctx: dict, out=None) -> None:
+def step_report(ctx: dict, out: TextIO | None = None) -> None:
     from ..ros import topics
 
     out = out or sys.stdout
@@ -130,7 +133,8 @@ def step_report(ctx: dict, out=None) -> None:
     u = cat(state, "airspeed")
     dp = cat(probe, "samples")
     rho, kp = cfg["rig"]["chosen"]["air_density"], cfg["rig"]["chosen"]["probe_gain"]
-    p1 = p2 = None
+    p1: float | None = None
+    p2: float | None = None
     if dp.size == u.size and dp.size:
         ag_probe = dp / (kp * 0.5 * rho * u ** 2)
         p1, p2, _ = _harmonic_fit(t[settle], ag_probe[settle], f_cmd)
@@ -162,6 +166,7 @@ def step_report(ctx: dict, out=None) -> None:
     w(f"             configured: {gcfg['amplitude_deg']:g} deg, ratio {gcfg['harmonic2_ratio']:g}, wander "
       f"{gcfg['wander_amplitude']:g} rel. rms, turbulence {gcfg['turbulence_deg']:g} deg rms\n")
     if p1 is not None:
+        assert p2 is not None        # fitted together with p1
         w(f"  gust probe (Delta p / (k_p q)): fundamental {math.degrees(p1):.4f} deg, 2-omega {math.degrees(p2):.4f} deg "
           f"(includes its pneumatic lag and noise)\n")
     w(f"\n  bag: {ctx['bag']}  [{info.integrity}: {info.integrity_detail}]\n")
@@ -184,7 +189,7 @@ STEPS: list[Step] = [
 LIFT_ONLY = ("run", "read", "report")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from datetime import datetime
 
     ctx: dict = {"args": args}

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -37,6 +38,10 @@ from scipy import special
 
 from .. import params as P
 from ..plant import stall_delta, static_coefficient
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 N_TRIMS = 50
 TRIM_START = (0.30, 0.50)
@@ -69,7 +74,7 @@ class CkPoint:
         return asdict(self)
 
 
-def theodorsen(k):
+def theodorsen(k: npt.ArrayLike) -> NDArray[np.complex128]:
     """Theodorsen's function C(k) = H1(2)(k) / (H1(2)(k) + i H0(2)(k))."""
     k = np.asarray(k, dtype=float)
     h1 = special.hankel2(1, k)
@@ -77,14 +82,14 @@ def theodorsen(k):
     return h1 / (h1 + 1j * h0)
 
 
-def onera_ck(k, lam: float, delta: float, a: float):
+def onera_ck(k: npt.ArrayLike, lam: float, delta: float, a: float) -> NDArray[np.complex128]:
     """Circulatory C(k) of Eq. (8): C_z1 / (a alpha) = (lambda + 2 i k delta / a) / (lambda + 2 i k)."""
     k = np.asarray(k, dtype=float)
     return (lam + 2j * k * delta / a) / (lam + 2j * k)
 
 
 @njit(cache=True)
-def _static_array(alpha, p, base):
+def _static_array(alpha: NDArray[np.float64], p: NDArray[np.float64], base: int) -> NDArray[np.float64]:
     out = np.empty(alpha.size)
     for i in range(alpha.size):
         out[i] = static_coefficient(alpha[i], p, base)
@@ -92,20 +97,20 @@ def _static_array(alpha, p, base):
 
 
 @njit(cache=True)
-def _stall_array(alpha, p, base):
+def _stall_array(alpha: NDArray[np.float64], p: NDArray[np.float64], base: int) -> NDArray[np.float64]:
     out = np.empty(alpha.size)
     for i in range(alpha.size):
         out[i] = stall_delta(alpha[i], p, base)[0]
     return out
 
 
-def static_curve(rp: P.RigParams, coefficient: str, alpha) -> np.ndarray:
+def static_curve(rp: P.RigParams, coefficient: str, alpha: npt.ArrayLike) -> np.ndarray:
     """C_z0(alpha) of Eq. (10) for the configured static curve (vectorised plant function)."""
     base = P.P_L_BASE if coefficient == "L" else P.P_M_BASE
     return _static_array(np.ascontiguousarray(alpha, dtype=float), rp.vector(), base)
 
 
-def stall_increment(rp: P.RigParams, coefficient: str, alpha) -> np.ndarray:
+def stall_increment(rp: P.RigParams, coefficient: str, alpha: npt.ArrayLike) -> np.ndarray:
     """Delta C_z(alpha) of Eq. (10) (0 for |alpha| <= alpha_s)."""
     base = P.P_L_BASE if coefficient == "L" else P.P_M_BASE
     return _stall_array(np.ascontiguousarray(alpha, dtype=float), rp.vector(), base)
@@ -115,7 +120,8 @@ def _upward_crossings(x: np.ndarray) -> np.ndarray:
     return np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0] + 1
 
 
-def transfer_at(c_us: np.ndarray, c_qs: np.ndarray, start: int, end: int, pad: int = PAD_FACTOR):
+def transfer_at(c_us: np.ndarray, c_qs: np.ndarray, start: int, end: int,
+                pad: int = PAD_FACTOR) -> tuple[complex, float, int] | None:
     """C at the excitation bin for one trim [start, end); None if fewer than 2 whole cycles.
 
     Returns (complex C, frequency in cycles per sample, number of cycles).
@@ -138,7 +144,7 @@ def transfer_at(c_us: np.ndarray, c_qs: np.ndarray, start: int, end: int, pad: i
 
 
 @njit(cache=True)
-def _dft_bin(u, y, kb, npad):
+def _dft_bin(u: NDArray[np.float64], y: NDArray[np.float64], kb: int, npad: int) -> tuple[complex, complex]:
     """Bin kb of the npad-point DFTs of u and y (zero-padded): sum_k x_k exp(-2 pi i kb k / npad)."""
     ur = ui = yr = yi = 0.0
     w = 2.0 * math.pi * kb / npad
@@ -152,8 +158,9 @@ def _dft_bin(u, y, kb, npad):
     return complex(ur, ui), complex(yr, yi)
 
 
-def transfer_function(c_us, c_qs, fs: float, *, n_trims: int = N_TRIMS, trim_start=TRIM_START,
-                      trim_end: float = TRIM_END, pad: int = PAD_FACTOR, instrument: float = INSTRUMENT):
+def transfer_function(c_us: NDArray[np.float64], c_qs: NDArray[np.float64], fs: float, *, n_trims: int = N_TRIMS,
+                      trim_start: tuple[float, float] = TRIM_START, trim_end: float = TRIM_END,
+                      pad: int = PAD_FACTOR, instrument: float = INSTRUMENT) -> dict | None:
     """Seed 001's C(k) at the excitation frequency of one constant-frequency record.
 
     Returns a dict (value, gain, phase, sigmas, frequency in Hz, cycles) or None when no trim
@@ -173,7 +180,7 @@ def transfer_function(c_us, c_qs, fs: float, *, n_trims: int = N_TRIMS, trim_sta
         cycles.append(r[2])
     if len(vals) < 2:
         return None
-    vals = np.array(vals)
+    vals = np.array(vals)  # type: ignore[assignment]
     gains = np.abs(vals)
     phases = np.unwrap(np.angle(vals))
     g, ph = float(gains.mean()), float(phases.mean())

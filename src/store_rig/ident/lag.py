@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
 
 @njit(cache=True)
-def lag_response_and_slope(alpha, lam, t_tau, dt):
+def lag_response_and_slope(alpha: NDArray[np.float64], lam: float, t_tau: float,
+                           dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """X of :func:`lag_response` and dX/dlambda (recursion differentiated), from rest."""
     n = alpha.size
     X = np.empty(n)
@@ -32,7 +34,7 @@ def lag_response_and_slope(alpha, lam, t_tau, dt):
 
 
 @njit(cache=True)
-def lag_response(alpha, lam, t_tau, dt):
+def lag_response(alpha: NDArray[np.float64], lam: float, t_tau: float, dt: float) -> NDArray[np.float64]:
     """X = lambda / (t_tau s + lambda) of alpha by the trapezoidal rule, from rest at alpha[0]."""
     n = alpha.size
     X = np.empty(n)

@@ -40,6 +40,7 @@ u_t = J_t r_t, over lags up to the correlation length of the conditioning filter
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from numba import njit
@@ -59,13 +60,18 @@ from .linalg import (
 )
 from .lsp import LINEAR_NAMES, NONLINEAR_NAMES, CycleFit, simulate_c1
 
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
+
 LAMBDA_RANGE = (1.0e-3, 20.0)
 _GRID = np.geomspace(*LAMBDA_RANGE, 28)
 
 
 # -- linear step ----------------------------------------------------------------------------
 @njit(cache=True)
-def _vp_cost(c, alpha, alpha_dot, a, lam, t_tau, dt):
+def _vp_cost(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float, lam: float,
+             t_tau: float, dt: float) -> float:
     """Residual sum of squares of the linear model for one lambda, linear parameters
     (delta, s, c0, x0) projected out by normal equations on unit-norm columns.
 
@@ -113,7 +119,8 @@ def _vp_cost(c, alpha, alpha_dot, a, lam, t_tau, dt):
 
 
 @njit(cache=True)
-def _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, lo, hi, tol):
+def _brent_loglam(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float,
+                  t_tau: float, dt: float, lo: float, hi: float, tol: float) -> float:
     """Brent's minimisation of the projected cost over log lambda in [lo, hi]."""
     golden = 0.3819660112501051
     x = w = v = lo + golden * (hi - lo)
@@ -164,7 +171,8 @@ def _brent_loglam(c, alpha, alpha_dot, a, t_tau, dt, lo, hi, tol):
     return x
 
 
-def linear_model(alpha, alpha_dot, a, lam, delta, s, t_tau, dt, c0=0.0, x0=0.0):
+def linear_model(alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float, lam: float, delta: float,
+                 s: float, t_tau: float, dt: float, c0: float = 0.0, x0: float = 0.0) -> NDArray[np.float64]:
     """C_z of Eqs. (7)-(8) for inputs alpha (rad), alpha' (rad/s): a X + delta (alpha - X)
     + s t_tau alpha' + c0 + x0 p^k (re-simulation for hysteresis loops)."""
     alpha = np.ascontiguousarray(alpha, float)
@@ -177,7 +185,8 @@ def linear_model(alpha, alpha_dot, a, lam, delta, s, t_tau, dt, c0=0.0, x0=0.0):
 
 
 @njit(cache=True)
-def _linear_solution(c, alpha, alpha_dot, a, lam, t_tau, dt, lags):
+def _linear_solution(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64], a: float,
+                     lam: float, t_tau: float, dt: float, lags: int):
     """For a given lambda: the linear parameters (delta, s, c0, x0), the residual, the
     Jacobian (columns lambda, delta, s, c0, x0), its HAC covariance and the condition number
     of its first three columns."""
@@ -216,7 +225,8 @@ def _linear_solution(c, alpha, alpha_dot, a, lam, t_tau, dt, lags):
     return th, r, J, cov, cond
 
 
-def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, lags: int,
+def fit_linear(c: npt.ArrayLike, alpha: npt.ArrayLike, alpha_dot: npt.ArrayLike, a: float, t_tau: float, dt: float,
+               lags: int,
                lam0: float | None = None) -> tuple[CycleFit, dict]:
     """Output-error fit of (lambda, delta, s) over the whole arrays given.
 
@@ -232,7 +242,7 @@ def fit_linear(c, alpha, alpha_dot, a: float, t_tau: float, dt: float, lags: int
         return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, c.size, math.nan, False,
                         "non-finite samples in the fit window"), {}
 
-    def cost(loglam):
+    def cost(loglam: float) -> float:
         return _vp_cost(c, alpha, alpha_dot, a, math.exp(loglam), t_tau, dt)
 
     lo, hi = math.log(LAMBDA_RANGE[0]), math.log(LAMBDA_RANGE[1])
@@ -275,7 +285,8 @@ def one_step(J: np.ndarray, r: np.ndarray, theta: np.ndarray, sl: slice) -> np.n
 
 
 @njit(cache=True)
-def _one_step(J, r, theta, start, stop):
+def _one_step(J: NDArray[np.float64], r: NDArray[np.float64], theta: NDArray[np.float64], start: int,
+              stop: int) -> NDArray[np.float64]:
     Jc = J[start:stop]
     norms = column_norms(Jc)
     keep = np.nonzero(norms > 1e-6 * max(norms.max(), 1e-300))[0]
@@ -292,7 +303,7 @@ def _one_step(J, r, theta, start, stop):
 
 
 # -- nonlinear step -------------------------------------------------------------------------
-def _stall_tf(w, d, e, t_tau, dt):
+def _stall_tf(w: float, d: float, e: float, t_tau: float, dt: float):
     """Eq. (9) transfer -w (1 + e t s) / (t^2 s^2 + d t s + w), trapezoidal rule: (b, a)."""
     c = 2.0 / dt
     n1, n0 = -w * e * t_tau, -w
@@ -303,14 +314,15 @@ def _stall_tf(w, d, e, t_tau, dt):
     return b, a
 
 
-def stall_model(delta_c, w, d, e, t_tau, dt):
+def stall_model(delta_c: NDArray[np.float64], w: float, d: float, e: float, t_tau: float,
+                dt: float) -> NDArray[np.float64]:
     """C_z2 of Eq. (9) driven by Delta C_z, from steady state at the first sample."""
     b, a = _stall_tf(w, d, e, t_tau, dt)
     zi = signal.lfilter_zi(b, a) * delta_c[0]
     return signal.lfilter(b, a, delta_c, zi=zi)[0]
 
 
-def _stall_basis(delta_c, w, d, e, t_tau, dt):
+def _stall_basis(delta_c: NDArray[np.float64], w: float, d: float, e: float, t_tau: float, dt: float):
     b, a = _stall_tf(w, d, e, t_tau, dt)
     base = signal.lfilter(b, a, delta_c, zi=signal.lfilter_zi(b, a) * delta_c[0])[0]
     n = delta_c.size
@@ -320,8 +332,9 @@ def _stall_basis(delta_c, w, d, e, t_tau, dt):
     return base, A
 
 
-def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: float, dt: float,
-                  window: slice, lags: int, x0=None) -> CycleFit:
+def fit_nonlinear(c: NDArray[np.float64], alpha: NDArray[np.float64], alpha_dot: NDArray[np.float64],
+                  delta_c: NDArray[np.float64], a: float, linear: tuple, t_tau: float, dt: float,
+                  window: slice, lags: int, x0: Sequence[float] | np.ndarray | None = None) -> CycleFit:
     """Output-error fit of (w, d, e) of Eq. (9) on ``window`` of the arrays.
 
     C_z1 is simulated from the first sample of the arrays (the margin before the window
@@ -339,7 +352,7 @@ def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: 
         return CycleFit(names, np.full(3, np.nan), np.full(3, np.nan), math.inf, z2.size, math.nan, False,
                         "Delta C_z constant over the window: no stall excursion to fit")
 
-    def resid(p):
+    def resid(p: NDArray[np.float64]) -> NDArray[np.float64]:
         base, A = _stall_basis(dcw, p[0], p[1], p[2], t_tau, dt)
         y = z2 - base
         th = solve_normal(A, y)
@@ -356,6 +369,7 @@ def fit_nonlinear(c, alpha, alpha_dot, delta_c, a: float, linear: tuple, t_tau: 
                                      max_nfev=200)
         if best is None or res.cost < best.cost:
             best = res
+    assert best is not None          # starts is not empty
     p = best.x
     r = resid(p)
     J = best.jac

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
@@ -64,6 +65,10 @@ from . import output_error as oe
 from .conditioning import ConditioningChain, Element, Fusion, channel_elements, d1, matched_chains
 from .excitation import DataEvent, ExcitationLimits
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF, DOF_FOR, DofModel
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
 
 METHOD_LSP = "lsp_seed000"
 METHOD_OE = "output_error"
@@ -173,7 +178,7 @@ class SegmentSummary:
 class Buffer:
     """Samples by absolute index; old samples can be dropped (``trim``)."""
 
-    def __init__(self, dtype=float):
+    def __init__(self, dtype: npt.DTypeLike = float):
         self.dtype = dtype
         self.start = 0
         self.data = np.empty(8192, dtype=dtype)
@@ -183,7 +188,7 @@ class Buffer:
     def end(self) -> int:
         return self.start + self.n
 
-    def append(self, x) -> None:
+    def append(self, x: npt.ArrayLike) -> None:
         x = np.asarray(x, dtype=self.dtype)
         need = self.n + x.size
         if need > self.data.size:
@@ -209,6 +214,8 @@ class Buffer:
 
 
 class _Channel:
+    sigma: float                     # effective noise (channel unit), set when the identifier sets up
+
     def __init__(self, name: str, chain: ConditioningChain):
         self.name = name
         self.chain = chain
@@ -222,7 +229,8 @@ class _Channel:
 
 # -- cycle detection ----------------------------------------------------------------------
 @njit(cache=True)
-def _crossings(x, ok, state, k0, out):
+def _crossings(x: NDArray[np.float64], ok: NDArray[np.bool_], state: NDArray[np.float64], k0: int,
+               out: NDArray[np.int64]) -> int:
     """Upward zero crossings of x - running mean, with hysteresis on a running amplitude.
 
     state = [mean, amplitude, armed, initialised, alpha_ema, floor, last_boundary, min_period,
@@ -312,7 +320,7 @@ class OnlineIdentifier:
         self.dt = 1.0 / self.fs
         if coefficient is None:
             coefficient = COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"])
-        self.coefficient = coefficient
+        self.coefficient: str = coefficient  # type: ignore[assignment]  # None only when idle: nothing else runs
         self.conditions: list[Conditions] = [Conditions(0, float(cfg["run"]["airspeed"]), self.rp.theta0,
                                                         self.rp.rho, cfg["run"]["dof_mode"], 0.0)]
         self.events: list[DataEvent] = []
@@ -323,6 +331,7 @@ class OnlineIdentifier:
         if self.idle:
             self.channels = {}
             return
+        assert coefficient is not None      # not idle
         self.model = DofModel.from_params(self.rp, coefficient)
         self.f_n = self.model.natural_frequency
         self.n_avg = self.opt.cycles_lift if coefficient == "L" else self.opt.cycles_moment
@@ -394,7 +403,7 @@ class OnlineIdentifier:
         out += [c for c in self.conditions if a < c.k_from < b]
         return out
 
-    def feed(self, channel: str, first_sample: int, samples, noise_std: float | None = None,
+    def feed(self, channel: str, first_sample: int, samples: npt.ArrayLike, noise_std: float | None = None,
              quantization: float | None = None) -> list[CycleReport]:
         """One block of one sensor channel; returns the cycle reports it completed."""
         if self.idle or channel not in self.channels:
@@ -519,7 +528,7 @@ class OnlineIdentifier:
             "alpha_dot": self.model.alpha_rate(zd, acc, agd, u),
         }
         if self.opt.fusion:
-            af = self.fusion.acceleration(y, acc, self.dt)
+            af = self.fusion.acceleration(y, acc, self.dt)  # type: ignore[union-attr]  # set up with the fusion option
             out["c_fused"] = self.model.force_coefficient(y, zd, af, q)
             out["alpha_dot_fused"] = self.model.alpha_rate(zd, af, agd, u)
         else:
@@ -621,7 +630,7 @@ class OnlineIdentifier:
         self._break_segment_runs()
         return self._invalid_report(a, b, math.nan, cond, snr, reason)
 
-    def _invalid_report(self, k0, k1, f, cond, snr, reason) -> CycleReport:
+    def _invalid_report(self, k0: int, k1: int, f: float, cond: Conditions, snr: float, reason: str) -> CycleReport:
         methods = {m: MethodResult(m, False, reason) for m in METHODS}
         rep = CycleReport(self.coefficient, self.reports_made, k0, k1, self.dt, f, cond.airspeed, cond.theta0,
                           snr, reason, methods)
@@ -652,7 +661,7 @@ class OnlineIdentifier:
             self._break_segment_runs()
             return self._invalid_report(k0, k1, f, cond, math.nan, reason)
         q = 0.5 * cond.rho * cond.airspeed ** 2
-        entry = {"k0": k0, "k1": k1, "f": f, "lsp": None, "oe_cycle": None, "contiguous_end": False}
+        entry: dict[str, Any] = {"k0": k0, "k1": k1, "f": f, "lsp": None, "oe_cycle": None, "contiguous_end": False}
         # window of contiguous valid cycles for the output error
         win = [entry]
         for h in reversed(self.history):
@@ -708,7 +717,7 @@ class OnlineIdentifier:
         rp = self.rp
         return (rp.lambda_L, rp.delta_L, rp.s_L) if self.coefficient == "L" else (rp.lambda_M, rp.delta_M, rp.s_M)
 
-    def _lsp(self, entry, dw, off, c0, c1, cond, step_nl) -> MethodResult:
+    def _lsp(self, entry: dict, dw: dict, off: int, c0: int, c1: int, cond: Conditions, step_nl: bool) -> MethodResult:
         t_tau = self._t_tau(cond)
         rows = np.arange(c0 + 2, c1 - 2, 3)
         if step_nl:
@@ -728,12 +737,14 @@ class OnlineIdentifier:
             return res
         fits = [h["lsp"] for h in self.history if h["lsp"] is not None and h["lsp"].names == fit.names] + [fit]
         agg = lsp.aggregate([x for x in fits if x.valid][-self.n_avg:])
+        assert agg is not None           # fit is valid
         res.values, res.stderr, res.scatter, res.cycles = agg.mean, agg.stderr, agg.scatter, agg.cycles
         res.loop_alpha, res.loop_measured, res.loop_simulated = self._loop(dw, off, agg.mean, step_nl, cond,
                                                                            fused=False)
         return res
 
-    def _oe(self, entry, win, dw, off, c0, cond, step_nl) -> MethodResult:
+    def _oe(self, entry: dict, win: list[dict], dw: dict, off: int, c0: int, cond: Conditions,
+            step_nl: bool) -> MethodResult:
         t_tau = self._t_tau(cond)
         sl = slice(off, None)
         c = dw["c_fused"]
@@ -776,7 +787,7 @@ class OnlineIdentifier:
     def _nl_start(self):
         return getattr(self, "_nl_prev", None)
 
-    def _loop(self, dw, off, values, step_nl, cond, fused: bool):
+    def _loop(self, dw: dict, off: int, values: NDArray[np.float64], step_nl: bool, cond: Conditions, fused: bool):
         """Hysteresis loop over the window: alpha, C_z measured, C_z re-simulated."""
         t_tau = self._t_tau(cond)
         a = self.model.slope
@@ -794,7 +805,7 @@ class OnlineIdentifier:
         return dw["alpha"][off:].copy(), c[off:].copy(), sim[off:].copy()
 
     # ------------------------------------------------------------------ C(k)
-    def _ck_add(self, k0, k1, f, cond) -> None:
+    def _ck_add(self, k0: int, k1: int, f: float, cond: Conditions) -> None:
         if not self.opt.frequency_response:
             return
         run = self.ck_run
@@ -845,6 +856,7 @@ class OnlineIdentifier:
         if fits:
             names = fits[-1].names
             agg = lsp.aggregate([x for x in fits if x.names == names])
+            assert agg is not None       # fits[-1] is valid
             step = "linear" if names == lsp.LINEAR_NAMES else "nonlinear"
             methods[METHOD_LSP] = {"names": list(agg.names), "values": agg.mean.tolist(),
                                    "stderr": agg.stderr.tolist(), "scatter": agg.scatter.tolist(),

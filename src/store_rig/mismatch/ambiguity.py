@@ -23,8 +23,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
 
 from . import rank as RK
+
+if TYPE_CHECKING:
+    from .design import Proposal
 
 
 @dataclass
@@ -36,7 +40,7 @@ class Ambiguity:
     delta: float                 # chi^2 difference (BIC-penalised), leader better by this
     threshold: float = RK.AMBIGUITY
     odds: float = RK.AMBIGUITY_ODDS
-    proposal: object = None      # design.Proposal, filled in by diagnose
+    proposal: Proposal | None = None  # filled in by diagnose
 
     @property
     def log10_likelihood_ratio(self) -> float:
@@ -101,7 +105,7 @@ def verdict(a: Ambiguity) -> str:
     return s
 
 
-def summary_lines(a: Ambiguity, fmt_pm) -> list[str]:
+def summary_lines(a: Ambiguity, fmt_pm: Callable[[float, float, str], str]) -> list[str]:
     """The candidates with their evidence and the proposed test, for the ten-second summary."""
     lines = [f"Ambiguous: the recording does not decide between two terms (likelihood ratio "
              f"{a.likelihood_ratio:.3g} < {a.odds:.0f}:1, chi2 difference {a.delta:.1f} < {a.threshold:.2f}):"]

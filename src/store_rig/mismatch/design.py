@@ -41,6 +41,7 @@ import copy
 import math
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -49,6 +50,13 @@ from . import model as M
 from . import rank as RK
 from .fit import Problem
 from .recording import from_run
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
+
+    from .effects import Effect
+    from .fit import FitResult
 
 #: one-sided normal quantile of the 95 % probability of a decisive run
 Z_DECISIVE = 1.645
@@ -129,7 +137,7 @@ def programs(cfg: dict, pb: Problem) -> list[Program]:
 
 # -- expected separation ------------------------------------------------------------------------
 
-def _change(pb: Problem, base, e, values) -> np.ndarray:
+def _change(pb: Problem, base: FitResult, e: Effect, values: npt.ArrayLike) -> np.ndarray:
     """Whitened, nuisance-projected change (fit part, then held-out part) the term makes."""
     spec = e.apply(base.spec, np.asarray(values, dtype=float))
     pred = pb.predict(spec)
@@ -138,7 +146,7 @@ def _change(pb: Problem, base, e, values) -> np.ndarray:
     return np.concatenate((base.fit.z - ef.z, base.held.z - eh.z))
 
 
-def _columns(pb: Problem, base, e, values) -> tuple[np.ndarray, np.ndarray]:
+def _columns(pb: Problem, base: FitResult, e: Effect, values: NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray]:
     """(change at ``values``, one column per parameter): for one parameter the same vector."""
     full = _change(pb, base, e, values)
     if len(values) == 1:
@@ -158,7 +166,7 @@ def _lambda(truth: np.ndarray, basis: np.ndarray, n_fit: int) -> float:
     return float(r @ r)
 
 
-def separations(pb: Problem, base, a, b) -> tuple[float, float]:
+def separations(pb: Problem, base: FitResult, a: RK.Candidate, b: RK.Candidate) -> tuple[float, float]:
     """(lambda_{A|B}, lambda_{B|A}) on ``pb`` about ``base`` for candidates ``a``, ``b``."""
     va = a.result.params_of(len(a.result.effects) - 1)[0]
     vb = b.result.params_of(len(b.result.effects) - 1)[0]
@@ -181,7 +189,8 @@ def program_config(cfg: dict, program: Program, duration: float) -> dict:
     return out
 
 
-def realization(pb: Problem, cfg: dict, program: Program, duration: float, a, b) -> tuple[float, float]:
+def realization(pb: Problem, cfg: dict, program: Program, duration: float, a: RK.Candidate,
+                b: RK.Candidate) -> tuple[float, float]:
     """(lambda_{A|B}, lambda_{B|A}) on the run of ``program`` for ``duration`` s at the seed of ``cfg``."""
     from ..pipeline import simulate_run
 
@@ -191,7 +200,7 @@ def realization(pb: Problem, cfg: dict, program: Program, duration: float, a, b)
     return separations(sim, sim.nominal(), a, b)
 
 
-def expected(pb: Problem, cfg: dict, program: Program, duration: float, a, b,
+def expected(pb: Problem, cfg: dict, program: Program, duration: float, a: RK.Candidate, b: RK.Candidate,
              realizations: int = REALIZATIONS) -> tuple[tuple, list]:
     """(mean (lambda_{A|B}, lambda_{B|A}) over the wander's realizations, each realization's);
     the first realization is the run at the seed of ``cfg`` (what the written run file does)."""
@@ -227,7 +236,7 @@ class Proposal:
     target: float
     on_recording: tuple         # (lambda_{A|B}, lambda_{B|A}) expected on the recording itself
     options: list
-    realizations: list = None   # [(lambda_{A|B}, lambda_{B|A})] per wander realization (first: the run file's seed)
+    realizations: list | None = None   # [(lambda_{A|B}, lambda_{B|A})] per wander realization (first: the run file's seed)
 
     @property
     def separation(self) -> float:
@@ -266,7 +275,8 @@ def _required(lam: float, target: float, cycle: float) -> float:
     return float(t) if t <= MAX_DURATION_S else math.inf
 
 
-def propose(pb: Problem, base, cfg: dict, a, b, progress: bool = False) -> Proposal:
+def propose(pb: Problem, base: FitResult, cfg: dict, a: RK.Candidate, b: RK.Candidate,
+            progress: bool = False) -> Proposal:
     """Search :func:`programs` for the shortest run that separates candidates ``a`` and ``b``."""
     from tqdm import tqdm
 
@@ -282,7 +292,7 @@ def propose(pb: Problem, base, cfg: dict, a, b, progress: bool = False) -> Propo
                     each)
 
 
-def _confirm(pb: Problem, cfg: dict, best: Option, target: float, a, b, tries: int = 3):
+def _confirm(pb: Problem, cfg: dict, best: Option, target: float, a: RK.Candidate, b: RK.Candidate, tries: int = 3):
     """(duration, expected separations, simulated?) of the chosen option: a duration up to
     CONFIRM_MAX_S is simulated and lengthened (whole cycles) while the separation falls short;
     a longer one is extrapolated in proportion to its length."""

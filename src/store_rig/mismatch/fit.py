@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 from scipy import optimize
@@ -28,7 +29,12 @@ from . import model as M
 from . import signals
 from .effects import Context
 from .recording import DOF_CHANNELS, Recording
-from .spectra import NoiseLevels, NoiseModel, estimate_levels
+from .spectra import NoiseLevels, NoiseModel, Whitener, estimate_levels
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from .effects import Effect
 
 #: share of the record used for fitting; the rest is held out for judging
 FIT_SHARE = 0.6
@@ -47,12 +53,13 @@ class Segment:
     k0: int
     k1: int
     window: np.ndarray
-    whitener: object = None
-    Q: np.ndarray = None         # orthonormal whitened nuisance basis
-    R: np.ndarray = None         # N_w = Q R
-    state_series: list = None    # free responses from the state at the segment start
-    Qs: np.ndarray = None
-    Rs: np.ndarray = None
+    # the fields below are set by Problem._prepare before any use
+    whitener: Whitener = None    # type: ignore[assignment]
+    Q: np.ndarray = None         # type: ignore[assignment]  # orthonormal whitened nuisance basis
+    R: np.ndarray = None         # type: ignore[assignment]  # N_w = Q R
+    state_series: list = None    # type: ignore[assignment]  # free responses from the state at the segment start
+    Qs: np.ndarray | None = None
+    Rs: np.ndarray | None = None
 
 
 @dataclass
@@ -111,7 +118,7 @@ class Problem:
         self.y = {c: rec.channels[c] for c in self.channels}
         ramp = max(8, int(round(TAPER_S / self.dt)))
         ks = int(round(fit_share * self.n))
-        self.segments = {}
+        self.segments: dict[str, Segment] = {}
         for name, k0, k1 in (("fit", 0, ks), ("held", ks, self.n), ("all", 0, self.n)):
             self.segments[name] = Segment(name, k0, k1, signals.tukey(k1 - k0, ramp))
         self.x0 = M.initial_state(spec, self.u0)
@@ -120,8 +127,8 @@ class Problem:
         self.s_w = 0.0
         self._prepare(0.0)
         self.context = self._context()
-        self._noise_drives = None
-        self._noise_cache = {}
+        self._noise_drives: list[M.Drive] | None = None
+        self._noise_cache: dict[int, tuple[M.ModelSpec, dict[str, float]]] = {}
 
     # -- set-up --------------------------------------------------------------------------------
     def _nuisance(self) -> list[dict]:
@@ -214,6 +221,7 @@ class Problem:
             dof = seg.whitener.dof
             gamma = np.zeros(0)
             if seg.Qs is not None:
+                assert seg.Rs is not None    # set together with Qs
                 qz = seg.Qs.T @ z
                 gamma = np.linalg.solve(seg.Rs, qz)
                 z = z - seg.Qs @ qz
@@ -253,7 +261,8 @@ class Problem:
                 for c in self.channels}
 
     # -- fitting ------------------------------------------------------------------------------------
-    def build(self, effects, values, base: M.ModelSpec | None = None) -> M.ModelSpec:
+    def build(self, effects: Iterable[Effect], values: NDArray[np.float64],
+              base: M.ModelSpec | None = None) -> M.ModelSpec:
         spec = base or self.spec0
         o = 0
         for e in effects:
@@ -262,14 +271,15 @@ class Problem:
             o += k
         return spec
 
-    def fit(self, effects, starts=None, base: M.ModelSpec | None = None, max_nfev: int = 60) -> FitResult:
+    def fit(self, effects: Iterable[Effect], starts: Sequence[np.ndarray] | None = None,
+            base: M.ModelSpec | None = None, max_nfev: int = 60) -> FitResult:
         """Least-squares estimate of the parameters of ``effects`` (jointly) on ``fit``."""
         effects = tuple(effects)
         params = [p for e in effects for p in e.params]
         scale = np.array([p.scale for p in params])
         lo = np.array([p.lower for p in params]) / scale
         hi = np.array([p.upper for p in params]) / scale
-        def fun(xi):
+        def fun(xi: NDArray[np.float64]) -> NDArray[np.float64]:
             spec = self.build(effects, xi * scale, base)
             return self.evaluate(spec, "fit").z
 
@@ -302,7 +312,7 @@ class Problem:
         return FitResult(effects, values, cov, spec, ef, eh, len(params), ok, msg, self.s_w)
 
     # -- the errors-in-variables bias of a term ------------------------------------------------
-    def _synthetic_noise_drives(self, draws: int = NOISE_DRAWS) -> list:
+    def _synthetic_noise_drives(self, draws: int = NOISE_DRAWS) -> list[M.Drive]:
         """Gust drives with an extra synthetic probe noise of the recording's level, passed
         through the same gust reconstruction (zero-phase low-pass, lag inversion)."""
         from ..noise import rng_for
@@ -337,7 +347,7 @@ class Problem:
                 seg = self.segments[name]
                 z = seg.whitener({c: (p[c] - base[c])[seg.k0:seg.k1] for c in self.channels})
                 qz = seg.Q.T @ z if name == "fit" else 0.0
-                acc[name] += float(z @ z - (qz @ qz if name == "fit" else 0.0))
+                acc[name] += float(z @ z - (qz @ qz if name == "fit" else 0.0))  # type: ignore[operator]
         out = {k: v / len(self._noise_drives) for k, v in acc.items()}
         self._noise_cache[key] = (spec, out)
         return out
@@ -348,7 +358,7 @@ class Problem:
         return FitResult((), np.zeros(0), np.zeros((0, 0)), spec, ef, eh, 0, True, "nominal", self.s_w)
 
 
-def _covariance(J, ev: Evaluation, scale: np.ndarray) -> np.ndarray:
+def _covariance(J: NDArray[np.float64], ev: Evaluation, scale: np.ndarray) -> np.ndarray:
     if J is None or J.size == 0:
         return np.full((len(scale), len(scale)), np.nan)
     JtJ = J.T @ J
@@ -360,7 +370,7 @@ def _covariance(J, ev: Evaluation, scale: np.ndarray) -> np.ndarray:
     return c * np.outer(scale, scale)
 
 
-def _start_grid(effects, ctx: Context) -> list:
+def _start_grid(effects: Iterable[Effect], ctx: Context) -> list:
     """Cartesian product of each effect's starting values (one effect: its own list)."""
     grids = []
     for e in effects:
@@ -388,7 +398,7 @@ class FinalModel:
     note: str
 
 
-def nominal_refit_terms(problem: Problem, effects) -> tuple:
+def nominal_refit_terms(problem: Problem, effects: Iterable[Effect]) -> tuple:
     """Stiffness and damping of the equations the model moves, unless already chosen."""
     from . import effects as E
 
@@ -403,7 +413,7 @@ def nominal_refit_terms(problem: Problem, effects) -> tuple:
     return tuple(out)
 
 
-def final_fit(problem: Problem, effects, values) -> FinalModel:
+def final_fit(problem: Problem, effects: Sequence[Effect], values: NDArray[np.float64]) -> FinalModel:
     """Joint estimate of the chosen terms, then with the nominal stiffness and damping
     re-fitted too; the re-fit is adopted when the data ask for it (its chi^2 gain on the fit
     part exceeds the BIC penalty k ln N of the re-fitted parameters), it is well conditioned

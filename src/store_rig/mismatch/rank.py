@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Collection
 
 import numpy as np
 from scipy import optimize
@@ -33,6 +34,12 @@ from tqdm import tqdm
 
 from . import effects as E
 from .fit import FitResult, Problem
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from . import model as M
+    from .fit import Evaluation
 
 HELD_THRESHOLD = 16.0     # chi^2 drop on the held-out segment
 INACTIVE = 4.0            # chi^2 size of a term's effect on the held-out prediction
@@ -63,7 +70,7 @@ class Candidate:
         return self.effect.key
 
 
-def _turbulence_stats(problem: Problem, name: str, ev):
+def _turbulence_stats(problem: Problem, name: str, ev: Evaluation):
     seg = problem.segments[name]
     wh = seg.whitener
     sel = structural_band(problem, wh.f)
@@ -71,17 +78,17 @@ def _turbulence_stats(problem: Problem, name: str, ev):
     return wh.turbulence_terms(wh.spectra(ev.resid), sel, c)
 
 
-def _gain(sw, bc, gc):
+def _gain(sw: float, bc: NDArray[np.float64], gc: NDArray[np.float64]) -> float:
     d = 1.0 + sw * bc
     return float(np.sum(sw * gc / d - np.log(d)))
 
 
-def psd_fisher(sw, bc) -> float:
+def psd_fisher(sw: float, bc: NDArray[np.float64]) -> float:
     """Fisher information of the unmeasured-gust PSD S_w over the bins (beta_k = ``bc``)."""
     return float(np.sum((bc / (1 + sw * bc)) ** 2))
 
 
-def _ml_search(bc, gc) -> tuple[float, float]:
+def _ml_search(bc: NDArray[np.float64], gc: NDArray[np.float64]) -> tuple[float, float]:
     """(S_w maximising :func:`_gain`, its scale 1 / median(beta)): bounded search on log S_w
     over 16 decades about the scale."""
     scale = 1.0 / max(float(np.median(bc)), 1e-300)
@@ -91,7 +98,7 @@ def _ml_search(bc, gc) -> tuple[float, float]:
     return math.exp(res.x) * scale, scale
 
 
-def _ml_psd(bc, gc) -> tuple[float, float, float]:
+def _ml_psd(bc: NDArray[np.float64], gc: NDArray[np.float64]) -> tuple[float, float, float]:
     """(S_w, stderr from the Fisher information, log-likelihood gain)."""
     sw, _ = _ml_search(bc, gc)
     g = _gain(sw, bc, gc)
@@ -101,7 +108,7 @@ def _ml_psd(bc, gc) -> tuple[float, float, float]:
     return sw, (1.0 / math.sqrt(info) if info > 0 else math.inf), g
 
 
-def turbulence_psd_all(problem: Problem, spec) -> tuple[float, float]:
+def turbulence_psd_all(problem: Problem, spec: M.ModelSpec) -> tuple[float, float]:
     """S_w and its stderr estimated on the whole record (the reported value: a variance
     parameter gives no prediction to hold out, and the estimate needs every modal cycle)."""
     keep = problem.s_w
@@ -166,7 +173,7 @@ def turbulence_candidate(problem: Problem, base: FitResult) -> Candidate:
     return Candidate(eff, res, d_fit, d_held, bic, bic > 0 and d_held > HELD_THRESHOLD)
 
 
-def rank(problem: Problem, base: FitResult, exclude=(), progress: bool = False,
+def rank(problem: Problem, base: FitResult, exclude: Collection[str] = (), progress: bool = False,
          prior_effects: tuple = ()) -> list[Candidate]:
     """All applicable candidates added to ``base`` (already holding ``prior_effects``), best first."""
     n = problem.segments["fit"].whitener.dof

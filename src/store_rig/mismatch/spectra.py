@@ -39,12 +39,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 from scipy import linalg
 
 from . import model as M
 from . import signals
+
+if TYPE_CHECKING:
+    from .recording import Recording
 
 
 @dataclass
@@ -77,14 +81,14 @@ CHUNK_ELEMENTS = 1 << 22
 class NoiseModel:
     """Residual covariance per frequency for one model linearisation and set of channels."""
 
-    def __init__(self, spec: M.ModelSpec, lin: M.Linear, channels, levels: NoiseLevels, dt: float):
+    def __init__(self, spec: M.ModelSpec, lin: M.Linear, channels: Iterable[str], levels: NoiseLevels, dt: float):
         self.spec = spec
         self.lin = lin
         self.channels = tuple(channels)
         self.levels = levels
         self.dt = dt
-        self._cache = {}
-        self._parts = {}
+        self._cache: dict[tuple, Whitener] = {}
+        self._parts: dict[tuple, tuple[list, Any]] = {}
 
     def gust_gain(self, f: np.ndarray) -> np.ndarray:
         """(n_f, C) transfer g_c(f) from gust angle at the model to each channel."""
@@ -123,7 +127,7 @@ class NoiseModel:
         return wh
 
     def _joint_blocks(self, n: int, window: np.ndarray, k: np.ndarray, g: np.ndarray, sig: np.ndarray,
-                      s_w: float) -> list:
+                      s_w: float) -> tuple[list[Block], Any]:
         """The jointly whitened tiles of bins, each with C = C0 + s_w G factored, and the
         bins narrowed away from a large block with their exact marginals (C0 and G are computed
         once per segment and kept: a new unmeasured-gust PSD only refactors)."""
@@ -338,7 +342,8 @@ class Block:
         return lam[keep], lam[keep] * np.abs(U[:, keep].conj().T @ z) ** 2
 
 
-def estimate_levels(rec, spec: M.ModelSpec, channels, cutoff: float = signals.GUST_CUTOFF) -> NoiseLevels:
+def estimate_levels(rec: Recording, spec: M.ModelSpec, channels: Iterable[str],
+                    cutoff: float = signals.GUST_CUTOFF) -> NoiseLevels:
     """White noise of each response channel and of the probe, read off the recording's
     high-frequency floor (nothing but noise lives there); the probe's in gust-angle units."""
     sig = {c: signals.white_noise_std(rec.channels[c], rec.dt) for c in channels}

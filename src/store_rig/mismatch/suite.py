@@ -32,6 +32,7 @@ import copy
 import math
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -43,10 +44,16 @@ from ..airspeed import AirspeedSchedule
 from ..config import load_run
 from ..gust import GustGenerator
 from ..noise import SmoothNoise, rng_for
-from ..params import rig_params
+from ..params import RigParams, rig_params
 from ..pipeline import initial_state
 from ..sensors import CHANNELS, SensorBank
 from .recording import Recording
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from numpy.typing import NDArray
+
+    from .diagnose import Diagnosis
 
 REPO = os.environ.get("STORE_RIG_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.realpath(__file__)))))
 CONFIG_DIR = os.path.join(REPO, "config")
@@ -54,7 +61,7 @@ CONFIG_DIR = os.path.join(REPO, "config")
 SWEEP_RATIOS = (0.97, 0.85, 1.03, 1.12, 0.92, 1.0, 1.07, 0.8)
 COUPLED_RATIOS = (0.92, 1.3, 1.0, 1.15, 0.85, 1.05, 1.35, 0.97)
 
-BASE_RUNS = {
+BASE_RUNS: dict[str, dict[str, Any]] = {
     # run type: (run or rig file, mode, airspeed, structural frequency key, step duration)
     "plunge": {"file": "runs/identification_lift.yaml", "step": 3.0, "ratios": SWEEP_RATIOS},
     "pitch": {"file": "runs/identification_moment.yaml", "step": 3.0, "ratios": SWEEP_RATIOS},
@@ -129,7 +136,7 @@ def model_yaml(run: str, duration: float | None = None, aero_model: str = "unste
         rig = path
         runsec = {"name": "diagnose_coupled", "dof_mode": "coupled", "airspeed": 20.0, "theta0_deg": 0.0}
         fn = yamlio.safe_load(open(rig))["published"]["structure"]["f_h"]
-        gust = {"amplitude_deg": 1.0, "harmonic2_ratio": 0.08, "harmonic2_phase_deg": 40.0,
+        gust: dict[str, Any] = {"amplitude_deg": 1.0, "harmonic2_ratio": 0.08, "harmonic2_phase_deg": 40.0,
                 "wander_phase_deg": 3.0, "turbulence_deg": 0.02}
     else:
         with open(path) as fh:
@@ -193,9 +200,9 @@ def _truth_config(case: Case, nominal: dict) -> dict:
         lam = st["l"] / t["run"]["airspeed"] / v
         ae.update({"lambda_L": lam, "lambda_M": lam, "delta_L": 0.0, "delta_M": 0.0, "s_L": 0.0, "s_M": 0.0})
     elif e == "sensor_delay":
-        t["sensors"][dof.split(":", 1)[1]]["delay"] = v
+        t["sensors"][dof.split(":", 1)[1]]["delay"] = v  # type: ignore[union-attr]  # "sensor:<channel>"
     elif e == "sensor_gain":
-        t["sensors"][dof.split(":", 1)[1]]["gain"] = 1.0 + v
+        t["sensors"][dof.split(":", 1)[1]]["gain"] = 1.0 + v  # type: ignore[union-attr]  # "sensor:<channel>"
     elif e in ("gust_harmonic", "turbulence", "out_of_library", None):
         pass
     else:
@@ -266,7 +273,8 @@ def wake_std(psd: float, tau: float, dt: float, f_ref: float) -> float:
 
 
 @njit(cache=True)
-def _rhs_sampled(t, x, ag, agd, u, dt, p):
+def _rhs_sampled(t: float, x: NDArray[np.float64], ag: NDArray[np.float64], agd: NDArray[np.float64],
+                 u: NDArray[np.float64], dt: float, p: NDArray[np.float64]) -> NDArray[np.float64]:
     """derivs() with the gust and airspeed interpolated between samples (cubic Hermite in
     alpha_G, linear in u), as the plant's own integrator interpolates them."""
     k = int(t / dt)
@@ -283,7 +291,8 @@ def _rhs_sampled(t, x, ag, agd, u, dt, p):
     return xd
 
 
-def integrate_dop853(rp, ag, agd, u, dt, x0, rtol: float = 1e-10) -> np.ndarray:
+def integrate_dop853(rp: RigParams, ag: npt.ArrayLike, agd: npt.ArrayLike, u: npt.ArrayLike, dt: float,
+                     x0: npt.ArrayLike, rtol: float = 1e-10) -> np.ndarray:
     """Plant rows (OUTPUT_FIELDS) by the adaptive 8th-order Dormand-Prince method (Hairer's
     DOP853 through scipy.integrate.ode) on :func:`store_rig.plant.derivs`, stopped at every
     sample time.  Only the integration scheme differs from the plant's RK4."""
@@ -310,7 +319,8 @@ def integrate_dop853(rp, ag, agd, u, dt, x0, rtol: float = 1e-10) -> np.ndarray:
     return rows
 
 
-def _plant_rows(cfg: dict, ag, agd, u, dt, integrator: str) -> tuple[np.ndarray, object]:
+def _plant_rows(cfg: dict, ag: NDArray[np.float64], agd: NDArray[np.float64], u: NDArray[np.float64], dt: float,
+                integrator: str) -> tuple[np.ndarray, RigParams]:
     """Plant rows of the run from its start (equilibrium + run.initial_perturbation)."""
     rp = rig_params(cfg)
     x_eq = PL.static_equilibrium(rp, cfg["run"]["airspeed"])
@@ -321,7 +331,7 @@ def _plant_rows(cfg: dict, ag, agd, u, dt, integrator: str) -> tuple[np.ndarray,
     return PL.simulate(rp, ag, agd, u, dt, cfg["plant"]["substeps"], x0), rp
 
 
-def _sensors(cfg: dict, rows: np.ndarray, ag_probe: np.ndarray, u: np.ndarray, dt: float, rp,
+def _sensors(cfg: dict, rows: np.ndarray, ag_probe: np.ndarray, u: np.ndarray, dt: float, rp: RigParams,
              noiseless: bool = False) -> dict:
     sc = copy.deepcopy(cfg["sensors"])
     if noiseless:
@@ -388,7 +398,8 @@ def generate(case: Case, workdir: str) -> Generated:
 
 # -- the suites ------------------------------------------------------------------------------------
 
-def _c(name, run, effect, equation, value, integrator="rk4", seed=11, **opts):
+def _c(name: str, run: str, effect: str | None, equation: str | None, value: float, integrator: str = "rk4",
+       seed: int = 11, **opts) -> Case:
     return Case(name, run, effect, equation, float(value), integrator, seed, tuple(sorted(opts.items())))
 
 
@@ -450,7 +461,7 @@ def case(name: str) -> Case:
 
 # -- scoring ---------------------------------------------------------------------------------------
 
-def score(gen: Generated, diag) -> dict:
+def score(gen: Generated, diag: Diagnosis) -> dict:
     """Did the diagnosis name the right effect first, estimate its parameter within 25 %,
     say ``none`` on a control and ``unexplained`` outside the library?"""
     t = gen.truth

@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict
+from typing import Iterable
 
 import numpy as np
 import yaml
@@ -59,7 +60,7 @@ def report_from_status(msg: LcoStatus) -> CycleReport:
                        airspeed=float(msg.airspeed), reason=f"{cls} (from {topics.LCO_STATUS})")
 
 
-def _finite(v):
+def _finite(v: object) -> object:
     """JSON-safe copy: NaN/inf become null."""
     if isinstance(v, dict):
         return {k: _finite(x) for k, x in v.items()}
@@ -83,6 +84,8 @@ def settings_from_text(text: str) -> CampaignSettings:
 
 
 class CampaignNode(RigNode):
+    _logged: int                     # events logged so far (set once the first are)
+
     def __init__(self, **kwargs):
         super().__init__("campaign", **kwargs)
         text = common.declare(self, "settings", "", "YAML mapping of CampaignSettings fields, e.g. "
@@ -147,7 +150,7 @@ class CampaignNode(RigNode):
             self.t0 = 0 if self.deterministic else ns
         return (ns - self.t0) * 1e-9
 
-    def _send(self, cmds) -> None:
+    def _send(self, cmds: Iterable[tuple[float, float]]) -> None:
         for target, rate in cmds:
             m = AirspeedCommand()
             m.header.stamp = self.get_clock().now().to_msg()
@@ -198,13 +201,13 @@ class CampaignNode(RigNode):
             return Diagnostics.WARN, f"backed off: {self.camp.alarm.classification}", values
         return Diagnostics.OK, self.camp.state, values
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         if not self.camp.done:
             self._write_summary()
         super().destroy_node()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(CampaignNode, "campaign", args))

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import array
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from store_rig_msgs.msg import AeroCoefficients, RunConditions, SensorSamples
@@ -35,12 +36,18 @@ from ..ros.lockstep import ParticipantGate
 from . import common
 from .common import Diagnostics, RigNode
 
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    from rclpy.node import Node
+
+    from ..ident.streaming import CycleReport, MethodResult
+
 DOF_NAMES = {RunConditions.PLUNGE_ONLY: "plunge_only", RunConditions.PITCH_ONLY: "pitch_only",
              RunConditions.COUPLED: "coupled"}
 TOPIC_FOR = {"L": topics.IDENT_LIFT, "M": topics.IDENT_MOMENT}
 
 
-def options_from_node(node) -> IdentOptions:
+def options_from_node(node: Node) -> IdentOptions:
     """Declare the identification parameters (with descriptors; read-only, the identifier is
     built from them at start) and build the options."""
     def d(*args, **kw):
@@ -147,7 +154,7 @@ class OnlineIdentifierNode(RigNode):
         self.lockstep.done(min(self.blocks_in.values()))
 
     # -- outputs ---------------------------------------------------------------------------
-    def _publish(self, rep) -> None:
+    def _publish(self, rep: CycleReport) -> None:
         self.reports += 1
         if rep.reason:
             self.last_reason = rep.reason
@@ -180,7 +187,7 @@ class OnlineIdentifierNode(RigNode):
             return Diagnostics.WARN, self.last_reason, values
         return Diagnostics.OK, "identifying", values
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         try:
             for rep in self.ident.finalize():
                 self._publish(rep)
@@ -193,12 +200,12 @@ class OnlineIdentifierNode(RigNode):
         super().destroy_node()
 
 
-def _f64(a) -> array.array:
+def _f64(a: npt.ArrayLike) -> array.array:
     """float64 sequence field from an array (one copy)."""
     return array.array("d", np.ascontiguousarray(a, dtype=np.float64).tobytes())
 
 
-def report_message(rep, res, base_ns: int, fs: float) -> AeroCoefficients:
+def report_message(rep: CycleReport, res: MethodResult, base_ns: int, fs: float) -> AeroCoefficients:
     """AeroCoefficients for one estimator's result of one cycle report."""
     m = AeroCoefficients()
     m.header.stamp = common.to_time(base_ns + common.sample_ns(rep.k1, fs))
@@ -224,7 +231,7 @@ def report_message(rep, res, base_ns: int, fs: float) -> AeroCoefficients:
     return m
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(OnlineIdentifierNode, "online_identifier", args))

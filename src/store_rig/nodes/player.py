@@ -37,6 +37,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
+from typing import TYPE_CHECKING, Callable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -56,16 +57,22 @@ from ..ros import names
 from ..ros import topics as T
 from ..ros.host import main_on_this_host
 
+if TYPE_CHECKING:
+    from types import FrameType
+
+    from rclpy.executors import Executor
+
 DEFAULT_EXCLUDE = [T.CLOCK, names.join("/", T.LOCKSTEP_ACK), names.join("/", T.LOCKSTEP_JOIN), "/rosout",
                    "/parameter_events"]
 
 
-def _descr(text, ptype, *, fmin=None, fmax=None, imin=None, imax=None):
+def _descr(text: str, ptype: int, *, fmin: float | None = None, fmax: float | None = None, imin: int | None = None,
+           imax: int | None = None) -> ParameterDescriptor:
     d = ParameterDescriptor(description=text, type=ptype, read_only=True)
     if fmin is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
+        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]  # type: ignore[arg-type]  # given with fmin
     if imin is not None:
-        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
+        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]  # type: ignore[arg-type]  # given with imin
     return d
 
 
@@ -183,7 +190,8 @@ class Player(Node):
         return ("interface not installed here for " + ", ".join(
             f"{t} ({typ})" for t, typ in sorted(self.skipped.items())))
 
-    def _spin_until(self, executor, done, timeout: float | None, step: float = 0.01) -> bool:
+    def _spin_until(self, executor: Executor, done: Callable[[], object], timeout: float | None,
+                    step: float = 0.01) -> bool:
         """Spin until ``done()`` or ``timeout`` (s, None: forever) or a stop signal."""
         t_end = None if timeout is None else time.monotonic() + timeout
         while not done():
@@ -204,7 +212,7 @@ class Player(Node):
         self.clock_ticks += 1
 
     # --------------------------------------------------------------------- play
-    def play(self, executor) -> int:
+    def play(self, executor: Executor) -> int:
         p = self.p
         log = self.get_logger()
         need = int(p["wait_for_subscribers"])
@@ -220,7 +228,7 @@ class Player(Node):
         if need:
             log.info(f"subscribers matched after {time.monotonic() - t_wait:.2f} s")
         if self.master is not None and not self._spin_until(
-                executor, lambda: self.master.ready, float(p["wait_timeout"]) or None):
+                executor, lambda: self.master.ready, float(p["wait_timeout"]) or None):  # type: ignore[union-attr]
             if self.stop_reason:
                 return 130
             raise UserError("player: no lockstep acknowledgement from "
@@ -231,7 +239,8 @@ class Player(Node):
             self._spin_until(executor, lambda: False, float(p["delay"]))
         rate = float(p["rate"])
         ordinal = {t: 0 for t in self.gated}
-        t0_log = wall0 = None
+        t0_log: int | None = None
+        wall0: float = None  # type: ignore[assignment]  # set with t0_log
         window_timeout = float(p["lockstep_timeout"]) or None
         log.info(f"replaying {self.reader.message_count} messages from {p['bag']} "
                  f"({'as fast as possible' if rate == 0 else f'rate {rate:g}'}"
@@ -243,7 +252,7 @@ class Player(Node):
             if self.master is not None and m.topic in ordinal:
                 k = ordinal[m.topic]
                 if not self.master.may_publish(k):
-                    ok = self._spin_until(executor, lambda: self.master.may_publish(k), window_timeout,  # noqa: B023  (called before k changes)
+                    ok = self._spin_until(executor, lambda: self.master.may_publish(k), window_timeout,  # type: ignore[union-attr]  # noqa: B023  (called before k changes)
                                           step=0.005)
                     if not ok and not self.stop_reason:
                         log.warn(f"lockstep: no progress for {window_timeout} s at {m.topic} message {k} "
@@ -270,7 +279,7 @@ class Player(Node):
         elapsed = time.monotonic() - t_start
         if self.master is not None and not self.stop_reason and self.gated:
             blocks = min(self.totals[t] for t in self.gated)
-            self._spin_until(executor, lambda: self.master.all_done(blocks), window_timeout or 5.0)
+            self._spin_until(executor, lambda: self.master.all_done(blocks), window_timeout or 5.0)  # type: ignore[union-attr]
         # let reliable subscribers receive the tail before the publishers go away
         # (acknowledgements come with the writer heartbeat, about every 3 s)
         pending = [pub for pub in list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else [])
@@ -285,7 +294,7 @@ class Player(Node):
         return 130 if self.stop_reason else 0
 
 
-def run(overrides: dict | None = None, args=None) -> int:
+def run(overrides: dict | None = None, args: list[str] | None = None) -> int:
     """Replay in this process; returns the exit code (0 done, 2 bad input, 130 interrupted)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
@@ -297,7 +306,7 @@ def run(overrides: dict | None = None, args=None) -> int:
             print(f"player: error: {exc}", file=sys.stderr)
             return 2
 
-        def on_signal(signum, frame):
+        def on_signal(signum: int, frame: FrameType | None) -> None:
             node.stop_reason = signal.Signals(signum).name
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -317,7 +326,7 @@ def run(overrides: dict | None = None, args=None) -> int:
             rclpy.shutdown()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return main_on_this_host(run, args)
 
 

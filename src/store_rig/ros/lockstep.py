@@ -24,12 +24,17 @@ records what it can, as before.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Iterable
 
 from std_msgs.msg import String
 from store_rig_msgs.msg import LockstepAck
 
 from . import topics
 from .names import join
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
+    from rclpy.subscription import Subscription
 
 #: s (wall): a node that asked to join and has not acknowledged "ready" this long after is
 #: dropped from the run (with a warning)
@@ -39,7 +44,7 @@ JOIN_TIMEOUT_S = 30.0
 class LockstepParticipant:
     """Acknowledges processed blocks on behalf of ``node``."""
 
-    def __init__(self, node, resend_period: float = 0.5, joining: bool = False):
+    def __init__(self, node: Node, resend_period: float = 0.5, joining: bool = False):
         self.node = node
         self.name = node.get_fully_qualified_name()
         self.blocks_done = 0
@@ -84,13 +89,14 @@ class ParticipantGate:
     already received) joins at once.
     """
 
-    def __init__(self, node, required, optional=(), optional_timeout: float = 5.0):
+    def __init__(self, node: Node, required: Iterable[Subscription], optional: Iterable[Subscription] = (),
+                 optional_timeout: float = 5.0):
         self.node = node
         self.required = list(required)
         self.optional = list(optional)
         self.timeout = float(optional_timeout)
         self.participant: LockstepParticipant | None = None
-        self._t_required = None
+        self._t_required: float | None = None
 
     def ready(self, started: bool = False) -> bool:
         if self.participant is not None:
@@ -114,15 +120,16 @@ class ParticipantGate:
 
     def done(self, blocks_done: int) -> None:
         self.ready(started=True)
+        assert self.participant is not None  # ready(started=True) makes it
         self.participant.done(blocks_done)
 
 
 class LockstepMaster:
     """Tracks participants' acknowledgements for the time master."""
 
-    def __init__(self, node, participants, window: int = 8):
+    def __init__(self, node: Node, participants: Iterable[str], window: int = 8):
         self.node = node
-        self.participants = {_fq(p, node.get_namespace()): None for p in participants}
+        self.participants: dict[str, int | None] = {_fq(p, node.get_namespace()): None for p in participants}
         self.window = int(window)
         # nodes that asked to join (fully qualified name -> monotonic s when heard); only a
         # master that waits for participants at all takes joiners, and only before it starts
