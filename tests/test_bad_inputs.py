@@ -387,7 +387,7 @@ def test_diagnose_says_the_bag_is_truncated(tmp_path, capsys):
     """A bag cut in half (a killed recorder) is diagnosed on what can be read, and says so."""
     import shutil
 
-    from store_rig.commands.diagnose import note_integrity
+    from store_rig.diagnose_bag import note_integrity
     from store_rig.mismatch.bagio import read_recording
 
     bag = tmp_path / "cut"

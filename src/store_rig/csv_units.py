@@ -18,7 +18,7 @@ line (Hann-windowed FFT of the detrended column, the bin of the largest magnitud
    factor 57.3 of degrees or 1000 of millimetres (:data:`GUST_TOL`).
 
 A ratio outside its tolerance is refused naming the column, the measured factor, the unit it
-matches (:data:`store_rig.csv_import.DECLARABLE`) and how to declare it in the header.
+matches (:data:`store_rig.csv_format.DECLARABLE`) and how to declare it in the header.
 A check is skipped when its line is not clear of the noise (:data:`LINE_SNR`) or the record
 is too short to resolve it (:data:`MIN_CYCLES`).
 """
@@ -29,10 +29,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .csv_import import DECLARABLE, CsvError
+from .csv_format import DECLARABLE, CsvError
 
 if TYPE_CHECKING:
-    from .csv_import import CsvData
+    from .csv_format import CsvData
     from .mismatch.model import Linear, ModelSpec
 
 ACCEL_TOL = 2.0        # factor allowed between |A| and w^2 |X|
@@ -168,7 +168,7 @@ def check_gust_response(data: CsvData, spec: ModelSpec, lin: Linear, channel_of:
 
 
 def check(data: CsvData, cfg: dict, channel_of: dict) -> None:
-    """All checks for a record (:class:`~store_rig.csv_import.CsvData`, SI columns) and the
+    """All checks for a record (:class:`~store_rig.csv_format.CsvData`, SI columns) and the
     validated configuration of its run (conditions applied); raises :class:`UnitError`."""
     from .mismatch.model import linearisation, modes, nominal_spec
 

@@ -1,5 +1,5 @@
 """rosbag2 sqlite3 storage files (``.db3``), read-only, with the interface of
-:class:`store_rig.bag.reader.McapFile` (facts, topics, log-time ordered messages).
+:class:`store_rig.bag.mcap_file.McapFile` (facts, topics, log-time ordered messages).
 
 The tables rosbag2 writes (schema versions 1-4, Foxy ... Jazzy): ``topics`` (id, name, type,
 serialization_format, [offered_qos_profiles], [type_description_hash]), ``messages`` (id,
@@ -18,8 +18,9 @@ from typing import Callable, Iterator, Sequence
 
 from mcap.records import Channel, Message, Schema
 
+from . import qos as qosmod
 from .layout import SQLITE_MAGIC, BagError
-from .reader import BagMessage, McapFile, ScanResult, TopicInfo, qosmod
+from .mcap_file import BagMessage, McapFile, ScanResult, TopicInfo
 
 
 class Db3File:

@@ -31,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from . import runs
-from .reader import BagReader, ScanResult
+from .mcap_file import ScanResult
+from .reader import BagReader
 from .recover import RECOVERY_RECORD
 from .schema import SchemaError, msg_text, nested_names
 from .writer import STATUS_KEY

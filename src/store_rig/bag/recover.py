@@ -15,12 +15,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .reader import BagReader, Damage
+from .mcap_file import Damage
+from .reader import BagReader
 from .writer import BagWriter
 
 if TYPE_CHECKING:
     from .db3 import Db3File
-    from .reader import McapFile
+    from .mcap_file import McapFile
 
 RECOVERY_RECORD = "store_rig.recovery"
 

@@ -28,8 +28,8 @@ def run_name(bag: str) -> str:
 
 def row(bag: str, model: str, report_root: str | None = None) -> dict:
     """Diagnose one bag; the summary row and the diagnosis JSON (worker side, picklable)."""
+    from ..diagnose_bag import diagnose_bag
     from ..mismatch import report
-    from .diagnose import diagnose_bag
 
     d = diagnose_bag(bag, model)
     ic = report.information(d)
