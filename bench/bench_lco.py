@@ -29,7 +29,7 @@
 Results go to bench/results/lco.md with the command that produced them; ``--part N`` runs
 one part and replaces only its section of that file (each section names its command).
 
-    python bench/bench_lco.py [--quick] [--part N]   (--quick: 10 minutes instead of an hour)
+    python bench/bench_lco.py [--quick] [--part N] [--more-seeds N]   (--quick: 10 minutes instead of an hour)
 """
 from __future__ import annotations
 
@@ -156,14 +156,19 @@ def near_flutter_case(uf: float, fr: float, seed: int, turbulence: float, durati
             "g_lin": least_damped_rate(rig_params(load_run(RUN)), u)}
 
 
-def near_flutter_section(uf: float, seeds=(1, 2, 3), duration: float = 240.0) -> list[str]:
+def near_flutter_section(uf: float, seeds=(1, 2, 3), duration: float = 240.0, more: int = 0) -> list[str]:
     t0 = time.perf_counter()
     rows = [near_flutter_case(uf, fr, sd, turb, duration)
             for fr in NEAR_FRACTIONS for turb in (0.0, 0.05) for sd in seeds]
+    # further seeds of the turbulent cases closest to flutter (counts only)
+    extra = [near_flutter_case(uf, fr, sd, 0.05, duration)
+             for fr in NEAR_FRACTIONS[-2:] for sd in range(max(seeds) + 1, max(seeds) + 1 + more)]
     wall = time.perf_counter() - t0
+    cmd = "python bench/bench_lco.py --part 4" + (f" --more-seeds {more}" if more else "")
     out = ["## 4. Cold start close to the flutter speed: no limit cycle on a decaying response", "",
-           f"Command: `python bench/bench_lco.py --part 4`; {len(rows)} runs of {duration:g} s (seeds "
-           f"{', '.join(map(str, seeds))}), {wall:.0f} s wall.  theta0 = 10 deg, unsteady, 2 mm plunge "
+           f"Command: `{cmd}`; {len(rows)} runs of {duration:g} s (seeds "
+           f"{', '.join(map(str, seeds))}){f' + {len(extra)}' if extra else ''}, {wall:.0f} s wall.  theta0 = 10 deg, "
+           "unsteady, 2 mm plunge "
            "perturbation, turbulence 0 or 0.05 deg; a fresh detector per run (store_rig.lco defaults, +-10 deg "
            "stops).", "",
            "| u / u_f | u, m/s | turbulence, deg | seed | true amplitude start -> end, deg | true envelope rate, 1/s | "
@@ -184,7 +189,18 @@ def near_flutter_section(uf: float, seeds=(1, 2, 3), duration: float = 240.0) ->
     for c in bad[:6]:
         out.append(f"- {c['fr']} u_f, turbulence {c['turbulence']:g}, seed {c['seed']}: " + "; ".join(
             f"t = {t:.1f} s {k}: {why[:140]}" for t, k, why in c["alarms"][:3]))
-    return out + ([""] if bad else [])
+    out += [""] if bad else []
+    for fr in sorted({c["fr"] for c in extra}):
+        ex = [c for c in extra if c["fr"] == fr]
+        n_lg = sum(1 for c in ex if c["counts"].get("limit_cycle", 0) + c["counts"].get("growing", 0))
+        n_any = sum(1 for c in ex if c["alarms"])
+        out.append(f"Further seeds {ex[0]['seed']}-{ex[-1]['seed']} at {fr} u_f, 0.05 deg turbulence: runs with a "
+                   f"limit_cycle or growing report {n_lg} of {len(ex)}, with any alarm {n_any} of {len(ex)}; "
+                   f"true envelope rate {min(c['g_true'] for c in ex):.4f} to {max(c['g_true'] for c in ex):.4f} 1/s.  ")
+        for c in [c for c in ex if c["alarms"]][:4]:
+            out.append(f"- seed {c['seed']}: " + "; ".join(f"t = {t:.1f} s {k}: {why[:140]}"
+                                                          for t, k, why in c["alarms"][:2]) + "  ")
+    return out + ([""] if extra else [])
 
 
 def ramp_campaign_section(uf: float, seeds=range(1, 14)) -> list[str]:
@@ -334,6 +350,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="10 minutes of stable data instead of an hour")
     ap.add_argument("--part", type=int, choices=range(1, 6), action="append",
                     help="run only this part (repeatable); its section of --out is replaced, the others kept")
+    ap.add_argument("--more-seeds", type=int, default=0, metavar="N",
+                    help="part 4: also N further seeds of the turbulent runs at 0.99 and 0.995 u_f (counts only)")
     ap.add_argument("--out", default=os.path.join(HERE, "results", "lco.md"))
     a = ap.parse_args(argv)
     parts = sorted(set(a.part or range(1, 6)))
@@ -342,7 +360,7 @@ def main(argv=None) -> int:
     ufm5 = flutter_speed(-5.0, "quasi_steady")
     uf125 = flutter_speed(12.5, "unsteady")
     make = {1: lambda: latency_section(uf10, ufm5, uf125), 2: lambda: false_alarm_section(uf10, dur, a.quick),
-            3: lambda: campaign_section(uf10), 4: lambda: near_flutter_section(uf10),
+            3: lambda: campaign_section(uf10), 4: lambda: near_flutter_section(uf10, more=a.more_seeds),
             5: lambda: ramp_campaign_section(uf10)}
     sections = {k: make[k]() for k in parts}
     header = [

@@ -66,6 +66,24 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    amplitudes over an evidence window of duration D must lie within +-delta, and the
    ln-amplitude scatter is taken as at least the measurement noise sigma_n / (sqrt(2 p) A)
    (:func:`envelope_growth`; a few cycles that happen to line up give no narrow interval).
+   Envelope wander (entry case).  Close to the flutter speed the response of the stable model
+   in turbulence is a narrow-band random process: the complex amplitude z of the least-damped
+   mode (decay rate r) is an Ornstein-Uhlenbeck process, dz = -r z dt + sqrt(Q) dW (Rice 1944;
+   Stratonovich 1963), whose envelope A = |z| has a correlation time of order 1 / r (330 s
+   at 0.995 u_f), longer than any evidence window here.  Over the window, ln A is the decay
+   -r t plus a random walk of relative diffusion d = Q / (2 A^2), which can hold a decaying
+   envelope flat for the whole window while its cycle-to-cycle residuals stay at the RVDT
+   noise (so the residual-based s_g does not see it).  The least-squares slope of a random
+   walk has variance d sum_u (t_u - t_{u-1}) (sum_{k>=u} w_k)^2 ~ 6 d / (5 D) (w_k the OLS
+   weights; :func:`random_walk_slope_var`), which is added to s_g^2 with d measured from the
+   variogram of the window's residuals (:func:`envelope_wander`).  Fluctuation-dissipation
+   gives the scale: the stationary turbulence response has E A^2 = Q / (2 r), so at that
+   level d ~ r, the rate to be resolved, and the interval cannot exclude it; a limit cycle
+   of amplitude A_L in the same turbulence has d ~ r (A_bg / A_L)^2 << r (its amplitude is set
+   by the nonlinearity far above the turbulence level A_bg, and its amplitude fluctuations
+   relax at the cycle's own rate), so the term costs it nothing.  (Monte Carlo, 90 s of
+   cycles, d = 3e-4 1/s: the 90 % interval covers a zero trend in 80 % of records with the
+   estimated d, 21 % without it; tests/test_lco_near_flutter.py.)
    Three cases (:meth:`LcoDetector._steady_trend`):
    * entry (no significant growth within the last 3 N cycles, no limit cycle called in
      them): the window is every cycle of the last ``equivalence_seconds`` (at least p K
@@ -134,7 +152,11 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    The turbulence response of a stable model is rejected by the learnt background (2),
    the rms test, the line-width test and the Lyapunov threshold; close to the flutter speed,
    where its envelope correlation time (1 / modal decay rate) exceeds the windows, these
-   tests lose their power (see bench/results/lco.md).
+   tests lose their power (see bench/results/lco.md): its Lyapunov-like estimate there is
+   0.03-0.12 per cycle, about ``lyapunov_min``.  A cycle whose last p K cycles passed the
+   periodicity test of step 5 (steady amplitude and period) but not its trend test is
+   therefore not classed "chaotic" or "quasi_periodic" (those are motions that are not
+   periodic; a slowly modulated resonance is periodic on the scale of cycles): "unknown".
    The spectrum (peaks, line widths) and lambda are not recomputed at every cycle but once
    per ``spectrum_update`` s of data: over the windows ending at the latest update instant
    at or before the cycle's end (the sample indices k that are multiples of
@@ -500,7 +522,77 @@ def noise_std(x: np.ndarray) -> float:
     return float(_noise_std_kernel(x))
 
 
-def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99, scatter_floor: float = 0.0):
+def envelope_wander(t: np.ndarray, amp: np.ndarray, max_lag_fraction: float = 0.25) -> float:
+    """Relative diffusion coefficient d (1/s) of the envelope: the random-walk part of ln(amp).
+
+    The envelope of a lightly damped mode driven by broadband turbulence is the modulus of a
+    complex Ornstein-Uhlenbeck process z, dz = -r z dt + sqrt(Q) dW (r the modal decay rate):
+    over lags tau << 1/r its logarithm moves as a random walk, Var(ln A(t + tau) - ln A(t)) =
+    d tau with d = Q / (2 A^2) (the radial half of E|dz|^2 = Q dt), on top of the white scatter
+    of the measured amplitudes (Rice 1944, Sec. 3.7; Stratonovich 1963, Vol. 1, Ch. 9).  The
+    envelope of a limit cycle in the same turbulence is held by the nonlinearity: its
+    amplitude fluctuations relax at the cycle's own (fast) rate, and A is set far above the
+    turbulence level, so d is orders of magnitude smaller.
+
+    Estimate: the residuals e_k of ln(amp) about its least-squares line, their variogram
+    V(m) = mean (e_{k+m} - e_k)^2 over the lags tau_m = mean (t_{k+m} - t_k) up to
+    ``max_lag_fraction`` of the span S, fitted by V = c + d tau (1 - 0.8 tau / S) (least
+    squares, d clipped at 0).  The factor (1 - 0.8 tau / S) is the mean loss of a random walk's
+    increment variance to the detrending: for W with Var W(t) = d t on [0, S] and OLS residual
+    W - a - b t, E (increment)^2 = d tau - 2 tau E[b dW] + tau^2 E[b^2] = d tau (1 - 0.8 tau / S)
+    averaged over the window (E b^2 = 6 d / (5 S), E[b dW] = d tau / S).  c takes up the white
+    scatter (2 sigma^2).  0 with fewer than 3 lags (too few points).
+    """
+    t = np.asarray(t, dtype=float)
+    a = np.asarray(amp, dtype=float)
+    n = t.size
+    if n < 8 or (a <= 0).any():
+        return 0.0
+    span = float(t[-1] - t[0])
+    if not span > 0:
+        return 0.0
+    la = np.log(a)
+    tm = t - t.mean()
+    sxx = float(tm @ tm)
+    e = la - la.mean()
+    e = e - (float(tm @ e) / sxx) * tm
+    m_max = int(max_lag_fraction * (n - 1))
+    if m_max < 3:
+        return 0.0
+    V = np.empty(m_max)
+    x = np.empty(m_max)
+    for m in range(1, m_max + 1):
+        de = e[m:] - e[:-m]
+        V[m - 1] = float(de @ de) / de.size
+        tau = float(np.mean(t[m:] - t[:-m]))
+        x[m - 1] = tau * (1.0 - 0.8 * tau / span)
+    xc = x - x.mean()
+    sx = float(xc @ xc)
+    if not sx > 0:
+        return 0.0
+    return max(0.0, float(xc @ (V - V.mean())) / sx)
+
+
+def random_walk_slope_var(t: np.ndarray) -> float:
+    """Variance (1/s^2, per unit diffusion 1/s) of the least-squares slope fitted at the times
+    ``t`` to a random walk W with Var(W(t_j) - W(t_i)) = t_j - t_i:
+    sum_u (t_u - t_{u-1}) (sum_{k >= u} w_k)^2, w_k = (t_k - tbar) / Sxx (the slope is sum w_k W_k
+    and Cov(W_j, W_k) = min(t_j, t_k) - t_0).  For evenly spread t over a span S it tends to
+    6 / (5 S)."""
+    t = np.asarray(t, dtype=float)
+    if t.size < 3:
+        return math.nan
+    tm = t - t.mean()
+    sxx = float(tm @ tm)
+    if not sxx > 0:
+        return math.nan
+    w = tm / sxx
+    tail = np.cumsum(w[::-1])[::-1][1:]          # sum_{k >= u} w_k for u = 1 .. n - 1
+    return float(np.diff(t) @ (tail * tail))
+
+
+def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99, scatter_floor: float = 0.0,
+                    wander: float = 0.0):
     """Slope of ln(amp) against t by least squares: ``(g, se, lo, hi)`` in 1/s.
 
     se is the OLS standard error inflated for serially correlated residuals (a randomly
@@ -511,7 +603,10 @@ def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99, sc
     points; se = 0 (lo = hi = g) for an exact fit.  ``scatter_floor``: least standard
     deviation of ln(amp) about the line (the amplitude's measurement noise; the residual
     variance is taken as at least its square, so that a few points that happen to line up
-    do not give a narrow interval).
+    do not give a narrow interval).  ``wander``: the envelope's relative diffusion coefficient d
+    (1/s, :func:`envelope_wander`): its random walk adds d :func:`random_walk_slope_var` (t)
+    (about 6 d / (5 S) over a span S) to se^2, a variance the residuals of a window shorter
+    than the envelope's correlation time do not show.
     """
     t = np.asarray(t, dtype=float)
     a = np.asarray(amp, dtype=float)
@@ -531,7 +626,10 @@ def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99, sc
     r1 = float(np.dot(res[1:], res[:-1]) / ss) if ss > 0 else 0.0
     r1 = min(max(r1, 0.0), 0.95)
     infl = (1 + r1) / (1 - r1)
-    se = math.sqrt(s2 / sxx * infl)
+    se2 = s2 / sxx * infl
+    if wander > 0:
+        se2 += wander * random_walk_slope_var(t)
+    se = math.sqrt(se2)
     dof = max(1.0, n / infl - 2)
     q = float(special.stdtrit(dof, 0.5 + 0.5 * confidence))   # Student t quantile (= stats.t.ppf)
     return g, se, g - q * se, g + q * se
@@ -1370,6 +1468,7 @@ class LcoDetector:
             K = th.steady_cycles if (grew or in_lco) else th.steady_cycles_entry
             pmult = periodic_multiple(amps, pers, K, th.max_period_multiple, tol)
             steady_why, decay_ev = "", None
+            periodic = pmult       # the periodicity test alone (before the trend evidence)
             if pmult:
                 mode = "held" if in_lco else ("growth" if grew else "entry")
                 pmult, steady_why, decay_ev = self._limit_cycle_evidence(pmult, K, tol, amps, floor, mode)
@@ -1412,6 +1511,11 @@ class LcoDetector:
                 lco_floor = max(floor, th.lco_snr_min * self._sigma)
                 if self._sustain >= th.sustain_cycles and steady_rms[0] and amp_ref >= lco_floor:
                     cls, reason, freqs, lyap = tent
+                    if cls in ("chaotic", "quasi_periodic") and periodic:
+                        # step 6 is for motion that is not periodic: cycles steady in amplitude and
+                        # period over p K cycles are neither (a slowly modulated resonance is)
+                        cls, reason = "unknown", (f"not {tent[0]}: steady over {periodic * K} cycles "
+                                                  f"({tent[1]})")
                     if cls == "unknown" and steady_why:
                         reason += f"; no limit cycle: {steady_why}"
                 else:
@@ -1556,9 +1660,10 @@ class LcoDetector:
         tm = block_means(self._hist.last("tm", n), p)
         dur = self._cycles[-1]["te"] - self._cycles[-n]["ts"]
         floor = 0.0 if mode == "held" else self._sigma / (math.sqrt(2.0 * p) * float(np.add.reduce(a)) / a.size)
-        g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence, floor)
+        wander = envelope_wander(tm, a) if entry else 0.0
+        g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence, floor, wander)
         lim, src = self._trend_bound(tol, dur, mode)
-        over = f"over {dur:.0f} s"
+        over = f"over {dur:.0f} s" + (f" (envelope wander d = {wander:.2g} 1/s)" if wander > 0 else "")
         if not math.isfinite(lo):
             return False, f"no trend interval {over}", None
         moves = abs(g) * dur > 0.5 * tol         # the trend would move the amplitude by over tol / 2
