@@ -81,7 +81,10 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    level d ~ r, the rate to be resolved, and the interval cannot exclude it; a limit cycle
    of amplitude A_L in the same turbulence has d ~ r (A_bg / A_L)^2 << r (its amplitude is set
    by the nonlinearity far above the turbulence level A_bg, and its amplitude fluctuations
-   relax at the cycle's own rate), so the term costs it nothing.  (Monte Carlo, 90 s of
+   relax at the cycle's own rate), so the term costs it nothing.  The term enters only the
+   equivalence claim: the decay and growth claims of the entry case below keep the interval
+   without it, each claim being tested with the variance under the hypothesis it rejects (a
+   steady envelope, which does not wander).  (Monte Carlo, 90 s of
    cycles, d = 3e-4 1/s: the 90 % interval covers a zero trend in 80 % of records with the
    estimated d, 21 % without it; tests/test_lco_near_flutter.py.)
    Three cases (:meth:`LcoDetector._steady_trend`):
@@ -153,7 +156,7 @@ Method, in the order applied to every completed cycle (thresholds: :class:`LcoTh
    the rms test, the line-width test and the Lyapunov threshold; close to the flutter speed,
    where its envelope correlation time (1 / modal decay rate) exceeds the windows, these
    tests lose their power (see bench/results/lco.md): its Lyapunov-like estimate there is
-   0.03-0.12 per cycle, about ``lyapunov_min``.  A cycle whose last p K cycles passed the
+   0.02-0.12 per cycle, about ``lyapunov_min``.  A cycle whose last p K cycles passed the
    periodicity test of step 5 (steady amplitude and period) but not its trend test is
    therefore not classed "chaotic" or "quasi_periodic" (those are motions that are not
    periodic; a slowly modulated resonance is periodic on the scale of cycles): "unknown".
@@ -1660,17 +1663,26 @@ class LcoDetector:
         tm = block_means(self._hist.last("tm", n), p)
         dur = self._cycles[-1]["te"] - self._cycles[-n]["ts"]
         floor = 0.0 if mode == "held" else self._sigma / (math.sqrt(2.0 * p) * float(np.add.reduce(a)) / a.size)
+        # each claim is tested with the variance under the hypothesis it rejects: a decay or growth
+        # against a steady envelope (a limit cycle: no wander), a steady envelope against the
+        # lightly damped mode in turbulence (whose envelope wanders)
+        g, se, lo0, hi0 = envelope_growth(tm, a, th.steady_confidence, floor)
         wander = envelope_wander(tm, a) if entry else 0.0
-        g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence, floor, wander)
+        lo, hi = lo0, hi0
+        if wander > 0:
+            g, se, lo, hi = envelope_growth(tm, a, th.steady_confidence, floor, wander)
         lim, src = self._trend_bound(tol, dur, mode)
-        over = f"over {dur:.0f} s" + (f" (envelope wander d = {wander:.2g} 1/s)" if wander > 0 else "")
+        over = f"over {dur:.0f} s"
         if not math.isfinite(lo):
             return False, f"no trend interval {over}", None
         moves = abs(g) * dur > 0.5 * tol         # the trend would move the amplitude by over tol / 2
-        if entry and moves and hi < 0:
-            return False, f"envelope decays {over}: g = {g:.3g} 1/s, interval [{lo:.3g}, {hi:.3g}] < 0", (g, lo, hi)
-        if entry and moves and lo > 0:
-            return False, f"envelope grows {over}: g = {g:.3g} 1/s, interval [{lo:.3g}, {hi:.3g}] > 0", None
+        if entry and moves and hi0 < 0:
+            return False, f"envelope decays {over}: g = {g:.3g} 1/s, interval [{lo0:.3g}, {hi0:.3g}] < 0", \
+                (g, lo0, hi0)
+        if entry and moves and lo0 > 0:
+            return False, f"envelope grows {over}: g = {g:.3g} 1/s, interval [{lo0:.3g}, {hi0:.3g}] > 0", None
+        if wander > 0:
+            over += f" (with the envelope's wander d = {wander:.2g} 1/s)"
         if not (-lim <= lo and hi <= lim):
             return False, f"trend interval [{lo:.3g}, {hi:.3g}] 1/s {over} not within +-{lim:.3g} 1/s ({src})", None
         if g_long is not None and abs(g_long) * dur > 0.5 * tol and lo <= g_long <= hi:
