@@ -22,6 +22,7 @@ import io
 import json
 import os
 import platform
+import re
 import shutil
 import socket
 import struct
@@ -153,14 +154,21 @@ def one(run_file: str, duration: float, live: bool, tmp: Path, tag: str):
         if viewer:
             viewer.stop.set()
             viewer.join(5)
-    if res.exit_code != 0 or not res.run_wall_s:
+    run_wall = res.run_wall_s or master_wall(Path(res.run_dir))
+    if res.exit_code != 0 or not run_wall:
         raise SystemExit(f"run {tag} failed (exit {res.exit_code}); logs in {res.run_dir}")
     if viewer:
-        import re
-
         m = re.search(r"([\d.]+) s of CPU from the first one", (Path(res.run_dir) / "live_view.log").read_text())
         viewer.cpu_s = float(m.group(1)) if m else float("nan")
-    return duration / res.run_wall_s, res.run_wall_s, viewer
+    return duration / run_wall, run_wall, viewer
+
+
+def master_wall(run_dir: Path) -> float | None:
+    """The gust generator's own measurement from its log ("... in 0.79 s wall"), for a run
+    whose launcher missed the master's report (it happens on a loaded machine)."""
+    log = run_dir / "gust_generator.log"
+    m = re.search(r"run complete: .* in ([\d.]+) s wall", log.read_text()) if log.exists() else None
+    return float(m.group(1)) if m else None
 
 
 def main() -> int:

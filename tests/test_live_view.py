@@ -14,8 +14,10 @@ and binary frames itself):
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import re
 import socket
 import struct
 import subprocess
@@ -39,10 +41,34 @@ SUBPROTOCOL = "foxglove.sdk.v1"
 STREAMS = ("/gust_generator/gust", "/store_plant/state", "/sensors/rvdt_plunge", "/sensors/gust_probe")
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def served_port(read_line, what: str, timeout: float = 120.0) -> int:
+    """The port a server started with port 0 took, from the line it prints once it listens
+    ("... serving ws://127.0.0.1:PORT"): no port is chosen here and then taken by another
+    process before the server binds it.  ``read_line()``: the next line of its output ("" for
+    none yet)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        m = re.search(r"serving (?:.* on )?ws://127\.0\.0\.1:(\d+)", read_line())
+        if m:
+            return int(m.group(1))
+    raise TimeoutError(f"{what}: no 'serving ws://...' line within {timeout:g} s")
+
+
+def log_lines(path: Path):
+    """``read_line`` over a log file another process is writing (waits for it to appear)."""
+    state = {"fh": None}
+
+    def read_line() -> str:
+        if state["fh"] is None:
+            if not path.exists():
+                time.sleep(0.05)
+                return ""
+            state["fh"] = open(path, encoding="utf-8", errors="replace")
+        line = state["fh"].readline()
+        if not line:
+            time.sleep(0.05)
+        return line
+    return read_line
 
 
 class Client:
@@ -64,7 +90,9 @@ class Client:
                 if time.monotonic() > end:
                     raise
                 time.sleep(0.1)
-        self.ws = connect(f"ws://127.0.0.1:{port}", sock=sock, subprotocols=[SUBPROTOCOL], max_size=None)
+        self._stack = contextlib.ExitStack()      # connect() is a context manager (websockets >= 14)
+        self.ws = self._stack.enter_context(connect(f"ws://127.0.0.1:{port}", sock=sock, subprotocols=[SUBPROTOCOL],
+                                                    max_size=None))
         self.info = json.loads(self.ws.recv(timeout=10))
         self.channels: dict[int, dict] = {}
         self.subs: dict[int, dict] = {}
@@ -141,11 +169,11 @@ class Client:
         return [json.loads(d) for d in self.payloads(topic)]
 
     def close(self) -> None:
-        self.ws.close()
+        self._stack.close()
 
 
 # -- a sim-time run with the live view --------------------------------------------------
-def _run(run_file, ros_env, tmp_path, port: int, duration: float, extra=()):
+def _run(run_file, ros_env, tmp_path, duration: float, extra=()):
     sys.path.insert(0, str(Path(__file__).parent))
     from test_nodes_integration import Collector  # the DDS reference: a lockstep participant
 
@@ -154,7 +182,7 @@ def _run(run_file, ros_env, tmp_path, port: int, duration: float, extra=()):
     bag = tmp_path / "bag"
     col = Collector("test_viewer", deterministic=True)
     cmd = [sys.executable, "-m", "store_rig.cli", "launch", str(path), "--no-progress", "--namespace", "/",
-           "--run-dir", str(tmp_path / "rundir"), "--bag", str(bag), "--live", "--live-port", str(port),
+           "--run-dir", str(tmp_path / "rundir"), "--bag", str(bag), "--live", "--live-port", "0",
            "--participant", "/test_viewer", *extra]
     proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     return col, proc, bag
@@ -180,10 +208,11 @@ def test_live_run_every_message_schema_steering_and_bad_clients(run_file, ros_en
 
     from store_rig.bag.schema import msg_definition
 
-    port = free_port()
-    col, proc, bag = _run(run_file, ros_env, tmp_path, port, duration=4.0)
+    col, proc, bag = _run(run_file, ros_env, tmp_path, duration=4.0)
     clients = []
     try:
+        # port 0: the node takes a free port and logs it (the launcher writes its output here)
+        port = served_port(log_lines(tmp_path / "rundir" / "live_view.log"), "live_view")
         good = Client(port)
         clients.append(good)
         everything = list(STREAMS) + ["/store_plant/conditions", "/gust_generator/command",
@@ -306,11 +335,19 @@ def test_play_live_serves_every_bag_message(ros_env, tmp_path):
 
     bag = REPO / "bags" / "reference" / "identification_lift"
     reader = BagReader(str(bag))
-    port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "play", str(bag), "--live", "--live-port", str(port),
+    proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "play", str(bag), "--live", "--live-port", "0",
                              "--fast", "--wait-subscribers", "1"], env=ros_env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
+    client = None
+    head = []
     try:
+        def read_line() -> str:
+            line = proc.stdout.readline()
+            head.append(line)
+            if not line and proc.poll() is not None:
+                raise AssertionError("play --live ended before serving: " + "".join(head))
+            return line
+        port = served_port(read_line, "play --live")
         client = Client(port)
         served = [t for t in reader.topics if t not in ("/clock", "/lockstep/ack")]
         client.advertised(served + [core.RESPONSE])
@@ -321,8 +358,9 @@ def test_play_live_serves_every_bag_message(ros_env, tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-        client.close()
-    assert proc.returncode == 0, out
+        if client is not None:
+            client.close()
+    assert proc.returncode == 0, "".join(head) + out
     chans = {c["topic"]: c for c in client.channels.values()}
     for topic in served:
         assert client.payloads(topic) == [m.data for m in reader.messages([topic])], topic

@@ -25,8 +25,10 @@ whose control queue fills is disconnected) and logging never waits for a client.
 """
 from __future__ import annotations
 
+import bisect
 import json
 import math
+import struct
 
 import foxglove
 import numpy as np
@@ -99,10 +101,22 @@ def _num(v):
 
 def decode_gust_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
     """(stamp ns, first sample, sample period s, alpha_G rad) of a GustState's CDR bytes."""
+    if len(data) >= 40 and data[1] == 0x01 and data[12:17] == b"\x01\x00\x00\x00\x00":
+        # the layout every block has (empty frame_id): stamp at 4, k0 and dt at 20, then
+        # alpha_g's count at 36 and its doubles at 44 (8-aligned counted from the offset 4)
+        sec, nsec = struct.unpack_from("<iI", data, 4)
+        k0, dt, n = struct.unpack_from("<QdI", data, 20)
+        x = np.frombuffer(data, dtype="<f8", count=n, offset=44) if n else np.zeros(0)
+        return sec * 10 ** 9 + nsec, k0, dt, x
     r = CdrReader(data)
     h = r.header()
     k0, dt = r.u64(), r.f64()
     return h.stamp.sec * 10 ** 9 + h.stamp.nanosec, k0, dt, r.f64_seq()
+
+
+def _sensor_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
+    b = decode_sensor_samples(data)
+    return b.stamp_ns, b.first_sample, b.sample_period, b.samples
 
 
 class ResponseSeries:
@@ -112,34 +126,45 @@ class ResponseSeries:
     so the kept samples of all signals coincide.  ``fields``: the signals the run has.  A
     block's rows go out once each of them delivered that block, or, when one is missing (a
     lost real-time block), once ``HOLD_BLOCKS`` later blocks wait: then with null for it.  A
-    block older than rows already out is dropped (each sample time goes out once)."""
+    block older than rows already out is dropped (each sample time goes out once).
+
+    Per block, not per sample: the kept samples are one slice of the block, the sample
+    times one array, and the rows' JSON text is formatted when the block goes out."""
 
     FIELDS = ("h", "phi", "gust", "probe")
 
     def __init__(self, fields=FIELDS, rate: float = SERIES_RATE):
         self.rate = float(rate)
         self.fields = set(fields)
-        self.pending: dict[int, dict] = {}     # first sample -> {"t": ns array, field: values}
+        self.pending: dict[int, dict] = {}     # first sample -> {"t": ns array, "n": samples, field: values}
+        self.order: list[int] = []             # the first samples of ``pending``, ascending
         self.next_k = 0                        # blocks before this first sample are out
+        self._steps: dict[float, int] = {}     # sample period -> decimation step
 
     def add(self, field: str, stamp_ns: int, k0: int, dt: float, samples) -> list[tuple[int, str]]:
         """One block of ``field``; returns the rows now complete as (log time ns, JSON text)."""
         if k0 < self.next_k:
             return []
-        step = max(1, int(round(1.0 / (dt * self.rate))))
+        step = self._steps.get(dt)
+        if step is None:
+            step = self._steps[dt] = max(1, int(round(1.0 / (dt * self.rate))))
         i0 = (-k0) % step
-        kept = np.asarray(samples, dtype=float)[i0::step]
         entry = self.pending.get(k0)
         if entry is None:
-            t = stamp_ns + np.round((np.arange(kept.size) * step + i0) * dt * 1e9)
-            entry = self.pending[k0] = {"t": t, "n": len(samples)}
-        entry[field] = kept
-        out = []
-        for k in sorted(self.pending):
+            n = len(samples)
+            t = stamp_ns + np.round((np.arange(len(range(i0, n, step))) * step + i0) * dt * 1e9)
+            entry = self.pending[k0] = {"t": t, "n": n, "have": set()}
+            bisect.insort(self.order, k0)
+        entry[field] = np.asarray(samples, dtype=float)[i0::step]
+        entry["have"].add(field)
+        out: list[tuple[int, str]] = []
+        while self.order:
+            k = self.order[0]
             entry = self.pending[k]
-            if not self.fields.issubset(entry) and len(self.pending) <= HOLD_BLOCKS:
+            if not self.fields <= entry["have"] and len(self.pending) <= HOLD_BLOCKS:
                 break
             del self.pending[k]
+            self.order.pop(0)
             self.next_k = k + entry["n"]
             out.extend(self._rows(entry))
         return out
@@ -148,8 +173,8 @@ class ResponseSeries:
         """The JSON text of each kept sample (formatted here: json.dumps per row cost 5 us)."""
         t = entry["t"]
         cols = [_json_numbers(entry.get(f), t.size) for f in self.FIELDS]
-        return [(ns, _ROW % (ts, *vals)) for ns, ts, *vals in zip(t.astype(np.int64).tolist(), (t * 1e-9).tolist(),
-                                                                     *cols)]
+        return list(zip(t.astype(np.int64).tolist(),
+                        map(_ROW.__mod__, zip((t * 1e-9).tolist(), *cols))))
 
 
 _ROW = '{"t":%r,"h":%s,"phi":%s,"gust":%s,"probe":%s}'
@@ -160,7 +185,7 @@ def _json_numbers(a, n: int) -> list[str]:
     if a is None or a.size != n:
         return ["null"] * n
     if np.isfinite(a).all():
-        return list(map(repr, a.tolist()))
+        return list(map(float.__repr__, a.tolist()))
     return [repr(v) if math.isfinite(v) else "null" for v in a.tolist()]
 
 
@@ -219,33 +244,58 @@ def series_fields(topics) -> list[str]:
 
 class Derived:
     """The derived channels of one run: fed (relative topic, type, CDR bytes), returns
-    ``[(channel, log time ns, JSON text)]``; ``fields``: :func:`series_fields` of the run.  ``wanted(channel)`` says whether any client listens,
-    so nothing is decoded for channels no one subscribed to."""
+    ``[(channel, log time ns, JSON text)]``; ``fields``: :func:`series_fields` of the run.
+    ``wanted(channel)`` says whether any client listens, so nothing is decoded for channels
+    no one subscribed to.  :meth:`handler` gives the work for one topic once (the node calls
+    it per message without looking the topic up again)."""
 
     def __init__(self, fields, cfg: dict | None = None, rate: float = SERIES_RATE, wanted=lambda ch: True):
         self.series = ResponseSeries(fields, rate)
         self.configured = configured_coefficients(cfg)
         self.wanted = wanted
+        self._handlers: dict[tuple[str, str], object] = {}
 
-    def feed(self, rel: str, type_name: str, data: bytes) -> list[tuple[str, int, dict]]:
+    def feed(self, rel: str, type_name: str, data: bytes) -> list[tuple[str, int, str]]:
+        h = self._handlers.get((rel, type_name))
+        if h is None:
+            h = self._handlers[(rel, type_name)] = self.handler(rel, type_name)
+        return h(data)
+
+    def handler(self, rel: str, type_name: str):
+        """``f(CDR bytes) -> [(channel, log time ns, JSON text)]`` for messages of ``rel``."""
         field = SERIES_SOURCES.get(rel.lstrip("/"))
         if field is not None:
-            if not self.wanted(RESPONSE):
-                return []
-            if field == "gust":
-                stamp, k0, dt, x = decode_gust_block(data)
-            else:
-                b = decode_sensor_samples(data)
-                stamp, k0, dt, x = b.stamp_ns, b.first_sample, b.sample_period, b.samples
-            return [(RESPONSE, ns, row) for ns, row in self.series.add(field, stamp, k0, dt, x)]
-        if type_name == "store_rig_msgs/msg/LcoStatus" and (self.wanted(LCO) or self.wanted(FLUTTER)):
-            m = decode_lco_status(data)
-            ns = int(round(_stamp_s(m) * 1e9))
-            return [(LCO, ns, _json(lco_row(m))), (FLUTTER, ns, _json(flutter_row(m)))]
-        if type_name == "store_rig_msgs/msg/AeroCoefficients" and self.wanted(COEFFICIENTS):
-            m = decode_aero_coefficients(data)
-            return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), _json(coefficient_row(m, self.configured)))]
-        return []
+            decode = decode_gust_block if field == "gust" else _sensor_block
+            add, wanted = self.series.add, self.wanted
+
+            def series(data):
+                if not wanted(RESPONSE):
+                    return []
+                rows = add(field, *decode(data))
+                return [(RESPONSE, ns, row) for ns, row in rows] if rows else rows
+            return series
+        if type_name == "store_rig_msgs/msg/LcoStatus":
+            return self._lco
+        if type_name == "store_rig_msgs/msg/AeroCoefficients":
+            return self._coefficients
+        return _nothing
+
+    def _lco(self, data):
+        if not (self.wanted(LCO) or self.wanted(FLUTTER)):
+            return []
+        m = decode_lco_status(data)
+        ns = int(round(_stamp_s(m) * 1e9))
+        return [(LCO, ns, _json(lco_row(m))), (FLUTTER, ns, _json(flutter_row(m)))]
+
+    def _coefficients(self, data):
+        if not self.wanted(COEFFICIENTS):
+            return []
+        m = decode_aero_coefficients(data)
+        return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), _json(coefficient_row(m, self.configured)))]
+
+
+def _nothing(data) -> list:
+    return []
 
 
 # -- steering ------------------------------------------------------------------------------
@@ -352,6 +402,7 @@ class LiveServer:
         # every channel known before the server starts is in the advertisement a client gets
         # on connecting (one made while a client connects could miss both that and a later one)
         self.derived_channels = {t: foxglove.Channel(t, schema=s, context=self.ctx) for t, s in SCHEMAS.items()}
+        self._derived_logs = {t: _raw_log(ch) for t, ch in self.derived_channels.items()}
         for topic, type_name, schema_text in topics:
             self.advertise(topic, type_name, schema_text)
         caps = [Capability.Time] + ([Capability.Parameters] if steering is not None else [])
@@ -391,12 +442,17 @@ class LiveServer:
 
     def forward(self, topic: str, type_name: str, schema_text: str, data: bytes, log_time: int) -> None:
         """Log one ROS message (CDR bytes, unchanged) on ``topic`` with its ros2msg schema."""
-        self.advertise(topic, type_name, schema_text).log(bytes(data), log_time=int(log_time))
+        self.logger(topic, type_name, schema_text)(bytes(data), int(log_time))
+
+    def logger(self, topic: str, type_name: str, schema_text: str):
+        """``log(CDR bytes, log time ns)`` of ``topic``'s channel, for one call per message."""
+        return _raw_log(self.advertise(topic, type_name, schema_text))
 
     def emit(self, rows) -> None:
         """Log derived rows ``[(channel, log time ns, JSON text)]``."""
+        logs = self._derived_logs
         for topic, ns, text in rows:
-            self.derived_channels[topic].log(text, log_time=ns)
+            logs[topic](text.encode(), ns)
 
     def time(self, ns: int) -> None:
         """The run's time (ns) for the clients' clock."""
@@ -411,6 +467,15 @@ class LiveServer:
 
     def stop(self) -> None:
         self.server.stop()
+
+
+def _raw_log(channel):
+    """``log(bytes, log time ns)`` of a foxglove Channel: its native channel's log when the SDK
+    has one (what ``Channel.log`` calls after its type checks; bytes need none), else that."""
+    base = getattr(channel, "base", None)
+    if base is not None and callable(getattr(base, "log", None)):
+        return base.log
+    return lambda data, log_time: channel.log(data, log_time=log_time)
 
 
 class _Listener(ServerListener):

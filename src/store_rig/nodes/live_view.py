@@ -134,20 +134,26 @@ class LiveViewNode(RigNode):
 
     def _subscribe(self, topic: str, cls, qos):
         type_name = _TYPES[cls]
-        schema = msg_definition(type_name)
         rel = self._served(topic)
+        log = self.live.logger(rel, type_name, msg_definition(type_name))
+        derive = self.derived.handler(rel, type_name)
+        emit, broadcast_time = self.live.emit, self.live.time
         clock = rel.lstrip("/") == topics.GUST
+        # only the command and conditions topics can change a parameter (Steering.observe)
+        steered = cls in (GustCommand, AirspeedCommand, RunConditions)
 
         def callback(data):
             if self.cpu_first is None:
                 self.cpu_first = time.process_time()
             stamp = cdr_stamp_ns(data)
-            self.live.forward(rel, type_name, schema, data, stamp)
+            log(data, stamp)
             self.forwarded += 1
             if clock:
-                self.live.time(stamp)
-            self.live.emit(self.derived.feed(rel, type_name, data))
-            if self.steering.observe(type_name, data):
+                broadcast_time(stamp)
+            rows = derive(data)
+            if rows:
+                emit(rows)
+            if steered and self.steering.observe(type_name, data):
                 self.live.publish_parameters()
 
         return self.create_subscription(cls, topic, callback, qos, raw=True)
