@@ -34,18 +34,13 @@ import foxglove
 import numpy as np
 from foxglove.websocket import Capability, Parameter, ServerListener, StatusLevel
 
-from .airspeed import MAX_AIRSPEED
 from .errors import UserError
-from .gust import MAX_FREQUENCY
-from .ident.replay import (
-    CdrReader,
-    decode_aero_coefficients,
-    decode_lco_status,
-    decode_run_conditions,
-    decode_sensor_samples,
-)
-from .lco import ALARM_CLASSES
 from .ros import names
+
+# Imported where first used, not here: the CDR decoders (store_rig.ident.replay, which brings
+# the identification: numba, about 0.7 s), the gust generator's and the tunnel's limits
+# (store_rig.gust brings scipy.signal, about 1 s) and the LCO classes.  Serving a bag
+# (``store-rig play --live``) needs none of them before it serves.
 
 SERIES_RATE = 200.0      # Hz, rate of the decimated time series
 #: blocks a response row waits for a missing signal before it goes out without it: in sim time
@@ -108,15 +103,22 @@ def decode_gust_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
         k0, dt, n = struct.unpack_from("<QdI", data, 20)
         x = np.frombuffer(data, dtype="<f8", count=n, offset=44) if n else np.zeros(0)
         return sec * 10 ** 9 + nsec, k0, dt, x
+    from .ident.replay import CdrReader
+
     r = CdrReader(data)
     h = r.header()
     k0, dt = r.u64(), r.f64()
     return h.stamp.sec * 10 ** 9 + h.stamp.nanosec, k0, dt, r.f64_seq()
 
 
-def _sensor_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
-    b = decode_sensor_samples(data)
-    return b.stamp_ns, b.first_sample, b.sample_period, b.samples
+def _sensor_decoder():
+    """``f(SensorSamples CDR bytes) -> (stamp ns, first sample, sample period s, samples)``."""
+    from .ident.replay import decode_sensor_samples
+
+    def decode(data: bytes) -> tuple[int, int, float, np.ndarray]:
+        b = decode_sensor_samples(data)
+        return b.stamp_ns, b.first_sample, b.sample_period, b.samples
+    return decode
 
 
 class ResponseSeries:
@@ -191,6 +193,8 @@ def _json_numbers(a, n: int) -> list[str]:
 
 def lco_row(m) -> dict:
     """``/live/lco`` from a decoded LcoStatus."""
+    from .lco import ALARM_CLASSES
+
     f = np.asarray(m.frequencies, dtype=float)
     return {"t": _stamp_s(m), "cycle": int(m.cycle), "label": m.label, "classification": int(m.classification),
             "alarm": m.label in ALARM_CLASSES, "amplitude_peak": _num(m.amplitude_peak),
@@ -265,7 +269,7 @@ class Derived:
         """``f(CDR bytes) -> [(channel, log time ns, JSON text)]`` for messages of ``rel``."""
         field = SERIES_SOURCES.get(rel.lstrip("/"))
         if field is not None:
-            decode = decode_gust_block if field == "gust" else _sensor_block
+            decode = decode_gust_block if field == "gust" else _sensor_decoder()
             add, wanted = self.series.add, self.wanted
 
             def series(data):
@@ -283,6 +287,8 @@ class Derived:
     def _lco(self, data):
         if not (self.wanted(LCO) or self.wanted(FLUTTER)):
             return []
+        from .ident.replay import decode_lco_status
+
         m = decode_lco_status(data)
         ns = int(round(_stamp_s(m) * 1e9))
         return [(LCO, ns, _json(lco_row(m))), (FLUTTER, ns, _json(flutter_row(m)))]
@@ -290,6 +296,8 @@ class Derived:
     def _coefficients(self, data):
         if not self.wanted(COEFFICIENTS):
             return []
+        from .ident.replay import decode_aero_coefficients
+
         m = decode_aero_coefficients(data)
         return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), _json(coefficient_row(m, self.configured)))]
 
@@ -331,6 +339,9 @@ class Steering:
         if want is float and (isinstance(value, bool) or not isinstance(value, (int, float))
                               or not math.isfinite(value)):
             return f"{name} must be a number, got {value!r}"
+        from .airspeed import MAX_AIRSPEED
+        from .gust import MAX_FREQUENCY
+
         limits = {GUST_FREQUENCY: (0.0, MAX_FREQUENCY, "Hz"), GUST_AMPLITUDE: (0.0, 10.0, "deg"),
                   AIRSPEED_TARGET: (0.0, MAX_AIRSPEED, "m/s"), AIRSPEED_RATE: (0.0, 100.0, "m/s^2")}
         if name in limits:
@@ -363,6 +374,8 @@ class Steering:
     def observe(self, type_name: str, data: bytes) -> bool:
         """Follow the command topics (another client, ``ros2 param set``, the campaign): the
         parameters show the set-points in force.  True when a value changed."""
+        from .ident.replay import CdrReader, decode_run_conditions
+
         if type_name == "store_rig_msgs/msg/GustCommand":
             r = CdrReader(data)
             r.header()
