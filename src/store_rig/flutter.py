@@ -25,12 +25,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import brentq, linear_sum_assignment
 
 from . import plant
 from .params import RigParams
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike
 
 STRUCT = (plant.X_H, plant.X_HD, plant.X_PHI, plant.X_PD)
 
@@ -47,7 +53,7 @@ def state_indices(rp: RigParams) -> list[int]:
     return list(range(plant.N_STATE))
 
 
-def structural_matrices(rp: RigParams):
+def structural_matrices(rp: RigParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mass, damping and stiffness matrices of Eqs. (1)-(2) in (h [m], phi [rad]).
 
     M = [[m, -m_m X_m], [-m_m X_m, J_e]], C = diag(C_h, C_phi), K = diag(K_h, K_phi).
@@ -59,7 +65,7 @@ def structural_matrices(rp: RigParams):
     return M, C, K
 
 
-def invacuo_modes(rp: RigParams):
+def invacuo_modes(rp: RigParams) -> tuple[np.ndarray, np.ndarray, int]:
     """Undamped in-vacuo modes: (omega [rad/s], Phi mass-normalised, index of the plunge mode).
 
     Columns of Phi are (h, phi) shapes with Phi^T M Phi = I.  The plunge-like mode is the one
@@ -82,7 +88,7 @@ def equilibrium(rp: RigParams, u: float) -> np.ndarray:
         raise RuntimeError(f"static equilibrium not found at u = {u:g} m/s: {exc}") from None
 
 
-def state_matrix(rp: RigParams, u: float, x_eq: np.ndarray | None = None):
+def state_matrix(rp: RigParams, u: float, x_eq: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """Perturbation system matrix J (d x_hat/dt = J x_hat) at airspeed ``u`` (m/s).
 
     Returns ``(J, x_eq, idx)``: J restricted to the state indices ``idx`` of the model,
@@ -120,7 +126,8 @@ def plunge_fraction(rp: RigParams, vecs: np.ndarray, idx: list[int]) -> tuple[np
     return frac, content
 
 
-def eigen(rp: RigParams, u: float, x_eq: np.ndarray | None = None):
+def eigen(rp: RigParams, u: float,
+          x_eq: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Eigenvalues (1/s), eigenvectors and modal content of the perturbation system at ``u``."""
     J, x_eq, idx = state_matrix(rp, u, x_eq)
     lam, vecs = np.linalg.eig(J)
@@ -229,7 +236,7 @@ def _label(frac: float) -> str:
 U_START = 0.5   # m/s: branches are named where the aerodynamic roots are still near 0
 
 
-def _track(rp: RigParams, speeds: np.ndarray):
+def _track(rp: RigParams, speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
     """Eigenvalues over ``speeds`` ordered by continuity; NaN where no equilibrium exists."""
     n_state = len(state_indices(rp))
     n = len(speeds)
@@ -275,7 +282,7 @@ def _origins(rp: RigParams, lam0: np.ndarray, frac0: np.ndarray) -> list:
     return out
 
 
-def eigen_sweep(rp: RigParams, speeds, refine: bool = True, xtol: float = 1e-9) -> EigenSweep:
+def eigen_sweep(rp: RigParams, speeds: ArrayLike, refine: bool = True, xtol: float = 1e-9) -> EigenSweep:
     """Eigenvalues of the perturbation system over ``speeds`` (m/s, increasing), tracked.
 
     The branches are followed from ``U_START`` (extra points below ``speeds[0]`` at the
@@ -307,7 +314,7 @@ def eigen_sweep(rp: RigParams, speeds, refine: bool = True, xtol: float = 1e-9) 
     return sweep
 
 
-def _branch_value(rp: RigParams, u: float, target: complex):
+def _branch_value(rp: RigParams, u: float, target: complex) -> tuple[complex, float, np.ndarray]:
     """Eigenvalue at ``u`` nearest ``target`` with its plunge fraction and the equilibrium."""
     li, _, fi, _, x_eq = eigen(rp, u)
     k = int(np.argmin(np.abs(li - target)))
@@ -336,10 +343,10 @@ def find_crossings(rp: RigParams, sweep: EigenSweep, xtol: float = 1e-9) -> list
                 continue   # lower member of a complex pair: reported with its conjugate
             u0, u1 = s[i], s[i + 1]
 
-            def target(u, l0=l0, l1=l1, u0=u0, u1=u1):
+            def target(u: float, l0: complex = l0, l1: complex = l1, u0: float = u0, u1: float = u1) -> complex:
                 return l0 + (l1 - l0) * (u - u0) / (u1 - u0)
 
-            def f(u, target=target):
+            def f(u: float, target: Callable[[float], complex] = target) -> float:
                 return _branch_value(rp, u, target(u))[0].real
 
             try:
@@ -398,12 +405,13 @@ class Theta0Sweep:
         return out
 
 
-def _theta0_task(rp: RigParams, theta0_deg: float, speeds) -> list:
+def _theta0_task(rp: RigParams, theta0_deg: float, speeds: ArrayLike) -> list:
     sw = eigen_sweep(rp.with_(theta0=math.radians(theta0_deg)), speeds)
     return sw.crossings
 
 
-def flutter_vs_theta0(rp: RigParams, theta0_deg, speeds, executor=None, progress=None) -> Theta0Sweep:
+def flutter_vs_theta0(rp: RigParams, theta0_deg: ArrayLike, speeds: ArrayLike, executor: Any = None,
+                      progress: Callable[..., None] | None = None) -> Theta0Sweep:
     """Crossings for each theta0 in ``theta0_deg`` (deg) over ``speeds`` (m/s).
 
     ``executor`` (a :class:`concurrent.futures.Executor`-like object with ``map``) spreads the
@@ -429,7 +437,8 @@ def flutter_vs_theta0(rp: RigParams, theta0_deg, speeds, executor=None, progress
 
 # -- figures ----------------------------------------------------------------------------
 
-def _plt():
+def _plt() -> Any:
+
     import matplotlib
 
     matplotlib.use("Agg")

@@ -29,11 +29,18 @@ cubic Hermite between samples) and u (linear) are given per output sample.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
 from . import params as P
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from numpy.typing import ArrayLike
+
 
 X_H, X_HD, X_PHI, X_PD, X_CL1, X_CL2, X_CL2D, X_CM1, X_CM2, X_CM2D = range(10)
 N_STATE = 10
@@ -46,7 +53,7 @@ U_MIN = 1.0e-3      # m/s, below this the airstream is taken as off
 
 
 @njit(cache=True)
-def stall_delta(alpha, p, base):
+def stall_delta(alpha: float, p: np.ndarray, base: int) -> tuple[float, float]:
     """Delta C_z of Eq. (10) and its slope d Delta C_z / d alpha (chosen quadratic curve)."""
     a_s = p[base + P.A_ALPHA_S]
     k = p[base + P.A_K]
@@ -59,14 +66,14 @@ def stall_delta(alpha, p, base):
 
 
 @njit(cache=True)
-def static_coefficient(alpha, p, base):
+def static_coefficient(alpha: float, p: np.ndarray, base: int) -> float:
     """Static curve C_z0(alpha) = a_z alpha - Delta C_z(alpha) (Eq. 10)."""
     dc, _ = stall_delta(alpha, p, base)
     return p[base + P.A_A] * alpha - dc
 
 
 @njit(cache=True)
-def _restoring_h(h, hd, p):
+def _restoring_h(h: float, hd: float, p: np.ndarray) -> float:
     """Structural force on plunge other than inertia, N (damping, springs, friction)."""
     f = -p[P.P_CH] * hd - p[P.P_KH] * h - p[P.P_K3_H] * h * h * h
     if p[P.P_FRIC_H] > 0.0:
@@ -75,7 +82,7 @@ def _restoring_h(h, hd, p):
 
 
 @njit(cache=True)
-def _restoring_phi(phi, pd, p):
+def _restoring_phi(phi: float, pd: float, p: np.ndarray) -> float:
     """Structural moment on pitch other than inertia, N m."""
     fp = p[P.P_FREEPLAY]
     if phi > fp:
@@ -99,7 +106,8 @@ def _restoring_phi(phi, pd, p):
 
 
 @njit(cache=True)
-def derivs(x, ag, agd, u, p, xdot, aux):
+def derivs(x: np.ndarray, ag: float, agd: float, u: float, p: np.ndarray, xdot: np.ndarray,
+           aux: np.ndarray) -> None:
     """Right-hand side of Eqs. (1)-(2), (7)-(9).
 
     Fills ``xdot`` (d x / dt) and ``aux`` = [h'', phi'', alpha, alpha', C_L, C_M].
@@ -207,7 +215,7 @@ def derivs(x, ag, agd, u, p, xdot, aux):
 
 
 @njit(cache=True)
-def _hermite(a0, ad0, a1, ad1, s, dt):
+def _hermite(a0: float, ad0: float, a1: float, ad1: float, s: float, dt: float) -> tuple[float, float]:
     s2 = s * s
     s3 = s2 * s
     v = (2 * s3 - 3 * s2 + 1) * a0 + (s3 - 2 * s2 + s) * dt * ad0 + (-2 * s3 + 3 * s2) * a1 \
@@ -218,7 +226,8 @@ def _hermite(a0, ad0, a1, ad1, s, dt):
 
 
 @njit(cache=True)
-def _output_row(x, ag, agd, u, p, row, xdot, aux):
+def _output_row(x: np.ndarray, ag: float, agd: float, u: float, p: np.ndarray, row: np.ndarray,
+                xdot: np.ndarray, aux: np.ndarray) -> None:
     derivs(x, ag, agd, u, p, xdot, aux)
     row[0] = x[X_H]
     row[1] = xdot[X_H]
@@ -239,7 +248,8 @@ def _output_row(x, ag, agd, u, p, row, xdot, aux):
 
 
 @njit(cache=True)
-def advance(x, p, ag, agd, u, dt, substeps, skip_first, out):
+def advance(x: np.ndarray, p: np.ndarray, ag: np.ndarray, agd: np.ndarray, u: np.ndarray, dt: float,
+            substeps: int, skip_first: bool, out: np.ndarray) -> None:
     """Integrate over the samples of ``ag``, ``agd``, ``u`` and write one output row each.
 
     ``x`` holds the state at sample 0 and is overwritten with the state at the last sample.
@@ -305,7 +315,7 @@ def static_equilibrium(rp: P.RigParams, u: float) -> np.ndarray:
     q = rp.q(u) if u > U_MIN else 0.0
     s0, ll = rp.S0, rp.l
 
-    def resid(z):
+    def resid(z: np.ndarray) -> list[float]:
         h, phi = z
         if rp.dof_mode == "plunge_only":
             phi = 0.0
@@ -365,7 +375,7 @@ def jacobian(rp: P.RigParams, x: np.ndarray, u: float, eps: float = 1e-7) -> np.
 RK4_LIMIT = 2.5
 
 
-def stability_margin(rp: P.RigParams, speeds, dt: float, substeps: int) -> tuple[float, float]:
+def stability_margin(rp: P.RigParams, speeds: Iterable[float], dt: float, substeps: int) -> tuple[float, float]:
     """Largest |lambda| h over the linearisation at each airspeed in ``speeds``.
 
     Returns ``(max |lambda| h, airspeed where it occurs)``; h = dt / substeps.  Includes the
@@ -409,7 +419,7 @@ class Plant:
         Initial state; default: static equilibrium at the first airspeed seen.
     """
 
-    def __init__(self, rp: P.RigParams, dt: float, substeps: int = 1, x0=None):
+    def __init__(self, rp: P.RigParams, dt: float, substeps: int = 1, x0: ArrayLike | None = None) -> None:
         self.rp = rp
         self.p = rp.vector()
         self.dt = float(dt)
@@ -423,7 +433,7 @@ class Plant:
         self.rp = rp
         self.p = rp.vector()
 
-    def step_block(self, ag, agd, u) -> np.ndarray:
+    def step_block(self, ag: ArrayLike, agd: ArrayLike, u: ArrayLike) -> np.ndarray:
         """Advance over one block of inputs (length n each) and return an (n, N_OUT) array."""
         ag = np.asarray(ag, dtype=float)
         agd = np.asarray(agd, dtype=float)
@@ -445,7 +455,9 @@ class Plant:
         return out
 
 
-def simulate(rp: P.RigParams, ag, agd, u, dt: float, substeps: int = 1, x0=None) -> np.ndarray:
+def simulate(rp: P.RigParams, ag: ArrayLike, agd: ArrayLike, u: ArrayLike, dt: float, substeps: int = 1,
+             x0: ArrayLike | None = None) -> np.ndarray:
+
     """Whole-record simulation: rows of :data:`OUTPUT_FIELDS` for every input sample."""
     plant = Plant(rp, dt, substeps, x0)
     return plant.step_block(ag, agd, u)

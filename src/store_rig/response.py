@@ -22,11 +22,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import plant
 from .params import RigParams
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
 
 #: a pitch excursion about the equilibrium beyond this is reported as divergent (and stops)
 #: (the seed's static curves cover theta0 = -25..25 deg, Fig. 3; beyond them the model is
@@ -133,7 +137,7 @@ def measure_window(phi_deg: np.ndarray, dt: float) -> dict:
     return out
 
 
-def poincare_points(t, a, b, c) -> np.ndarray:
+def poincare_points(t: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Values of (b, c) where ``a`` crosses zero upward, by linear interpolation in time."""
     a = np.asarray(a)
     idx = np.where((a[:-1] < 0) & (a[1:] >= 0))[0]
@@ -164,7 +168,7 @@ def detector_kw(s: "ResponseSettings", u: float, rp: RigParams | None = None) ->
     return {**kw, **s.classify_kw}
 
 
-def _classify(phi_rel_deg: np.ndarray, dt: float, kw: dict):
+def _classify(phi_rel_deg: np.ndarray, dt: float, kw: dict) -> tuple[str | None, dict | None]:
     """Classification by the live detector, :func:`store_rig.lco.classify_record`.
 
     Returns (classification, report as a dict) or (None, None) if the detector module is
@@ -267,7 +271,7 @@ class _Integration:
     diverged: bool = False
 
 
-def _integrate(pl, u: float, s: ResponseSettings, phi_bar: float, window: float) -> _Integration:
+def _integrate(pl: plant.Plant, u: float, s: ResponseSettings, phi_bar: float, window: float) -> _Integration:
     """Step ``pl`` at airspeed ``u`` (m/s) for ``s.duration`` s in blocks of ``s.block``,
     stopping at the first sample with a non-finite state or |phi - phi_bar| > ``s.diverge_deg``."""
     dt = s.dt
@@ -306,7 +310,7 @@ def _integrate(pl, u: float, s: ResponseSettings, phi_bar: float, window: float)
     return r
 
 
-def _empty_point(rp, u, theta0_deg, s) -> ResponsePoint:
+def _empty_point(rp: RigParams, u: float, theta0_deg: float, s: ResponseSettings) -> ResponsePoint:
     z = np.zeros(0)
     return ResponsePoint(u=float(u), aero_model=rp.aero_model, theta0_deg=theta0_deg,
                          phi_bar_deg=math.nan, h_bar=math.nan, start="none", simulated=0.0,
@@ -317,8 +321,8 @@ def _empty_point(rp, u, theta0_deg, s) -> ResponsePoint:
                          history_phi_deg=z, history_h=z)
 
 
-def continuation(rp: RigParams, speeds, s: ResponseSettings, x0: np.ndarray | None = None,
-                 progress=None) -> list:
+def continuation(rp: RigParams, speeds: Iterable[float], s: ResponseSettings, x0: np.ndarray | None = None,
+                 progress: Callable[..., None] | None = None) -> list[ResponsePoint]:
     """Points at ``speeds`` in the given order, each starting from the previous final state.
 
     The first point starts from ``x0`` or the perturbed equilibrium; after a divergent point
@@ -338,7 +342,8 @@ def continuation(rp: RigParams, speeds, s: ResponseSettings, x0: np.ndarray | No
 
 # -- figures ----------------------------------------------------------------------------
 
-def _plt():
+def _plt() -> Any:
+
     import matplotlib
 
     matplotlib.use("Agg")

@@ -10,10 +10,17 @@ from __future__ import annotations
 import json
 import math
 import os
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .flutter import load_analysis_config, rig_for
+
+if TYPE_CHECKING:
+    import argparse
+    from types import ModuleType
+
+    from ..response import ResponsePoint, ResponseSettings
 
 SEED = {
     "unsteady_theta0_m5": {"u_f": 28.5, "omega_f": 9.8, "u_A": 58.5, "omega_A": 8.4},
@@ -25,7 +32,7 @@ SEED = {
 }
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report-stability", help="regenerate the stability/LCO figures of docs/flutter.md",
                        description=__doc__)
     p.add_argument("config", nargs="?", default="config/rig_flutter.yaml", help="rig or run file")
@@ -35,7 +42,8 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _sweep_fig(cfg, model, theta0, speeds, settings, out, name, title, workers, summary, key):
+def _sweep_fig(cfg: dict, model: str, theta0: float, speeds: np.ndarray, settings: ResponseSettings, out: str,
+               name: str, title: str, workers: int | None, summary: dict, key: str) -> list:
     from .. import sweep
 
     rp = rig_for(cfg, model, theta0)
@@ -49,7 +57,7 @@ def _sweep_fig(cfg, model, theta0, speeds, settings, out, name, title, workers, 
     return table
 
 
-def _onset_time(r, frac=0.9, min_deg=1.0):
+def _onset_time(r: ResponsePoint, frac: float = 0.9, min_deg: float = 1.0) -> float:
     """Duration (s) of the transient: the time at which the pitch excursion first reaches
     ``frac`` of the final half peak-to-peak amplitude; NaN if the final motion is smaller
     than ``min_deg`` (no LCO reached) or the run diverged."""
@@ -63,7 +71,7 @@ def _onset_time(r, frac=0.9, min_deg=1.0):
     return float(r.history_t[idx[0]]) if len(idx) else math.nan
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     cfg = load_analysis_config(args.config)
     out = args.out
     os.makedirs(out, exist_ok=True)
@@ -86,7 +94,7 @@ def run(args) -> int:
     return 0
 
 
-def _fig08(cfg, out: str, q: bool, summary: dict) -> None:
+def _fig08(cfg: dict, out: str, q: bool, summary: dict) -> None:
     """Fig. 8: theta0 = -5 deg, both models (V-g, V-f, root locus, p-k cross-check); plus the
     purely linear case (dCz = 0)."""
     from .. import flutter, pk
@@ -114,7 +122,7 @@ def _fig08(cfg, out: str, q: bool, summary: dict) -> None:
     _plot_pk(cfg, out, pk, flutter)
 
 
-def _fig09(cfg, out: str, q: bool, workers: int, summary: dict) -> None:
+def _fig09(cfg: dict, out: str, q: bool, workers: int | None, summary: dict) -> None:
     """Fig. 9: critical speed against theta0, both models, in worker processes."""
     from concurrent.futures import ProcessPoolExecutor
 
@@ -136,7 +144,8 @@ def _fig09(cfg, out: str, q: bool, workers: int, summary: dict) -> None:
                                                            for v in r.first_unstable()]} for r in res}
 
 
-def _figs10_13(cfg, out: str, q: bool, workers: int, s, uf: dict, summary: dict) -> None:
+def _figs10_13(cfg: dict, out: str, q: bool, workers: int | None, s: ResponseSettings, uf: dict,
+               summary: dict) -> None:
     """Figs. 10-13: quasi-steady LCO sweeps and time histories at theta0 = -5 and 10 deg,
     starting just below the critical speeds ``uf`` (m/s)."""
     from .. import response
@@ -163,7 +172,8 @@ def _figs10_13(cfg, out: str, q: bool, workers: int, s, uf: dict, summary: dict)
     summary["fig13"] = {"u": r.u, "classification": r.classification, **r.metrics}
 
 
-def _figs14_15(cfg, out: str, q: bool, workers: int, s, u0: float, summary: dict) -> None:
+def _figs14_15(cfg: dict, out: str, q: bool, workers: int | None, s: ResponseSettings, u0: float,
+               summary: dict) -> None:
     """Figs. 14-15: unsteady, theta0 = 10 deg (critical speed ``u0``, m/s): the LCO sweep, and
     the seed's "about 2600 s" transient at the minimum speed of onset: the speed just above
     u_cr (0.01 m/s steps) whose transient from the 0.1 deg perturbation is nearest 2600 s."""
@@ -195,7 +205,7 @@ def _figs14_15(cfg, out: str, q: bool, workers: int, s, u0: float, summary: dict
                         "lco_frequencies_hz": (r.report or {}).get("frequencies")}
 
 
-def _fig16(cfg, out: str, dur: float, u0: float, summary: dict) -> None:
+def _fig16(cfg: dict, out: str, dur: float, u0: float, summary: dict) -> None:
     """Fig. 16: unsteady, theta0 = 12.5 deg, 1 m/s above its critical speed ``u0`` (m/s)."""
     from .. import response
 
@@ -208,7 +218,7 @@ def _fig16(cfg, out: str, dur: float, u0: float, summary: dict) -> None:
                         "lyapunov": (r.report or {}).get("lyapunov")}
 
 
-def _default(v):
+def _default(v: object) -> Any:
     if isinstance(v, (np.floating, np.integer)):
         return v.item()
     if isinstance(v, np.ndarray):
@@ -216,7 +226,8 @@ def _default(v):
     return str(v)
 
 
-def _plot_pk(cfg, out, pk, flutter):
+def _plot_pk(cfg: dict, out: str, pk: ModuleType, flutter: ModuleType) -> None:
+
     """p-k damping and frequency (continuations a and b) over the state-space branches."""
     import matplotlib
 
