@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +40,11 @@ from . import rank as RK
 from .fit import FinalModel, FitResult, Problem, final_fit
 from .recording import Recording
 from .simulate import NominalRun, simulate_nominal
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from .fit import Evaluation
 
 MAX_TERMS = 3
 MIN_SHARE = 0.5
@@ -107,7 +112,7 @@ def equation_of(effect: E.Effect, problem: Problem, before: FitResult | None = N
     return max(gain, key=gain.get)
 
 
-def _excess(ev) -> float:
+def _excess(ev: Evaluation) -> float:
     return ev.chi2 - ev.dof
 
 
@@ -186,7 +191,8 @@ class _Selection:
     last_loc: Any
 
 
-def _select(pb: Problem, nom, ranking, loc0, max_terms: int, progress: bool) -> _Selection:
+def _select(pb: Problem, nom: FitResult, ranking: list[RK.Candidate], loc0: L.Location, max_terms: int,
+            progress: bool) -> _Selection:
     """Step 4, forward selection: take the first significant candidate that is adequate (else
     the best deterministic one that explains at least MIN_SHARE of the excess), re-rank the
     library with it included, until a model is adequate or no term is significant."""
@@ -228,7 +234,8 @@ def _select(pb: Problem, nom, ranking, loc0, max_terms: int, progress: bool) -> 
     return sel
 
 
-def _drift_only(pb: Problem, joint, accepted, max_terms: int):
+def _drift_only(pb: Problem, joint: Joint | None, accepted: list[RK.Candidate],
+                max_terms: int) -> tuple[float, float, float, float] | None:
     """(chi2/dof fit, held out, drift scatter fit, held out) of a self-excited joint model
     when the completion stopped because no further term beat the drift
     (:func:`.limit_cycle.significant`), so that its residual excess is the phase drift's;
@@ -254,7 +261,7 @@ def _check_ambiguity(d: Diagnosis, cfg: dict, accepted: list, progress: bool) ->
     d.verdict = AMB.verdict(amb) + ("; unexplained residual remains: " + rest[1] if len(rest) == 2 else "")
 
 
-def _refit_base(pb: Problem, prior, base: FitResult) -> FitResult:
+def _refit_base(pb: Problem, prior: list[RK.Candidate], base: FitResult) -> FitResult:
     effs = tuple(a.effect for a in prior if not a.effect.stochastic)
     if not effs:
         return pb.nominal()
@@ -274,13 +281,13 @@ class Joint:
     steps: list = field(default_factory=list)
 
 
-def _joint_values(base: FitResult, det) -> np.ndarray:
+def _joint_values(base: FitResult, det: list[RK.Candidate]) -> np.ndarray:
     """The jointly fitted values of ``det`` (in that order) out of ``base``."""
     i = {e.key: k for k, e in enumerate(base.effects)}
     return np.concatenate([base.params_of(i[a.key])[0] for a in det])
 
 
-def _removals(pb: Problem, accepted, base: FitResult, nom: FitResult) -> tuple[dict, dict]:
+def _removals(pb: Problem, accepted: list[RK.Candidate], base: FitResult, nom: FitResult) -> tuple[dict, dict]:
     """Each term of the joint model ``base`` judged by removing it: (key -> model without it,
     key -> Candidate of its re-addition, whose gains are its contribution)."""
     without, judged = {}, {}
@@ -295,8 +302,8 @@ def _removals(pb: Problem, accepted, base: FitResult, nom: FitResult) -> tuple[d
     return without, judged
 
 
-def complete(pb: Problem, accepted, base: FitResult, ranking, max_terms: int = MAX_TERMS,
-             progress: bool = False) -> Joint:
+def complete(pb: Problem, accepted: list[RK.Candidate], base: FitResult, ranking: list[RK.Candidate],
+             max_terms: int = MAX_TERMS, progress: bool = False) -> Joint:
     """Stepwise completion of the chosen terms: drop a term whose removal from the joint model
     is not significant (:func:`.rank.judge`, the rule of the ranking; it is not taken again),
     else add the best candidate still significant on top of the others (up to ``max_terms``),
@@ -333,7 +340,8 @@ def complete(pb: Problem, accepted, base: FitResult, ranking, max_terms: int = M
     return Joint(accepted, base, without, contrib, steps)
 
 
-def _deterministic_alternative(pb: Problem, det, ranking, max_terms: int, progress: bool):
+def _deterministic_alternative(pb: Problem, det: list[RK.Candidate], ranking: list[RK.Candidate], max_terms: int,
+                               progress: bool) -> tuple[Joint | None, L.Location | None]:
     """When the unmeasured-gust variance was taken (last): the deterministic
     terms chosen before it (or else the best significant one) completed by :func:`complete`,
     adopted -- (Joint, its location) -- when they leave an adequate residual (without the
@@ -460,8 +468,8 @@ def _primary_channel(pb: Problem, eq: str) -> str:
     return next(c for c in pb.channels if c.startswith("rvdt"))
 
 
-def _findings(pb: Problem, nom: FitResult, accepted, final: FinalModel | None, ranking, loc0,
-              joint: Joint | None = None) -> list:
+def _findings(pb: Problem, nom: FitResult, accepted: list[RK.Candidate], final: FinalModel | None,
+              ranking: list[RK.Candidate], loc0: L.Location, joint: Joint | None = None) -> list[Finding]:
     """One :class:`Finding` per chosen term.  With ``joint`` (several deterministic terms) a
     term's NRMSE before/after are of the joint model without and with it."""
     out = []
@@ -535,7 +543,7 @@ def _best_channel(pb: Problem, before: FitResult, after: FitResult) -> str:
     return max(gains, key=gains.get)
 
 
-def _line_kind(fp: float, lines, modes) -> str:
+def _line_kind(fp: float, lines: list[float], modes: Sequence[tuple[float, float]]) -> str:
     for fl in lines:
         for n in range(1, 6):
             if abs(fp - n * fl) < 0.03 * fl:
@@ -546,7 +554,7 @@ def _line_kind(fp: float, lines, modes) -> str:
     return "not a gust harmonic or structural mode"
 
 
-def _where(loc: L.Location, lines=None, modes=()) -> str:
+def _where(loc: L.Location, lines: list[float] | None = None, modes: Sequence[tuple[float, float]] = ()) -> str:
     parts = []
     hit = [c for c, sg in loc.channel_excess_sigma.items() if sg > 5]
     if hit:
@@ -568,7 +576,9 @@ def _where(loc: L.Location, lines=None, modes=()) -> str:
     return "; ".join(parts) if parts else "no single band or window"
 
 
-def _verdict(status, findings, loc, pb, nom, ranking) -> str:
+def _verdict(status: str, findings: list[Finding], loc: L.Location, pb: Problem, nom: FitResult,
+             ranking: list[RK.Candidate]) -> str:
+
     if status == "none":
         return (f"none: no significant missing physics (residual consistent with sensor noise; "
                 f"whitened chi2/dof {nom.fit.reduced:.3f} fit, {nom.held.reduced:.3f} held out)")

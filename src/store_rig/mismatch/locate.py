@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import signal, stats
@@ -28,6 +29,14 @@ from .. import plant as PL
 from . import model as M
 from . import signals
 from .recording import PITCH_CHANNELS_ALL, PLUNGE_CHANNELS_ALL
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from .fit import Evaluation, Problem, Segment
+
+    #: a force history on one DOF -> the whitened response it would cause
+    Signature = Callable[[np.ndarray], np.ndarray]
 
 ALPHA = 1e-3            # family-wise false-alarm probability of each location test
 SMOOTH_HZ = 30.0        # zero-phase smoothing of the RVDTs for the measured state
@@ -126,7 +135,8 @@ def excitation_lines(alpha: np.ndarray, dt: float, fmin: float = 0.3, fmax: floa
 
 # -- the locator ------------------------------------------------------------------------------------
 
-def _band_list(lines, mode_list, f_res: float, f_max: float, df: float) -> list[tuple]:
+def _band_list(lines: list[float], mode_list: list[tuple[float, float]], f_res: float, f_max: float,
+               df: float) -> list[tuple]:
     half = max(2.5 * df, 0.08)
     bands = []
     taken = []
@@ -150,7 +160,7 @@ def _band_list(lines, mode_list, f_res: float, f_max: float, df: float) -> list[
     return bands
 
 
-def locate(problem, ev, segment: str = "all", spec: M.ModelSpec | None = None,
+def locate(problem: Problem, ev: Evaluation, segment: str = "all", spec: M.ModelSpec | None = None,
            detail: bool = True) -> Location:
     """Where the residual of evaluation ``ev`` (on ``segment``) lives.  Without ``detail``
     only the channel, band and window tests are made (the adequacy check of a candidate)."""
@@ -220,7 +230,7 @@ def locate(problem, ev, segment: str = "all", spec: M.ModelSpec | None = None,
     return loc
 
 
-def _windows(problem, seg, X, Sdiag, width: float = 1.0) -> list:
+def _windows(problem: Problem, seg: Segment, X: np.ndarray, Sdiag: np.ndarray, width: float = 1.0) -> list:
     n = seg.k1 - seg.k0
     out = []
     zt = []
@@ -247,7 +257,7 @@ def _windows(problem, seg, X, Sdiag, width: float = 1.0) -> list:
     return [tuple(r) for r in out]
 
 
-def measured_state(problem, seg=None) -> dict:
+def measured_state(problem: Problem, seg: Segment | None = None) -> dict:
     """Displacements (relative to the nominal equilibrium), velocities and accelerations
     from the recording: RVDTs smoothed (zero phase, SMOOTH_HZ) and differentiated."""
     dt = problem.dt
@@ -263,7 +273,7 @@ def measured_state(problem, seg=None) -> dict:
     return out
 
 
-def _response_to_force(problem, seg, series: np.ndarray, dof: int) -> dict:
+def _response_to_force(problem: Problem, seg: Segment, series: np.ndarray, dof: int) -> dict:
     """Channel responses of the linearised plant to a generalized force series (zero-padded
     FFT convolution, so the response is causal and starts at rest)."""
     n = len(series)
@@ -278,7 +288,7 @@ def _response_to_force(problem, seg, series: np.ndarray, dof: int) -> dict:
     return {c: np.fft.irfft(G[c] * Fs, nfft)[:n] for c in problem.channels}
 
 
-def _state_location(problem, ev, seg):
+def _state_location(problem: Problem, ev: Evaluation, seg: Segment) -> tuple[list[ForceCurve], dict, dict]:
     """Binned missing-force curves, binned restoring-force surface and pattern t-statistics."""
     st = measured_state(problem)
     curves, surface, patterns = [], {}, {}
@@ -296,14 +306,14 @@ def _state_location(problem, ev, seg):
     return curves, surface, patterns
 
 
-def _signature(problem, seg, dof: int):
+def _signature(problem: Problem, seg: Segment, dof: int) -> Signature:
     """series (a force history on DOF ``dof``) -> the whitened response it would cause."""
-    def sig(series):
+    def sig(series: np.ndarray) -> np.ndarray:
         return seg.whitener(_response_to_force(problem, seg, series, dof))
     return sig
 
 
-def _binned_curves(eq: str, x, v, sig, z_res) -> list[ForceCurve]:
+def _binned_curves(eq: str, x: np.ndarray, v: np.ndarray, sig: Signature, z_res: np.ndarray) -> list[ForceCurve]:
     """Additive binned curves F(v) + F(x) of the missing force of equation ``eq``; a constant
     force is a static offset: one bin of each family is dropped (curves are defined up to a
     constant)."""
@@ -329,7 +339,7 @@ def _binned_curves(eq: str, x, v, sig, z_res) -> list[ForceCurve]:
             ForceCurve(eq, "displacement", ux, uf, cx, fx - np.mean(fx), ex)]
 
 
-def _restoring_surface(x, v, sig, z_res, ng: int = 5) -> tuple:
+def _restoring_surface(x: np.ndarray, v: np.ndarray, sig: Signature, z_res: np.ndarray, ng: int = 5) -> tuple:
     """Restoring-force surface on a coarse ``ng`` x ``ng`` grid of (x, v) quantiles: (x edges,
     v edges, cell forces about their mean, their standard errors); cells of 20 samples or
     fewer are NaN."""
@@ -356,7 +366,8 @@ def _restoring_surface(x, v, sig, z_res, ng: int = 5) -> tuple:
     return ex_g, ev_g, grid, gerr
 
 
-def _pattern_tstats(eq: str, x, v, a, sig, z_res) -> dict:
+def _pattern_tstats(eq: str, x: np.ndarray, v: np.ndarray, a: np.ndarray, sig: Signature,
+                    z_res: np.ndarray) -> dict:
     """One-at-a-time pattern statistics (which shape the missing force has): t of each
     candidate shape's whitened response against the whitened residual."""
     xr, vr = max(np.std(x), 1e-30), max(np.std(v), 1e-30)
@@ -380,14 +391,15 @@ def _pattern_tstats(eq: str, x, v, a, sig, z_res) -> dict:
     return tstat
 
 
-def _lsq(A: np.ndarray, z: np.ndarray):
+def _lsq(A: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     AtA = A.T @ A
     cov = np.linalg.pinv(AtA)
     coef = cov @ (A.T @ z)
     return coef, cov
 
 
-def _equation_error(problem, spec: M.ModelSpec, ev, seg) -> dict:
+def _equation_error(problem: Problem, spec: M.ModelSpec, ev: Evaluation, seg: Segment) -> dict:
+
     """Equation-error residual of Eqs. (1)-(2): measured acceleration minus the model's at the
     measured state (aerodynamic states from the simulation), through the accelerometer's
     conditioning, times the inertia: a generalized force (N or N m) per sample."""
