@@ -41,12 +41,20 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 import yaml
 
 from .errors import UserError
 from .ros import names
 from .ros.host import STACK_SIGNAL, discovery_on_this_host
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Sequence
+    from types import FrameType
+
+    import rclpy
+    from rclpy.executors import Executor
 
 MASTER = "gust_generator"
 #: the node modules of the suite, in start order (recorder first, time master last)
@@ -136,7 +144,7 @@ def _default_run_dir(name: str, stamp: str) -> Path:
 
 def plan_run(run_file: str, *, duration: float | None = None, mode: str | None = None,
              record: bool | None = None, bag: str | None = None, composed: bool = False,
-             extra_participants=(), timing_log: str | None = None, run_dir: str | None = None,
+             extra_participants: Iterable[str] = (), timing_log: str | None = None, run_dir: str | None = None,
              realtime_priority: int = 0, identifier: bool = False, detector: bool = False,
              campaign: bool = False, namespace: str | None = None, live: bool = False,
              live_host: str | None = None, live_port: int | None = None) -> RunPlan:
@@ -272,7 +280,7 @@ def child_env() -> dict:
 
 
 class Child:
-    def __init__(self, spec: NodeSpec, params_file: Path, run_dir: Path, ros_args=()):
+    def __init__(self, spec: NodeSpec, params_file: Path, run_dir: Path, ros_args: Sequence[str] = ()) -> None:
         self.spec = spec
         self.log_path = run_dir / f"{spec.name}.log"
         self._log = open(self.log_path, "wb")
@@ -286,7 +294,7 @@ class Child:
     def pid(self) -> int:
         return self.proc.pid
 
-    def poll(self):
+    def poll(self) -> int | None:
         rc = self.proc.poll()
         if rc is not None and not self.state.startswith(("exited", "failed", "stopped")):
             if rc in (0, -2, 130) and self.signalled:
@@ -296,7 +304,7 @@ class Child:
             self._log.close()
         return rc
 
-    def signal(self, sig) -> None:
+    def signal(self, sig: int) -> None:
         self.signalled = True
         if self.proc.poll() is None:
             try:
@@ -312,7 +320,7 @@ class Child:
         return "\n".join("    " + s for s in text[-lines:])
 
 
-def stop_children(children: list[Child], out=sys.stderr) -> None:
+def stop_children(children: list[Child], out: TextIO = sys.stderr) -> None:
     """SIGINT to all but the recorder, then to the recorder; escalate after timeouts."""
     first = [c for c in children if c.spec.role != "recorder"]
     last = [c for c in children if c.spec.role == "recorder"]
@@ -322,7 +330,7 @@ def stop_children(children: list[Child], out=sys.stderr) -> None:
         _wait(group, timeout, out)
 
 
-def _wait(group: list[Child], timeout: float, out) -> None:
+def _wait(group: list[Child], timeout: float, out: TextIO) -> None:
     end = time.monotonic() + timeout
     for sig, grace in ((None, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
         if sig is not None:
@@ -345,7 +353,7 @@ def _wait(group: list[Child], timeout: float, out) -> None:
         c.poll()
 
 
-def format_table(rows) -> str:
+def format_table(rows: Iterable[tuple[object, object, object]]) -> str:
     """``rows`` of (node, pid, state) as an aligned table."""
     rows = [("node", "pid", "state")] + [(str(a), str(b), str(c)) for a, b, c in rows]
     w = [max(len(r[i]) for r in rows) for i in range(3)]
@@ -353,7 +361,7 @@ def format_table(rows) -> str:
 
 
 # -- progress --------------------------------------------------------------------------------
-def _make_monitor(plan: RunPlan, context=None):
+def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
     """A small node that follows the run: lockstep acks (sim time) or gust blocks (real time)."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from rclpy.node import Node
@@ -381,7 +389,7 @@ def _make_monitor(plan: RunPlan, context=None):
 
                 self.create_subscription(GustState, topics.GUST, self._gust, reader_qos(False))
 
-        def _diag(self, m):
+        def _diag(self, m: DiagnosticArray) -> None:
             for st in m.status:
                 if st.name == plan.fq(MASTER):
                     self.master_status = {kv.key: kv.value for kv in st.values}
@@ -393,10 +401,10 @@ def _make_monitor(plan: RunPlan, context=None):
             v = self.master_status.get("run_wall_s")
             return float(v) if v else None
 
-        def _ack(self, m):
+        def _ack(self, m: LockstepAck) -> None:
             self.acks[m.node] = max(self.acks.get(m.node, 0), int(m.blocks_done))
 
-        def _gust(self, m):
+        def _gust(self, m: GustState) -> None:
             self.gust_blocks = max(self.gust_blocks, int(m.first_sample) // plan.cfg["run"]["block_size"] + 1)
 
         def blocks_done(self) -> int:
@@ -442,7 +450,7 @@ class _Interrupt(Exception):
     pass
 
 
-def _on_sigterm(signum, frame):
+def _on_sigterm(signum: int, frame: FrameType | None) -> NoReturn:
     raise _Interrupt()
 
 
@@ -461,7 +469,7 @@ def _restore_signals(old: tuple) -> None:
 
 
 # -- launch ----------------------------------------------------------------------------------
-def launch(plan: RunPlan, *, progress: bool = True, out=sys.stdout) -> RunResult:
+def launch(plan: RunPlan, *, progress: bool = True, out: TextIO = sys.stdout) -> RunResult:
     """Run ``plan`` to its end (or Ctrl-C); returns a :class:`RunResult`.  First removes the
     Fast DDS shared-memory files that killed processes left in /dev/shm (:mod:`store_rig.ros.shm`)."""
     from .ros.shm import clean_stale
@@ -482,7 +490,7 @@ def _header(plan: RunPlan) -> str:
             f"{os.environ.get('ROS_DOMAIN_ID', '0')}, namespace {plan.namespace}, run id {plan.run_id})")
 
 
-def _report_errors(errors: dict, out) -> bool:
+def _report_errors(errors: dict, out: TextIO) -> bool:
     """Print the ERROR statuses the run's nodes reported; True if there were any."""
     for name, message in sorted(errors.items()):
         print(f"store-rig launch: {name} reported ERROR: {message}", file=out)
@@ -500,7 +508,8 @@ class _Watch:
     t_end: float | None = None
 
 
-def _watch(plan: RunPlan, children: list[Child], monitor, ex, prog, out, t_start: float, w: _Watch) -> None:
+def _watch(plan: RunPlan, children: list[Child], monitor: Any, ex: Executor, prog: _Progress, out: TextIO,
+           t_start: float, w: _Watch) -> None:
     """Spin the monitor until the master exits 0, a process fails, or the run does not start
     within STARTUP_TIMEOUT_S; the table of processes is printed once all are running."""
     shown = False
@@ -562,7 +571,7 @@ def _complete_line(plan: RunPlan, wall: float, run_wall: float | None, tag: str 
     return msg
 
 
-def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
+def _launch_processes(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -628,7 +637,7 @@ def _launch_processes(plan: RunPlan, progress: bool, out) -> RunResult:
     return RunResult(code, w.completed, interrupted, wall, run_wall, blocks, plan.bag, plan.run_dir, codes)
 
 
-def _node_classes():
+def _node_classes() -> dict[str, type]:
     from .nodes.campaign import CampaignNode
     from .nodes.gust_generator import GustGeneratorNode
     from .nodes.lco_detector import LcoDetectorNode
@@ -647,7 +656,7 @@ def _node_classes():
     return classes
 
 
-def _spin_composed(ex, ends_run: list, monitor, prog) -> float | None:
+def _spin_composed(ex: Executor, ends_run: list, monitor: Any, prog: _Progress) -> float | None:
     """Spin until the nodes of ``ends_run`` are done (common.poll_and_spin); when the first
     block was acknowledged (monotonic s), or None."""
     import rclpy
@@ -665,7 +674,8 @@ def _spin_composed(ex, ends_run: list, monitor, prog) -> float | None:
     return t_run0
 
 
-def _launch_composed(plan: RunPlan, progress: bool, out) -> RunResult:
+def _launch_composed(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
+
     """All nodes in this process on one executor (common.make_executor), the loop of common.spin."""
     import rclpy
     from rclpy.parameter import Parameter

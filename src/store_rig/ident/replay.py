@@ -19,6 +19,7 @@ import struct
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -34,6 +35,19 @@ from . import METHODS, IdentOptions, OnlineIdentifier
 from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
 from .freqresp import onera_ck, theodorsen
 from .live_tolerance import LiveTolerance, within
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Callable, Iterable
+
+    from numpy.typing import ArrayLike
+
+    from ..bag.reader import BagMessage, BagReader
+    from ..flutter_margin import MarginMonitor
+    from ..lco import CycleReport as LcoReport
+    from ..lco import LcoDetector
+    from ..params import RigParams
+    from .streaming import CycleReport, MethodResult
 
 #: s of log time a sensor block waits for RunConditions recorded after it but stamped before it
 REORDER_S = 1.0
@@ -54,7 +68,7 @@ class CdrReader:
     def _align(self, n: int) -> None:
         self.o += (-(self.o - 4)) % n
 
-    def _prim(self, fmt: str, n: int):
+    def _prim(self, fmt: str, n: int) -> Any:
         self._align(n)
         v = struct.unpack_from("<" + fmt, self.b, self.o)[0]
         self.o += n
@@ -95,7 +109,7 @@ class CdrReader:
     def string_seq(self) -> list:
         return [self.string() for _ in range(self.u32())]
 
-    def header(self):
+    def header(self) -> _Header:
         sec, nsec = self.i32(), self.u32()
         frame = self.string()
         return _Header(_Stamp(sec, nsec), frame)
@@ -154,21 +168,21 @@ def decode_sensor_samples(data: bytes) -> SensorBlock:
 class _Stamp:
     __slots__ = ("sec", "nanosec")
 
-    def __init__(self, sec, nanosec):
+    def __init__(self, sec: int, nanosec: int) -> None:
         self.sec, self.nanosec = sec, nanosec
 
 
 class _Header:
     __slots__ = ("stamp", "frame_id")
 
-    def __init__(self, stamp, frame_id):
+    def __init__(self, stamp: _Stamp, frame_id: str) -> None:
         self.stamp, self.frame_id = stamp, frame_id
 
 
 class _Msg:
     """Attribute bag for a decoded message."""
 
-    def __init__(self, **kw):
+    def __init__(self, **kw: Any) -> None:
         self.__dict__.update(kw)
 
 
@@ -220,7 +234,7 @@ DECODERS = {"store_rig_msgs/msg/RunConditions": decode_run_conditions,
             "store_rig_msgs/msg/AeroCoefficients": decode_aero_coefficients,
             "store_rig_msgs/msg/LcoStatus": decode_lco_status}
 
-def _stamp_ns(msg) -> int:
+def _stamp_ns(msg: Any) -> int:
     return int(msg.header.stamp.sec) * 10 ** 9 + int(msg.header.stamp.nanosec)
 
 
@@ -233,7 +247,7 @@ def _sample_ns(k: int, fs: float) -> int:
 
 
 # -- configuration ------------------------------------------------------------------------
-def config_from_bag(reader) -> dict:
+def config_from_bag(reader: BagReader) -> dict:
     """The validated run configuration stored in the bag (``store_rig.run_config``)."""
     text = reader.run_config
     if not text:
@@ -253,7 +267,7 @@ def config_from_bag(reader) -> dict:
 
 
 # -- comparison with the live messages ----------------------------------------------------
-def _rel(a, b) -> float:
+def _rel(a: ArrayLike, b: ArrayLike) -> float:
     """Largest relative difference of two numbers or arrays (NaN equals NaN)."""
     a = np.atleast_1d(np.asarray(a, dtype=float))
     b = np.atleast_1d(np.asarray(b, dtype=float))
@@ -279,7 +293,7 @@ NUMERIC_FIELDS = ("values", "stderr", "scatter", "condition_number", "snr", "fre
                   "loop_alpha", "loop_measured", "loop_simulated")
 
 
-def offline_message_fields(rep, res) -> dict:
+def offline_message_fields(rep: CycleReport, res: MethodResult) -> dict:
     """The AeroCoefficients fields the node would publish for ``res`` of ``rep``."""
     valid = bool(res.valid)
     empty = np.zeros(0)
@@ -294,7 +308,7 @@ def offline_message_fields(rep, res) -> dict:
     }
 
 
-def live_message_fields(msg) -> dict:
+def live_message_fields(msg: Any) -> dict:
     return {
         "coefficient": msg.coefficient, "method": msg.method, "valid": bool(msg.valid), "reason": msg.reason,
         "cycles": int(msg.cycles), "airspeed": msg.airspeed, "theta0": msg.theta0, "frequency": msg.frequency,
@@ -363,12 +377,13 @@ class Analysis:
         return analysis_json(self, per_cycle)
 
 
-def _coeff_block(names, values, stderr, scatter) -> dict:
+def _coeff_block(names: Iterable[str], values: Iterable[float], stderr: Iterable[float],
+                 scatter: Iterable[float]) -> dict:
     return {str(n): {"value": _num(v), "stderr": _num(e), "scatter": _num(s)}
             for n, v, e, s in zip(names, values, stderr, scatter)}
 
 
-def _num(v):
+def _num(v: float) -> float | None:
     v = float(v)
     return v if math.isfinite(v) else None
 
@@ -471,14 +486,14 @@ def _reason_key(reason: str) -> str:
     return reason.split(":")[0] if ":" in reason else reason
 
 
-def _lco_event(r) -> dict:
+def _lco_event(r: LcoReport) -> dict:
     freqs = [float(f) for f in np.asarray(r.frequencies).ravel()]
     return {"t": r.t, "airspeed": _num(r.airspeed), "amplitude_peak": _num(r.amplitude_peak),
             "amplitude_rms": _num(r.amplitude_rms), "frequency_hz": freqs[0] if freqs else None,
             "frequencies_hz": freqs, "class": r.classification, "growth_rate": _num(r.growth_rate)}
 
 
-def _cycle_json(rep) -> dict:
+def _cycle_json(rep: CycleReport) -> dict:
     return {"index": rep.index, "t_start": rep.t_start, "t_end": rep.t_end, "frequency_hz": _num(rep.frequency),
             "snr": _num(rep.snr), "reason": rep.reason,
             "methods": {m: {"valid": r.valid, "reason": r.reason, "step": r.step, "cycles": r.cycles,
@@ -491,7 +506,7 @@ def _cycle_json(rep) -> dict:
 _RP_CACHE: dict = {}
 
 
-def _rp(cfg):
+def _rp(cfg: dict) -> RigParams:
     from ..params import rig_params
 
     key = id(cfg)
@@ -513,7 +528,7 @@ class _Topics:
     wanted: set = field(default_factory=set)
 
     @classmethod
-    def of(cls, reader, path) -> _Topics:
+    def of(cls, reader: BagReader, path: str | os.PathLike[str]) -> _Topics:
         bag = names.BagTopics.of(reader.topics, path)
         return cls(have={t for t, info in reader.topics.items() if info.count > 0},
                    sensor_prefix=bag.sensor_prefix, conditions=bag.name(names.CONDITIONS),
@@ -521,7 +536,7 @@ class _Topics:
                    ident={"L": bag.name(names.IDENT_LIFT), "M": bag.name(names.IDENT_MOMENT)})
 
 
-def _new_analysis(path, reader) -> Analysis:
+def _new_analysis(path: str | os.PathLike[str], reader: BagReader) -> Analysis:
     """The Analysis of ``path`` with its run configuration; a truncated bag is named in problems."""
     cfg = config_from_bag(reader)
     a = Analysis(str(path), cfg, COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"]))
@@ -552,7 +567,8 @@ def _identifier(a: Analysis, top: _Topics, options: IdentOptions | None) -> Onli
     return OnlineIdentifier(cfg, a.coefficient, options)
 
 
-def _lco_detector(a: Analysis, reader, top: _Topics, excitation: str | None):
+def _lco_detector(a: Analysis, reader: BagReader, top: _Topics,
+                  excitation: str | None) -> tuple[LcoDetector | None, str | None]:
     """The LCO detector as the lco_detector node sets it up (its channel: the one the live
     detector watched, else the configured one) and its excitation partner; (None, None) if
     the bag lacks the channel."""
@@ -590,12 +606,12 @@ class _Margin:
     """The flutter-margin monitor, whether it reads the plunge RVDT, and whether the record is
     long enough to give it one usable step (else it is not fed)."""
 
-    monitor: object
+    monitor: MarginMonitor
     plunge: bool
     useful: bool
 
 
-def _margin_monitor(a: Analysis, reader, top: _Topics) -> _Margin | None:
+def _margin_monitor(a: Analysis, reader: BagReader, top: _Topics) -> _Margin | None:
     """As the lco_detector node with its default parameters: the classified channel plus the
     plunge RVDT, airspeed only while the tunnel is steady."""
     try:
@@ -627,7 +643,8 @@ class _Replay:
     """Feeds the recorded blocks, in recorded order, to the identifier, the LCO detector and
     the flutter-margin monitor, with the run conditions applied at the samples they name."""
 
-    def __init__(self, a: Analysis, ident, det, lco_excitation, margin: _Margin | None):
+    def __init__(self, a: Analysis, ident: OnlineIdentifier | None, det: LcoDetector | None,
+                 lco_excitation: str | None, margin: _Margin | None) -> None:
         cfg = a.cfg
         self.a, self.ident, self.det, self.lco_excitation, self.margin = a, ident, det, lco_excitation, margin
         self.fs = float(cfg["run"]["sample_rate"])
@@ -662,7 +679,7 @@ class _Replay:
         self.arrival = itertools.count()
 
     # -- run conditions
-    def apply_cond(self, m) -> None:
+    def apply_cond(self, m: Any) -> None:
         self.steady = float(m.airspeed_rate) == 0.0
         k = int(round((_stamp_ns(m) - self.base_ns) * self.fs / 1e9))
         ident_set = DOF_NAMES.get(int(m.dof_mode), "coupled")
@@ -671,24 +688,24 @@ class _Replay:
         self.airspeed = float(m.airspeed)
         self.tunnel.update(m.airspeed, _stamp_ns(m), m.airspeed_target, m.airspeed_rate)
 
-    def due(self, msg) -> None:
+    def due(self, msg: Any) -> None:
         k = int(round((_stamp_ns(msg) - self.base_ns) * self.fs / 1e9))
         heapq.heappush(self.cond_due, (k, next(self.arrival), msg))
 
     # -- identification
-    def take(self, reps) -> None:
+    def take(self, reps: Iterable[CycleReport]) -> None:
         for rep in reps:
             self.a.reports.append(rep)
             stamp = (self.base_ns or 0) + _sample_ns(rep.k1, self.fs)
             for res in rep.methods.values():
                 self.offline.append((stamp, offline_message_fields(rep, res)))
 
-    def ident_flush(self, ch) -> None:
+    def ident_flush(self, ch: str) -> None:
         b = self.id_buf.pop(ch, None)
         if b and b["parts"]:
             self.take(self.ident.feed(ch, b["k0"], np.concatenate(b["parts"]), b["noise"], b["q"]))
 
-    def ident_feed(self, blk) -> None:
+    def ident_feed(self, blk: SensorBlock) -> None:
         b = self.id_buf.get(blk.channel)
         if b is not None and (blk.first_sample != b["k0"] + b["n"] or blk.noise_std != b["noise"]
                               or blk.quantization != b["q"] or b["n"] >= int(self.fs / 2)):
@@ -712,7 +729,7 @@ class _Replay:
                 self.a.problems.append(str(exc))
         buf.update(k0=None, parts=[], exc=[], u=[], n=0)
 
-    def lco_batch(self, k0, x, e) -> None:
+    def lco_batch(self, k0: int, x: np.ndarray, e: np.ndarray | None) -> None:
         buf = self.lco_buf
         if buf["parts"] and (k0 != buf["k0"] + buf["n"] or buf["n"] >= int(self.fs)):
             self.lco_flush()
@@ -723,14 +740,14 @@ class _Replay:
         buf["u"].append(np.broadcast_to(self.tunnel.block(k0, x.size, self.base_ns), x.shape))
         buf["n"] += x.size
 
-    def lco_feed(self, blk) -> None:
+    def lco_feed(self, blk: SensorBlock) -> None:
         ch, exc = self.a.lco_channel, self.lco_excitation
         for k0, got in self.lco_pairs.add(blk.first_sample, blk.channel, blk.samples):
             if ch in got:
                 self.lco_batch(k0, got[ch], got.get(exc) if exc else None)
 
     # -- flutter margin
-    def margin_feed(self, blk) -> None:
+    def margin_feed(self, blk: SensorBlock) -> None:
         plunge = self.margin.plunge
         need = {self.a.lco_channel} | ({"rvdt_plunge"} if plunge else set())
         if blk.channel not in need or blk.first_sample < self.m_next:
@@ -747,7 +764,7 @@ class _Replay:
             self.m_next = k0 + cols[0].size
 
     # -- blocks in sample order
-    def process(self, blk) -> None:
+    def process(self, blk: SensorBlock) -> None:
         while self.cond_due and self.cond_due[0][0] <= blk.first_sample:
             self.apply_cond(heapq.heappop(self.cond_due)[2])
         if self.ident is not None and blk.channel in self.ident.channels:
@@ -757,11 +774,11 @@ class _Replay:
         if self.margin is not None and self.margin.useful:
             self.margin_feed(blk)
 
-    def release(self, upto_ns) -> None:
+    def release(self, upto_ns: float) -> None:
         while self.held and self.held[0][0] <= upto_ns:
             self.process(self.held.popleft()[1])
 
-    def sensor_block(self, bm) -> None:
+    def sensor_block(self, bm: BagMessage) -> None:
         try:
             blk = decode_sensor_samples(bm.data)
         except (ValueError, struct.error, UnicodeDecodeError) as exc:
@@ -775,7 +792,7 @@ class _Replay:
         self.held.append((bm.log_time, blk))
         self.k_last = max(self.k_last, blk.first_sample + blk.samples.size)
 
-    def sparse_message(self, reader, bm, top: _Topics) -> None:
+    def sparse_message(self, reader: BagReader, bm: BagMessage, top: _Topics) -> None:
         msg = reader_decode(reader, bm)
         if msg is None:
             return
@@ -789,7 +806,7 @@ class _Replay:
         elif bm.topic == top.lco_status:
             self.a.live_lco.append(msg)
 
-    def run(self, reader, top: _Topics, progress) -> None:
+    def run(self, reader: BagReader, top: _Topics, progress: Callable[..., None] | None) -> None:
         """Every wanted message in log order, then what is still held or batched."""
         sensor_topics = {t for t in top.wanted if t.startswith(top.sensor_prefix)}
         for n_msgs, bm in enumerate(reader.messages(sorted(top.wanted)), start=1):
@@ -811,7 +828,7 @@ class _Replay:
             self.take(self.ident.finalize())
 
 
-def _finish_identification(a: Analysis, ident, replay: _Replay, tolerance: LiveTolerance) -> None:
+def _finish_identification(a: Analysis, ident: OnlineIdentifier, replay: _Replay, tolerance: LiveTolerance) -> None:
     a.summaries = ident.summaries
     a.ck = ident.ck_points
     a.events = ident.events
@@ -844,8 +861,8 @@ def _finish_margin(a: Analysis, margin: _Margin) -> None:
                                    "(store_rig.flutter_margin.MarginMonitor, lco_detector defaults)"}
 
 
-def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True,
-                tolerance: LiveTolerance | str = "auto", progress=None,
+def analyze_bag(path: str | os.PathLike[str], *, options: IdentOptions | None = None, lco: bool = True,
+                tolerance: LiveTolerance | str = "auto", progress: Callable[..., None] | None = None,
                 excitation: str | None = "gust_probe") -> Analysis:
     """Re-run identification (and LCO detection) over a bag; compare with its live results.
 
@@ -888,7 +905,7 @@ def analyze_bag(path, *, options: IdentOptions | None = None, lco: bool = True,
     return a
 
 
-def live_tolerance_for(mcap_path) -> LiveTolerance:
+def live_tolerance_for(mcap_path: str | os.PathLike[str]) -> LiveTolerance:
     """Exact if the bag at ``mcap_path`` was recorded on a machine like this one, else cross-machine."""
     from ..bag import recording_host
     from .live_tolerance import CROSS_MACHINE, EXACT
@@ -897,7 +914,8 @@ def live_tolerance_for(mcap_path) -> LiveTolerance:
     return (EXACT if same else CROSS_MACHINE).with_reason(why)
 
 
-def reader_decode(reader, bm):
+def reader_decode(reader: BagReader, bm: BagMessage) -> _Msg | None:
+
     """Decode one sparse-topic message (RunConditions, AeroCoefficients, LcoStatus) in the
     layout of the bag's schema; None if the type is unknown or the bytes do not parse."""
     dec = DECODERS.get(bm.type)

@@ -68,6 +68,7 @@ import os
 import signal
 import sys
 import time
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -90,14 +91,20 @@ from ..ros import topics as T
 from ..ros.clock import follow_run_mode
 from ..ros.host import main_on_this_host
 
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from types import FrameType
+
+    from rclpy.executors import Executor
+
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
 DRAIN_MAX_S = 10.0      # longest drain of queued messages after a stop request, s
 HOLD_MAX = 5000         # messages held for the log-time order (about 60 in lockstep); beyond, the oldest go out
 DURABILITY = ("received", "file", "fsync")
 
 
-def _descr(text: str, ptype: int, *, fmin=None, fmax=None, imin=None, imax=None,
-           read_only: bool = True) -> ParameterDescriptor:
+def _descr(text: str, ptype: int, *, fmin: float | None = None, fmax: float | None = None,
+           imin: int | None = None, imax: int | None = None, read_only: bool = True) -> ParameterDescriptor:
     d = ParameterDescriptor(description=text, type=ptype, read_only=read_only)
     if fmin is not None:
         d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
@@ -189,7 +196,7 @@ class RecorderNode(Node):
     :func:`store_rig.config.load_run` (a bad file raises ConfigError before any file is made).
     """
 
-    def __init__(self, name: str = "recorder", *, run_config_text: str | None = None, **kwargs):
+    def __init__(self, name: str = "recorder", *, run_config_text: str | None = None, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         self.finished = False
         self.exit_code = 0
@@ -405,8 +412,8 @@ class RecorderNode(Node):
         return self.p["start_topics"] + extra
 
     # --------------------------------------------------------------- messages
-    def _callback_for(self, topic: str):
-        def callback(data, info):
+    def _callback_for(self, topic: str) -> Callable[[bytes, dict], None]:
+        def callback(data: bytes, info: dict) -> None:
             self._on_message(topic, data, info)
         return callback
 
@@ -563,7 +570,7 @@ class RecorderNode(Node):
                   flush=True)
 
 
-def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> str:
+def spin_until_stopped(node: RecorderNode, executor: Executor, duration: float = 0.0) -> str:
     """Spin ``node`` until SIGINT/SIGTERM, ``duration`` (s, wall) or a write failure; then drain.
 
     Draining: :meth:`RecorderNode.begin_stop` marks the stop instant; the messages already
@@ -573,7 +580,7 @@ def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> s
     """
     reason = []
 
-    def on_signal(signum, frame):
+    def on_signal(signum: int, frame: FrameType | None) -> None:
         reason.append(signal.Signals(signum).name)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -597,7 +604,7 @@ def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> s
     return reason[0] if reason else ("failed" if node.failed else "shutdown")
 
 
-def run(overrides: dict | None = None, run_config_text: str | None = None, args=None) -> int:
+def run(overrides: dict | None = None, run_config_text: str | None = None, args: list[str] | None = None) -> int:
     """Run a recorder in this process until stopped; returns the exit code
     (0 closed cleanly, 1 a write failed, 2 bad parameters or run file)."""
     from ..config import ConfigError
@@ -628,7 +635,8 @@ def run(overrides: dict | None = None, run_config_text: str | None = None, args=
             rclpy.shutdown()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
+
     return main_on_this_host(run, args)
 
 
