@@ -299,7 +299,8 @@ def eigen_sweep(rp: RigParams, speeds: ArrayLike, refine: bool = True, xtol: flo
     if speeds[0] <= plant.U_MIN:
         raise ValueError(f"speeds must be above {plant.U_MIN} m/s (wind off has no aerodynamics)")
     step = speeds[1] - speeds[0]
-    lead = np.arange(U_START, speeds[0] - 0.5 * step, step) if speeds[0] > U_START + step else []
+    lead: np.ndarray | list[float] = (np.arange(U_START, speeds[0] - 0.5 * step, step)
+                                      if speeds[0] > U_START + step else [])
     path = np.concatenate([lead, speeds])
     lam, plunge, content, missing = _track(rp, path)
     k = len(lead)
@@ -378,7 +379,7 @@ def find_crossings(rp: RigParams, sweep: EigenSweep, xtol: float = 1e-9) -> list
                 branch_origin=sweep.origin[b]))
     # a divergence root may be found by two real branches around a pair splitting: keep one
     out.sort(key=lambda c: c.u)
-    uniq = []
+    uniq: list[Crossing] = []
     for c in out:
         if uniq and abs(uniq[-1].u - c.u) < 1e-6 and uniq[-1].kind == c.kind == "divergence":
             continue
@@ -438,7 +439,6 @@ def flutter_vs_theta0(rp: RigParams, theta0_deg: ArrayLike, speeds: ArrayLike, e
 # -- figures ----------------------------------------------------------------------------
 
 def _plt() -> Any:
-
     import matplotlib
 
     matplotlib.use("Agg")

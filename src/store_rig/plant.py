@@ -41,7 +41,6 @@ if TYPE_CHECKING:
 
     from numpy.typing import ArrayLike
 
-
 X_H, X_HD, X_PHI, X_PD, X_CL1, X_CL2, X_CL2D, X_CM1, X_CM2, X_CM2D = range(10)
 N_STATE = 10
 
@@ -425,7 +424,7 @@ class Plant:
         self.dt = float(dt)
         self.substeps = int(substeps)
         self.x = None if x0 is None else np.array(x0, dtype=float)
-        self._prev = None  # (ag, agd, u) of the last sample output
+        self._prev: tuple[float, float, float] | None = None  # (ag, agd, u) of the last sample output
         self.samples = 0
 
     def set_params(self, rp: P.RigParams) -> None:
@@ -448,7 +447,9 @@ class Plant:
             advance(self.x, self.p, ag, agd, u, self.dt, self.substeps, False, out)
         else:
             a0, d0, u0 = self._prev
-            advance(self.x, self.p, np.concatenate(([a0], ag)), np.concatenate(([d0], agd)),
+            assert self.x is not None       # set with the first block, which set _prev
+            advance(
+self.x, self.p, np.concatenate(([a0], ag)), np.concatenate(([d0], agd)),
                     np.concatenate(([u0], u)), self.dt, self.substeps, True, out)
         self._prev = (ag[-1], agd[-1], u[-1])
         self.samples += n
@@ -457,7 +458,6 @@ class Plant:
 
 def simulate(rp: P.RigParams, ag: ArrayLike, agd: ArrayLike, u: ArrayLike, dt: float, substeps: int = 1,
              x0: ArrayLike | None = None) -> np.ndarray:
-
     """Whole-record simulation: rows of :data:`OUTPUT_FIELDS` for every input sample."""
     plant = Plant(rp, dt, substeps, x0)
     return plant.step_block(ag, agd, u)

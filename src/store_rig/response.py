@@ -233,6 +233,7 @@ def simulate_point(rp: RigParams, u: float, s: ResponseSettings, x0: np.ndarray 
     ph = poincare_points(wt, w_h - h_bar, w_phi, np.degrees(wr[:, 2])) if len(wt) > 2 else np.zeros((0, 2))
     pp = poincare_points(wt, -wr[:, 2], w_phi, w_h * 1e3) if len(wt) > 2 else np.zeros((0, 2))
     cat = (lambda a: np.concatenate(a) if a else np.zeros(0))
+    assert pl.x is not None         # the plant was given its start state x
     x_final = pl.x.copy()
     if diverged:
         # the block ran on past the limit: keep the last state inside it (rows hold all states)
@@ -343,7 +344,6 @@ def continuation(rp: RigParams, speeds: Iterable[float], s: ResponseSettings, x0
 # -- figures ----------------------------------------------------------------------------
 
 def _plt() -> Any:
-
     import matplotlib
 
     matplotlib.use("Agg")

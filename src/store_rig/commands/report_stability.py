@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
     from ..response import ResponsePoint, ResponseSettings
 
-SEED = {
+SEED: dict[str, dict[str, Any]] = {
     "unsteady_theta0_m5": {"u_f": 28.5, "omega_f": 9.8, "u_A": 58.5, "omega_A": 8.4},
     "quasi_steady_theta0_m5": {"u_f": 30.75},
     "qs_lco_m5": {"u": 30.51, "amplitude_deg": 2.75, "f_hz": [1.612, 1.722], "u_range": [30.51, 35.0]},
@@ -82,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
     from .. import flutter, response
 
     s = response.ResponseSettings(duration=300.0 if q else 900.0, window=60.0)
-    uf = {m: {t: flutter.eigen_sweep(rig_for(cfg, m, t), np.arange(1.0, 70.0, 0.5)).flutter_speed().u
+    uf = {m: {t: cast("flutter.Crossing",
+                      flutter.eigen_sweep(rig_for(cfg, m, t), np.arange(1.0, 70.0, 0.5)).flutter_speed()).u
               for t in (-5.0, 10.0, 12.5)} for m in ("unsteady", "quasi_steady")}
     summary["u_cr"] = uf
     _figs10_13(cfg, out, q, args.workers, s, uf, summary)
@@ -190,7 +191,7 @@ def _figs14_15(cfg: dict, out: str, q: bool, workers: int | None, s: ResponseSet
     probe = response.ResponseSettings(duration=600.0 if q else 4000.0, window=30.0, record_rate=5.0,
                                       perturb_phi_deg=0.1, classify=False)
     cands = np.round(u0 + np.arange(0.05, 0.41 + 1e-9, 0.05 if q else 0.01), 2)
-    times = []
+    times: Any = []                 # the onset times (s), then as an array
     for u in tqdm(cands, desc="fig15 transient", unit="pt"):
         times.append(_onset_time(response.simulate_point(rp10, float(u), probe)))
     times = np.array([t if np.isfinite(t) else 1e9 for t in times])
@@ -227,7 +228,6 @@ def _default(v: object) -> Any:
 
 
 def _plot_pk(cfg: dict, out: str, pk: ModuleType, flutter: ModuleType) -> None:
-
     """p-k damping and frequency (continuations a and b) over the state-space branches."""
     import matplotlib
 
