@@ -675,7 +675,6 @@ def _spin_composed(ex: Executor, ends_run: list, monitor: Any, prog: _Progress) 
 
 
 def _launch_composed(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
-
     """All nodes in this process on one executor (common.make_executor), the loop of common.spin."""
     import rclpy
     from rclpy.parameter import Parameter

@@ -915,7 +915,6 @@ def live_tolerance_for(mcap_path: str | os.PathLike[str]) -> LiveTolerance:
 
 
 def reader_decode(reader: BagReader, bm: BagMessage) -> _Msg | None:
-
     """Decode one sparse-topic message (RunConditions, AeroCoefficients, LcoStatus) in the
     layout of the bag's schema; None if the type is unknown or the bytes do not parse."""
     dec = DECODERS.get(bm.type)

@@ -578,7 +578,6 @@ def _where(loc: L.Location, lines: list[float] | None = None, modes: Sequence[tu
 
 def _verdict(status: str, findings: list[Finding], loc: L.Location, pb: Problem, nom: FitResult,
              ranking: list[RK.Candidate]) -> str:
-
     if status == "none":
         return (f"none: no significant missing physics (residual consistent with sensor noise; "
                 f"whitened chi2/dof {nom.fit.reduced:.3f} fit, {nom.held.reduced:.3f} held out)")

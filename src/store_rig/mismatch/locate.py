@@ -399,7 +399,6 @@ def _lsq(A: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _equation_error(problem: Problem, spec: M.ModelSpec, ev: Evaluation, seg: Segment) -> dict:
-
     """Equation-error residual of Eqs. (1)-(2): measured acceleration minus the model's at the
     measured state (aerodynamic states from the simulation), through the accelerometer's
     conditioning, times the inertia: a generalized force (N or N m) per sample."""

@@ -636,7 +636,6 @@ def run(overrides: dict | None = None, run_config_text: str | None = None, args:
 
 
 def main(args: list[str] | None = None) -> int:
-
     return main_on_this_host(run, args)
 
 
