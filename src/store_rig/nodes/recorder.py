@@ -97,6 +97,8 @@ if TYPE_CHECKING:
 
     from rclpy.executors import Executor
 
+    from ..ros.lockstep import LockstepParticipant
+
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
 DRAIN_MAX_S = 10.0      # longest drain of queued messages after a stop request, s
 HOLD_MAX = 5000         # messages held for the log-time order (about 60 in lockstep); beyond, the oldest go out
@@ -107,8 +109,10 @@ def _descr(text: str, ptype: int, *, fmin: float | None = None, fmax: float | No
            imin: int | None = None, imax: int | None = None, read_only: bool = True) -> ParameterDescriptor:
     d = ParameterDescriptor(description=text, type=ptype, read_only=read_only)
     if fmin is not None:
+        assert fmax is not None     # a range is given as both ends
         d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
     if imin is not None:
+        assert imax is not None
         d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
     return d
 
@@ -235,10 +239,10 @@ class RecorderNode(Node):
         self._caught_up: set = set()
         self.failed: str | None = None
         self._warned: set = set()
-        self._participant = None
+        self._participant: LockstepParticipant | None = None
         # ask the time master to wait for this recorder (it acknowledges "ready" once its
         # subscriptions to the lockstep streams have matched), unless it records none of them
-        self._joining = None
+        self._joining: LockstepParticipant | None = None
         if any(self._wanted(t) for t in p["lockstep_topics"]):
             from ..ros.lockstep import LockstepParticipant
 
@@ -412,7 +416,7 @@ class RecorderNode(Node):
         return self.p["start_topics"] + extra
 
     # --------------------------------------------------------------- messages
-    def _callback_for(self, topic: str) -> Callable[[bytes, dict], None]:
+    def _callback_for(self, topic: str) -> Callable[..., None]:
         def callback(data: bytes, info: dict) -> None:
             self._on_message(topic, data, info)
         return callback
@@ -483,6 +487,7 @@ class RecorderNode(Node):
         """Acknowledge the lockstep blocks in the file (``durability`` file/fsync: closing the
         chunk once ``ack_blocks`` wait, or when ``due``), or those received (``received``, and
         in real time, where the acknowledgement gates only the start)."""
+        assert self._participant is not None    # called once the participant is made
         present = self._lockstep_present
         if self.p["durability"] == "received" or not self.deterministic:
             self._participant.done(min(self._counts[t] for t in present))
