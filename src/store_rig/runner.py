@@ -41,7 +41,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn, TextIO
+from typing import TYPE_CHECKING, Any, NoReturn, TextIO, cast
 
 import yaml
 
@@ -50,11 +50,12 @@ from .ros import names
 from .ros.host import STACK_SIGNAL, discovery_on_this_host
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable, Sequence
+    from collections.abc import Callable, Iterable, Sequence
     from types import FrameType
 
     import rclpy
     from rclpy.executors import Executor
+    from tqdm import tqdm
 
 MASTER = "gust_generator"
 #: the node modules of the suite, in start order (recorder first, time master last)
@@ -258,6 +259,7 @@ def write_params(plan: RunPlan) -> Path:
 
 
 # -- child processes -----------------------------------------------------------------------
+_prctl: Callable[..., int] | None
 try:    # resolved before any fork: the child only makes the call
     _prctl = ctypes.CDLL("libc.so.6", use_errno=True).prctl
 except OSError:
@@ -411,7 +413,7 @@ def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
             if not plan.deterministic:
                 return self.gust_blocks
             vals = [self.acks.get(p) for p in plan.participants]
-            return min(vals) if vals and all(v is not None for v in vals) else 0
+            return min(cast("list[int]", vals)) if vals and all(v is not None for v in vals) else 0
 
         def seen(self) -> set[str]:
             return {("/" + ns.strip("/") + "/" + n).replace("//", "/") for n, ns in self.get_node_names_and_namespaces()}
@@ -422,7 +424,7 @@ def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
 class _Progress:
     def __init__(self, plan: RunPlan, enabled: bool):
         self.plan = plan
-        self.bar = None
+        self.bar: tqdm | None = None
         self.enabled = enabled
         self.done = 0
 
@@ -646,7 +648,7 @@ def _node_classes() -> dict[str, type]:
     from .nodes.sensor_emulator import SensorEmulatorNode
     from .nodes.store_plant import StorePlantNode
 
-    classes = {"gust_generator": GustGeneratorNode, "store_plant": StorePlantNode,
+    classes: dict[str, type] = {"gust_generator": GustGeneratorNode, "store_plant": StorePlantNode,
                "sensor_emulator": SensorEmulatorNode, IDENTIFIER: OnlineIdentifierNode, DETECTOR: LcoDetectorNode,
                CAMPAIGN: CampaignNode, LIVE_VIEW: LiveViewNode}
     if recorder_available():
