@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -42,9 +42,10 @@ from .recording import Recording
 from .simulate import NominalRun, simulate_nominal
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from .fit import Evaluation
+    from .spectra import Whitener
 
 MAX_TERMS = 3
 MIN_SHARE = 0.5
@@ -109,7 +110,7 @@ def equation_of(effect: E.Effect, problem: Problem, before: FitResult | None = N
         b = problem.nrmse(before.held, "held")
         a = problem.nrmse(after.held, "held")
         gain[eq] = sum((b[c] - a[c]) / max(b[c], 1e-300) for c in chans if c in b)
-    return max(gain, key=gain.get)
+    return max(gain, key=cast("Callable[[str], float]", gain.get))
 
 
 def _excess(ev: Evaluation) -> float:
@@ -156,7 +157,7 @@ def diagnose(rec: Recording, cfg: dict, progress: bool = False, max_terms: int =
     final_loc = None
     if accepted:
         det = [a for a in accepted if not a.effect.stochastic]
-        values = _joint_values(base, det) if det else []
+        values: np.ndarray | list = _joint_values(base, det) if det else []
         final = final_fit(pb, [a.effect for a in det], values) if det else None
         final = LC.widen(pb, final)         # a limit cycle: probe-noise scatter in the errors
         spec_f = final.result.spec if final else base.spec
@@ -252,7 +253,7 @@ def _check_ambiguity(d: Diagnosis, cfg: dict, accepted: list, progress: bool) ->
     from . import design
 
     taken = {a.key for a in accepted if not a.effect.stochastic}
-    amb = AMB.assess(d.ranking, taken, d.problem.segments["fit"].whitener.dof)
+    amb = AMB.assess(d.ranking, taken, cast("Whitener", d.problem.segments["fit"].whitener).dof)
     if amb is None:
         return
     amb.proposal = design.propose(d.problem, d.nominal, cfg, amb.leader, amb.runner, progress=progress)
@@ -488,6 +489,7 @@ def _findings(pb: Problem, nom: FitResult, accepted: list[RK.Candidate], final: 
             vals, cov = np.array([sw]), np.array([[err ** 2]])
             after = before
         else:
+            assert final is not None        # a deterministic term: final_fit was made (det holds it)
             k0 = offsets[a.key]
             k = len(e.params)
             res = final.result
@@ -540,7 +542,7 @@ def _best_channel(pb: Problem, before: FitResult, after: FitResult) -> str:
         b = pb.nrmse(before.held, "held")[c]
         a = pb.nrmse(after.held, "held")[c]
         gains[c] = (b - a) / max(b, 1e-300)
-    return max(gains, key=gains.get)
+    return max(gains, key=cast("Callable[[str], float]", gains.get))
 
 
 def _line_kind(fp: float, lines: list[float], modes: Sequence[tuple[float, float]]) -> str:
