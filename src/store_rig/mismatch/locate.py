@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from scipy import signal, stats
@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
     from .fit import Evaluation, Problem, Segment
+    from .spectra import Whitener
 
     #: a force history on one DOF -> the whitened response it would cause
     Signature = Callable[[np.ndarray], np.ndarray]
@@ -125,7 +126,7 @@ def excitation_lines(alpha: np.ndarray, dt: float, fmin: float = 0.3, fmax: floa
     lines = sorted(float(f[k]) for k in pk)
     # keep fundamentals: drop lines that are integer multiples (2..5) of a stronger line
     strength = {float(f[k]): float(p[k]) for k in pk}
-    fund = []
+    fund: list[float] = []
     for fl in sorted(lines, key=lambda x: -strength[x]):
         if any(abs(fl / g - round(fl / g)) < 0.02 and round(fl / g) >= 2 for g in fund):
             continue
@@ -165,7 +166,7 @@ def locate(problem: Problem, ev: Evaluation, segment: str = "all", spec: M.Model
     """Where the residual of evaluation ``ev`` (on ``segment``) lives.  Without ``detail``
     only the channel, band and window tests are made (the adequacy check of a candidate)."""
     seg = problem.segments[segment]
-    wh = seg.whitener
+    wh = cast("Whitener", seg.whitener)
     chans = problem.channels
     X = wh.spectra(ev.resid)                                 # (n_f, C)
     Sdiag = np.real(np.einsum("kcc->kc", wh.S))
@@ -221,7 +222,7 @@ def locate(problem: Problem, ev: Evaluation, segment: str = "all", spec: M.Model
     # narrow lines: bins whose whitened power stands far above the chi^2 tail
     tot = zf.sum(axis=1)
     thr_line = stats.chi2.isf(ALPHA / len(f), 2 * n_ch)
-    peaks = []
+    peaks: list[tuple[float, float]] = []
     for k in np.argsort(tot)[::-1][:5]:
         if tot[k] > thr_line and not any(abs(f[k] - p) < 3 * df for p, _ in peaks):
             peaks.append((float(f[k]), float(tot[k])))
@@ -233,10 +234,10 @@ def locate(problem: Problem, ev: Evaluation, segment: str = "all", spec: M.Model
 def _windows(problem: Problem, seg: Segment, X: np.ndarray, Sdiag: np.ndarray, width: float = 1.0) -> list:
     n = seg.k1 - seg.k0
     out = []
-    zt = []
+    zt: Any = []                # per component, then as one array
     for i in range(X.shape[1]):
         full = np.zeros(n // 2 + 1, dtype=complex)
-        full[seg.whitener.bins] = X[:, i] / np.sqrt(Sdiag[:, i])
+        full[cast("Whitener", seg.whitener).bins] = X[:, i] / np.sqrt(Sdiag[:, i])
         zt.append(np.fft.irfft(full, n) * math.sqrt(n))       # ~unit variance, white
     zt = np.array(zt)
     k = max(1, int(round(width / problem.dt)))
@@ -292,7 +293,7 @@ def _state_location(problem: Problem, ev: Evaluation, seg: Segment) -> tuple[lis
     """Binned missing-force curves, binned restoring-force surface and pattern t-statistics."""
     st = measured_state(problem)
     curves, surface, patterns = [], {}, {}
-    z_res = seg.whitener(ev.resid)
+    z_res = cast("Whitener", seg.whitener)(ev.resid)
     for eq, dof in (("plunge", 0), ("pitch", 1)):
         if eq not in st:
             continue
@@ -309,7 +310,7 @@ def _state_location(problem: Problem, ev: Evaluation, seg: Segment) -> tuple[lis
 def _signature(problem: Problem, seg: Segment, dof: int) -> Signature:
     """series (a force history on DOF ``dof``) -> the whitened response it would cause."""
     def sig(series: np.ndarray) -> np.ndarray:
-        return seg.whitener(_response_to_force(problem, seg, series, dof))
+        return cast("Whitener", seg.whitener)(_response_to_force(problem, seg, series, dof))
     return sig
 
 
