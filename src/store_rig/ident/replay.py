@@ -19,7 +19,7 @@ import struct
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import yaml
@@ -39,8 +39,6 @@ from .live_tolerance import LiveTolerance, within
 if TYPE_CHECKING:
     import os
     from collections.abc import Callable, Iterable
-
-    from numpy.typing import ArrayLike
 
     from ..bag.reader import BagMessage, BagReader
     from ..flutter_margin import MarginMonitor
@@ -230,7 +228,7 @@ def decode_lco_status(data: bytes, legacy: bool = False) -> _Msg:
                 flutter_speed_predicted=r.f64(), flutter_speed_stderr=r.f64())
 
 
-DECODERS = {"store_rig_msgs/msg/RunConditions": decode_run_conditions,
+DECODERS: dict[str, Callable[..., _Msg]] = {"store_rig_msgs/msg/RunConditions": decode_run_conditions,
             "store_rig_msgs/msg/AeroCoefficients": decode_aero_coefficients,
             "store_rig_msgs/msg/LcoStatus": decode_lco_status}
 
@@ -267,7 +265,7 @@ def config_from_bag(reader: BagReader) -> dict:
 
 
 # -- comparison with the live messages ----------------------------------------------------
-def _rel(a: ArrayLike, b: ArrayLike) -> float:
+def _rel(a: float | np.ndarray, b: float | np.ndarray) -> float:
     """Largest relative difference of two numbers or arrays (NaN equals NaN)."""
     a = np.atleast_1d(np.asarray(a, dtype=float))
     b = np.atleast_1d(np.asarray(b, dtype=float))
@@ -323,7 +321,7 @@ def compare_identification(live: list[tuple], offline: list[tuple], tol: LiveTol
     """Match live and offline results by (stamp, method) and compare every field (``tol``:
     :mod:`store_rig.ident.live_tolerance`)."""
     off = {(s, f["method"]): f for s, f in offline}
-    out = {"messages_live": len(live), "messages_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
+    out: dict[str, Any] = {"messages_live": len(live), "messages_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
            "tolerance": tol.computed_rel, "tolerance_policy": tol.to_json(), "mismatches": []}
     for stamp, lf in live:
         of = off.get((stamp, lf["method"]))
@@ -441,7 +439,7 @@ def analysis_json(a: Analysis, per_cycle: bool = False) -> dict:
                 prev = r.classification
         lco = {"channel": a.lco_channel, "reports": len(a.lco_reports), "counts": counts, "events": events,
                "final": _lco_event(a.lco_reports[-1]) if a.lco_reports else None}
-    doc = {
+    doc: dict[str, Any] = {
         "schema": "store_rig.analyze/1",
         "bag": a.bag,
         "run": {"name": run["name"], "mode": run["mode"], "dof_mode": run["dof_mode"],
@@ -626,6 +624,7 @@ def _margin_monitor(a: Analysis, reader: BagReader, top: _Topics) -> _Margin | N
               and top.sensor_prefix + "rvdt_plunge" in top.have)
     # a record shorter than one usable step (settle + min_duration) cannot give a
     # prediction: the monitor is then not fed, and its extra channel not read
+    assert a.lco_channel is not None    # set by _lco_detector, which made the detector this monitors
     topic = top.sensor_prefix + a.lco_channel
     first = next(iter(reader.messages([topic])), None)
     try:
@@ -680,6 +679,7 @@ class _Replay:
 
     # -- run conditions
     def apply_cond(self, m: Any) -> None:
+        assert self.base_ns is not None     # conditions are due only once the run start is known
         self.steady = float(m.airspeed_rate) == 0.0
         k = int(round((_stamp_ns(m) - self.base_ns) * self.fs / 1e9))
         ident_set = DOF_NAMES.get(int(m.dof_mode), "coupled")
@@ -689,6 +689,7 @@ class _Replay:
         self.tunnel.update(m.airspeed, _stamp_ns(m), m.airspeed_target, m.airspeed_rate)
 
     def due(self, msg: Any) -> None:
+        assert self.base_ns is not None     # called once the run start is known
         k = int(round((_stamp_ns(msg) - self.base_ns) * self.fs / 1e9))
         heapq.heappush(self.cond_due, (k, next(self.arrival), msg))
 
@@ -703,6 +704,7 @@ class _Replay:
     def ident_flush(self, ch: str) -> None:
         b = self.id_buf.pop(ch, None)
         if b and b["parts"]:
+            assert self.ident is not None   # blocks are buffered only for an identifier
             self.take(self.ident.feed(ch, b["k0"], np.concatenate(b["parts"]), b["noise"], b["q"]))
 
     def ident_feed(self, blk: SensorBlock) -> None:
@@ -721,6 +723,7 @@ class _Replay:
     def lco_flush(self) -> None:
         buf = self.lco_buf
         if buf["parts"]:
+            assert self.det is not None     # blocks are batched only for a detector
             x = np.concatenate(buf["parts"])
             e = np.concatenate(buf["exc"]) if self.lco_excitation else None
             try:
@@ -748,6 +751,7 @@ class _Replay:
 
     # -- flutter margin
     def margin_feed(self, blk: SensorBlock) -> None:
+        assert self.margin is not None      # fed only when there is a monitor
         plunge = self.margin.plunge
         need = {self.a.lco_channel} | ({"rvdt_plunge"} if plunge else set())
         if blk.channel not in need or blk.first_sample < self.m_next:
@@ -896,8 +900,8 @@ def analyze_bag(path: str | os.PathLike[str], *, options: IdentOptions | None = 
     replay = _Replay(a, ident, det, lco_excitation, margin)
     replay.run(reader, top, progress)
     if ident is not None:
-        _finish_identification(a, ident, replay, tolerance)
-    _finish_lco(a, replay.base_ns, tolerance)
+        _finish_identification(a, ident, replay, cast(LiveTolerance, tolerance))
+    _finish_lco(a, replay.base_ns, cast(LiveTolerance, tolerance))
     if margin is not None:
         _finish_margin(a, margin)
     a.data_seconds = replay.k_last / replay.fs
@@ -914,7 +918,7 @@ def live_tolerance_for(mcap_path: str | os.PathLike[str]) -> LiveTolerance:
     return (EXACT if same else CROSS_MACHINE).with_reason(why)
 
 
-def reader_decode(reader: BagReader, bm: BagMessage) -> _Msg | None:
+def reader_decode(reader: BagReader, bm: BagMessage) -> Any:
     """Decode one sparse-topic message (RunConditions, AeroCoefficients, LcoStatus) in the
     layout of the bag's schema; None if the type is unknown or the bytes do not parse."""
     dec = DECODERS.get(bm.type)
@@ -933,7 +937,7 @@ def compare_lco(live: list, offline: list, base_ns: int, tol: LiveTolerance) -> 
     """Live /lco/status messages against the offline detector's reports (by time); every
     number within ``tol.computed_rel`` (:mod:`store_rig.ident.live_tolerance`)."""
     off = {int(round(r.t * 1e9)) + base_ns: r for r in offline}
-    out = {"messages_live": len(live), "reports_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
+    out: dict[str, Any] = {"messages_live": len(live), "reports_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
            "tolerance": tol.computed_rel, "tolerance_policy": tol.to_json(), "mismatches": []}
     for m in live:
         st = _stamp_ns(m)
