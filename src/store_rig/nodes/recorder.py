@@ -68,6 +68,7 @@ import os
 import signal
 import sys
 import time
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -90,18 +91,28 @@ from ..ros import topics as T
 from ..ros.clock import follow_run_mode
 from ..ros.host import main_on_this_host
 
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from types import FrameType
+
+    from rclpy.executors import Executor
+
+    from ..ros.lockstep import LockstepParticipant
+
 DEFAULT_EXCLUDE = ["/rosout", "/parameter_events"]
 DRAIN_MAX_S = 10.0      # longest drain of queued messages after a stop request, s
 HOLD_MAX = 5000         # messages held for the log-time order (about 60 in lockstep); beyond, the oldest go out
 DURABILITY = ("received", "file", "fsync")
 
 
-def _descr(text: str, ptype: int, *, fmin=None, fmax=None, imin=None, imax=None,
-           read_only: bool = True) -> ParameterDescriptor:
+def _descr(text: str, ptype: int, *, fmin: float | None = None, fmax: float | None = None,
+           imin: int | None = None, imax: int | None = None, read_only: bool = True) -> ParameterDescriptor:
     d = ParameterDescriptor(description=text, type=ptype, read_only=read_only)
     if fmin is not None:
+        assert fmax is not None     # a range is given as both ends
         d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
     if imin is not None:
+        assert imax is not None
         d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
     return d
 
@@ -189,7 +200,7 @@ class RecorderNode(Node):
     :func:`store_rig.config.load_run` (a bad file raises ConfigError before any file is made).
     """
 
-    def __init__(self, name: str = "recorder", *, run_config_text: str | None = None, **kwargs):
+    def __init__(self, name: str = "recorder", *, run_config_text: str | None = None, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         self.finished = False
         self.exit_code = 0
@@ -228,10 +239,10 @@ class RecorderNode(Node):
         self._caught_up: set = set()
         self.failed: str | None = None
         self._warned: set = set()
-        self._participant = None
+        self._participant: LockstepParticipant | None = None
         # ask the time master to wait for this recorder (it acknowledges "ready" once its
         # subscriptions to the lockstep streams have matched), unless it records none of them
-        self._joining = None
+        self._joining: LockstepParticipant | None = None
         if any(self._wanted(t) for t in p["lockstep_topics"]):
             from ..ros.lockstep import LockstepParticipant
 
@@ -405,8 +416,8 @@ class RecorderNode(Node):
         return self.p["start_topics"] + extra
 
     # --------------------------------------------------------------- messages
-    def _callback_for(self, topic: str):
-        def callback(data, info):
+    def _callback_for(self, topic: str) -> Callable[..., None]:
+        def callback(data: bytes, info: dict) -> None:
             self._on_message(topic, data, info)
         return callback
 
@@ -476,6 +487,7 @@ class RecorderNode(Node):
         """Acknowledge the lockstep blocks in the file (``durability`` file/fsync: closing the
         chunk once ``ack_blocks`` wait, or when ``due``), or those received (``received``, and
         in real time, where the acknowledgement gates only the start)."""
+        assert self._participant is not None    # called once the participant is made
         present = self._lockstep_present
         if self.p["durability"] == "received" or not self.deterministic:
             self._participant.done(min(self._counts[t] for t in present))
@@ -563,7 +575,7 @@ class RecorderNode(Node):
                   flush=True)
 
 
-def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> str:
+def spin_until_stopped(node: RecorderNode, executor: Executor, duration: float = 0.0) -> str:
     """Spin ``node`` until SIGINT/SIGTERM, ``duration`` (s, wall) or a write failure; then drain.
 
     Draining: :meth:`RecorderNode.begin_stop` marks the stop instant; the messages already
@@ -573,7 +585,7 @@ def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> s
     """
     reason = []
 
-    def on_signal(signum, frame):
+    def on_signal(signum: int, frame: FrameType | None) -> None:
         reason.append(signal.Signals(signum).name)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -597,7 +609,7 @@ def spin_until_stopped(node: RecorderNode, executor, duration: float = 0.0) -> s
     return reason[0] if reason else ("failed" if node.failed else "shutdown")
 
 
-def run(overrides: dict | None = None, run_config_text: str | None = None, args=None) -> int:
+def run(overrides: dict | None = None, run_config_text: str | None = None, args: list[str] | None = None) -> int:
     """Run a recorder in this process until stopped; returns the exit code
     (0 closed cleanly, 1 a write failed, 2 bad parameters or run file)."""
     from ..config import ConfigError
@@ -628,7 +640,7 @@ def run(overrides: dict | None = None, run_config_text: str | None = None, args=
             rclpy.shutdown()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return main_on_this_host(run, args)
 
 
