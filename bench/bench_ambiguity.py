@@ -26,14 +26,14 @@ import time
 import numpy as np
 import yaml
 
-from store_rig.config import load_run
 from store_rig.mismatch import ambiguity as AMB
 from store_rig.mismatch import design as D
 from store_rig.mismatch import rank as RK
 from store_rig.mismatch import suite as S
 from store_rig.mismatch.recording import from_run
 from store_rig.mismatch.simulate import simulate_nominal
-from store_rig.pipeline import simulate_run
+from store_rig.model.config import load_run
+from store_rig.model.pipeline import simulate_run
 
 FRICTION = 4.0e-5
 LEADER, RUNNER = "pitch_coulomb_friction@pitch", "damping_error@pitch"

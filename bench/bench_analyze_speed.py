@@ -4,7 +4,7 @@ Bags are written from the offline pipeline with the project's bag writer (the re
 format; 40-sample blocks of every sensor channel, the run conditions).  Each bag is analysed
 ``--repeat`` times in this process after one warm-up (numba caches loaded); the best CPU time
 (process time, so waiting for a busy CPU does not count) is reported, with and without the
-LCO detector (store_rig.lco, another module that analyze runs beside the identifier, with the
+LCO detector (store_rig.monitor.lco, another module that analyze runs beside the identifier, with the
 flutter-margin monitor that comes with it).  The runs with and without it alternate, so that a
 change of the machine's load affects both alike.
 
@@ -31,10 +31,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from store_rig import lco as lco_module  # noqa: E402
-from store_rig.config import load_run  # noqa: E402
-from store_rig.ident.replay import analyze_bag  # noqa: E402
 from store_rig.ident.synthetic import write_bag  # noqa: E402
+from store_rig.model.config import load_run  # noqa: E402
+from store_rig.monitor import lco as lco_module  # noqa: E402
+from store_rig.offline.replay import analyze_bag  # noqa: E402
 
 CASES = [("identification_lift", {}), ("identification_moment", {}), ("sweep_ck", {})]
 REFERENCE = REPO / "bags" / "reference"

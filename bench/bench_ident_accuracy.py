@@ -34,10 +34,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from store_rig.config import load_run  # noqa: E402
 from store_rig.ident import METHODS, IdentOptions, OnlineIdentifier  # noqa: E402
 from store_rig.ident.synthetic import feed, sensor_blocks  # noqa: E402
-from store_rig.pipeline import simulate_run  # noqa: E402
+from store_rig.model.config import load_run  # noqa: E402
+from store_rig.model.pipeline import simulate_run  # noqa: E402
 
 RUNS = {"L": REPO / "config/runs/identification_lift.yaml", "M": REPO / "config/runs/identification_moment.yaml"}
 CHANNELS = {"L": ("rvdt_plunge", "accel_plunge", "h", "h_ddot"), "M": ("rvdt_pitch", "accel_pitch", "phi", "phi_ddot")}

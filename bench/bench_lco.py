@@ -1,19 +1,19 @@
 """Benchmark of the LCO detector (issue 3, accuracy targets) on the emulated rig.
 
 1. Latency: the limit cycle classified within 3 cycles of being established.  Plant runs
-   (store_rig.pipeline, pitch RVDT with its default noise) that grow into an LCO; the true
+   (store_rig.model.pipeline, pitch RVDT with its default noise) that grow into an LCO; the true
    cycles are cut from the plant state phi; "established" = the first cycle from which every
    later cycle amplitude stays within +-2 % (also reported: +-5 %) of the final amplitude
    (median of the last 20 cycles); latency = detector reports (cycles) from the end of that
    cycle to the first "limit_cycle" report that is held to the end of the run.
 2. False alarms: one hour of stable noisy sim-time data (coupled, theta0 = 10 deg, unsteady,
    tunnel turbulence 0.4 deg rms in alpha_G, RVDT noise 2e-4 rad) fed block by block from
-   store_rig.pipeline.blocks -- the numbers the sim-time node suite publishes -- through the
+   store_rig.model.pipeline.blocks -- the numbers the sim-time node suite publishes -- through the
    detector as the lco_detector node feeds it; alarm = any report classified growing,
    limit_cycle, quasi_periodic, chaotic or diverged.  At 0.88 u_f (the target) and at
    0.95 u_f (plunge-mode damping ratio about 0.1 %, to show where the method's limit is).
 
-3. Flutter speed predicted during a stepped campaign (store_rig.campaign.run_offline, seed
+3. Flutter speed predicted during a stepped campaign (store_rig.monitor.campaign.run_offline, seed
    003's procedure): theta0 = 10 deg, 1.5 m/s steps held 240 s from 16 m/s in 0.3 deg
    turbulence, ZW margin and damping extrapolation after every sub-critical step, against
    the linearised flutter speed.
@@ -22,7 +22,7 @@
    without the run file's 0.05 deg turbulence, several seeds, each a fresh detector (no
    background learnt): the true envelope (cycles of the plant state phi) decays over the
    whole run; counted are the limit_cycle and growing reports (any alarm), and the decay
-   rates reported against the linearised rate (store_rig.flutter.least_damped_rate).
+   rates reported against the linearised rate (store_rig.stability.flutter.least_damped_rate).
 5. Ramp campaign started at u_f - 1 m/s (0.963 u_f; test_campaign's settings otherwise) over
    13 seeds: the class and airspeed of the alarm that backs the tunnel off.
 
@@ -46,11 +46,11 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
-from store_rig import flutter  # noqa: E402
-from store_rig.config import load_run  # noqa: E402
-from store_rig.lco import ALARM_CLASSES, LcoDetector, detect_record  # noqa: E402
-from store_rig.params import rig_params  # noqa: E402
-from store_rig.pipeline import blocks, build_rig, simulate_run  # noqa: E402
+from store_rig.model.config import load_run  # noqa: E402
+from store_rig.model.params import rig_params  # noqa: E402
+from store_rig.model.pipeline import blocks, build_rig, simulate_run  # noqa: E402
+from store_rig.monitor.lco import ALARM_CLASSES, LcoDetector, detect_record  # noqa: E402
+from store_rig.stability import flutter  # noqa: E402
 
 RUN = os.path.join(HERE, "..", "config", "runs", "flutter_ramp_theta10.yaml")
 DT = 1.0 / 800.0
@@ -139,7 +139,7 @@ NEAR_FRACTIONS = (0.95, 0.97, 0.99, 0.995)
 
 def near_flutter_case(uf: float, fr: float, seed: int, turbulence: float, duration: float) -> dict:
     """One cold-start run at fr u_f: reports of a fresh detector and the true envelope."""
-    from store_rig.flutter import least_damped_rate
+    from store_rig.stability.flutter import least_damped_rate
 
     u = round(fr * uf, 3)
     r = simulate_run(cfg_for(10.0, "unsteady", u, duration, 0.002, turbulence, seed))
@@ -169,7 +169,7 @@ def near_flutter_section(uf: float, seeds=(1, 2, 3), duration: float = 240.0, mo
            f"Command: `{cmd}`; {len(rows)} runs of {duration:g} s (seeds "
            f"{', '.join(map(str, seeds))}){f' + {len(extra)}' if extra else ''}, {wall:.0f} s wall.  theta0 = 10 deg, "
            "unsteady, 2 mm plunge "
-           "perturbation, turbulence 0 or 0.05 deg; a fresh detector per run (store_rig.lco defaults, +-10 deg "
+           "perturbation, turbulence 0 or 0.05 deg; a fresh detector per run (store_rig.monitor.lco defaults, +-10 deg "
            "stops).", "",
            "| u / u_f | u, m/s | turbulence, deg | seed | true amplitude start -> end, deg | true envelope rate, 1/s | "
            "linearised rate, 1/s | reported decay rate (median), 1/s | first decaying, s | limit_cycle | growing | "
@@ -204,7 +204,7 @@ def near_flutter_section(uf: float, seeds=(1, 2, 3), duration: float = 240.0, mo
 
 
 def ramp_campaign_section(uf: float, seeds=range(1, 14)) -> list[str]:
-    from store_rig.campaign import CampaignSettings, campaign_overrides, run_offline
+    from store_rig.monitor.campaign import CampaignSettings, campaign_overrides, run_offline
 
     s = CampaignSettings(mode="ramp", theta0_deg=10.0, u_start=uf - 1.0, u_max=uf + 5.0, rate=0.02, start_hold=30.0,
                          backoff_to=uf - 7.0, backoff_rate=2.0, recover_hold=40.0, stops_deg=10.0)
@@ -233,7 +233,7 @@ def ramp_campaign_section(uf: float, seeds=range(1, 14)) -> list[str]:
 
 
 def campaign_section(uf: float) -> list[str]:
-    from store_rig.campaign import CampaignSettings, campaign_overrides, run_offline
+    from store_rig.monitor.campaign import CampaignSettings, campaign_overrides, run_offline
 
     s = CampaignSettings(mode="steps", theta0_deg=10.0, u_start=16.0, u_max=34.0, step=1.5, hold=240.0, rate=0.05,
                          start_hold=60.0, backoff_to=15.0, backoff_rate=2.0, recover_hold=60.0, stops_deg=10.0)
@@ -371,8 +371,8 @@ def main(argv=None) -> int:
         f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}  ",
         f"Date: {time.strftime('%Y-%m-%d %H:%M')} (parts {', '.join(map(str, parts))} of this run)  ",
         "Model: config/rig_flutter.yaml as committed (chosen stall curves of that file); linearised flutter "
-        f"speeds (store_rig.flutter): {uf10:.2f} m/s (theta0 = 10 deg, unsteady), {ufm5:.2f} m/s "
-        f"(-5 deg, quasi-steady), {uf125:.2f} m/s (12.5 deg, unsteady).  Detector: store_rig.lco defaults "
+        f"speeds (store_rig.stability.flutter): {uf10:.2f} m/s (theta0 = 10 deg, unsteady), {ufm5:.2f} m/s "
+        f"(-5 deg, quasi-steady), {uf125:.2f} m/s (12.5 deg, unsteady).  Detector: store_rig.monitor.lco defaults "
         "(stop check widened to 45 deg in part 1, where the LCOs exceed the +-10 deg stops).",
         "",
     ]

@@ -37,7 +37,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "config" / "foxglove" / "store_rig.json"
 
-from store_rig import runner  # noqa: E402
+from store_rig.suite import runner  # noqa: E402
 
 
 def layout_topics() -> set[str]:

@@ -42,13 +42,13 @@ from collections import Counter
 import numpy as np
 from tqdm import tqdm
 
-from store_rig.config import load_run
 from store_rig.mismatch import suite as SU
 from store_rig.mismatch import suite_compound as SC
 from store_rig.mismatch.baseline import sindy_baseline
 from store_rig.mismatch.detect import detection_limits
 from store_rig.mismatch.diagnose import diagnose
 from store_rig.mismatch.simulate import simulate_nominal
+from store_rig.model.config import load_run
 
 #: (control case, term, equation): the detection-limit calibration block
 CALIBRATION = [("pitch_control", "pitch_coulomb_friction", "pitch"), ("pitch_control", "pitch_freeplay", "pitch"),

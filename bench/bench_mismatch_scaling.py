@@ -64,9 +64,9 @@ def child(length: float, chain: str, profile: bool) -> dict:
     import gc
     import pstats
 
-    from store_rig.config import load_run
     from store_rig.mismatch import suite as SU
     from store_rig.mismatch.diagnose import diagnose
+    from store_rig.model.config import load_run
 
     gust = "identification" if length <= 12 else "diagnostic"
     c = SU.variant(SU.case(CASE), duration=length, gust=gust)

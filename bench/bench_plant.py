@@ -20,10 +20,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from store_rig.config import load_run  # noqa: E402
-from store_rig.params import rig_params  # noqa: E402
-from store_rig.pipeline import initial_state  # noqa: E402
-from store_rig.plant import Plant  # noqa: E402
+from store_rig.model.config import load_run  # noqa: E402
+from store_rig.model.params import rig_params  # noqa: E402
+from store_rig.model.pipeline import initial_state  # noqa: E402
+from store_rig.model.plant import Plant  # noqa: E402
 
 
 def case(run_file: str, over: dict, seconds: float, block: int, repeats: int) -> dict:
@@ -72,7 +72,7 @@ def main() -> int:
         f"Date: {time.strftime('%Y-%m-%d %H:%M:%S')}; host: {platform.node()}, {os.cpu_count()} CPUs, "
         f"1-min load average at start: {load0:.2f}; Python {platform.python_version()}",
         "",
-        "`store_rig.plant.Plant.step_block` over blocks of the node's size, 800 Hz output, RK4 with the "
+        "`store_rig.model.plant.Plant.step_block` over blocks of the node's size, 800 Hz output, RK4 with the "
         "given substeps, a 4.29 Hz 1 deg gust; factor = simulated time / wall time (best and median of "
         f"{a.repeats} repeats). Target: >= 200x real time.",
         "",

@@ -20,8 +20,8 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
-from store_rig import response, sweep  # noqa: E402
 from store_rig.commands.flutter import load_analysis_config, rig_for  # noqa: E402
+from store_rig.stability import response, sweep  # noqa: E402
 
 CONFIG = os.path.join(HERE, "..", "config", "rig_flutter.yaml")
 

@@ -24,7 +24,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 
-from store_rig import runner  # noqa: E402
+from store_rig.suite import runner  # noqa: E402
 
 
 def one(run_file: str, duration: float, record: bool, composed: bool, tmp: Path, tag: str) -> runner.RunResult:

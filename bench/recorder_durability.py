@@ -41,8 +41,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 
-from store_rig import runner  # noqa: E402
 from store_rig.bag import BagReader  # noqa: E402
+from store_rig.suite import runner  # noqa: E402
 
 VARIANTS = ("received", "file", "fsync")
 

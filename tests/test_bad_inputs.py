@@ -66,8 +66,8 @@ def _sine_csv(inp: Path, name: str = "daq.csv", header=("t", "phi", "phi_ddot", 
     gust, scaled to a 0.527 deg pitch peak, with 0.1 % noise: consistent units, so only
     ``t_factor``/``phi_factor`` (a column in a wrong unit) or ``extra(rows)`` make it bad.
     A header name may carry a declared unit, ``phi[deg]``."""
-    from store_rig.config import load_config
     from store_rig.mismatch.model import gust_transfer, linearisation, nominal_spec
+    from store_rig.model.config import load_config
 
     cfg = load_config(RIG_ID, {"run": {"airspeed": 25.7, "dof_mode": "pitch_only"}})
     spec = nominal_spec(cfg)
@@ -342,8 +342,8 @@ def test_closed_stdout_ends_quietly():
 def test_declared_units_are_converted(tmp_path):
     """The advice of the unit checks works: the numbers refused above (pitch in deg, time in
     ms) import once the header declares phi[deg] and t[ms], with the columns in SI."""
-    from store_rig.csv_import import import_csv
     from store_rig.mismatch.bagio import read_recording
+    from store_rig.offline.csv_import import import_csv
 
     path = _sine_csv(tmp_path, header=("t[ms]", "phi[deg]", "phi_ddot", "alpha_g"), t_factor=1000.0,
                      phi_factor=180 / math.pi)
@@ -358,7 +358,7 @@ def test_yaml_1_2_numbers_and_duplicates():
     """2e1 and 1.0e12 are numbers (YAML 1.2), 20 stays an int, a repeated key is an error."""
     import yaml
 
-    from store_rig import yamlio
+    from store_rig.util import yamlio
 
     doc = yamlio.safe_load("a: 2e1\nb: 1.0e12\nc: 20\nd: -1E-3\ne: 1e\nf: 0x10\n")
     assert doc == {"a": 20.0, "b": 1e12, "c": 20, "d": -1e-3, "e": "1e", "f": 16}
@@ -387,8 +387,8 @@ def test_diagnose_says_the_bag_is_truncated(tmp_path, capsys):
     """A bag cut in half (a killed recorder) is diagnosed on what can be read, and says so."""
     import shutil
 
-    from store_rig.diagnose_bag import note_integrity
     from store_rig.mismatch.bagio import read_recording
+    from store_rig.offline.diagnose_bag import note_integrity
 
     bag = tmp_path / "cut"
     shutil.copytree(REPO / "bags" / "reference" / "identification_moment", bag)

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from store_rig import flutter
-from store_rig.campaign import Campaign, CampaignSettings, campaign_overrides, plot_campaign, run_offline
-from store_rig.config import ConfigError, load_run
-from store_rig.lco import CycleReport
-from store_rig.params import rig_params
+from store_rig.model.config import ConfigError, load_run
+from store_rig.model.params import rig_params
+from store_rig.monitor.campaign import Campaign, CampaignSettings, campaign_overrides, plot_campaign, run_offline
+from store_rig.monitor.lco import CycleReport
+from store_rig.stability import flutter
 
 RAMP = str(CONFIG / "runs/flutter_ramp_theta10.yaml")
 

@@ -32,7 +32,7 @@ def _bad_file(run_file, case):
 @pytest.mark.parametrize("case", list(BAD))
 def test_launch_refuses_and_starts_nothing(case, run_file, tmp_path, monkeypatch, capsys):
     path, key = _bad_file(run_file, case)
-    import store_rig.runner as runner
+    import store_rig.suite.runner as runner
     from store_rig import cli
 
     started = []

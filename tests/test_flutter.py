@@ -9,8 +9,9 @@ import pytest
 from scipy.optimize import brentq
 
 from conftest import CONFIG
-from store_rig import flutter, pk, plant
 from store_rig.commands.flutter import load_analysis_config, rig_for
+from store_rig.model import plant
+from store_rig.stability import flutter, pk
 
 
 @pytest.fixture(scope="module")

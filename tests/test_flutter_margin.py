@@ -2,7 +2,7 @@
 
 Truth comes from outside the module: the Routh-Hurwitz discriminant of the quartic whose
 roots are the two modes (for the ZW formula), a linear 2-DOF system with known eigenvalues
-(for the identification), and the linearised plant's flutter crossing (store_rig.flutter,
+(for the identification), and the linearised plant's flutter crossing (store_rig.stability.flutter,
 for the prediction from emulated turbulence response of the real plant).
 """
 from __future__ import annotations
@@ -14,9 +14,10 @@ import pytest
 from scipy import linalg
 
 from conftest import CONFIG
-from store_rig import flutter
-from store_rig.config import load_run
-from store_rig.flutter_margin import (
+from store_rig.model.config import load_run
+from store_rig.model.params import rig_params
+from store_rig.model.pipeline import blocks, build_rig
+from store_rig.monitor.flutter_margin import (
     FlutterMarginTracker,
     IdentSettings,
     MarginMonitor,
@@ -25,8 +26,7 @@ from store_rig.flutter_margin import (
     identify_step,
     zw_margin,
 )
-from store_rig.params import rig_params
-from store_rig.pipeline import blocks, build_rig
+from store_rig.stability import flutter
 
 DT = 1.0 / 800.0
 RAMP = str(CONFIG / "runs/flutter_ramp_theta10.yaml")

@@ -2,7 +2,7 @@
 CSV importer (with its physics unit checks).
 
 The property, for any input: either a valid result or the project's error for bad input
-(:class:`yaml.YAMLError` from the YAML loader, :class:`~store_rig.config.ConfigError` /
+(:class:`yaml.YAMLError` from the YAML loader, :class:`~store_rig.model.config.ConfigError` /
 :class:`~store_rig.errors.UserError` elsewhere) whose message is one line; never another
 exception.  Example counts are bounded so that the module runs in well under a minute;
 hypothesis draws new examples on every run, so the suite keeps looking for new cases.
@@ -20,8 +20,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import CONFIG
-from store_rig import config, csv_import, csv_units, yamlio
 from store_rig.errors import UserError
+from store_rig.model import config
+from store_rig.offline import csv_import, csv_units
+from store_rig.util import yamlio
 
 RIG_ID = str(CONFIG / "rig_identification.yaml")
 FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from store_rig.config import load_run
 from store_rig.ident import METHOD_LSP, METHOD_OE, OnlineIdentifier
 from store_rig.ident.synthetic import feed, sensor_blocks
+from store_rig.model.config import load_run
 
 LIFT = CONFIG / "runs/identification_lift.yaml"
 CH = ("rvdt_plunge", "rvdt_pitch", "accel_plunge", "accel_pitch", "gust_probe")

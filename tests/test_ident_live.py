@@ -14,7 +14,7 @@ import sys
 import pytest
 
 from conftest import CONFIG, domain_env
-from store_rig.ident.replay import analyze_bag
+from store_rig.offline.replay import analyze_bag
 
 DOMAIN_IDS = range(100, 120)          # this module's ids (other suites use 60-99)
 

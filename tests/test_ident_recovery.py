@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from store_rig import params as P
-from store_rig.config import load_run
 from store_rig.ident import METHOD_LSP, METHOD_OE, OnlineIdentifier
 from store_rig.ident.synthetic import Block, feed, sensor_blocks
-from store_rig.plant import stall_delta, static_equilibrium
+from store_rig.model import params as P
+from store_rig.model.config import load_run
+from store_rig.model.plant import stall_delta, static_equilibrium
 
 CH = ("rvdt_plunge", "rvdt_pitch", "accel_plunge", "accel_pitch", "gust_probe")
 QUIET = {c: {"noise_std": 0.0, "quantization": 0.0} for c in CH}

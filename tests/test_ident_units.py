@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from store_rig.config import load_run
 from store_rig.ident import linalg, lsp
 from store_rig.ident import output_error as oe
 from store_rig.ident.conditioning import ConditioningChain, Element, Fusion, channel_elements, d1, d2_5, matched_chains
 from store_rig.ident.freqresp import onera_ck, theodorsen, transfer_function
-from store_rig.ident.replay import decode_sensor_samples
 from store_rig.ident.synthetic import Block, sensor_cdr
+from store_rig.model.config import load_run
+from store_rig.offline.replay import decode_sensor_samples
 
 FS = 800.0
 DT = 1.0 / FS
@@ -32,7 +32,7 @@ def test_matched_conditioning_gives_every_channel_the_same_total_filter():
     for r in responses[1:]:
         assert np.max(np.abs(r - responses[0])) < 1e-12
     # without matching the accelerometer lags the RVDT by > 10 deg at 4.29 Hz (what matching removes)
-    from store_rig.sensors import analog_phase
+    from store_rig.model.sensors import analog_phase
 
     sc = cfg["sensors"]["accel_plunge"]
     assert math.degrees(-analog_phase(4.29, sc["lowpass_hz"], sc["lowpass_order"])) > 10.0

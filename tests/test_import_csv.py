@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from store_rig import cli
-from store_rig.config import load_run
-from store_rig.csv_format import CsvError
-from store_rig.csv_import import conditions, import_csv, read_csv
 from store_rig.mismatch import suite as SU
 from store_rig.mismatch.bagio import read_recording
 from store_rig.mismatch.diagnose import diagnose
+from store_rig.model.config import load_run
+from store_rig.offline.csv_format import CsvError
+from store_rig.offline.csv_import import conditions, import_csv, read_csv
 
 RIG = os.path.join(SU.CONFIG_DIR, "rig_identification.yaml")
 

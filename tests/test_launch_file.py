@@ -116,7 +116,7 @@ def test_run_by_name_from_any_folder_starts_the_switched_nodes(launch_file, ros_
 def test_bad_argument_is_named(launch_file, ros_env):
     with pytest.raises(ValueError, match=r"launch argument identifier:='maybe': expected true or false"):
         _evaluate(launch_file, run="identification_lift", identifier="maybe")
-    from store_rig.config import ConfigError
+    from store_rig.model.config import ConfigError
 
     with pytest.raises(ConfigError, match=r"'no_such_run' is neither a file nor an installed run .*identification_lift"):
         _evaluate(launch_file, run="no_such_run")
@@ -131,7 +131,7 @@ def _start(node, env, log):
 
 
 def test_launched_actions_run_the_suite_with_live_results(launch_file, ros_env, tmp_path, monkeypatch):
-    from store_rig.ident.replay import analyze_bag
+    from store_rig.offline.replay import analyze_bag
 
     monkeypatch.chdir(tmp_path)
     bag = tmp_path / "bag"
@@ -167,7 +167,7 @@ def test_install_holds_the_config_and_lists_only_nodes_as_executables():
     src = sorted(p.relative_to(CONFIG) for p in CONFIG.rglob("*.yaml"))
     installed = sorted(p.relative_to(SHARE / "config") for p in (SHARE / "config").rglob("*.yaml"))
     assert src and installed == src
-    from store_rig.config import load_run
+    from store_rig.model.config import load_run
 
     for run in (SHARE / "config" / "runs").glob("*.yaml"):      # each finds its rig file from there
         cfg = load_run(str(run))

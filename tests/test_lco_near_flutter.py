@@ -31,10 +31,11 @@ import pytest
 from scipy import signal
 
 from conftest import CONFIG
-from store_rig import flutter, response
-from store_rig.campaign import CampaignSettings, campaign_overrides, run_offline
-from store_rig.config import load_run
-from store_rig.lco import (
+from store_rig.model.config import load_run
+from store_rig.model.params import rig_params
+from store_rig.model.pipeline import simulate_run
+from store_rig.monitor.campaign import CampaignSettings, campaign_overrides, run_offline
+from store_rig.monitor.lco import (
     ALARM_CLASSES,
     LcoThresholds,
     detect_record,
@@ -42,8 +43,7 @@ from store_rig.lco import (
     envelope_wander,
     random_walk_slope_var,
 )
-from store_rig.params import rig_params
-from store_rig.pipeline import simulate_run
+from store_rig.stability import flutter, response
 
 RAMP = str(CONFIG / "runs/flutter_ramp_theta10.yaml")
 DT = 1.0 / 800.0

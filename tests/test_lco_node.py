@@ -2,10 +2,10 @@
 
 ``store-rig launch`` starts the suite, the lco_detector (``--detector``, a lockstep
 participant) and the recorder; the campaign, with settings of its own, is started here.  The recorded bag is
-read back by the project's independent replay (``store_rig.ident.replay.analyze_bag``,
+read back by the project's independent replay (``store_rig.offline.replay.analyze_bag``,
 which reads the MCAP and runs the detector over the recorded sensor stream): every
 /lco/status published live must be reproduced exactly, and equal the detector run over
-the offline chain (``store_rig.pipeline.simulate_run``) of the same configuration.
+the offline chain (``store_rig.model.pipeline.simulate_run``) of the same configuration.
 """
 from __future__ import annotations
 
@@ -67,10 +67,10 @@ def _launch(run_file, bag, tmp_path, env):
 
 
 def test_live_status_equals_replay_and_offline_chain(tmp_path, lco_env):
-    from store_rig.config import load_run
-    from store_rig.ident.replay import analyze_bag
-    from store_rig.lco import detect_record
-    from store_rig.pipeline import simulate_run
+    from store_rig.model.config import load_run
+    from store_rig.model.pipeline import simulate_run
+    from store_rig.monitor.lco import detect_record
+    from store_rig.offline.replay import analyze_bag
 
     # a 40 s stretch of the theta0 = 10 deg configuration above its flutter speed: growth
     run_file = _run_file(tmp_path, 40.0, schedule=False)
@@ -102,7 +102,7 @@ def test_live_status_equals_replay_and_offline_chain(tmp_path, lco_env):
 
 
 def test_campaign_node_backs_the_tunnel_off(tmp_path, lco_env):
-    from store_rig.ident.replay import analyze_bag
+    from store_rig.offline.replay import analyze_bag
 
     run_file = _run_file(tmp_path, 260.0, stops=10.0, schedule=False)
     doc = yaml.safe_load(run_file.read_text())

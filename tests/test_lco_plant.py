@@ -1,9 +1,9 @@
-"""LCO detector on recordings of the real plant (store_rig.pipeline.simulate_run).
+"""LCO detector on recordings of the real plant (store_rig.model.pipeline.simulate_run).
 
 The coupled flutter configuration (config/rig_flutter.yaml), the pitch RVDT with its
 default noise (2e-4 rad rms) and quantization, gust vanes off unless stated.  The speeds are
 placed relative to the linearised flutter speed of the configuration, computed here with
-store_rig.flutter (so a retuned stall curve moves them with it):
+store_rig.stability.flutter (so a retuned stall curve moves them with it):
 
 * decaying: theta0 = 10 deg, unsteady, 0.88 u_f, a 5 mm plunge perturbation;
 * growing: theta0 = 10 deg, unsteady, u_f + 0.75 m/s, from a 2 mm plunge perturbation;
@@ -28,11 +28,11 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from store_rig import flutter
-from store_rig.config import load_run
-from store_rig.lco import ALARM_CLASSES, detect_record
-from store_rig.params import rig_params
-from store_rig.pipeline import simulate_run
+from store_rig.model.config import load_run
+from store_rig.model.params import rig_params
+from store_rig.model.pipeline import simulate_run
+from store_rig.monitor.lco import ALARM_CLASSES, detect_record
+from store_rig.stability import flutter
 
 RIG = str(CONFIG / "rig_flutter.yaml")
 DT = 1.0 / 800.0

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from store_rig.lco import (
+from store_rig.monitor.lco import (
     ALARM_CLASSES,
     LcoDetector,
     LcoThresholds,
@@ -351,7 +351,7 @@ def test_lyapunov_neighbour_search_is_the_k_d_tree_one():
 def test_welch_filters_block_means_and_periodicity_match_numpy_scipy():
     from scipy import signal
 
-    from store_rig.lco import block_means, periodic_multiple, welch_psd
+    from store_rig.monitor.lco import block_means, periodic_multiple, welch_psd
 
     rng = np.random.default_rng(12)
     for _ in range(200):
@@ -379,7 +379,7 @@ def test_welch_filters_block_means_and_periodicity_match_numpy_scipy():
         return 0
 
     # the high-pass and the stop reference, chunk by chunk with their states carried over
-    from store_rig.lco import lfilter_1d, sosfilt_1d
+    from store_rig.monitor.lco import lfilter_1d, sosfilt_1d
 
     sos = signal.butter(2, 0.3, btype="highpass", fs=800.0, output="sos")
     b, a = signal.butter(1, 0.02, fs=800.0)
@@ -409,7 +409,7 @@ def test_welch_filters_block_means_and_periodicity_match_numpy_scipy():
 
 
 def test_spectrum_is_updated_once_per_spectrum_update():
-    from store_rig.lco import block_means, spectral_peaks
+    from store_rig.monitor.lco import block_means, spectral_peaks
 
     t = _t(90)
     x = 0.03 * np.sin(2 * math.pi * 1.63 * t) + 0.025 * np.sin(2 * math.pi * 2.2 * t + 1.0) + _noise(t.size)
@@ -452,8 +452,8 @@ def test_spectrum_is_updated_once_per_spectrum_update():
 
 
 def test_blocks_are_paired_by_first_sample_as_the_node_pairs_them():
-    """store_rig.pairing, the rule the lco_detector node and analyze share."""
-    from store_rig.pairing import PATIENCE, BlockPairer
+    """store_rig.monitor.pairing, the rule the lco_detector node and analyze share."""
+    from store_rig.monitor.pairing import PATIENCE, BlockPairer
 
     sim = BlockPairer({"rvdt_pitch", "gust_probe"}, deterministic=True)
     assert sim.add(0, "rvdt_pitch", "x0") == []

@@ -33,7 +33,7 @@ websockets = pytest.importorskip("websockets")
 pytest.importorskip("foxglove")
 from websockets.sync.client import connect  # noqa: E402
 
-from store_rig import live_view as core  # noqa: E402
+from store_rig.monitor import live_view as core  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "config" / "foxglove" / "store_rig.json"
@@ -287,7 +287,7 @@ def test_live_run_every_message_schema_steering_and_bad_clients(run_file, ros_en
     assert sent["freq"] <= switch <= sent["freq"] + 9
     assert any(p["name"] == core.GUST_FREQUENCY and p["value"] == 5.5 for p in good.params["freq"])
     # back-off: the plant's airspeed ramps to the campaign's back-off at its rate
-    from store_rig.campaign import CampaignSettings
+    from store_rig.monitor.campaign import CampaignSettings
 
     back = CampaignSettings.from_dict({})
     decode = generate_dynamic("store_rig_msgs/msg/RunConditions", chans["/store_plant/conditions"]["schema"])
@@ -371,7 +371,7 @@ def test_play_live_serves_every_bag_message(ros_env, tmp_path):
 
 def test_play_live_keeps_the_recorded_timing_scaled_by_rate():
     from store_rig.bag import BagReader
-    from store_rig.live_replay import SKIPPED, serve_bag
+    from store_rig.offline.live_replay import SKIPPED, serve_bag
 
     reader = BagReader(str(REPO / "bags" / "reference" / "identification_lift"))
     times = [m.log_time for m in reader.messages() if m.topic not in SKIPPED]   # what is served

@@ -67,12 +67,12 @@ def test_reference_bags_are_in_log_time_order(name):
 
 
 def test_synthetic_bags_are_in_log_time_order(tmp_path):
-    from store_rig.config import load_run
     from store_rig.ident import OnlineIdentifier
-    from store_rig.ident.replay import _sample_ns, offline_message_fields
     from store_rig.ident.synthetic import feed, sensor_blocks, write_bag
     from store_rig.mismatch.bagio import write_recording
     from store_rig.mismatch.recording import Recording
+    from store_rig.model.config import load_run
+    from store_rig.offline.replay import _sample_ns, offline_message_fields
 
     cfg = load_run(REPO / "config" / "runs" / "identification_lift.yaml", {"run": {"duration": 4.0}})
     reports = feed(OnlineIdentifier(cfg), sensor_blocks(cfg))
@@ -104,8 +104,8 @@ def test_import_csv_bag_is_in_log_time_order(tmp_path):
 
 def test_recovered_bag_is_in_log_time_order(tmp_path, bag_env):  # noqa: F811  (fixture)
     """``info --recover`` copies in log-time order (a truncated sim-time bag as input)."""
-    from store_rig.config import load_run
     from store_rig.ident.synthetic import write_bag
+    from store_rig.model.config import load_run
 
     cfg = load_run(REPO / "config" / "runs" / "identification_lift.yaml", {"run": {"duration": 20.0}})
     bag = Path(write_bag(tmp_path / "whole", cfg))

@@ -32,7 +32,7 @@ pytest.importorskip("rclpy")
 
 from store_rig.mismatch import rank as RK  # noqa: E402
 from store_rig.mismatch import suite as S  # noqa: E402
-from store_rig.runner import recorder_available  # noqa: E402
+from store_rig.suite.runner import recorder_available  # noqa: E402
 
 FRICTION = 4.0e-5       # N m: ~2.5 x its detection limit on this run, contribution 0.4-0.7 x noise RMS
 CLI = [sys.executable, "-m", "store_rig.cli"]

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import pytest
 
-from store_rig.config import load_run
 from store_rig.mismatch import suite_compound as SC
 from store_rig.mismatch.bagio import read_recording, write_recording
 from store_rig.mismatch.diagnose import diagnose
 from store_rig.mismatch.suite import blind_name
+from store_rig.model.config import load_run
 
 #: short records (12 s: four of the eight gust-program steps) keep the test to about a minute
 #: the issue's example (DOP853), a sensor term beside a structural one, and the plunge pair

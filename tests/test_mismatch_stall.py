@@ -12,12 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from store_rig.airspeed import AirspeedSchedule
-from store_rig.config import load_run
 from store_rig.mismatch import suite_stall as SS
 from store_rig.mismatch.bagio import read_recording, write_recording
 from store_rig.mismatch.diagnose import diagnose
 from store_rig.mismatch.recording import Recording
+from store_rig.model.airspeed import AirspeedSchedule
+from store_rig.model.config import load_run
 
 
 def test_airspeed_steps_and_ramps_survive_the_bag(tmp_path):

@@ -18,11 +18,11 @@ import pytest
 import yaml
 
 from store_rig.bag import BagReader
-from store_rig.config import load_run
 from store_rig.mismatch import suite as SU
 from store_rig.mismatch.bagio import read_recording
 from store_rig.mismatch.diagnose import diagnose
 from store_rig.mismatch.report import to_json
+from store_rig.model.config import load_run
 
 REDUCED = ["pitch_friction", "pitch_control", "plunge_gust_harmonic", "plunge_vibration"]
 

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from store_rig import cli
-from store_rig.config import load_run
 from store_rig.mismatch import effects as E
 from store_rig.mismatch import model as M
 from store_rig.mismatch import suite as SU
 from store_rig.mismatch.fit import Problem
 from store_rig.mismatch.recording import Recording
 from store_rig.mismatch.simulate import ConditionMismatch, check_conditions, simulate_nominal
+from store_rig.model.config import load_run
 
 REQUIRED = {"pitch_coulomb_friction", "plunge_coulomb_friction", "pitch_freeplay", "pitch_cubic_stiffness",
             "plunge_cubic_stiffness", "pitch_quadratic_damping", "amplitude_stops", "sensor_delay",
@@ -68,7 +68,7 @@ def _probe_noise_variance_along(pb, keys, values, draws: int) -> dict:
     whitened (nuisance-projected) residual along the unit direction in which each term moves
     the prediction; at most 1 when the noise model is right (the sensors' share is absent)."""
     from store_rig.mismatch import signals
-    from store_rig.noise import rng_for
+    from store_rig.model.noise import rng_for
 
     p0 = M.predict(pb.spec0, pb.drive, pb.x0, pb.channels)
 

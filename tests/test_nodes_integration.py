@@ -2,7 +2,7 @@
 test process that is itself a lockstep participant, so in sim time nothing can be lost.
 
 - sim time: every block arrives once, in order; /clock carries each block's first-sample
-  time; the numbers equal :func:`store_rig.pipeline.simulate_run` exactly; two runs and a
+  time; the numbers equal :func:`store_rig.model.pipeline.simulate_run` exactly; two runs and a
   ``--composed`` run give byte-identical message sequences;
 - record + replay: the bag holds exactly what was published (independent readers: the
   ``mcap`` / ``mcap_ros2`` libraries and ``rosbags``); ``store-rig play`` puts the same
@@ -35,9 +35,9 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from store_rig_msgs.msg import AirspeedCommand, GustCommand, GustState, PlantState, RunConditions, SensorSamples  # noqa: E402
 
 from store_rig.bag import runs  # noqa: E402
-from store_rig.config import load_run  # noqa: E402
+from store_rig.model.config import load_run  # noqa: E402
+from store_rig.model.pipeline import simulate_run  # noqa: E402
 from store_rig.nodes.common import CONDITIONS_QOS, STATE_FIELDS, from_time, reader_qos, sample_ns  # noqa: E402
-from store_rig.pipeline import simulate_run  # noqa: E402
 from store_rig.ros import topics  # noqa: E402
 from store_rig.ros.lockstep import ParticipantGate  # noqa: E402
 
@@ -312,7 +312,7 @@ def runs_fields(data: bytes) -> list:
 
 
 def test_record_and_replay(run_file, ros_env, tmp_path):
-    from store_rig.runner import recorder_available
+    from store_rig.suite.runner import recorder_available
 
     if not recorder_available():
         pytest.skip("recorder node not installed")
@@ -471,7 +471,7 @@ def test_ctrl_c_stops_everything_and_bag_is_valid(mode, run_file, ros_env, tmp_p
     the recorder received.  In sim time (lockstep, reliable) the streams in the bag are also
     gap-free and within the lockstep window of one another; in real time (best effort) a
     starved recorder may miss blocks, so only what it received is checked."""
-    from store_rig.runner import recorder_available
+    from store_rig.suite.runner import recorder_available
 
     record = recorder_available()
     path = run_file(name="it_ctrlc", run={"duration": 120.0 if mode == "real_time" else 3600.0, "mode": mode,
@@ -660,7 +660,7 @@ def test_node_stops_cleanly_on_sigterm(run_file, ros_env):
 
 def test_demo_one_screen(ros_env, tmp_path):
     """``store-rig demo`` (shortened): records, then prints topics, counts, RMS, gust amplitude, bag."""
-    from store_rig.runner import recorder_available
+    from store_rig.suite.runner import recorder_available
 
     if not recorder_available():
         pytest.skip("recorder node not installed")

@@ -19,10 +19,10 @@ from scipy.integrate import cumulative_simpson
 from scipy.optimize import curve_fit
 
 from conftest import CONFIG
-from store_rig.config import load_run
-from store_rig.params import rig_params
-from store_rig.pipeline import initial_state
-from store_rig.plant import OUTPUT_FIELDS, Plant, static_equilibrium
+from store_rig.model.config import load_run
+from store_rig.model.params import rig_params
+from store_rig.model.pipeline import initial_state
+from store_rig.model.plant import OUTPUT_FIELDS, Plant, static_equilibrium
 
 FS = 800.0
 DT = 1.0 / FS
@@ -146,7 +146,7 @@ def test_energy_change_equals_aerodynamic_work(dof):
     # Simpson's rule at 800 Hz; broadband turbulence would make the quadrature, not the
     # model, the larger error
     cfg["gust"].update(turbulence_deg=0.0, wander_amplitude=0.0, wander_phase_deg=0.0)
-    from store_rig.pipeline import blocks, build_rig
+    from store_rig.model.pipeline import blocks, build_rig
 
     rig = build_rig(cfg)
     rp = rig.rp
@@ -169,7 +169,7 @@ def test_energy_change_equals_aerodynamic_work(dof):
 def test_ramp_airspeed_from_conditions_follows_the_tunnel_schedule():
     """What a RunConditions receiver reconstructs (airspeed at the stamp, target, rate) is the
     tunnel's own sample-by-sample path, up and down, held at the target."""
-    from store_rig.airspeed import AirspeedSchedule, ramp_airspeed
+    from store_rig.model.airspeed import AirspeedSchedule, ramp_airspeed
 
     dt = 1.0 / 800.0
     sched = AirspeedSchedule(22.0, dt, [{"t": 1.0, "target": 29.0, "rate": 0.5},
@@ -186,7 +186,7 @@ def test_ramp_airspeed_from_conditions_follows_the_tunnel_schedule():
 def test_conditions_airspeed_keeps_the_ramp_path_when_the_ramp_ends_mid_block():
     """The message that ends a ramp is stamped at the start of the block in which the target
     is reached; the samples of that block before the target keep their ramp values."""
-    from store_rig.airspeed import AirspeedSchedule, ConditionsAirspeed
+    from store_rig.model.airspeed import AirspeedSchedule, ConditionsAirspeed
 
     fs, n = 800.0, 40
     sched = AirspeedSchedule(26.0, 1.0 / fs, [{"t": 0.5, "target": 25.9775, "rate": 2.0}])

@@ -35,7 +35,7 @@ import pytest
 
 from conftest import REPO, domain_env
 from store_rig.ident.live_tolerance import CROSS_MACHINE, EXACT
-from store_rig.ident.replay import analyze_bag, live_tolerance_for
+from store_rig.offline.replay import analyze_bag, live_tolerance_for
 from store_rig.ros import names
 from test_log_order import assert_ordered
 
@@ -113,7 +113,7 @@ def test_live_results_in_the_bag_equal_analyze(name):
 @pytest.mark.parametrize("name, coefficient, rel_stderr_max", [
     ("identification_lift", "lift", 0.10), ("identification_moment", "moment", 0.05)])
 def test_output_error_coefficients_cover_the_configured_truth(name, coefficient, rel_stderr_max):
-    from store_rig.params import rig_params
+    from store_rig.model.params import rig_params
 
     a = analyze_bag(_bag(name), lco=False)
     rp = rig_params(a.cfg)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from store_rig import flutter, response
 from store_rig.commands.flutter import load_analysis_config, rig_for
+from store_rig.stability import flutter, response
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +136,7 @@ def test_quasi_steady_lco_is_bounded_above_flutter_and_figures(cfg, tmp_path):
 
 
 def test_classification_uses_the_live_detector(cfg):
-    lco = pytest.importorskip("store_rig.lco")
+    lco = pytest.importorskip("store_rig.monitor.lco")
     rp = rig_for(cfg, "quasi_steady", -5.0)
     uf = flutter.eigen_sweep(rp, np.arange(2.0, 60.0, 0.5)).flutter_speed().u
     s = response.ResponseSettings(duration=300.0, window=60.0)

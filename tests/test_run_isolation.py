@@ -41,7 +41,7 @@ from store_rig.bag import (
     runs,  # noqa: E402
 )
 from store_rig.bag.info import bag_info  # noqa: E402
-from store_rig.ident.replay import analyze_bag  # noqa: E402
+from store_rig.offline.replay import analyze_bag  # noqa: E402
 from store_rig.ros import names  # noqa: E402
 
 BLOCK = 40                      # samples per block in the run files used here

@@ -8,9 +8,9 @@ from conftest import CONFIG
 from store_rig import cli
 from store_rig.bag import BagReader, BagWriter, runs
 from store_rig.bag.info import bag_info
-from store_rig.cdr import CdrWriter
 from store_rig.errors import UserError
 from store_rig.ros import names
+from store_rig.util.cdr import CdrWriter
 
 GUST = "store_rig_msgs/msg/GustState"
 COND = "store_rig_msgs/msg/RunConditions"

@@ -1,5 +1,5 @@
-"""Sensor emulators (store_rig.sensors, as run by the sensor_emulator node): noise statistics,
-quantization step, analog filter phase against :func:`store_rig.sensors.analog_phase`.
+"""Sensor emulators (store_rig.model.sensors, as run by the sensor_emulator node): noise statistics,
+quantization step, analog filter phase against :func:`store_rig.model.sensors.analog_phase`.
 
 The channel model is y = Q(gain F(x(t - delay)) + offset + n), n ~ N(0, noise_std^2).
 """
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from store_rig.config import load_run
-from store_rig.sensors import CHANNELS, SensorBank, SensorChannel, analog_phase
+from store_rig.model.config import load_run
+from store_rig.model.sensors import CHANNELS, SensorBank, SensorChannel, analog_phase
 
 FS = 800.0
 DT = 1.0 / FS

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
-from store_rig import response, sweep
 from store_rig.commands.flutter import load_analysis_config, rig_for
+from store_rig.stability import response, sweep
 
 FIELDS = ("x_final", "window_t", "window_phi_deg", "window_h", "poincare_h", "poincare_phidot")
 

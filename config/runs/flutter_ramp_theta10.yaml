@@ -2,7 +2,7 @@
 # aerodynamics; seed 003's constant-rate dynamic-pressure ramp).  Vanes off; a weak tunnel
 # turbulence (0.05 deg rms in alpha_G) and a 2 mm plunge perturbation seed the flutter mode.
 #
-# Where the LCO onset lies in this model (offline, store_rig.pipeline + store_rig.lco, seed 1,
+# Where the LCO onset lies in this model (offline, store_rig.model.pipeline + store_rig.monitor.lco, seed 1,
 # rig_flutter.yaml's chosen stall curves as committed): the linearised flutter speed at
 # theta0 = 10 deg is about 27.1-27.3 m/s (store-rig flutter; the seed gives 25.4 m/s with its
 # own stall curves); with this ramp the detector first reports "growing" at t = 403 s,
@@ -10,7 +10,7 @@
 # reports), 15.4 deg pitch amplitude at 1.69 Hz.  That LCO is larger than the +-10 deg
 # amplitude stops of seed 003, so the stops are not fitted here (the model's own LCO is
 # shown; with the detector's default stop check the record is "diverged" from t = 465 s);
-# the campaign (store_rig.campaign, seed 003's procedure) fits them and backs the airspeed
+# the campaign (store_rig.monitor.campaign, seed 003's procedure) fits them and backs the airspeed
 # off when the detector reports growth, an LCO or the stops.
 rig: ../rig_flutter.yaml
 run:

@@ -6,7 +6,7 @@
 
 ``run`` is the name of a run file installed with the package (share/store_rig/config/runs,
 e.g. identification_lift) or a path.  The run file is validated first (a wrong key stops
-the launch before any node starts) by :func:`store_rig.runner.plan_run`, which lays out the
+the launch before any node starts) by :func:`store_rig.suite.runner.plan_run`, which lays out the
 nodes as ``store-rig launch`` does: plant, sensor emulator and gust generator, the live
 ``online_identifier`` (``identifier``) and ``lco_detector`` (``detector``), the ``campaign``
 (``campaign``), the ``live_view`` (``live``: a Foxglove WebSocket server, ``live_host``,
@@ -64,7 +64,7 @@ def _exit_handler(spec, master: bool):
 
 
 def _suite(context, *args, **kwargs):
-    from store_rig import runner
+    from store_rig.suite import runner
 
     duration = LaunchConfiguration("duration").perform(context)
     plan = runner.plan_run(LaunchConfiguration("run").perform(context),

@@ -2,7 +2,7 @@
 
 Each subcommand lives in :mod:`store_rig.commands.<name>` and registers itself through
 ``add_parser(subparsers)``; the chosen handler returns the process exit code.  Errors a user
-can act on (:class:`~store_rig.config.ConfigError`, :class:`UserError`) are printed as one
+can act on (:class:`~store_rig.model.config.ConfigError`, :class:`UserError`) are printed as one
 line on stderr with exit code 2; a file that cannot be used (:class:`OSError`) as one line
 with exit code 1; a closed stdout (``store-rig info BAG | head``) ends the command quietly
 with 141, as SIGPIPE ends a Unix tool.
@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     process_setup()
     parser = build_parser()
     args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
-    from .config import ConfigError
+    from .model.config import ConfigError
 
     try:
         rc = int(args.func(args) or 0)

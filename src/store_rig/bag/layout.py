@@ -36,8 +36,8 @@ from pathlib import Path, PurePath
 
 import yaml
 
-from .. import yamlio
 from ..errors import UserError
+from ..util import yamlio
 from . import qos as qosmod
 
 STORAGES = {"mcap": ".mcap", "sqlite3": ".db3"}

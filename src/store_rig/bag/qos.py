@@ -26,7 +26,7 @@ from typing import Any
 
 import yaml
 
-from .. import yamlio
+from ..util import yamlio
 
 INFINITE_SEC = 9223372036
 INFINITE_NSEC = 854775807

@@ -2,7 +2,7 @@
 
 No DDS: the bag is read directly (:mod:`store_rig.bag`) and the recorded sensor blocks are
 fed, in their recorded order, to the same :class:`store_rig.ident.OnlineIdentifier` and
-:class:`store_rig.lco.LcoDetector` the nodes run; the results are compared with the ones
+:class:`store_rig.monitor.lco.LcoDetector` the nodes run; the results are compared with the ones
 the nodes published live into the bag.  The JSON document is specified in
 ``docs/analyze-json.md`` (schema ``store_rig.analyze/1``).
 
@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     import argparse
 
     from ..ident.live_tolerance import LiveTolerance
-    from ..ident.replay import Analysis
+    from ..offline.replay import Analysis
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -91,8 +91,8 @@ def _json_not_a_bag(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..errors import UserError
     from ..ident import live_tolerance
-    from ..ident.replay import analyze_bag
-    from ..sensors import CHANNELS
+    from ..model.sensors import CHANNELS
+    from ..offline.replay import analyze_bag
 
     try:
         tolerance = live_tolerance.parse(args.live_tolerance)
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.excitation not in ("", "none") and args.excitation not in CHANNELS:
         raise UserError(f"--excitation: unknown channel {args.excitation!r} (known: {', '.join(CHANNELS)}, or none)")
-    from .. import batch
+    from ..offline import batch
 
     _json_not_a_bag(args)
     bags = batch.expand(args.bag)
@@ -141,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
 def analyze_doc(bag: str, lco: bool, tolerance: LiveTolerance | str, excitation: str | None,
                 per_cycle: bool = False) -> dict:
     """The analysis document of one bag (worker side of a campaign)."""
-    from ..ident.replay import analyze_bag
+    from ..offline.replay import analyze_bag
 
     return analyze_bag(bag, lco=lco, tolerance=tolerance, excitation=excitation).to_json(per_cycle=per_cycle)
 
@@ -162,8 +162,8 @@ def run_many(bags: list, args: argparse.Namespace, tolerance: LiveTolerance | st
     import functools
     import os
 
-    from .. import batch
     from ..errors import UserError
+    from ..offline import batch
 
     batch.check_jobs(args.jobs)
     if args.bode or args.loops:
@@ -290,7 +290,7 @@ def format_text(doc: dict) -> str:
 
 def _bode(a: Analysis, path: str) -> None:
     from ..ident.freqresp import bode_plot, onera_ck
-    from ..params import rig_params
+    from ..model.params import rig_params
 
     if not a.ck:
         print(f"no C(k) points: {path} not written", file=sys.stderr)

@@ -15,7 +15,7 @@ three:
    equilibrium; the gust amplitude (least-squares fit of the fundamental and 2-omega part at
    the commanded frequency, from the true alpha_G and from the pressure probe); the bag path.
 
-The rest (:mod:`store_rig.demo_steps`): the other runs, the analyses, the identification and
+The rest (:mod:`store_rig.commands.demo_steps`): the other runs, the analyses, the identification and
 LCO tables, the diagnosis and the HTML report.
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Callable, TextIO
 
 import numpy as np
 
-from .. import demo_steps
+from . import demo_steps
 
 if TYPE_CHECKING:
     import argparse
@@ -63,9 +63,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def step_run(ctx: dict) -> None:
     from datetime import datetime
 
-    from .. import runner
-    from ..config import load_run
     from ..errors import UserError
+    from ..model.config import load_run
+    from ..suite import runner
 
     args = ctx["args"]
     run_file = args.run_file or demo_steps.repo_file(DEFAULT_RUN)

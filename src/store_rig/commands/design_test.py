@@ -37,14 +37,14 @@ def run(args: argparse.Namespace) -> int:
     import math
     import os
 
-    from ..config import load_run
-    from ..diagnose_bag import check_samples, note_integrity
     from ..errors import UserError
     from ..mismatch import ambiguity as AMB
     from ..mismatch import design
     from ..mismatch import rank as RK
     from ..mismatch.bagio import read_recording
     from ..mismatch.simulate import simulate_nominal
+    from ..model.config import load_run
+    from ..offline.diagnose_bag import check_samples, note_integrity
 
     if not os.path.exists(args.bag):
         raise UserError(f"{args.bag}: no such bag")

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from ..diagnose_bag import diagnose_bag
+from ..offline.diagnose_bag import diagnose_bag
 
 if TYPE_CHECKING:
     import argparse
@@ -48,8 +48,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import os
 
-    from .. import batch
     from ..mismatch import report
+    from ..offline import batch
 
     bags = batch.expand(args.bag)
     if len(bags) > 1 or args.scheduler:

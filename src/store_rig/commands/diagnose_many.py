@@ -28,8 +28,8 @@ def run_name(bag: str) -> str:
 
 def row(bag: str, model: str, report_root: str | None = None) -> dict:
     """Diagnose one bag; the summary row and the diagnosis JSON (worker side, picklable)."""
-    from ..diagnose_bag import diagnose_bag
     from ..mismatch import report
+    from ..offline.diagnose_bag import diagnose_bag
 
     d = diagnose_bag(bag, model)
     ic = report.information(d)
@@ -81,7 +81,7 @@ def print_table(rows: list) -> None:
 
 
 def write_index(folder: str, bags: list, results: list, rows: list) -> str:
-    from ..htmlreport import Report
+    from ..util.htmlreport import Report
 
     rep = Report(folder, f"Diagnosis campaign: {len(bags)} recordings")
     rep.table(["run", "verdict", "parameters", "held-out gain", "report"],
@@ -90,7 +90,7 @@ def write_index(folder: str, bags: list, results: list, rows: list) -> str:
 
 
 def run(bags: list, args: argparse.Namespace) -> int:
-    from .. import batch
+    from ..offline import batch
 
     batch.check_jobs(args.jobs)
     report_root = os.path.abspath(args.report) if args.report else None

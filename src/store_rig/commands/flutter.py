@@ -14,14 +14,14 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
-from ..config import load_config as load_analysis_config  # noqa: F401 (sweep, report_stability)
 from ..errors import UserError
+from ..model.config import load_config as load_analysis_config  # noqa: F401 (sweep, report_stability)
 
 if TYPE_CHECKING:
     import argparse
 
-    from ..flutter import Crossing
-    from ..params import RigParams
+    from ..model.params import RigParams
+    from ..stability.flutter import Crossing
 
 MODELS = ("unsteady", "quasi_steady")
 
@@ -60,8 +60,8 @@ def parse_range(text: str, name: str, max_points: int = MAX_GRID_POINTS) -> np.n
 
 def check_airspeeds(speeds: np.ndarray, name: str = "--u") -> None:
     """Airspeeds (m/s) above wind-off (plant.U_MIN) and up to the cap of ``run.airspeed``."""
-    from ..config import SCHEMA
-    from ..plant import U_MIN
+    from ..model.config import SCHEMA
+    from ..model.plant import U_MIN
 
     top = SCHEMA["run"]["airspeed"].high
     if len(speeds) == 0:
@@ -73,7 +73,7 @@ def check_airspeeds(speeds: np.ndarray, name: str = "--u") -> None:
 
 def rig_for(cfg: dict, model: str, theta0_deg: float) -> RigParams:
     """RigParams of ``cfg`` in coupled mode with the given model and theta0 (deg)."""
-    from ..params import rig_params
+    from ..model.params import rig_params
 
     rp = rig_params(cfg)
     return rp.with_(aero_model=model, theta0=math.radians(theta0_deg), dof_mode="coupled")
@@ -119,7 +119,7 @@ def _crossing_rows(model: str, theta0: float, crossings: Iterable[Crossing]) -> 
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import flutter
+    from ..stability import flutter
 
     cfg = load_analysis_config(args.config)
     speeds = parse_range(args.u, "--u")
@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
             case = {"model": model, "theta0_deg": t, "crossings": [c.as_dict() for c in sw.crossings],
                     "no_equilibrium_above": min(sw.no_equilibrium) if sw.no_equilibrium else None}
             if args.pk:
-                from .. import pk
+                from ..stability import pk
 
                 case["pk"] = [r.as_dict() for r in pk.cross_check(rp, sw)]
             result["cases"].append(case)
@@ -182,7 +182,7 @@ def _theta0_sweep(cfg: dict, models: Sequence[str], th: np.ndarray, speeds: np.n
 
     from tqdm import tqdm
 
-    from .. import flutter
+    from ..stability import flutter
 
     out = []
     with tqdm(total=len(th) * len(models), desc="flutter vs theta0", unit="case") as bar, \

@@ -2,7 +2,7 @@
 
 Conditions (airspeed m/s, theta0 deg, mode plunge|pitch|coupled) come from the options or a
 YAML sidecar ``<file>.yaml`` with the same keys; both given and different is an error.  The
-rig file gives the probe calibration and air density.  See :mod:`store_rig.csv_import` for
+rig file gives the probe calibration and air density.  See :mod:`store_rig.offline.csv_import` for
 the columns and checks.  Exit status 0 on success, 2 with a message naming the row or
 column on bad input.
 """
@@ -33,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..csv_import import import_csv
+    from ..offline.csv_import import import_csv
 
     info = import_csv(args.csv, args.output, args.config, args.airspeed, args.theta0, args.mode,
                       overwrite=args.overwrite)

@@ -1,4 +1,4 @@
-"""``store-rig launch <run.yaml>``: run the node suite for one run file (see :mod:`store_rig.runner`)."""
+"""``store-rig launch <run.yaml>``: run the node suite for one run file (see :mod:`store_rig.suite.runner`)."""
 from __future__ import annotations
 
 import argparse
@@ -61,7 +61,7 @@ def check_participants(names: Iterable[str]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import runner
+    from ..suite import runner
 
     check_participants(args.participant)
 

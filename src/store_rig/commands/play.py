@@ -78,8 +78,8 @@ def run(args: argparse.Namespace) -> int:
 def _serve_live(reader: BagReader, args: argparse.Namespace) -> int:
     import time
 
-    from ..live_replay import bag_channels, serve_bag, wait_for_clients
-    from ..live_view import LiveServer
+    from ..monitor.live_view import LiveServer
+    from ..offline.live_replay import bag_channels, serve_bag, wait_for_clients
 
     live = LiveServer(args.live_host, args.live_port, name=f"store_rig play {args.bag}", topics=bag_channels(reader))
     try:

@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     overrides: dict = {}
     mode, bag = args.mode, args.output
     if args.config:
-        from ..config import load_run
+        from ..model.config import load_run
 
         cfg = load_run(args.config)           # a bad run file stops here (exit 2), nothing made
         overrides["run_config"] = os.path.abspath(args.config)

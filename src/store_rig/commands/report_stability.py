@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     import argparse
     from types import ModuleType
 
-    from ..response import ResponsePoint, ResponseSettings
+    from ..stability.response import ResponsePoint, ResponseSettings
 
 SEED: dict[str, dict[str, Any]] = {
     "unsteady_theta0_m5": {"u_f": 28.5, "omega_f": 9.8, "u_A": 58.5, "omega_A": 8.4},
@@ -44,7 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _sweep_fig(cfg: dict, model: str, theta0: float, speeds: np.ndarray, settings: ResponseSettings, out: str,
                name: str, title: str, workers: int | None, summary: dict, key: str) -> list:
-    from .. import sweep
+    from ..stability import sweep
 
     rp = rig_for(cfg, model, theta0)
     br = sweep.make_branches([rp], speeds, settings, down=True)
@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     summary: dict = {"config": os.path.abspath(args.config), "seed": SEED}
     _fig08(cfg, out, q, summary)
     _fig09(cfg, out, q, args.workers, summary)
-    from .. import flutter, response
+    from ..stability import flutter, response
 
     s = response.ResponseSettings(duration=300.0 if q else 900.0, window=60.0)
     uf = {m: {t: cast("flutter.Crossing",
@@ -98,8 +98,8 @@ def run(args: argparse.Namespace) -> int:
 def _fig08(cfg: dict, out: str, q: bool, summary: dict) -> None:
     """Fig. 8: theta0 = -5 deg, both models (V-g, V-f, root locus, p-k cross-check); plus the
     purely linear case (dCz = 0)."""
-    from .. import flutter, pk
-    from ..params import StallCurve
+    from ..model.params import StallCurve
+    from ..stability import flutter, pk
 
     speeds = np.arange(1.0, 70.0 + 1e-9, 0.5 if q else 0.1)
     sws = [flutter.eigen_sweep(rig_for(cfg, m, -5.0), speeds) for m in ("unsteady", "quasi_steady")]
@@ -129,7 +129,7 @@ def _fig09(cfg: dict, out: str, q: bool, workers: int | None, summary: dict) -> 
 
     from tqdm import tqdm
 
-    from .. import flutter
+    from ..stability import flutter
 
     th = np.arange(-10.0, 15.0 + 1e-9, 1.0 if q else 0.5)
     res = []
@@ -149,7 +149,7 @@ def _figs10_13(cfg: dict, out: str, q: bool, workers: int | None, s: ResponseSet
                summary: dict) -> None:
     """Figs. 10-13: quasi-steady LCO sweeps and time histories at theta0 = -5 and 10 deg,
     starting just below the critical speeds ``uf`` (m/s)."""
-    from .. import response
+    from ..stability import response
 
     dur, du = s.duration, (1.0 if q else 0.25)
     # Figs. 10-11: theta0 = -5 deg
@@ -180,7 +180,7 @@ def _figs14_15(cfg: dict, out: str, q: bool, workers: int | None, s: ResponseSet
     u_cr (0.01 m/s steps) whose transient from the 0.1 deg perturbation is nearest 2600 s."""
     from tqdm import tqdm
 
-    from .. import response
+    from ..stability import response
 
     sp = np.round(np.arange(math.floor(u0) - 2.0, u0 + 5.0 + 1e-9, 1.0 if q else 0.25), 3)
     _sweep_fig(cfg, "unsteady", 10.0, sp, s, out, "fig14_us_theta0_10_lco.png",
@@ -208,7 +208,7 @@ def _figs14_15(cfg: dict, out: str, q: bool, workers: int | None, s: ResponseSet
 
 def _fig16(cfg: dict, out: str, dur: float, u0: float, summary: dict) -> None:
     """Fig. 16: unsteady, theta0 = 12.5 deg, 1 m/s above its critical speed ``u0`` (m/s)."""
-    from .. import response
+    from ..stability import response
 
     r = response.simulate_point(rig_for(cfg, "unsteady", 12.5), round(u0 + 1.0, 2),
                                 response.ResponseSettings(duration=dur, window=120.0, record_rate=50.0))

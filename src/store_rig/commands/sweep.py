@@ -44,7 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import response, sweep
+    from ..stability import response, sweep
 
     cfg = load_analysis_config(args.config)
     speeds = parse_range(args.u, "--u", max_points=sweep.MAX_POINTS)

@@ -12,7 +12,7 @@ passed through the *same* chain of linear filters:
 * each channel gets the conditioning elements of the other used channels that it lacks
   (the accelerometer Butterworth for the RVDTs and the probe, the probe's pneumatic lag for
   the RVDTs and accelerometers, integer transport delays), with the same digital realisation
-  as :mod:`store_rig.sensors`;
+  as :mod:`store_rig.model.sensors`;
 * all channels then pass an identification low-pass (Butterworth, 4th order, default cut-off
   2.5 times the natural frequency of the free DOF), the "same 4th-order Butterworth" of seed
   001 for the frequency response.

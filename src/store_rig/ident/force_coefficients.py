@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..params import RigParams
+from ..model.params import RigParams
 from .conditioning import d1
 
 if TYPE_CHECKING:

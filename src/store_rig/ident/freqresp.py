@@ -36,8 +36,8 @@ import numpy as np
 from numba import njit
 from scipy import special
 
-from .. import params as P
-from ..plant import stall_delta, static_coefficient
+from ..model import params as P
+from ..model.plant import stall_delta, static_coefficient
 
 if TYPE_CHECKING:
     import numpy.typing as npt

@@ -56,8 +56,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
-from ..params import rig_params
-from ..plant import U_MIN
+from ..model.params import rig_params
+from ..model.plant import U_MIN
 from . import excitation as ex
 from . import freqresp as fr
 from . import lsp
@@ -304,7 +304,7 @@ class OnlineIdentifier:
     Parameters
     ----------
     cfg : dict
-        Validated run configuration (:func:`store_rig.config.load_run`); its structure,
+        Validated run configuration (:func:`store_rig.model.config.load_run`); its structure,
         static aerodynamic slopes/curves, probe calibration and sensor conditioning are used,
         its run section gives the initial conditions.
     coefficient : "L", "M" or None

@@ -1,7 +1,7 @@
 """Recordings of emulated runs without ROS: sensor blocks in memory or as a bag folder.
 
 For tests and benchmarks of the identification: the blocks come from
-:func:`store_rig.pipeline.blocks` (the numbers the node suite publishes), and
+:func:`store_rig.model.pipeline.blocks` (the numbers the node suite publishes), and
 :func:`write_bag` stores them with :class:`store_rig.bag.BagWriter` exactly as the recorder
 would (``/sensors/<channel>`` SensorSamples, ``/store_plant/conditions`` RunConditions, the
 run configuration as ``store_rig.run_config``), optionally damaged: non-finite samples,
@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING, Collection, Iterable
 
 import numpy as np
 
-from ..cdr import CdrWriter
-from ..config import dump_yaml
-from ..pipeline import blocks, build_rig
-from .replay import _sample_ns
+from ..model.config import dump_yaml
+from ..model.pipeline import blocks, build_rig
+from ..offline.replay import _sample_ns
+from ..util.cdr import CdrWriter
 
 if TYPE_CHECKING:
     from .streaming import OnlineIdentifier
@@ -70,7 +70,7 @@ def feed(identifier: OnlineIdentifier, blks: Iterable[Block]) -> list:
     return reps + identifier.finalize()
 
 
-# -- CDR writing (store_rig.cdr; the inverse of replay.CdrReader) -----------------------
+# -- CDR writing (store_rig.util.cdr; the inverse of replay.CdrReader) -----------------------
 def sensor_cdr(b: Block, dt: float, stamp_ns: int) -> bytes:
     w = CdrWriter()
     w.header(stamp_ns)
@@ -98,7 +98,7 @@ def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rat
 
 
 def aero_cdr(f: dict, stamp_ns: int) -> bytes:
-    """AeroCoefficients CDR from the fields of :func:`store_rig.ident.replay.offline_message_fields`."""
+    """AeroCoefficients CDR from the fields of :func:`store_rig.offline.replay.offline_message_fields`."""
     w = CdrWriter()
     w.header(stamp_ns)
     w.prim("I", 4, int(f["cycle"]))

@@ -20,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from ..airspeed import ConditionsAirspeed
 from ..bag import BagReader, BagWriter
 from ..errors import UserError
+from ..model.airspeed import ConditionsAirspeed
+from ..model.sensors import CHANNELS
 from ..ros import names
-from ..sensors import CHANNELS
 from .recording import Recording
 
 #: the topics written (root namespace)
@@ -65,7 +65,7 @@ def airspeed_messages(rec: Recording) -> list[tuple]:
     """(sample, airspeed, target, rate) of the RunConditions that carry the recording's
     airspeed: one steady message at sample 0, or for a varying series one per piece of
     constant slope -- a steady value, or a ramp from its first sample towards its last at
-    its rate (m/s^2) -- which :class:`store_rig.airspeed.ConditionsAirspeed` replays exactly."""
+    its rate (m/s^2) -- which :class:`store_rig.model.airspeed.ConditionsAirspeed` replays exactly."""
     u: Any                           # m/s: the steady value, else the series
     if rec.airspeed is None:
         u = float(rec.conditions.get("airspeed", math.nan))

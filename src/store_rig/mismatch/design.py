@@ -19,7 +19,7 @@ n white noise: mean lambda, variance 4 lambda.  The run is decisive (Delta >= T 
     lambda* = (1.645 + sqrt(1.645^2 + T))^2 = 26.0
 
 whichever of the two is true: the program is judged on min(lambda_{A|B}, lambda_{B|A}).
-Each program is simulated with the nominal model (:func:`store_rig.pipeline.simulate_run`, the
+Each program is simulated with the nominal model (:func:`store_rig.model.pipeline.simulate_run`, the
 code the node suite runs) for :data:`DESIGN_S` seconds, with the recording's noise levels, at
 :data:`REALIZATIONS` seeds of its random amplitude wander, and judged on the mean separation;
 the information of a repeated program grows in proportion to its length, so the required
@@ -178,7 +178,7 @@ def separations(pb: Problem, base: FitResult, a: RK.Candidate, b: RK.Candidate) 
 
 def program_config(cfg: dict, program: Program, duration: float) -> dict:
     """The validated configuration of the nominal model run with ``program``."""
-    from ..config import validate
+    from ..model.config import validate
 
     c = copy.deepcopy(cfg)
     src = c.pop("source", None)
@@ -192,7 +192,7 @@ def program_config(cfg: dict, program: Program, duration: float) -> dict:
 def realization(pb: Problem, cfg: dict, program: Program, duration: float, a: RK.Candidate,
                 b: RK.Candidate) -> tuple[float, float]:
     """(lambda_{A|B}, lambda_{B|A}) on the run of ``program`` for ``duration`` s at the seed of ``cfg``."""
-    from ..pipeline import simulate_run
+    from ..model.pipeline import simulate_run
 
     c = program_config(cfg, program, duration)
     rec = from_run(simulate_run(c), source=f"design run ({program.describe()})")
@@ -317,8 +317,8 @@ def write_run_config(model_path: str, proposal: Proposal, out_path: str) -> str:
     replaced (sim time; rig path made absolute), ready for ``store-rig launch``."""
     import yaml
 
-    from .. import yamlio
     from ..errors import UserError
+    from ..util import yamlio
 
     if not math.isfinite(proposal.duration):
         raise UserError(f"no gust program separates {proposal.leader} from {proposal.runner} within "

@@ -3,8 +3,8 @@
 Each :class:`Effect` has a library name, the equation it enters (``"pitch"`` = Eq. 2,
 ``"plunge"`` = Eq. 1, ``"sensor:<channel>"``, ``"gust"``), its parameters with SI units, and
 ``apply(spec, values) -> spec``: the nominal :class:`~.model.ModelSpec` with the term added.
-Every physical term is one the plant already integrates (:mod:`store_rig.plant`,
-:class:`store_rig.params.ExtraPhysics`) or a re-parametrisation of its published
+Every physical term is one the plant already integrates (:mod:`store_rig.model.plant`,
+:class:`store_rig.model.params.ExtraPhysics`) or a re-parametrisation of its published
 parameters, so the equations exist once.
 
 =========================== ========== =================================================
@@ -271,7 +271,7 @@ STALL_REACH = math.radians(5.0)
 def _stall(coef: str):
     """Eq. (10) stall of C_L (``coef`` "L") or C_M ("M") with its slope k_stall (1/rad^2) and
     onset alpha_s (rad) changed by the parameters (zero: the nominal curve; a nominal without
-    stall has k_stall = 0): the plant's own :class:`store_rig.params.StallCurve`, whose
+    stall has k_stall = 0): the plant's own :class:`store_rig.model.params.StallCurve`, whose
     Delta C_z also drives the Eq. (9) C_z2 state (w, d, e of the nominal configuration)."""
     field_name = "stall_" + coef
 

@@ -315,7 +315,7 @@ class Problem:
     def _synthetic_noise_drives(self, draws: int = NOISE_DRAWS) -> list[M.Drive]:
         """Gust drives with an extra synthetic probe noise of the recording's level, passed
         through the same gust reconstruction (zero-phase low-pass, lag inversion)."""
-        from ..noise import rng_for
+        from ..model.noise import rng_for
 
         out = []
         lv = self.levels

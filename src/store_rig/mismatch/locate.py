@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy import signal, stats
 
-from .. import plant as PL
+from ..model import plant as PL
 from . import model as M
 from . import signals
 from .recording import PITCH_CHANNELS_ALL, PLUNGE_CHANNELS_ALL

@@ -1,8 +1,8 @@
 """The model the tool compares with a recording: plant + sensor chain + gust at the model.
 
 A :class:`ModelSpec` is the nominal configuration (or the nominal one with candidate terms
-added by :mod:`.effects`): the plant parameters (:class:`~store_rig.params.RigParams`, so
-every equation is the one of :mod:`store_rig.plant`), the sensor conditioning of each
+added by :mod:`.effects`): the plant parameters (:class:`~store_rig.model.params.RigParams`, so
+every equation is the one of :mod:`store_rig.model.plant`), the sensor conditioning of each
 channel (gain, analog low-pass, lag, delay; noise is not modelled here) and the part of the
 gust at the model that the probe does not see.
 
@@ -20,11 +20,11 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 import numpy as np
 from scipy import interpolate, signal
 
-from .. import params as P
-from ..airspeed import AirspeedSchedule
-from ..params import RigParams, rig_params
-from ..plant import N_STATE, X_H, X_HD, X_PD, X_PHI, derivs, simulate, static_equilibrium
-from ..sensors import CHANNELS
+from ..model import params as P
+from ..model.airspeed import AirspeedSchedule
+from ..model.params import RigParams, rig_params
+from ..model.plant import N_STATE, X_H, X_HD, X_PD, X_PHI, derivs, simulate, static_equilibrium
+from ..model.sensors import CHANNELS
 from . import signals
 from .recording import PROBE, Recording
 
@@ -232,7 +232,7 @@ def initial_state(spec: ModelSpec, u0: float, dx0: Sequence[float] | np.ndarray 
 
 
 def sensor_output(sm: SensorModel, x: np.ndarray, dt: float) -> np.ndarray:
-    """Noise-free sensor model applied to the true quantity ``x`` (as store_rig.sensors does,
+    """Noise-free sensor model applied to the true quantity ``x`` (as store_rig.model.sensors does,
     with a fractional delay and without noise, quantisation or offset)."""
     y = shift(x, sm.delay, dt) if sm.delay else np.asarray(x, dtype=float)
     fs = 1.0 / dt
@@ -246,11 +246,11 @@ def sensor_output(sm: SensorModel, x: np.ndarray, dt: float) -> np.ndarray:
 
 
 def simulate_states(spec: ModelSpec, drive: Drive, x0: np.ndarray) -> np.ndarray:
-    """Plant output rows (:data:`store_rig.plant.OUTPUT_FIELDS`) for the whole drive.
+    """Plant output rows (:data:`store_rig.model.plant.OUTPUT_FIELDS`) for the whole drive.
 
     After a release (``spec.release``) the model starts from the measured displacement plus
     the nuisance correction ``x0 - nominal equilibrium``, its aerodynamic states at its own
-    equilibrium (as the rig's run starts: :func:`store_rig.pipeline.initial_state`; a model
+    equilibrium (as the rig's run starts: :func:`store_rig.model.pipeline.initial_state`; a model
     without a static equilibrium keeps the nominal one's)."""
     ag, agd = gust_at_model(spec, drive)
     if spec.release is not None:
@@ -293,7 +293,7 @@ class Linear:
 
 
 def linearisation(spec: ModelSpec, u: float) -> Linear:
-    """Central-difference linearisation of :func:`store_rig.plant.derivs` at the equilibrium.
+    """Central-difference linearisation of :func:`store_rig.model.plant.derivs` at the equilibrium.
 
     The generalized-force columns are found by switching on a saturated Coulomb term of the
     plant (a constant force of known size in Eq. 1 or moment in Eq. 2), so no equation is

@@ -4,7 +4,7 @@ Nothing else of a run reaches the tool: not the plant state, not the configurati
 recording was made with.  A :class:`Recording` comes from a bag (:func:`.bagio.read_recording`), from an
 in-memory offline run (:func:`from_run`) or from an imported CSV (via a bag).
 
-Channels (SI, see :data:`store_rig.sensors.CHANNELS`): ``rvdt_plunge`` h (m),
+Channels (SI, see :data:`store_rig.model.sensors.CHANNELS`): ``rvdt_plunge`` h (m),
 ``rvdt_pitch`` phi (rad), ``accel_plunge`` h'' (m/s^2), ``accel_pitch`` phi'' (rad/s^2),
 ``gust_probe`` Delta p (Pa).
 """
@@ -107,7 +107,7 @@ class Recording:
 
 
 def from_run(run: dict, conditions: dict | None = None, source: str = "offline run") -> Recording:
-    """The sensor part of :func:`store_rig.pipeline.simulate_run` output (state is dropped)."""
+    """The sensor part of :func:`store_rig.model.pipeline.simulate_run` output (state is dropped)."""
     rig = run.get("rig")
     dt = float(rig.dt) if rig is not None else float(run["t"][1] - run["t"][0])
     cond = dict(conditions or {})

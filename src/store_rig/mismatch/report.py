@@ -391,7 +391,7 @@ def ambiguity_markdown(d: Diagnosis) -> list[str]:
 
 def write_html(d: Diagnosis, folder: str) -> str:
     """``index.html``: summary, verdict, ambiguity and proposed run, fit table, figures."""
-    from ..htmlreport import Report
+    from ..util.htmlreport import Report
 
     r = Report(folder, "Model-mismatch diagnosis")
     r.paragraph(f"Recording: {d.problem.rec.source}")

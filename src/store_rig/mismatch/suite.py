@@ -20,9 +20,9 @@ frequency at a single amplitude cannot separate a nonlinear term from its descri
 linear equivalent (a friction torque from extra viscous damping, a cubic spring from a stiffer
 spring); docs/mismatch.md shows the confusion that results on the identification runs' gust.
 
-Two paths make recordings: ``rk4`` (the plant's own integrator, :func:`store_rig.plant.simulate`)
+Two paths make recordings: ``rk4`` (the plant's own integrator, :func:`store_rig.model.plant.simulate`)
 and ``dop853`` (scipy ``solve_ivp`` with the adaptive 8th-order Dormand-Prince method on the
-same right-hand side :func:`store_rig.plant.derivs`, gust by cubic Hermite interpolation of
+same right-hand side :func:`store_rig.model.plant.derivs`, gust by cubic Hermite interpolation of
 the generator's samples, tolerance 1e-10, sampled at 800 Hz), so the tool is not tuned to its
 own numerics.
 """
@@ -38,15 +38,15 @@ import numpy as np
 import yaml
 from numba import njit
 
-from .. import plant as PL
-from .. import yamlio
-from ..airspeed import AirspeedSchedule
-from ..config import load_run
-from ..gust import GustGenerator
-from ..noise import SmoothNoise, rng_for
-from ..params import RigParams, rig_params
-from ..pipeline import initial_state
-from ..sensors import CHANNELS, SensorBank
+from ..model import plant as PL
+from ..model.airspeed import AirspeedSchedule
+from ..model.config import load_run
+from ..model.gust import GustGenerator
+from ..model.noise import SmoothNoise, rng_for
+from ..model.params import RigParams, rig_params
+from ..model.pipeline import initial_state
+from ..model.sensors import CHANNELS, SensorBank
+from ..util import yamlio
 from .recording import Recording
 
 if TYPE_CHECKING:
@@ -247,7 +247,7 @@ def _gusts(case: Case, cfg: dict, n: int, dt: float):
 
 
 def smooth_noise_psd(std: float, tau: float, dt: float, f: float) -> float:
-    """One-sided PSD (unit^2/Hz) at ``f`` of :class:`store_rig.noise.SmoothNoise` (two equal
+    """One-sided PSD (unit^2/Hz) at ``f`` of :class:`store_rig.model.noise.SmoothNoise` (two equal
     discrete first-order lags driven by white noise)."""
     a = math.exp(-dt / tau)
     b1 = std * math.sqrt(2.0) * math.sqrt(1 - a * a)
@@ -294,7 +294,7 @@ def _rhs_sampled(t: float, x: NDArray[np.float64], ag: NDArray[np.float64], agd:
 def integrate_dop853(rp: RigParams, ag: npt.ArrayLike, agd: npt.ArrayLike, u: npt.ArrayLike, dt: float,
                      x0: npt.ArrayLike, rtol: float = 1e-10) -> np.ndarray:
     """Plant rows (OUTPUT_FIELDS) by the adaptive 8th-order Dormand-Prince method (Hairer's
-    DOP853 through scipy.integrate.ode) on :func:`store_rig.plant.derivs`, stopped at every
+    DOP853 through scipy.integrate.ode) on :func:`store_rig.model.plant.derivs`, stopped at every
     sample time.  Only the integration scheme differs from the plant's RK4."""
     from scipy.integrate import ode
 

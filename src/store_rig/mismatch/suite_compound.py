@@ -180,7 +180,7 @@ def contributions(diag: Diagnosis) -> dict:
 
 def run_case(c: CompoundCase, workdir: str, progress: bool = False) -> tuple[SU.Generated, Diagnosis, dict]:
     """Generate, diagnose (the recording and nominal model only), score."""
-    from ..config import load_run
+    from ..model.config import load_run
     from .diagnose import diagnose
 
     gen = generate(c, workdir)

@@ -16,7 +16,7 @@ and must name ``lift_stall`` (and possibly ``moment_stall``), estimate the curve
 fitted model must reproduce the recorded limit cycle.  The limit cycle is compared two ways
 (:func:`lco_table`): on the record itself (the last :data:`LCO_WINDOW` s of pitch: the model
 driven by the measured gust from the measured start, against the measurement), and as the
-steady gust-free limit cycle of the model (:func:`steady_lco`, :func:`store_rig.response.simulate_point`)
+steady gust-free limit cycle of the model (:func:`steady_lco`, :func:`store_rig.stability.response.simulate_point`)
 against the rig's own (the "real" configuration, which the tool never sees).
 
 Generators, sensors and integrators are those of :mod:`.suite`; only the nominal rig file
@@ -33,16 +33,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from ..airspeed import AirspeedSchedule
-from ..config import load_run
-from ..params import rig_params
-from ..response import ResponseSettings, measure_window, simulate_point
-from ..sensors import CHANNELS
+from ..model.airspeed import AirspeedSchedule
+from ..model.config import load_run
+from ..model.params import rig_params
+from ..model.sensors import CHANNELS
+from ..stability.response import ResponseSettings, measure_window, simulate_point
 from . import suite as S
 from .recording import Recording
 
 if TYPE_CHECKING:
-    from ..params import RigParams
+    from ..model.params import RigParams
     from .diagnose import Diagnosis, Finding
 
 RIG = os.path.join(S.CONFIG_DIR, "rig_flutter.yaml")
@@ -92,7 +92,7 @@ def _nominal_curve(c: StallCase) -> dict:
 
 def load_run_rig() -> dict:
     """The flutter rig as a run configuration (for its published and chosen values)."""
-    from ..config import load_config
+    from ..model.config import load_config
 
     return load_config(RIG)
 
@@ -149,7 +149,7 @@ def generate(c: StallCase, workdir: str) -> StallGenerated:
 
 def cycle_frequency(x: np.ndarray, dt: float) -> float:
     """Hz from the mean period between upward mean crossings (linear interpolation): on a few
-    seconds of a limit cycle much finer than the Welch peak of :func:`store_rig.response.measure_window`."""
+    seconds of a limit cycle much finer than the Welch peak of :func:`store_rig.stability.response.measure_window`."""
     y = np.asarray(x, dtype=float) - np.mean(x)
     k = np.flatnonzero((y[:-1] < 0) & (y[1:] >= 0))
     if len(k) < 2:

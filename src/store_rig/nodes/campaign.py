@@ -1,6 +1,6 @@
 """``campaign``: the flutter test procedure of seed 003 driving the tunnel airspeed.
 
-Runs :class:`store_rig.campaign.Campaign` (ROS-free state machine): hold ``u_start``, then
+Runs :class:`store_rig.monitor.campaign.Campaign` (ROS-free state machine): hold ``u_start``, then
 ramp at a constant rate or climb in held steps, and back the airspeed off fast as soon as
 ``lco/status`` (the ``lco_detector`` node) reports growth, a limit cycle, quasi-periodic or
 chaotic motion, or divergence (which includes the model reaching its +-10 deg amplitude
@@ -11,18 +11,18 @@ the campaign ends (state, alarm, events, last flutter-speed prediction).
 
 Parameters: ``run_config`` / ``overrides`` (the run; its theta0, DOF mode and aerodynamic
 model must be those of the campaign, else the node refuses to start, exit code 2),
-``settings`` (YAML mapping of :class:`store_rig.campaign.CampaignSettings` fields),
+``settings`` (YAML mapping of :class:`store_rig.monitor.campaign.CampaignSettings` fields),
 ``summary_file``.  Time is the node clock (``use_sim_time`` follows ``/clock``); a timer at
 ``tick`` s advances the state machine.  The campaign starts once the plant's command
 subscription is matched (a reliable, volatile command sent earlier would be lost).  The
 airspeed it acts on is the tunnel's at the node's time: the latest
 ``store_plant/conditions`` followed along a running ramp at its rate
-(:class:`store_rig.airspeed.ConditionsAirspeed`, as the lco_detector), so ``u_alarm`` is the
+(:class:`store_rig.model.airspeed.ConditionsAirspeed`, as the lco_detector), so ``u_alarm`` is the
 airspeed reached when the alarm came, not the speed at which the ramp began.
 
 Determinism: the node is not a lockstep participant; in the sim-time mode a command takes
 effect at the plant's next block after it arrives, so the sample at which the airspeed
-changes can differ by a few blocks between runs.  :func:`store_rig.campaign.run_offline`
+changes can differ by a few blocks between runs.  :func:`store_rig.monitor.campaign.run_offline`
 is the deterministic reference of the same logic.
 """
 from __future__ import annotations
@@ -36,14 +36,14 @@ import numpy as np
 import yaml
 from store_rig_msgs.msg import AirspeedCommand, LcoStatus, RunConditions
 
-from .. import yamlio
-from ..airspeed import ConditionsAirspeed
-from ..campaign import Campaign, CampaignSettings
-from ..config import ConfigError
-from ..flutter_margin import FlutterPrediction
-from ..lco import CLASSES, CycleReport
+from ..model.airspeed import ConditionsAirspeed
+from ..model.config import ConfigError
+from ..monitor.campaign import Campaign, CampaignSettings
+from ..monitor.flutter_margin import FlutterPrediction
+from ..monitor.lco import CLASSES, CycleReport
 from ..ros import topics
 from ..ros.crosstalk import InputGuard
+from ..util import yamlio
 from . import common
 from .common import Diagnostics, RigNode
 

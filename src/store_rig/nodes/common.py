@@ -3,13 +3,13 @@ block <-> message conversion.
 
 Every node reads the run file named by its parameter ``run_config`` (a path, or the name of
 a run file installed in ``share/store_rig/config/runs``; plus ``overrides``, a YAML mapping
-merged over it, as :func:`store_rig.config.load_run` takes it).  The run's scalar settings
+merged over it, as :func:`store_rig.model.config.load_run` takes it).  The run's scalar settings
 are ROS parameters too (:func:`declare_run_parameters`: ``run.duration``, ``run.mode``,
 ``gust.frequency``, ``sensors.rvdt_pitch.noise_std``, ..., with the schema's description and
 range), declared with the run file's values, so a ``--params-file`` (``/**: ros__parameters:``)
 or ``-p run.duration:=5.0`` sets them over the file.  The node builds the core stages with
-:func:`store_rig.pipeline.build_rig` and keeps the one stage it runs, so the numbers it
-publishes are those of :func:`store_rig.pipeline.simulate_run`.  Settings the stages are
+:func:`store_rig.model.pipeline.build_rig` and keeps the one stage it runs, so the numbers it
+publishes are those of :func:`store_rig.model.pipeline.simulate_run`.  Settings the stages are
 built from are read-only; set-points that may change during a run (gust, airspeed) are
 declared writable by the node that owns them.
 
@@ -41,15 +41,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from store_rig_msgs.msg import GustState, PlantState, SensorSamples
 
-from .. import yamlio
-from ..cdr import CdrWriter
-from ..config import ConfigError, Field, load_run, walk_schema
-from ..pipeline import build_rig
-from ..plant import OUTPUT_FIELDS
+from ..model.config import ConfigError, Field, load_run, walk_schema
+from ..model.pipeline import build_rig
+from ..model.plant import OUTPUT_FIELDS
+from ..model.run_files import resolve_run_file
 from ..ros import topics
 from ..ros.clock import follow_run_mode
 from ..ros.host import process_setup
-from ..run_files import resolve_run_file
+from ..util import yamlio
+from ..util.cdr import CdrWriter
 
 if TYPE_CHECKING:
     from types import FrameType
@@ -59,7 +59,7 @@ if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.executors import Executor
 
-    from ..pipeline import Rig
+    from ..model.pipeline import Rig
     from ..ros.crosstalk import InputGuard
 
 EXIT_OK = 0
@@ -93,7 +93,7 @@ def parse_overrides(text: str) -> dict:
 
 def load_rig(path: str, overrides: dict | None = None) -> tuple[dict, Rig]:
     """Validated configuration and built stages: ``(cfg, rig)`` of the run file ``path`` (a
-    path or an installed run's name, :func:`store_rig.run_files.resolve_run_file`).
+    path or an installed run's name, :func:`store_rig.model.run_files.resolve_run_file`).
 
     Raises :class:`ConfigError` naming the offending key: schema errors, an unstable time
     step (``run.sample_rate``), a sensor filter above Nyquist.  Nothing is started here,
@@ -104,7 +104,7 @@ def load_rig(path: str, overrides: dict | None = None) -> tuple[dict, Rig]:
 
 
 def build_stages(cfg: dict, path: str = "") -> Rig:
-    """:func:`store_rig.pipeline.build_rig` of a validated ``cfg``; a stage's refusal as a
+    """:func:`store_rig.model.pipeline.build_rig` of a validated ``cfg``; a stage's refusal as a
     :class:`ConfigError` naming the key."""
     try:
         rig = build_rig(cfg, check=True)
@@ -283,7 +283,7 @@ class RigNode(Node):
     """A node of the suite: loads the run configuration (:func:`declare_run_parameters`) and
     builds the core stages.
 
-    Attributes: ``cfg`` (validated tree), ``rig`` (:class:`store_rig.pipeline.Rig`),
+    Attributes: ``cfg`` (validated tree), ``rig`` (:class:`store_rig.model.pipeline.Rig`),
     ``deterministic`` (sim-time lockstep mode), ``dt`` (s), ``fs`` (Hz), ``n_samples`` and
     ``n_blocks`` of the run, ``stream_qos`` (offer) and ``reader_qos`` (read) of the streams,
     ``run_id``.  ``finished`` / ``exit_code`` end :func:`spin`.  ``use_sim_time`` follows
@@ -425,7 +425,7 @@ def deserialize(msg_type: Any, data: bytes) -> dict:
 
 
 def gust_cdr(g: dict, k0: int, dt: float, stamp_ns: int, airspeed: float | NDArray[np.float64]) -> bytes:
-    """GustState for one block of :meth:`store_rig.gust.GustGenerator.block`.
+    """GustState for one block of :meth:`store_rig.model.gust.GustGenerator.block`.
 
     ``airspeed`` (m/s, per sample) gives the lateral velocity u_y = alpha_G u (seed 000 Eq. 5).
     """
@@ -437,7 +437,7 @@ def gust_cdr(g: dict, k0: int, dt: float, stamp_ns: int, airspeed: float | NDArr
 
 
 def state_cdr(st: dict, k0: int, dt: float, stamp_ns: int, theta0: float, h_bar: float, phi_bar: float) -> bytes:
-    """PlantState from ``{field: array}`` of :func:`store_rig.pipeline.rows_to_dict`."""
+    """PlantState from ``{field: array}`` of :func:`store_rig.model.pipeline.rows_to_dict`."""
     values = {name: st[name] for name in STATE_FIELDS}
     values.update(header=int(stamp_ns), first_sample=int(k0), sample_period=float(dt), theta0=float(theta0),
                   h_bar=float(h_bar), phi_bar=float(phi_bar))

@@ -1,7 +1,7 @@
 """``gust_generator``: the vane-driven lateral gust, and the time master of the suite.
 
 Publishes :class:`store_rig_msgs.msg.GustState` blocks on ``~/gust`` (``<ns>/gust_generator/gust``) from
-:class:`store_rig.gust.GustGenerator` (alpha_G of seed 000 Sec. II / III.D, rad; the
+:class:`store_rig.model.gust.GustGenerator` (alpha_G of seed 000 Sec. II / III.D, rad; the
 lateral velocity u_y = alpha_G u of Eq. 5 with u the tunnel airspeed of the run's schedule
 and of the airspeed commands this node also hears).
 
@@ -40,8 +40,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rosgraph_msgs.msg import Clock
 from store_rig_msgs.msg import AirspeedCommand, GustCommand, GustState, LockstepAck
 
-from ..airspeed import AirspeedSchedule
-from ..gust import MAX_FREQUENCY
+from ..model.airspeed import AirspeedSchedule
+from ..model.gust import MAX_FREQUENCY
 from ..ros import topics
 from ..ros.lockstep import LockstepMaster
 from . import common

@@ -5,8 +5,8 @@ Subscribes ``sensors/<channel>`` (default ``rvdt_pitch``, ``rvdt_plunge`` in a p
 ``sensors/rvdt_plunge`` (for the flutter-margin modes), ``sensors/gust_probe`` (the
 measured excitation: a periodic response locked to it is "forced", not a limit cycle) and
 ``store_plant/conditions`` (airspeed, theta0); never the plant's state.  All computation is ROS-free:
-:class:`store_rig.lco.LcoDetector` (the object ``store-rig analyze`` and the airspeed sweep
-run offline) and :class:`store_rig.flutter_margin.MarginMonitor` (sub-critical steps ->
+:class:`store_rig.monitor.lco.LcoDetector` (the object ``store-rig analyze`` and the airspeed sweep
+run offline) and :class:`store_rig.monitor.flutter_margin.MarginMonitor` (sub-critical steps ->
 Zimmerman-Weissenburger flutter speed).
 
 Publishes :class:`store_rig_msgs.msg.LcoStatus` on ``lco/status`` (reliable) after every
@@ -16,11 +16,11 @@ points (return map of successive cycle maxima, rad) and the latest predicted flu
 with its standard deviation (NaN until two sub-critical steps are identified); and
 ``/diagnostics`` (class, reason, noise and floor, background, cycles, margin steps).
 
-Thresholds: :func:`store_rig.lco.thresholds_for_config` of the run (the stop check at the
+Thresholds: :func:`store_rig.monitor.lco.thresholds_for_config` of the run (the stop check at the
 rig's amplitude stops, none when the run fits none), then the ``thresholds`` parameter.
 
 Airspeed: the detector gets, per sample, the airspeed of the latest RunConditions received,
-followed along a running ramp at its rate (:func:`store_rig.airspeed.ramp_airspeed`; as
+followed along a running ramp at its rate (:func:`store_rig.model.airspeed.ramp_airspeed`; as
 ``store-rig analyze`` does when it replays a bag); the margin monitor gets it only while the
 tunnel is steady (ramp rate 0), so that a step begins when a ramp ends.
 
@@ -39,10 +39,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from store_rig_msgs.msg import LcoStatus, RunConditions, SensorSamples
 
-from ..airspeed import ConditionsAirspeed
-from ..config import ConfigError
-from ..flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
-from ..lco import (
+from ..model.airspeed import ConditionsAirspeed
+from ..model.config import ConfigError
+from ..model.sensors import CHANNELS
+from ..monitor.flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
+from ..monitor.lco import (
     CLASS_CODES,
     LcoDetector,
     LcoThresholds,
@@ -50,24 +51,23 @@ from ..lco import (
     excitation_for_config,
     thresholds_for_config,
 )
-from ..pairing import BlockPairer
+from ..monitor.pairing import BlockPairer
 from ..ros import topics
 from ..ros.crosstalk import InputGuard
 from ..ros.lockstep import ParticipantGate
-from ..sensors import CHANNELS
 from . import common
 from .common import Diagnostics, RigNode
 
 if TYPE_CHECKING:
-    from ..flutter_margin import FlutterPrediction
-    from ..lco import CycleReport
+    from ..monitor.flutter_margin import FlutterPrediction
+    from ..monitor.lco import CycleReport
 
 PLUNGE = "rvdt_plunge"
 PROBE = "gust_probe"
 
 
 def thresholds_from_text(text: str) -> dict:
-    """The ``thresholds`` parameter: a YAML mapping of :class:`store_rig.lco.LcoThresholds` fields."""
+    """The ``thresholds`` parameter: a YAML mapping of :class:`store_rig.monitor.lco.LcoThresholds` fields."""
     d = common.yaml_mapping(text, "thresholds")
     try:
         LcoThresholds.from_kw(**d)
@@ -77,7 +77,7 @@ def thresholds_from_text(text: str) -> dict:
 
 
 def status_message(rep: CycleReport, channel: str, base_ns: int, prediction: FlutterPrediction) -> LcoStatus:
-    """LcoStatus for one :class:`store_rig.lco.CycleReport` (report time = run time, s)."""
+    """LcoStatus for one :class:`store_rig.monitor.lco.CycleReport` (report time = run time, s)."""
     m = LcoStatus()
     m.header.stamp = common.to_time(base_ns + int(round(rep.t * 1e9)))
     m.cycle = int(rep.cycle)
@@ -109,7 +109,7 @@ class LcoDetectorNode(RigNode):
             raise ConfigError("channel", f"unknown channel {self.channel!r} (known: {', '.join(CHANNELS)})")
         th = thresholds_from_text(d(self, "thresholds", "",
                                     "YAML mapping of LcoThresholds fields to change, e.g. '{snr_min: 20}' "
-                                    "(over store_rig.lco.thresholds_for_config of the run; a replay must "
+                                    "(over store_rig.monitor.lco.thresholds_for_config of the run; a replay must "
                                     "use the same)", read_only=True))
         self.excitation = d(self, "excitation_channel", PROBE,
                             "measured excitation for the forced-response test ('' for none)", read_only=True,

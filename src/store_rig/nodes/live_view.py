@@ -1,13 +1,13 @@
 """``live_view``: a Foxglove WebSocket view of the run, and steering from it.
 
-Serves :class:`store_rig.live_view.LiveServer` on ``host``:``port`` (default 127.0.0.1:8765;
+Serves :class:`store_rig.monitor.live_view.LiveServer` on ``host``:``port`` (default 127.0.0.1:8765;
 ``host: 0.0.0.0`` widens it, ``port: 0`` takes a free one, logged).  It subscribes, with
 ``raw=True``, to the run's topics in its namespace (the streams, conditions, commands and the
 live results) and forwards each message's CDR bytes unchanged with the type's full ros2msg
 schema (:func:`store_rig.bag.schema.msg_definition`, as the recorder stores it), log time =
 the message's header stamp (the run's time); the gust blocks also set the clients' clock.
 The derived channels (``/live/response``, ``/live/lco``, ``/live/coefficients``,
-``/live/flutter``: :class:`store_rig.live_view.Derived`) are computed from the same
+``/live/flutter``: :class:`store_rig.monitor.live_view.Derived`) are computed from the same
 blocks, only while a client subscribes to them.  No per-sample subscriber: one callback per
 block (40 samples), and a block stream is subscribed only while a client wants it or the
 ``/live/response`` it feeds (checked every 0.1 s; in sim time the streams are
@@ -43,11 +43,11 @@ from store_rig_msgs.msg import (
     SensorSamples,
 )
 
-from .. import live_view as core
 from ..bag.schema import cdr_stamp_ns, msg_definition
-from ..campaign import CampaignSettings
-from ..config import ConfigError
 from ..errors import UserError
+from ..model.config import ConfigError
+from ..monitor import live_view as core
+from ..monitor.campaign import CampaignSettings
 from ..ros import topics
 from ..ros.lockstep import LockstepParticipant
 from . import common

@@ -88,7 +88,7 @@ class OnlineIdentifierNode(RigNode):
                                 "L, M or auto (lift for plunge_only, moment for pitch_only runs)",
                                 read_only=True, additional="one of auto, L, M")
         if choice not in ("auto", "L", "M"):
-            from ..config import ConfigError
+            from ..model.config import ConfigError
 
             raise ConfigError("coefficient", f"must be auto, L or M, got {choice!r}")
         self.opts = options_from_node(self)

@@ -50,9 +50,9 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from ..bag import qos as qosmod
+from ..bag.msg_layout import CYCLE_TYPES, legacy_layout
 from ..bag.reader import BagReader, ros_message_class
 from ..errors import UserError
-from ..msg_layout import CYCLE_TYPES, legacy_layout
 from ..ros import names
 from ..ros import topics as T
 from ..ros.host import main_on_this_host

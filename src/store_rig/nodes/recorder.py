@@ -197,7 +197,7 @@ class RecorderNode(Node):
     ``run_config_text`` (YAML) is stored as the run configuration when given directly (the
     ``store-rig record`` command passes the validated tree); otherwise parameter
     ``run_config`` names a run file, validated with ``overrides`` by
-    :func:`store_rig.config.load_run` (a bad file raises ConfigError before any file is made).
+    :func:`store_rig.model.config.load_run` (a bad file raises ConfigError before any file is made).
     """
 
     def __init__(self, name: str = "recorder", *, run_config_text: str | None = None, **kwargs: Any) -> None:
@@ -275,7 +275,7 @@ class RecorderNode(Node):
             p[k] = list(p[k] or [])
         cfg = None
         if p["run_config"]:
-            from ..config import dump_yaml
+            from ..model.config import dump_yaml
             from .common import parse_overrides, run_settings
 
             # the run's settings as parameters too (run.duration, ...), as the other nodes take them
@@ -612,7 +612,7 @@ def spin_until_stopped(node: RecorderNode, executor: Executor, duration: float =
 def run(overrides: dict | None = None, run_config_text: str | None = None, args: list[str] | None = None) -> int:
     """Run a recorder in this process until stopped; returns the exit code
     (0 closed cleanly, 1 a write failed, 2 bad parameters or run file)."""
-    from ..config import ConfigError
+    from ..model.config import ConfigError
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None

@@ -1,7 +1,7 @@
 """``sensor_emulator``: the rig's transducers as a DAQ would record them (seed 000 Sec. II).
 
 From each :class:`store_rig_msgs.msg.PlantState` block on ``store_plant/state`` it computes
-the samples of its channels with :class:`store_rig.sensors.SensorBank`
+the samples of its channels with :class:`store_rig.model.sensors.SensorBank`
 (y = Q(gain F(x(t - delay)) + offset + n); RVDT plunge h in m, RVDT pitch phi in rad,
 accelerometers h'' in m/s^2 and phi'' in rad/s^2 through their analog low-pass, the two-tube
 gust probe Delta p = probe_gain q alpha_G in Pa through its pneumatic lag) and publishes one
@@ -18,11 +18,11 @@ from __future__ import annotations
 
 from store_rig_msgs.msg import PlantState, SensorSamples
 
-from ..config import ConfigError
+from ..model.config import ConfigError
+from ..model.sensors import CHANNELS, SensorBank
 from ..ros import topics
 from ..ros.crosstalk import InputGuard
 from ..ros.lockstep import ParticipantGate
-from ..sensors import CHANNELS, SensorBank
 from . import common
 from .common import Diagnostics, RigNode, StreamPublisher
 

@@ -1,9 +1,9 @@
 """``store_plant``: the store model integrated at the sample rate (seed 000 Eqs. 1-2, 7-10).
 
 For each gust block b from ``gust_generator/gust`` (in the node's namespace) it advances
-:class:`store_rig.plant.Plant` over the block's samples (RK4, ``plant.substeps`` steps per
+:class:`store_rig.model.plant.Plant` over the block's samples (RK4, ``plant.substeps`` steps per
 sample, alpha_G and alpha_G' interpolated by cubic Hermite) with the tunnel airspeed of its
-:class:`store_rig.airspeed.AirspeedSchedule` (the run's ``airspeed_schedule`` plus
+:class:`store_rig.model.airspeed.AirspeedSchedule` (the run's ``airspeed_schedule`` plus
 :class:`store_rig_msgs.msg.AirspeedCommand` on ``~/airspeed_command``, applied from
 the next block), and publishes the true state as :class:`store_rig_msgs.msg.PlantState`
 block b (same samples, same stamp) on ``~/state``.  The static equilibrium
@@ -34,9 +34,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from store_rig_msgs.msg import AirspeedCommand, GustState, PlantState, RunConditions
 
-from ..airspeed import MAX_AIRSPEED
-from ..pipeline import rows_to_dict
-from ..plant import X_H, X_PHI, static_equilibrium
+from ..model.airspeed import MAX_AIRSPEED
+from ..model.pipeline import rows_to_dict
+from ..model.plant import X_H, X_PHI, static_equilibrium
 from ..ros import topics
 from ..ros.crosstalk import InputGuard
 from ..ros.lockstep import ParticipantGate
@@ -94,7 +94,7 @@ class StorePlantNode(RigNode):
                                 low=0.0, high=MAX_AIRSPEED,
                                 additional="at the start it must be run.airspeed (set that to start elsewhere)")
         if target != u0:
-            from ..config import ConfigError
+            from ..model.config import ConfigError
 
             raise ConfigError(TARGET, f"{target:g} m/s at the start differs from run.airspeed = {u0:g} m/s: the run "
                                       "starts at run.airspeed (set that), airspeed_target changes it during the run")
@@ -181,7 +181,7 @@ class StorePlantNode(RigNode):
     def _publish_conditions(self, stamp: int, u: np.ndarray) -> None:
         """RunConditions when they change: steady, the airspeed now held; in a ramp, the
         airspeed at the stamped (first) sample of the block, from which receivers follow the
-        ramp at its rate (:func:`store_rig.airspeed.ramp_airspeed`)."""
+        ramp at its rate (:func:`store_rig.model.airspeed.ramp_airspeed`)."""
         steady = self.air.steady
         key = (float(u[-1]) if steady else None, self.air.target, 0.0 if steady else self.air.rate)
         if key == self._cond_key:

@@ -2,7 +2,7 @@
 
 A sweep is a list of :class:`Branch` tasks.  A continuation branch ("up" or "down") steps
 through its airspeeds in order, each point starting from the previous point's final state
-(:func:`store_rig.response.continuation`), so it is one sequential task; independent points
+(:func:`store_rig.stability.response.continuation`), so it is one sequential task; independent points
 ("independent") each start from the perturbed static equilibrium and are one task each.
 Tasks run on a :class:`concurrent.futures.ProcessPoolExecutor` on the local cores by
 default, or on an existing Dask distributed cluster (``scheduler="tcp://host:port"``).
@@ -26,8 +26,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..model.params import RigParams
 from . import response
-from .params import RigParams
 
 
 @dataclass(frozen=True)
@@ -61,8 +61,8 @@ def check_settings(s: response.ResponseSettings, n_points: int) -> None:
     configuration's ``MAX_RUN_SAMPLES``; the kept results within :data:`MAX_RESULT_BYTES`.
     Raises :class:`~store_rig.errors.UserError` naming the command-line option.
     """
-    from .config import MAX_RUN_SAMPLES
-    from .errors import UserError
+    from ..errors import UserError
+    from ..model.config import MAX_RUN_SAMPLES
 
     for name, v in (("--duration", s.duration), ("--window", s.window), ("--sample-rate", 1.0 / s.dt)):
         if not (math.isfinite(v) and v > 0):
@@ -110,7 +110,7 @@ def make_branches(rps: list, speeds: Iterable[float], settings: response.Respons
 
 
 def run_branch(branch: Branch) -> list:
-    """Simulate one task; a list of :class:`store_rig.response.ResponsePoint`."""
+    """Simulate one task; a list of :class:`store_rig.stability.response.ResponsePoint`."""
     if branch.direction == "independent":
         return [response.simulate_point(branch.rp, u, branch.settings) for u in branch.speeds]
     return response.continuation(branch.rp, branch.speeds, branch.settings)
@@ -148,7 +148,7 @@ def run(branches: list, scheduler: str | None = None, workers: int | None = None
 
 
 def _connect(scheduler: str):
-    from .errors import UserError
+    from ..errors import UserError
 
     try:
         from distributed import Client

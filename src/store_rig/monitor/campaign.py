@@ -10,8 +10,8 @@ is decreased rapidly to regain a stable condition.  Here:
 * the airspeed starts at ``u_start`` and is held ``start_hold`` s, then either ramps at the
   constant ``rate`` (``mode = "ramp"``) or climbs in steps of ``step`` m/s at ``rate``, each
   held ``hold`` s (``mode = "steps"``, the sub-critical steps from which the flutter speed
-  is predicted, :mod:`store_rig.flutter_margin`), never above ``u_max``;
-* when the LCO detector (:mod:`store_rig.lco`) reports one of ``alarm_classes`` (growing,
+  is predicted, :mod:`store_rig.monitor.flutter_margin`), never above ``u_max``;
+* when the LCO detector (:mod:`store_rig.monitor.lco`) reports one of ``alarm_classes`` (growing,
   limit cycle, quasi-periodic, chaotic, diverged -- the last includes reaching the stops)
   on ``alarm_reports`` consecutive reports, the airspeed is backed off to ``backoff_to``
   at ``backoff_rate`` (fast), held ``recover_hold`` s, and the campaign ends;
@@ -20,7 +20,7 @@ is decreased rapidly to regain a stable condition.  Here:
 Every transition is an :class:`Event` (time, state, airspeed, what triggered it); the
 commands are ``(target m/s, rate m/s^2)`` pairs as :class:`store_rig_msgs.msg.AirspeedCommand`
 carries them.  :func:`run_offline` runs the whole campaign on the offline chain
-(:func:`store_rig.pipeline.blocks`), with the airspeed commands applied from the next block
+(:func:`store_rig.model.pipeline.blocks`), with the airspeed commands applied from the next block
 as the ``store_plant`` node applies them.
 """
 from __future__ import annotations
@@ -31,7 +31,7 @@ from typing import Iterable
 
 import numpy as np
 
-from .config import ConfigError
+from ..model.config import ConfigError
 from .flutter_margin import FlutterPrediction, MarginMonitor
 from .lco import ALARM_CLASSES, CLASSES, CycleReport, LcoDetector
 
@@ -250,10 +250,10 @@ def run_offline(cfg: dict, settings: CampaignSettings, detector_kw: dict | None 
 
     The detector sees ``rvdt_pitch`` with the airspeed of each sample; the margin monitor
     sees ``rvdt_pitch`` and ``rvdt_plunge``.  The run stops when the campaign is done or at
-    ``run.duration``.  ``detector_kw`` are :class:`store_rig.lco.LcoThresholds` fields
+    ``run.duration``.  ``detector_kw`` are :class:`store_rig.monitor.lco.LcoThresholds` fields
     (``stop_amplitude`` defaults to the campaign's stops).
     """
-    from .pipeline import blocks, build_rig
+    from ..model.pipeline import blocks, build_rig
 
     settings.validate()
     camp = Campaign(settings)

@@ -16,7 +16,7 @@ Steering (:class:`Steering`) maps the parameters a client sets (Foxglove paramet
 protocol) to the commands of the run's command topics: gust set-points (frequency in Hz,
 amplitude in deg, on/off) as GustCommand, the airspeed target/rate as AirspeedCommand, and
 ``back_off`` as the airspeed command the campaign sends on an alarm (to ``backoff_to`` at
-``backoff_rate``, :class:`store_rig.campaign.CampaignSettings`).  The node publishes them,
+``backoff_rate``, :class:`store_rig.monitor.campaign.CampaignSettings`).  The node publishes them,
 so the bag records what the viewer did.
 
 A slow client is the server's problem, not the run's: the SDK keeps a bounded queue per
@@ -34,12 +34,12 @@ import foxglove
 import numpy as np
 from foxglove.websocket import Capability, Parameter, ServerListener, StatusLevel
 
-from .errors import UserError
-from .ros import names
+from ..errors import UserError
+from ..ros import names
 
-# Imported where first used, not here: the CDR decoders (store_rig.ident.replay, which brings
+# Imported where first used, not here: the CDR decoders (store_rig.offline.replay, which brings
 # the identification: numba, about 0.7 s), the gust generator's and the tunnel's limits
-# (store_rig.gust brings scipy.signal, about 1 s) and the LCO classes.  Serving a bag
+# (store_rig.model.gust brings scipy.signal, about 1 s) and the LCO classes.  Serving a bag
 # (``store-rig play --live``) needs none of them before it serves.
 
 SERIES_RATE = 200.0      # Hz, rate of the decimated time series
@@ -103,7 +103,7 @@ def decode_gust_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
         k0, dt, n = struct.unpack_from("<QdI", data, 20)
         x = np.frombuffer(data, dtype="<f8", count=n, offset=44) if n else np.zeros(0)
         return sec * 10 ** 9 + nsec, k0, dt, x
-    from .ident.replay import CdrReader
+    from ..offline.replay import CdrReader
 
     r = CdrReader(data)
     h = r.header()
@@ -113,7 +113,7 @@ def decode_gust_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
 
 def _sensor_decoder():
     """``f(SensorSamples CDR bytes) -> (stamp ns, first sample, sample period s, samples)``."""
-    from .ident.replay import decode_sensor_samples
+    from ..offline.replay import decode_sensor_samples
 
     def decode(data: bytes) -> tuple[int, int, float, np.ndarray]:
         b = decode_sensor_samples(data)
@@ -226,7 +226,7 @@ def configured_coefficients(cfg: dict | None) -> dict:
     with them: {"L": {...}, "M": {...}}; empty without a configuration."""
     if not cfg:
         return {}
-    from .params import rig_params
+    from ..model.params import rig_params
 
     rp = rig_params(cfg)
     return {z: {n: float(getattr(rp, f"{n}_{z}")) for n in ("lambda", "delta", "s")} for z in ("L", "M")}
@@ -287,7 +287,7 @@ class Derived:
     def _lco(self, data):
         if not (self.wanted(LCO) or self.wanted(FLUTTER)):
             return []
-        from .ident.replay import decode_lco_status
+        from ..offline.replay import decode_lco_status
 
         m = decode_lco_status(data)
         ns = int(round(_stamp_s(m) * 1e9))
@@ -296,7 +296,7 @@ class Derived:
     def _coefficients(self, data):
         if not self.wanted(COEFFICIENTS):
             return []
-        from .ident.replay import decode_aero_coefficients
+        from ..offline.replay import decode_aero_coefficients
 
         m = decode_aero_coefficients(data)
         return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), _json(coefficient_row(m, self.configured)))]
@@ -339,8 +339,8 @@ class Steering:
         if want is float and (isinstance(value, bool) or not isinstance(value, (int, float))
                               or not math.isfinite(value)):
             return f"{name} must be a number, got {value!r}"
-        from .airspeed import MAX_AIRSPEED
-        from .gust import MAX_FREQUENCY
+        from ..model.airspeed import MAX_AIRSPEED
+        from ..model.gust import MAX_FREQUENCY
 
         limits = {GUST_FREQUENCY: (0.0, MAX_FREQUENCY, "Hz"), GUST_AMPLITUDE: (0.0, 10.0, "deg"),
                   AIRSPEED_TARGET: (0.0, MAX_AIRSPEED, "m/s"), AIRSPEED_RATE: (0.0, 100.0, "m/s^2")}
@@ -374,7 +374,7 @@ class Steering:
     def observe(self, type_name: str, data: bytes) -> bool:
         """Follow the command topics (another client, ``ros2 param set``, the campaign): the
         parameters show the set-points in force.  True when a value changed."""
-        from .ident.replay import CdrReader, decode_run_conditions
+        from ..offline.replay import CdrReader, decode_run_conditions
 
         if type_name == "store_rig_msgs/msg/GustCommand":
             r = CdrReader(data)

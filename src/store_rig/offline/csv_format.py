@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .errors import UserError
+from ..errors import UserError
 
 MODES = {"plunge": "plunge_only", "pitch": "pitch_only", "coupled": "coupled"}
 REQUIRED = {"plunge": ("h", "alpha_g"), "pitch": ("phi", "alpha_g"), "coupled": ("h", "phi", "alpha_g")}

@@ -1,7 +1,7 @@
 """Frequency-domain flutter solution (p-k method) with the ONERA transfer functions.
 
-Cross-check of the state-space analysis of :mod:`store_rig.flutter`.  Linearised about the
-static equilibrium (alpha_bar from :func:`store_rig.plant.static_equilibrium`), seed 000
+Cross-check of the state-space analysis of :mod:`store_rig.stability.flutter`.  Linearised about the
+static equilibrium (alpha_bar from :func:`store_rig.model.plant.static_equilibrium`), seed 000
 Eqs. (7)-(9) become, with the reduced Laplace variable p = s l / u (s in 1/s)::
 
     C_z(p) / alpha(p) = Q_z(p) = (lambda_z a_z + delta_z p) / (lambda_z + p) + s_z p
@@ -43,9 +43,10 @@ from typing import TYPE_CHECKING, Any, Iterable
 import numpy as np
 from scipy.optimize import brentq
 
-from . import flutter, plant
-from . import params as P
-from .params import RigParams
+from ..model import params as P
+from ..model import plant
+from ..model.params import RigParams
+from . import flutter
 
 if TYPE_CHECKING:
     import numpy.typing as npt

@@ -2,8 +2,8 @@
 diagnosis of a concealed effect, HTML report.
 
 Each step takes the demo context dict (see :mod:`store_rig.commands.demo`).  Runs go through
-the node suite (``store_rig.runner``, sim-time, recorded); the analyses read the bags with the
-same code the live nodes run (:func:`store_rig.ident.replay.analyze_bag`).
+the node suite (``store_rig.suite.runner``, sim-time, recorded); the analyses read the bags with the
+same code the live nodes run (:func:`store_rig.offline.replay.analyze_bag`).
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from numpy.typing import NDArray
 
-    from .ident.replay import Analysis
+    from ..offline.replay import Analysis
 
 SEED_VALUES = {  # seed 000 Sec. III.D, u = 25.7 m/s, theta0 = 0
     "L": {"lambda": 0.195, "delta": 1.615, "s": 2.51},
@@ -48,9 +48,9 @@ def _bags_root(ctx: dict) -> Path:
 
 def run_recorded(ctx: dict, key: str) -> str:
     """Run ``RUNS[key]`` through the node suite in sim-time, recorded; return the bag path."""
-    from . import runner
-    from .config import load_run
-    from .errors import UserError
+    from ..errors import UserError
+    from ..model.config import load_run
+    from ..suite import runner
 
     run_file = repo_file(RUNS[key])
     name = load_run(run_file)["run"]["name"]
@@ -72,7 +72,7 @@ def step_runs(ctx: dict) -> None:
 
 
 def step_analyze(ctx: dict) -> None:
-    from .ident.replay import analyze_bag
+    from ..offline.replay import analyze_bag
 
     ctx["analyses"] = {key: analyze_bag(bag) for key, bag in ctx["bags"].items()}
 
@@ -89,7 +89,7 @@ def _last_coefficients(doc: dict) -> dict:
 
 
 def step_identification_table(ctx: dict, out: Callable[..., object] = print) -> None:
-    from .params import rig_params
+    from ..model.params import rig_params
 
     rows = []
     for key, z in (("lift", "L"), ("moment", "M")):
@@ -124,10 +124,10 @@ def schedule_airspeed(cfg: dict, t: NDArray[np.float64]) -> np.ndarray:
     """Tunnel airspeed (m/s) at times ``t`` (s) from the run's configured schedule.
 
     The recorded run conditions mark where a ramp starts and ends, not every sample of it,
-    so ramp speeds are read off the same :class:`~store_rig.airspeed.AirspeedSchedule` the
+    so ramp speeds are read off the same :class:`~store_rig.model.airspeed.AirspeedSchedule` the
     plant ran (the bag carries the run configuration).
     """
-    from .airspeed import AirspeedSchedule
+    from ..model.airspeed import AirspeedSchedule
 
     dt = 1.0 / cfg["run"]["sample_rate"]
     t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -137,8 +137,8 @@ def schedule_airspeed(cfg: dict, t: NDArray[np.float64]) -> np.ndarray:
 
 
 def step_lco_summary(ctx: dict, out: Callable[..., object] = print) -> None:
-    from . import flutter
-    from .params import rig_params
+    from ..model.params import rig_params
+    from ..stability import flutter
 
     a = ctx["analyses"]["flutter"]
     doc = a.to_json()
@@ -176,11 +176,11 @@ def step_lco_summary(ctx: dict, out: Callable[..., object] = print) -> None:
 
 
 def step_diagnose(ctx: dict, out: Callable[..., object] = print) -> None:
-    from .config import load_run
-    from .mismatch import report
-    from .mismatch.bagio import read_recording
-    from .mismatch.diagnose import diagnose
-    from .mismatch.suite import case, write_case
+    from ..mismatch import report
+    from ..mismatch.bagio import read_recording
+    from ..mismatch.diagnose import diagnose
+    from ..mismatch.suite import case, write_case
+    from ..model.config import load_run
 
     folder = str(_bags_root(ctx) / "concealed")
     bag, model, _truth = write_case(case("pitch_friction"), folder)   # the truth stays in memory
@@ -199,8 +199,8 @@ def step_html(ctx: dict, out: Callable[..., object] = print) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .commands.analyze import _bode, _loops
-    from .htmlreport import Report
+    from ..util.htmlreport import Report
+    from .analyze import _bode, _loops
 
     rep = Report(ctx["report_dir"], "store_rig main job")
     an = ctx["analyses"]
@@ -238,9 +238,9 @@ def step_html(ctx: dict, out: Callable[..., object] = print) -> None:
 
 
 def _time_history(ax: Axes, analysis: Analysis, channel: str, scale: float, label: str) -> None:
-    from .bag import BagReader
-    from .ident.replay import decode_sensor_samples
-    from .ros.names import BagTopics
+    from ..bag import BagReader
+    from ..offline.replay import decode_sensor_samples
+    from ..ros.names import BagTopics
 
     reader = BagReader(analysis.bag)
     topic = BagTopics.of(reader.topics, analysis.bag).sensor(channel)
@@ -259,7 +259,7 @@ def _time_history(ax: Axes, analysis: Analysis, channel: str, scale: float, labe
 def _lco_figure(a: Analysis, summary: dict):
     import matplotlib.pyplot as plt
 
-    from .lco import CLASSES
+    from ..monitor.lco import CLASSES
 
     classes = list(CLASSES)
     t = np.array([r.t for r in a.lco_reports])

@@ -137,7 +137,7 @@ class RigParams:
         return replace(self, extra=replace(self.extra, **changes))
 
     def vector(self) -> np.ndarray:
-        """Flat parameter vector for :mod:`store_rig.plant` (indices ``P_*``)."""
+        """Flat parameter vector for :mod:`store_rig.model.plant` (indices ``P_*``)."""
         p = np.zeros(P_SIZE)
         p[P_M] = self.m
         p[P_MM_XM] = self.m_m * self.X_m

@@ -1,7 +1,7 @@
 """The emulated rig without ROS: gust -> plant -> sensors, block by block.
 
-The nodes hold one stage each (:class:`~store_rig.gust.GustGenerator`,
-:class:`~store_rig.plant.Plant`, :class:`~store_rig.sensors.SensorBank`); this module builds
+The nodes hold one stage each (:class:`~store_rig.model.gust.GustGenerator`,
+:class:`~store_rig.model.plant.Plant`, :class:`~store_rig.model.sensors.SensorBank`); this module builds
 the same stages from a configuration and chains them in-process, so an offline run gives
 the numbers the node suite publishes.
 """

@@ -1,6 +1,6 @@
 """Unit checks of an imported DAQ record against the rig's physics.
 
-The magnitude limits of :mod:`store_rig.csv_import` catch a unit mistake only when it makes a
+The magnitude limits of :mod:`store_rig.offline.csv_import` catch a unit mistake only when it makes a
 value impossible; pitch in degrees with a peak of 0.5 deg, or time in milliseconds, pass
 them.  Three checks use what the rig is instead, each on the record's strongest spectral
 line (Hann-windowed FFT of the detrended column, the bin of the largest magnitude):
@@ -18,7 +18,7 @@ line (Hann-windowed FFT of the detrended column, the bin of the largest magnitud
    factor 57.3 of degrees or 1000 of millimetres (:data:`GUST_TOL`).
 
 A ratio outside its tolerance is refused naming the column, the measured factor, the unit it
-matches (:data:`store_rig.csv_format.DECLARABLE`) and how to declare it in the header.
+matches (:data:`store_rig.offline.csv_format.DECLARABLE`) and how to declare it in the header.
 A check is skipped when its line is not clear of the noise (:data:`LINE_SNR`) or the record
 is too short to resolve it (:data:`MIN_CYCLES`).
 """
@@ -32,8 +32,8 @@ import numpy as np
 from .csv_format import DECLARABLE, CsvError
 
 if TYPE_CHECKING:
+    from ..mismatch.model import Linear, ModelSpec
     from .csv_format import CsvData
-    from .mismatch.model import Linear, ModelSpec
 
 ACCEL_TOL = 2.0        # factor allowed between |A| and w^2 |X|
 GUST_TOL = 3.0         # factor allowed between the measured and the modelled gust response
@@ -145,7 +145,7 @@ def check_accelerations(data: CsvData, moving: tuple) -> None:
 
 def check_gust_response(data: CsvData, spec: ModelSpec, lin: Linear, channel_of: dict, moving: tuple) -> None:
     """Each displacement's response at the gust's line against the nominal model's."""
-    from .mismatch.model import gust_transfer
+    from ..mismatch.model import gust_transfer
 
     f, G = _spectrum(data.columns["alpha_g"], data.dt)
     k = _line(G)
@@ -168,9 +168,9 @@ def check_gust_response(data: CsvData, spec: ModelSpec, lin: Linear, channel_of:
 
 
 def check(data: CsvData, cfg: dict, channel_of: dict) -> None:
-    """All checks for a record (:class:`~store_rig.csv_format.CsvData`, SI columns) and the
+    """All checks for a record (:class:`~store_rig.offline.csv_format.CsvData`, SI columns) and the
     validated configuration of its run (conditions applied); raises :class:`UnitError`."""
-    from .mismatch.model import linearisation, modes, nominal_spec
+    from ..mismatch.model import linearisation, modes, nominal_spec
 
     spec = nominal_spec(cfg)
     lin = linearisation(spec, cfg["run"]["airspeed"])

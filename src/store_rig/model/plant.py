@@ -21,7 +21,7 @@ alpha' contains h''/u, so the s_z terms of (7) add apparent mass to (1)-(2); the
 is solved for (h'', phi'') each evaluation.  The quasi-steady model replaces (7)-(9) by the
 static curve C_z = C_z0(alpha).  DOF locks hold phi (plunge-only) or h (pitch-only) fixed.
 Extra physics (Coulomb friction, freeplay, cubic stiffness, quadratic damping, amplitude
-stops) enter the restoring terms; see :class:`store_rig.params.ExtraPhysics`.
+stops) enter the restoring terms; see :class:`store_rig.model.params.ExtraPhysics`.
 
 Integration: classical RK4 at ``dt / substeps``; the inputs alpha_G (with its derivative,
 cubic Hermite between samples) and u (linear) are given per output sample.

@@ -12,7 +12,7 @@ import glob
 import os
 from typing import Any, Callable
 
-from .errors import UserError
+from ..errors import UserError
 
 
 def _is_bag(path: str) -> bool:
@@ -47,7 +47,7 @@ def one_line(exc: BaseException) -> str:
     msg = text[0] if text else type(exc).__name__
     if isinstance(exc, OSError) and exc.filename and exc.strerror:
         msg = f"{exc.filename}: {exc.strerror}"
-    from .config import ConfigError
+    from ..model.config import ConfigError
 
     return msg if isinstance(exc, (UserError, ConfigError, OSError)) else f"{type(exc).__name__}: {msg}"
 
@@ -77,7 +77,7 @@ def run_all(task: Callable[[Any], Any], items: list, jobs: int | None = None, sc
         if scheduler:
             from distributed import as_completed
 
-            from .sweep import _connect
+            from ..stability.sweep import _connect
 
             client = _connect(scheduler)
             try:

@@ -19,7 +19,7 @@ from typing import Any, Callable
 
 import yaml
 
-from . import yamlio
+from ..util import yamlio
 
 
 class ConfigError(ValueError):

@@ -1,7 +1,7 @@
 """Linear stability (flutter) of the store about its static equilibrium (seed 000 Sec. IV.A).
 
 The perturbation system of seed 000 Eqs. (19)-(24) is the linearisation of the plant's own
-right-hand side, :func:`store_rig.plant.derivs`, at :func:`store_rig.plant.static_equilibrium`
+right-hand side, :func:`store_rig.model.plant.derivs`, at :func:`store_rig.model.plant.static_equilibrium`
 (coupled mode, gust off): ``d x_hat / dt = J(u) x_hat``.  The seed writes it as
 ``chi' + A chi = 0``, so its A is ``-J``.  Nothing here re-implements the equations:
 
@@ -30,8 +30,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.optimize import brentq, linear_sum_assignment
 
-from . import plant
-from .params import RigParams
+from ..model import plant
+from ..model.params import RigParams
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -81,7 +81,7 @@ def invacuo_modes(rp: RigParams) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 def equilibrium(rp: RigParams, u: float) -> np.ndarray:
-    """:func:`store_rig.plant.static_equilibrium`; RuntimeError where none exists."""
+    """:func:`store_rig.model.plant.static_equilibrium`; RuntimeError where none exists."""
     try:
         return plant.static_equilibrium(rp, u)
     except (ZeroDivisionError, FloatingPointError) as exc:

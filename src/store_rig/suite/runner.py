@@ -3,7 +3,7 @@ stop it in order.
 
 1. :func:`plan_run` loads and checks the configuration (schema, RK4 stability of the time
    step, sensor filters) *before* anything starts: a bad file raises
-   :class:`~store_rig.config.ConfigError` naming the key and no process is launched.
+   :class:`~store_rig.model.config.ConfigError` naming the key and no process is launched.
 2. :func:`launch` starts one process per node (``python -m store_rig.nodes.<node> --ros-args
    -r __ns:=<namespace> -r /clock:=<namespace>/clock --params-file <run folder>/params.yaml``)
    in its own session, the recorder first and the
@@ -45,9 +45,9 @@ from typing import TYPE_CHECKING, Any, NoReturn, TextIO, cast
 
 import yaml
 
-from .errors import UserError
-from .ros import names
-from .ros.host import STACK_SIGNAL, discovery_on_this_host
+from ..errors import UserError
+from ..ros import names
+from ..ros.host import STACK_SIGNAL, discovery_on_this_host
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Sequence
@@ -161,8 +161,8 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     Raises :class:`ConfigError` (a key of the file is wrong) or :class:`UserError` (a
     command-line choice cannot be honoured); nothing has been started then.
     """
-    from .nodes.common import load_rig, n_blocks
-    from .run_files import resolve_run_file
+    from ..model.run_files import resolve_run_file
+    from ..nodes.common import load_rig, n_blocks
 
     run_file = resolve_run_file(run_file, "run file")
     overrides: dict = {}
@@ -225,7 +225,7 @@ def result_topics(cfg: dict, identifier: bool, detector: bool) -> list[str]:
     """The topics (relative) the live nodes switched on publish their results on: the recorder
     subscribes to them before it lets the run start, as these volatile topics lose whatever is
     published before a reader matched (the identifier publishes only for a one-DOF run)."""
-    from .ident.force_coefficients import COEFFICIENT_FOR_DOF
+    from ..ident.force_coefficients import COEFFICIENT_FOR_DOF
 
     coefficient = COEFFICIENT_FOR_DOF.get(cfg["run"]["dof_mode"])
     out = [{"L": names.IDENT_LIFT, "M": names.IDENT_MOMENT}[coefficient]] if identifier and coefficient else []
@@ -235,8 +235,8 @@ def result_topics(cfg: dict, identifier: bool, detector: bool) -> list[str]:
 def campaign_settings(cfg: dict) -> dict:
     """The campaign's settings for a run: its condition (theta0, DOF mode, aerodynamics) and
     its airspeed as the start; the procedure's other settings keep their defaults
-    (:class:`store_rig.campaign.CampaignSettings`, checked here so a bad one stops the launch)."""
-    from .campaign import CampaignSettings
+    (:class:`store_rig.monitor.campaign.CampaignSettings`, checked here so a bad one stops the launch)."""
+    from ..monitor.campaign import CampaignSettings
 
     run = cfg["run"]
     d = {"theta0_deg": float(run["theta0_deg"]), "dof_mode": run["dof_mode"], "aero_model": run["aero_model"],
@@ -369,7 +369,7 @@ def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
     from rclpy.node import Node
     from store_rig_msgs.msg import GustState, LockstepAck
 
-    from .ros import topics
+    from ..ros import topics
 
     started = {plan.fq(n.name) for n in plan.nodes}      # the nodes this runner started
 
@@ -383,11 +383,11 @@ def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
             self.errors: dict[str, str] = {}     # node started here -> its latest ERROR status
             self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._diag, topics.RELIABLE)
             if plan.deterministic:
-                from .nodes.common import ACK_QOS
+                from ..nodes.common import ACK_QOS
 
                 self.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._ack, ACK_QOS)
             else:
-                from .nodes.common import reader_qos
+                from ..nodes.common import reader_qos
 
                 self.create_subscription(GustState, topics.GUST, self._gust, reader_qos(False))
 
@@ -474,7 +474,7 @@ def _restore_signals(old: tuple) -> None:
 def launch(plan: RunPlan, *, progress: bool = True, out: TextIO = sys.stdout) -> RunResult:
     """Run ``plan`` to its end (or Ctrl-C); returns a :class:`RunResult`.  First removes the
     Fast DDS shared-memory files that killed processes left in /dev/shm (:mod:`store_rig.ros.shm`)."""
-    from .ros.shm import clean_stale
+    from ..ros.shm import clean_stale
 
     n, size = clean_stale()
     if n:
@@ -640,19 +640,19 @@ def _launch_processes(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
 
 
 def _node_classes() -> dict[str, type]:
-    from .nodes.campaign import CampaignNode
-    from .nodes.gust_generator import GustGeneratorNode
-    from .nodes.lco_detector import LcoDetectorNode
-    from .nodes.live_view import LiveViewNode
-    from .nodes.online_identifier import OnlineIdentifierNode
-    from .nodes.sensor_emulator import SensorEmulatorNode
-    from .nodes.store_plant import StorePlantNode
+    from ..nodes.campaign import CampaignNode
+    from ..nodes.gust_generator import GustGeneratorNode
+    from ..nodes.lco_detector import LcoDetectorNode
+    from ..nodes.live_view import LiveViewNode
+    from ..nodes.online_identifier import OnlineIdentifierNode
+    from ..nodes.sensor_emulator import SensorEmulatorNode
+    from ..nodes.store_plant import StorePlantNode
 
     classes: dict[str, type] = {"gust_generator": GustGeneratorNode, "store_plant": StorePlantNode,
                "sensor_emulator": SensorEmulatorNode, IDENTIFIER: OnlineIdentifierNode, DETECTOR: LcoDetectorNode,
                CAMPAIGN: CampaignNode, LIVE_VIEW: LiveViewNode}
     if recorder_available():
-        from .nodes import recorder
+        from ..nodes import recorder
 
         classes["recorder"] = recorder.RecorderNode
     return classes
@@ -663,7 +663,7 @@ def _spin_composed(ex: Executor, ends_run: list, monitor: Any, prog: _Progress) 
     block was acknowledged (monotonic s), or None."""
     import rclpy
 
-    from .nodes.common import poll_and_spin
+    from ..nodes.common import poll_and_spin
 
     t_run0 = None
     while rclpy.ok():
@@ -682,7 +682,7 @@ def _launch_composed(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from .config import ConfigError
+    from ..model.config import ConfigError
 
     classes = _node_classes()
     missing = [n.name for n in plan.nodes if n.name not in classes]
@@ -704,7 +704,7 @@ def _launch_composed(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
             ov = [Parameter(k, value=v) for k, v in spec.params.items()]
             nodes.append(classes[spec.name](parameter_overrides=ov, cli_args=cli))
         monitor = _make_monitor(plan)
-        from .nodes.common import events_executor_ok, make_executor
+        from ..nodes.common import events_executor_ok, make_executor
 
         ex = make_executor(events_executor_ok(nodes))
         for n in nodes + [monitor]:

@@ -2,7 +2,7 @@
 
 :func:`analyze_bag` reads a bag (:class:`store_rig.bag.BagReader`), takes the run
 configuration stored in it, and feeds the recorded sensor blocks in their recorded order to
-the same :class:`~store_rig.ident.OnlineIdentifier` and :class:`store_rig.lco.LcoDetector`
+the same :class:`~store_rig.ident.OnlineIdentifier` and :class:`store_rig.monitor.lco.LcoDetector`
 the nodes run, with the run conditions applied at the samples their stamps name (exactly as
 the ``online_identifier`` node does).  The results are compared with the messages the nodes
 published live into the same bag (``/identification/*``, ``/lco/status``).
@@ -24,28 +24,28 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 import yaml
 
-from .. import yamlio
-from ..airspeed import ConditionsAirspeed
-from ..config import ConfigError, validate
+from ..bag.msg_layout import CYCLE_TYPES, legacy_layout
 from ..errors import UserError
-from ..msg_layout import CYCLE_TYPES, legacy_layout
-from ..pairing import BlockPairer
+from ..ident import METHODS, IdentOptions, OnlineIdentifier
+from ..ident.force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
+from ..ident.freqresp import onera_ck, theodorsen
+from ..ident.live_tolerance import LiveTolerance, within
+from ..model.airspeed import ConditionsAirspeed
+from ..model.config import ConfigError, validate
+from ..monitor.pairing import BlockPairer
 from ..ros import names
-from . import METHODS, IdentOptions, OnlineIdentifier
-from .force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
-from .freqresp import onera_ck, theodorsen
-from .live_tolerance import LiveTolerance, within
+from ..util import yamlio
 
 if TYPE_CHECKING:
     import os
     from collections.abc import Callable, Iterable
 
     from ..bag.reader import BagMessage, BagReader
-    from ..flutter_margin import MarginMonitor
-    from ..lco import CycleReport as LcoReport
-    from ..lco import LcoDetector
-    from ..params import RigParams
-    from .streaming import CycleReport, MethodResult
+    from ..ident.streaming import CycleReport, MethodResult
+    from ..model.params import RigParams
+    from ..monitor.flutter_margin import MarginMonitor
+    from ..monitor.lco import CycleReport as LcoReport
+    from ..monitor.lco import LcoDetector
 
 #: s of log time a sensor block waits for RunConditions recorded after it but stamped before it
 REORDER_S = 1.0
@@ -505,7 +505,7 @@ _RP_CACHE: dict = {}
 
 
 def _rp(cfg: dict) -> RigParams:
-    from ..params import rig_params
+    from ..model.params import rig_params
 
     key = id(cfg)
     if key not in _RP_CACHE:
@@ -573,9 +573,9 @@ def _lco_detector(a: Analysis, reader: BagReader, top: _Topics,
     if top.lco_status in top.have:
         top.wanted.add(top.lco_status)
     try:
-        from ..lco import LcoDetector, channel_for_config, excitation_for_config, thresholds_for_config
+        from ..monitor.lco import LcoDetector, channel_for_config, excitation_for_config, thresholds_for_config
     except ImportError:
-        a.problems.append("LCO detection skipped: store_rig.lco is not available")
+        a.problems.append("LCO detection skipped: store_rig.monitor.lco is not available")
         return None, None
     cfg, fs = a.cfg, float(a.cfg["run"]["sample_rate"])
     ch = channel_for_config(cfg)
@@ -613,7 +613,7 @@ def _margin_monitor(a: Analysis, reader: BagReader, top: _Topics) -> _Margin | N
     """As the lco_detector node with its default parameters: the classified channel plus the
     plunge RVDT, airspeed only while the tunnel is steady."""
     try:
-        from ..flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
+        from ..monitor.flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
     except ImportError:
         return None
     cfg, fs = a.cfg, float(a.cfg["run"]["sample_rate"])
@@ -660,7 +660,7 @@ class _Replay:
         # the airspeed its block was given
         self.lco_buf: dict = {"k0": None, "parts": [], "exc": [], "u": [], "n": 0}
         # blocks of the classified channel and its excitation partner, paired by first sample
-        # by the node's rule (store_rig.pairing)
+        # by the node's rule (store_rig.monitor.pairing)
         self.lco_need = {a.lco_channel} | ({lco_excitation} if lco_excitation else set())
         self.lco_pairs = BlockPairer(cast("set[str]", self.lco_need), cfg["run"]["mode"] == "sim_time")
         # the identifier's results do not depend on the block split either
@@ -862,7 +862,7 @@ def _finish_margin(a: Analysis, margin: _Margin) -> None:
                          "damping_extrapolation_stderr": _num(p.u_damping_std), "steps": int(p.n_steps),
                          "rejected_steps": len(monitor.tracker.rejected),
                          "method": "Zimmerman-Weissenburger flutter margin over the sub-critical airspeed steps "
-                                   "(store_rig.flutter_margin.MarginMonitor, lco_detector defaults)"}
+                                   "(store_rig.monitor.flutter_margin.MarginMonitor, lco_detector defaults)"}
 
 
 def analyze_bag(path: str | os.PathLike[str], *, options: IdentOptions | None = None, lco: bool = True,
@@ -912,7 +912,7 @@ def analyze_bag(path: str | os.PathLike[str], *, options: IdentOptions | None = 
 def live_tolerance_for(mcap_path: str | os.PathLike[str]) -> LiveTolerance:
     """Exact if the bag at ``mcap_path`` was recorded on a machine like this one, else cross-machine."""
     from ..bag import recording_host
-    from .live_tolerance import CROSS_MACHINE, EXACT
+    from ..ident.live_tolerance import CROSS_MACHINE, EXACT
 
     same, why = recording_host.same_machine(recording_host.read(mcap_path))
     return (EXACT if same else CROSS_MACHINE).with_reason(why)

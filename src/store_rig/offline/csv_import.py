@@ -26,7 +26,7 @@ Checks, each failing with a message naming the file and the row or column: not U
 (binary, gzip, latin-1), missing header or required column, a value that is not a number,
 NaN, infinite or empty, a value beyond what the rig can produce (:data:`LIMITS`), time not
 strictly increasing or not uniformly sampled, more than :data:`MAX_ROWS` rows; then the
-rig's physics (:mod:`store_rig.csv_units`): a unit mistake the magnitudes do not show
+rig's physics (:mod:`store_rig.offline.csv_units`): a unit mistake the magnitudes do not show
 (pitch in degrees below 0.6, time in milliseconds) is refused with the unit it likely is.
 """
 from __future__ import annotations
@@ -42,12 +42,12 @@ from typing import TYPE_CHECKING, Any, Iterator
 import numpy as np
 import yaml
 
-from . import yamlio
-from .config import finite_number
+from ..model.config import finite_number
+from ..util import yamlio
 from .csv_format import CHANNEL_OF, DECLARABLE, KNOWN, LIMITS, MODES, REQUIRED, UNITS, CsvData, CsvError
 
 if TYPE_CHECKING:
-    from .mismatch.recording import Recording
+    from ..mismatch.recording import Recording
 
 
 _DECLARED = re.compile(r"^([^\[\]]+)\[([^\[\]]+)\]$")
@@ -265,7 +265,7 @@ def conditions(path: str, airspeed: float | None = None, theta0: float | None = 
 def to_recording(data: CsvData, cond: Conditions, rig_cfg: dict) -> Recording:
     """The CSV as a :class:`~store_rig.mismatch.recording.Recording` (channels in SI, the
     gust as the probe's pressure difference Delta p = probe_gain q alpha_G)."""
-    from .mismatch.recording import Recording
+    from ..mismatch.recording import Recording
 
     missing = [c for c in REQUIRED[cond.mode] if c not in data.columns]
     if missing:
@@ -288,9 +288,9 @@ def import_csv(path: str, out: str, rig_file: str, airspeed: float | None = None
                mode: str | None = None,
                overwrite: bool = False) -> dict:
     """Read, check and write ``path`` as a bag at ``out``; returns a short account."""
+    from ..mismatch.bagio import write_recording
+    from ..model.config import load_config
     from . import csv_units
-    from .config import load_config
-    from .mismatch.bagio import write_recording
 
     cond = conditions(path, airspeed, theta0, mode)
     data = read_csv(path)

@@ -7,7 +7,7 @@ f is the commanded vane frequency (phase-continuous through set-point changes an
 stepped sweep), A the commanded amplitude reached by a linear fade over ``ramp_time``,
 r2 and phi2 the 2-omega component the seed observes, a_w and p_w slow amplitude and phase
 wander ("the gust is not a very steady single harmonic wave"), alpha_turb broadband
-turbulence.  Wander and turbulence are :class:`~store_rig.noise.SmoothNoise`, so the
+turbulence.  Wander and turbulence are :class:`~store_rig.model.noise.SmoothNoise`, so the
 derivative alpha_G' the plant needs is exact.  Angles in rad, frequencies in Hz.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Nonlinear aeroelastic response without gust (seed 000 Sec. IV.B, V.B): LCO, jumps, chaos.
 
-The time histories come from the plant itself (:class:`store_rig.plant.Plant`, Eqs. 1-2 with
+The time histories come from the plant itself (:class:`store_rig.model.plant.Plant`, Eqs. 1-2 with
 7-9 or the static curves), integrated block by block so that transients of thousands of
 seconds (seed: about 2600 s at 25.4 m/s) need memory only for a decimated history and the
 final analysis window.  A point starts from the static equilibrium plus a perturbation or,
@@ -12,7 +12,7 @@ Each point is summarised from its final ``window`` seconds of pitch angle phi:
 * :func:`measure_window` -- mean, half peak-to-peak ("amplitude (peak)"), rms about the mean,
   dominant frequency (Welch PSD), envelope growth rate (1/s) from the successive peaks;
 * the LCO classification by the same detector code as the live node,
-  :func:`store_rig.lco.classify_record` (fields classification, amplitude_peak, ...);
+  :func:`store_rig.monitor.lco.classify_record` (fields classification, amplitude_peak, ...);
 * Poincare section points (phi, phi') at upward zero crossings of h - h_bar (seed Fig. 13b)
   or of phi' (Fig. 15b).
 
@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import plant
-from .params import RigParams
+from ..model import plant
+from ..model.params import RigParams
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable
@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 #: (the seed's static curves cover theta0 = -25..25 deg, Fig. 3; beyond them the model is
 #: extrapolated, so a larger excursion is not an LCO of the model but its divergence)
 DIVERGE_DEG = 30.0
-#: columns of :data:`store_rig.plant.OUTPUT_FIELDS` that hold the state vector, in X_* order
+#: columns of :data:`store_rig.model.plant.OUTPUT_FIELDS` that hold the state vector, in X_* order
 _ROW_STATE = [plant.OUTPUT_FIELDS.index(n) for n in
               ("h", "h_dot", "phi", "phi_dot", "c_l1", "c_l2", "c_l2_dot", "c_m1", "c_m2", "c_m2_dot")]
 
@@ -150,12 +150,12 @@ def poincare_points(t: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) 
 
 
 def detector_kw(s: "ResponseSettings", u: float, rp: RigParams | None = None) -> dict:
-    """Keyword arguments of :func:`store_rig.lco.classify_record` for a sweep point.
+    """Keyword arguments of :func:`store_rig.monitor.lco.classify_record` for a sweep point.
 
     The emulated model has no amplitude stops unless configured, so the detector's stop
     amplitude is the sweep's divergence limit ``s.diverge_deg`` (the live node keeps the
     rig's +-10 deg of seed 003).  The model is the plant here, so the detector is given its
-    linearised envelope rate at ``u`` (``linear_rate``, :func:`store_rig.flutter.least_damped_rate`
+    linearised envelope rate at ``u`` (``linear_rate``, :func:`store_rig.stability.flutter.least_damped_rate`
     of ``rp``): the equivalence bound of a limit cycle follows the damping near the flutter
     speed.  ``s.classify_kw`` overrides.
     """
@@ -169,13 +169,13 @@ def detector_kw(s: "ResponseSettings", u: float, rp: RigParams | None = None) ->
 
 
 def _classify(phi_rel_deg: np.ndarray, dt: float, kw: dict) -> tuple[str | None, dict | None]:
-    """Classification by the live detector, :func:`store_rig.lco.classify_record`.
+    """Classification by the live detector, :func:`store_rig.monitor.lco.classify_record`.
 
     Returns (classification, report as a dict) or (None, None) if the detector module is
     not installed.
     """
     try:
-        from . import lco
+        from ..monitor import lco
     except ImportError:
         return None, None
     import dataclasses

@@ -8,8 +8,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from .mismatch.diagnose import Diagnosis
-    from .mismatch.recording import Recording
+    from ..mismatch.diagnose import Diagnosis
+    from ..mismatch.recording import Recording
 
 
 def check_samples(rec: Recording, path: str) -> None:
@@ -17,8 +17,8 @@ def check_samples(rec: Recording, path: str) -> None:
     naming the channel and the first sample beyond (a model cannot be fitted to 1e300)."""
     import numpy as np
 
+    from ..errors import UserError
     from .csv_format import CHANNEL_OF, LIMITS
-    from .errors import UserError
 
     limit = {ch: LIMITS[col][0] for col, ch in CHANNEL_OF.items()}
     for ch, y in rec.channels.items():
@@ -31,7 +31,7 @@ def check_samples(rec: Recording, path: str) -> None:
 
 def note_integrity(path: str, rec: Recording) -> None:
     """Say so when the bag is not intact: the diagnosis then uses what could be read."""
-    from .bag.info import bag_info
+    from ..bag.info import bag_info
 
     info = bag_info(path)
     if info.integrity != "ok":
@@ -43,10 +43,10 @@ def diagnose_bag(bag: str, model: str, progress: bool = False) -> Diagnosis:
     """The diagnosis of one bag against the model file (input checked as for one bag)."""
     import os
 
-    from .config import load_run
-    from .errors import UserError
-    from .mismatch.bagio import read_recording
-    from .mismatch.diagnose import diagnose
+    from ..errors import UserError
+    from ..mismatch.bagio import read_recording
+    from ..mismatch.diagnose import diagnose
+    from ..model.config import load_run
 
     if not os.path.exists(bag):
         raise UserError(f"{bag}: no such bag")

@@ -1,30 +1,30 @@
 """``store-rig play <bag> --live``: a recorded run served as the live view serves a live one.
 
-The bag's messages go out in log-time order on a :class:`store_rig.live_view.LiveServer`
+The bag's messages go out in log-time order on a :class:`store_rig.monitor.live_view.LiveServer`
 (no DDS): each topic under its name relative to the run's namespace, with the schema text
 stored in the bag and the recorded CDR bytes, log time = the recorded log time; the derived
-channels come from the same :class:`store_rig.live_view.Derived` (the configured
+channels come from the same :class:`store_rig.monitor.live_view.Derived` (the configured
 coefficients from the run configuration stored in the bag, when there is one).  Pacing:
 message i goes out at ``t0 + (log_time_i - log_time_0) / rate`` on the monotonic clock
 (``rate`` 0: as fast as possible; a client that cannot keep up then has its oldest messages
-dropped by the server, see :mod:`store_rig.live_view`).  No steering: a recording cannot be
+dropped by the server, see :mod:`store_rig.monitor.live_view`).  No steering: a recording cannot be
 steered.
 """
 from __future__ import annotations
 
 import time
 
-from .bag.reader import BagReader
-from .errors import UserError
-from .live_view import Derived, LiveServer, relative, series_fields
-from .ros.names import CLOCK, LOCKSTEP_ACK, LOCKSTEP_JOIN, BagTopics
+from ..bag.reader import BagReader
+from ..errors import UserError
+from ..monitor.live_view import Derived, LiveServer, relative, series_fields
+from ..ros.names import CLOCK, LOCKSTEP_ACK, LOCKSTEP_JOIN, BagTopics
 
 #: relative topics a live view does not serve (its clock is the Time capability)
 SKIPPED = (CLOCK, "/" + LOCKSTEP_ACK, "/" + LOCKSTEP_JOIN)
 
 
 def _config(reader: BagReader) -> dict | None:
-    from .ident.replay import config_from_bag
+    from .replay import config_from_bag
 
     try:
         return config_from_bag(reader)

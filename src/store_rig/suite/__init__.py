@@ -1,0 +1,1 @@
+"""Starting, watching and stopping the node suite (store-rig launch)."""
