@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
+from store_rig.bag.decode import _sample_ns
 from store_rig.cli import main as cli
 from store_rig.ident import OnlineIdentifier
 from store_rig.ident.synthetic import feed, sensor_blocks, write_bag
 from store_rig.model.config import load_run
-from store_rig.offline.replay import _sample_ns, analyze_bag, offline_message_fields
+from store_rig.offline.compare import offline_message_fields
+from store_rig.offline.replay import analyze_bag
 
 LIFT = CONFIG / "runs/identification_lift.yaml"
 

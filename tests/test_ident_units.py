@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
+from store_rig.bag.decode import decode_sensor_samples
 from store_rig.ident import linalg, lsp
 from store_rig.ident import output_error as oe
 from store_rig.ident.conditioning import ConditioningChain, Element, Fusion, channel_elements, d1, d2_5, matched_chains
 from store_rig.ident.freqresp import onera_ck, theodorsen, transfer_function
 from store_rig.ident.synthetic import Block, sensor_cdr
 from store_rig.model.config import load_run
-from store_rig.offline.replay import decode_sensor_samples
 
 FS = 800.0
 DT = 1.0 / FS

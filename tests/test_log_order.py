@@ -67,12 +67,13 @@ def test_reference_bags_are_in_log_time_order(name):
 
 
 def test_synthetic_bags_are_in_log_time_order(tmp_path):
+    from store_rig.bag.decode import _sample_ns
     from store_rig.ident import OnlineIdentifier
     from store_rig.ident.synthetic import feed, sensor_blocks, write_bag
     from store_rig.mismatch.bagio import write_recording
     from store_rig.mismatch.recording import Recording
     from store_rig.model.config import load_run
-    from store_rig.offline.replay import _sample_ns, offline_message_fields
+    from store_rig.offline.compare import offline_message_fields
 
     cfg = load_run(REPO / "config" / "runs" / "identification_lift.yaml", {"run": {"duration": 4.0}})
     reports = feed(OnlineIdentifier(cfg), sensor_blocks(cfg))

@@ -13,11 +13,11 @@ import numpy as np
 from rclpy.serialization import serialize_message
 from store_rig_msgs.msg import AeroCoefficients, LcoStatus, RunConditions
 
+from store_rig.bag.decode import decode_aero_coefficients, decode_lco_status
 from store_rig.bag.msg_layout import legacy_layout
 from store_rig.bag.schema import msg_text
 from store_rig.nodes.lco_detector import status_message
 from store_rig.nodes.online_identifier import report_message
-from store_rig.offline.replay import decode_aero_coefficients, decode_lco_status
 from store_rig.util.cdr import CdrWriter
 
 

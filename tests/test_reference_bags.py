@@ -35,7 +35,8 @@ import pytest
 
 from conftest import REPO, domain_env
 from store_rig.ident.live_tolerance import CROSS_MACHINE, EXACT
-from store_rig.offline.replay import analyze_bag, live_tolerance_for
+from store_rig.offline.compare import live_tolerance_for
+from store_rig.offline.replay import analyze_bag
 from store_rig.ros import names
 from test_log_order import assert_ordered
 

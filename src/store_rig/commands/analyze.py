@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     import argparse
 
     from ..ident.live_tolerance import LiveTolerance
-    from ..offline.replay import Analysis
+    from ..offline.analysis import Analysis
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:

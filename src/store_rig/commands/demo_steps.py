@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from numpy.typing import NDArray
 
-    from ..offline.replay import Analysis
+    from ..offline.analysis import Analysis
 
 SEED_VALUES = {  # seed 000 Sec. III.D, u = 25.7 m/s, theta0 = 0
     "L": {"lambda": 0.195, "delta": 1.615, "s": 2.51},
@@ -239,7 +239,7 @@ def step_html(ctx: dict, out: Callable[..., object] = print) -> None:
 
 def _time_history(ax: Axes, analysis: Analysis, channel: str, scale: float, label: str) -> None:
     from ..bag import BagReader
-    from ..offline.replay import decode_sensor_samples
+    from ..bag.decode import decode_sensor_samples
     from ..ros.names import BagTopics
 
     reader = BagReader(analysis.bag)

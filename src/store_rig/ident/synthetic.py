@@ -16,9 +16,9 @@ from typing import TYPE_CHECKING, Collection, Iterable
 
 import numpy as np
 
+from ..bag.decode import _sample_ns
 from ..model.config import dump_yaml
 from ..model.pipeline import blocks, build_rig
-from ..offline.replay import _sample_ns
 from ..util.cdr import CdrWriter
 
 if TYPE_CHECKING:
@@ -98,7 +98,7 @@ def conditions_cdr(cfg: dict, stamp_ns: int, airspeed: float, theta0: float, rat
 
 
 def aero_cdr(f: dict, stamp_ns: int) -> bytes:
-    """AeroCoefficients CDR from the fields of :func:`store_rig.offline.replay.offline_message_fields`."""
+    """AeroCoefficients CDR from the fields of :func:`store_rig.offline.compare.offline_message_fields`."""
     w = CdrWriter()
     w.header(stamp_ns)
     w.prim("I", 4, int(f["cycle"]))

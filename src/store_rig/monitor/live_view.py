@@ -103,7 +103,7 @@ def decode_gust_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
         k0, dt, n = struct.unpack_from("<QdI", data, 20)
         x = np.frombuffer(data, dtype="<f8", count=n, offset=44) if n else np.zeros(0)
         return sec * 10 ** 9 + nsec, k0, dt, x
-    from ..offline.replay import CdrReader
+    from ..bag.decode import CdrReader
 
     r = CdrReader(data)
     h = r.header()
@@ -113,7 +113,7 @@ def decode_gust_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
 
 def _sensor_decoder():
     """``f(SensorSamples CDR bytes) -> (stamp ns, first sample, sample period s, samples)``."""
-    from ..offline.replay import decode_sensor_samples
+    from ..bag.decode import decode_sensor_samples
 
     def decode(data: bytes) -> tuple[int, int, float, np.ndarray]:
         b = decode_sensor_samples(data)
@@ -287,7 +287,7 @@ class Derived:
     def _lco(self, data):
         if not (self.wanted(LCO) or self.wanted(FLUTTER)):
             return []
-        from ..offline.replay import decode_lco_status
+        from ..bag.decode import decode_lco_status
 
         m = decode_lco_status(data)
         ns = int(round(_stamp_s(m) * 1e9))
@@ -296,7 +296,7 @@ class Derived:
     def _coefficients(self, data):
         if not self.wanted(COEFFICIENTS):
             return []
-        from ..offline.replay import decode_aero_coefficients
+        from ..bag.decode import decode_aero_coefficients
 
         m = decode_aero_coefficients(data)
         return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), _json(coefficient_row(m, self.configured)))]
@@ -374,7 +374,7 @@ class Steering:
     def observe(self, type_name: str, data: bytes) -> bool:
         """Follow the command topics (another client, ``ros2 param set``, the campaign): the
         parameters show the set-points in force.  True when a value changed."""
-        from ..offline.replay import CdrReader, decode_run_conditions
+        from ..bag.decode import CdrReader, decode_run_conditions
 
         if type_name == "store_rig_msgs/msg/GustCommand":
             r = CdrReader(data)

@@ -7,8 +7,9 @@ the nodes run, with the run conditions applied at the samples their stamps name 
 the ``online_identifier`` node does).  The results are compared with the messages the nodes
 published live into the same bag (``/identification/*``, ``/lco/status``).
 
-``SensorSamples`` are decoded here from their CDR bytes (numpy, no ROS install needed); the
-sparse topics through ``mcap_ros2`` with the schema stored in the bag.
+The messages are decoded from their CDR bytes by :mod:`store_rig.bag.decode` (numpy, no
+ROS install needed); the results live in :mod:`.analysis`, the comparison with the live
+messages in :mod:`.compare`.
 """
 from __future__ import annotations
 
@@ -24,224 +25,37 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 import yaml
 
-from ..bag.msg_layout import CYCLE_TYPES, legacy_layout
+from ..bag.decode import SensorBlock, _sample_ns, _stamp_ns, decode_sensor_samples, reader_decode
 from ..errors import UserError
-from ..ident import METHODS, IdentOptions, OnlineIdentifier
+from ..ident import IdentOptions, OnlineIdentifier
 from ..ident.force_coefficients import CHANNELS, COEFFICIENT_FOR_DOF
-from ..ident.freqresp import onera_ck, theodorsen
-from ..ident.live_tolerance import LiveTolerance, within
+from ..ident.live_tolerance import LiveTolerance
 from ..model.airspeed import ConditionsAirspeed
 from ..model.config import ConfigError, validate
 from ..monitor.pairing import BlockPairer
 from ..ros import names
 from ..util import yamlio
+from .analysis import NAMES, Analysis, _num
+from .compare import (
+    compare_identification,
+    compare_lco,
+    live_message_fields,
+    live_tolerance_for,
+    offline_message_fields,
+)
 
 if TYPE_CHECKING:
     import os
     from collections.abc import Callable, Iterable
 
     from ..bag.reader import BagMessage, BagReader
-    from ..ident.streaming import CycleReport, MethodResult
-    from ..model.params import RigParams
+    from ..ident.streaming import CycleReport
     from ..monitor.flutter_margin import MarginMonitor
-    from ..monitor.lco import CycleReport as LcoReport
     from ..monitor.lco import LcoDetector
 
 #: s of log time a sensor block waits for RunConditions recorded after it but stamped before it
 REORDER_S = 1.0
 DOF_NAMES = {0: "plunge_only", 1: "pitch_only", 2: "coupled"}
-NAMES = {"L": "lift", "M": "moment"}
-
-
-# -- CDR (little endian, XCDR1) ----------------------------------------------------------
-class CdrReader:
-    """Sequential reader of a CDR_LE payload (4-byte encapsulation header first)."""
-
-    def __init__(self, data: bytes):
-        if len(data) < 4 or data[1] not in (0x01, 0x03):
-            raise ValueError("not a little-endian CDR payload")
-        self.b = data
-        self.o = 4
-
-    def _align(self, n: int) -> None:
-        self.o += (-(self.o - 4)) % n
-
-    def _prim(self, fmt: str, n: int) -> Any:
-        self._align(n)
-        v = struct.unpack_from("<" + fmt, self.b, self.o)[0]
-        self.o += n
-        return v
-
-    def u32(self) -> int:
-        return self._prim("I", 4)
-
-    def i32(self) -> int:
-        return self._prim("i", 4)
-
-    def u64(self) -> int:
-        return self._prim("Q", 8)
-
-    def f64(self) -> float:
-        return self._prim("d", 8)
-
-    def string(self) -> str:
-        n = self.u32()
-        s = self.b[self.o:self.o + max(n - 1, 0)].decode("utf-8")
-        self.o += n
-        return s
-
-    def f64_seq(self) -> np.ndarray:
-        n = self.u32()
-        if n == 0:
-            return np.zeros(0)
-        self._align(8)
-        a = np.frombuffer(self.b, dtype="<f8", count=n, offset=self.o)
-        self.o += 8 * n
-        return a
-
-    def u8(self) -> int:
-        v = self.b[self.o]
-        self.o += 1
-        return v
-
-    def string_seq(self) -> list:
-        return [self.string() for _ in range(self.u32())]
-
-    def header(self) -> _Header:
-        sec, nsec = self.i32(), self.u32()
-        frame = self.string()
-        return _Header(_Stamp(sec, nsec), frame)
-
-
-@dataclass
-class SensorBlock:
-    stamp_ns: int
-    first_sample: int
-    sample_period: float
-    channel: str
-    unit: str
-    samples: np.ndarray
-    noise_std: float
-    quantization: float
-
-
-def decode_sensor_samples(data: bytes) -> SensorBlock:
-    """store_rig_msgs/msg/SensorSamples from its CDR bytes."""
-    if len(data) < 4 or data[1] not in (0x01, 0x03):
-        raise ValueError("not a little-endian CDR payload")
-    # fast path for the layout every stream message has: empty frame_id
-    sec, nsec, flen = struct.unpack_from("<iII", data, 4)
-    if flen == 1:
-        k0, dt, clen = struct.unpack_from("<QdI", data, 20)
-        o = 40
-        channel = data[o:o + clen - 1].decode("utf-8")
-        o += clen
-        o += (-(o - 4)) % 4
-        (ulen,) = struct.unpack_from("<I", data, o)
-        unit = data[o + 4:o + 4 + ulen - 1].decode("utf-8")
-        o += 4 + ulen
-        o += (-(o - 4)) % 4
-        (n,) = struct.unpack_from("<I", data, o)
-        o += 4
-        if n:
-            o += (-(o - 4)) % 8
-        samples = np.frombuffer(data, dtype="<f8", count=n, offset=o)
-        o += 8 * n
-        o += (-(o - 4)) % 8
-        noise, q = struct.unpack_from("<dd", data, o)
-        return SensorBlock(sec * 10 ** 9 + nsec, k0, dt, channel, unit, samples, noise, q)
-    r = CdrReader(data)
-    sec, nsec = r.i32(), r.u32()
-    r.string()                                   # frame_id
-    k0 = r.u64()
-    dt = r.f64()
-    channel = r.string()
-    unit = r.string()
-    samples = r.f64_seq()
-    noise = r.f64()
-    q = r.f64()
-    return SensorBlock(sec * 10 ** 9 + nsec, k0, dt, channel, unit, samples, noise, q)
-
-
-class _Stamp:
-    __slots__ = ("sec", "nanosec")
-
-    def __init__(self, sec: int, nanosec: int) -> None:
-        self.sec, self.nanosec = sec, nanosec
-
-
-class _Header:
-    __slots__ = ("stamp", "frame_id")
-
-    def __init__(self, stamp: _Stamp, frame_id: str) -> None:
-        self.stamp, self.frame_id = stamp, frame_id
-
-
-class _Msg:
-    """Attribute bag for a decoded message."""
-
-    def __init__(self, **kw: Any) -> None:
-        self.__dict__.update(kw)
-
-
-def decode_run_conditions(data: bytes) -> _Msg:
-    """store_rig_msgs/msg/RunConditions from its CDR bytes."""
-    r = CdrReader(data)
-    h = r.header()
-    return _Msg(header=h, airspeed=r.f64(), airspeed_target=r.f64(), airspeed_rate=r.f64(), theta0=r.f64(),
-                air_density=r.f64(), dof_mode=r.u8(), aero_model=r.string(), configuration=r.string(),
-                run_id=r.string() if r.o + (-(r.o - 4)) % 4 + 4 <= len(r.b) else "")   # absent in older bags
-
-
-def _cycle(r: CdrReader, h: _Header, legacy: bool) -> int:
-    """The ``cycle`` field, or in the layout before it existed (``legacy``) the counter the
-    node wrote into ``header.frame_id`` as ``"cycle N"`` (then cleared, as the new layout has it)."""
-    if not legacy:
-        return r.i32()
-    text = h.frame_id
-    h.frame_id = ""
-    try:
-        return int(text.split()[-1]) if text.startswith("cycle ") else -1
-    except ValueError:
-        raise ValueError(f"frame_id {text!r} is not a cycle counter") from None
-
-
-def decode_aero_coefficients(data: bytes, legacy: bool = False) -> _Msg:
-    """store_rig_msgs/msg/AeroCoefficients from its CDR bytes (``legacy``: without the cycle field)."""
-    r = CdrReader(data)
-    h = r.header()
-    m = _Msg(header=h, cycle=_cycle(r, h, legacy), coefficient=r.string(), method=r.string(), valid=bool(r.u8()),
-             reason=r.string(), cycles=r.u32(), airspeed=r.f64(), theta0=r.f64(), frequency=r.f64(),
-             names=r.string_seq(), values=r.f64_seq(), stderr=r.f64_seq(), scatter=r.f64_seq(),
-             condition_number=r.f64(), snr=r.f64(), loop_alpha=r.f64_seq(), loop_measured=r.f64_seq(),
-             loop_simulated=r.f64_seq())
-    return m
-
-
-def decode_lco_status(data: bytes, legacy: bool = False) -> _Msg:
-    """store_rig_msgs/msg/LcoStatus from its CDR bytes (``legacy``: without the cycle field)."""
-    r = CdrReader(data)
-    h = r.header()
-    return _Msg(header=h, cycle=_cycle(r, h, legacy), classification=r.u8(), label=r.string(), channel=r.string(),
-                airspeed=r.f64(), amplitude_peak=r.f64(), amplitude_rms=r.f64(), frequencies=r.f64_seq(),
-                growth_rate=r.f64(), onset_time=r.f64(), poincare_x=r.f64_seq(), poincare_y=r.f64_seq(),
-                flutter_speed_predicted=r.f64(), flutter_speed_stderr=r.f64())
-
-
-DECODERS: dict[str, Callable[..., _Msg]] = {"store_rig_msgs/msg/RunConditions": decode_run_conditions,
-            "store_rig_msgs/msg/AeroCoefficients": decode_aero_coefficients,
-            "store_rig_msgs/msg/LcoStatus": decode_lco_status}
-
-def _stamp_ns(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 10 ** 9 + int(msg.header.stamp.nanosec)
-
-
-def _sample_ns(k: int, fs: float) -> int:
-    """Time of sample k after the run start, integer ns (as the nodes stamp it)."""
-    if float(fs).is_integer():
-        f = int(fs)
-        return (2 * k * 10 ** 9 + f) // (2 * f)
-    return int(round(k * 1e9 / fs))
 
 
 # -- configuration ------------------------------------------------------------------------
@@ -262,255 +76,6 @@ def config_from_bag(reader: BagReader) -> dict:
         return validate(raw, source=f"{reader.mcap_path} (stored run configuration)")
     except ConfigError as exc:
         raise UserError(str(exc)) from None
-
-
-# -- comparison with the live messages ----------------------------------------------------
-def _rel(a: float | np.ndarray, b: float | np.ndarray) -> float:
-    """Largest relative difference of two numbers or arrays (NaN equals NaN)."""
-    a = np.atleast_1d(np.asarray(a, dtype=float))
-    b = np.atleast_1d(np.asarray(b, dtype=float))
-    if a.shape == b.shape and a.tobytes() == b.tobytes():      # the usual case: bit-identical
-        return 0.0
-    if a.shape != b.shape:
-        return math.inf
-    if a.size == 0:
-        return 0.0
-    both_nan = np.isnan(a) & np.isnan(b)
-    same_inf = np.isinf(a) & np.isinf(b) & (np.sign(a) == np.sign(b))
-    ok = ~(both_nan | same_inf)
-    if not ok.any():
-        return 0.0
-    a, b = a[ok], b[ok]
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        return math.inf
-    den = np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-300)
-    return float(np.max(np.abs(a - b) / den))
-
-
-NUMERIC_FIELDS = ("values", "stderr", "scatter", "condition_number", "snr", "frequency", "airspeed", "theta0",
-                  "loop_alpha", "loop_measured", "loop_simulated")
-
-
-def offline_message_fields(rep: CycleReport, res: MethodResult) -> dict:
-    """The AeroCoefficients fields the node would publish for ``res`` of ``rep``."""
-    valid = bool(res.valid)
-    empty = np.zeros(0)
-    return {
-        "coefficient": rep.coefficient, "method": res.method, "valid": valid, "reason": res.reason,
-        "cycles": int(res.cycles), "airspeed": rep.airspeed, "theta0": rep.theta0, "frequency": rep.frequency,
-        "names": [str(n) for n in res.names],
-        "values": res.values if valid else empty, "stderr": res.stderr if valid else empty,
-        "scatter": res.scatter if valid else empty, "condition_number": res.condition_number, "snr": rep.snr,
-        "loop_alpha": res.loop_alpha if valid else empty, "loop_measured": res.loop_measured if valid else empty,
-        "loop_simulated": res.loop_simulated if valid else empty, "cycle": int(rep.index),
-    }
-
-
-def live_message_fields(msg: Any) -> dict:
-    return {
-        "coefficient": msg.coefficient, "method": msg.method, "valid": bool(msg.valid), "reason": msg.reason,
-        "cycles": int(msg.cycles), "airspeed": msg.airspeed, "theta0": msg.theta0, "frequency": msg.frequency,
-        "names": list(msg.names), "values": np.asarray(msg.values, float), "stderr": np.asarray(msg.stderr, float),
-        "scatter": np.asarray(msg.scatter, float), "condition_number": msg.condition_number, "snr": msg.snr,
-        "loop_alpha": np.asarray(msg.loop_alpha, float), "loop_measured": np.asarray(msg.loop_measured, float),
-        "loop_simulated": np.asarray(msg.loop_simulated, float), "cycle": int(msg.cycle),
-    }
-
-
-def compare_identification(live: list[tuple], offline: list[tuple], tol: LiveTolerance) -> dict:
-    """Match live and offline results by (stamp, method) and compare every field (``tol``:
-    :mod:`store_rig.ident.live_tolerance`)."""
-    off = {(s, f["method"]): f for s, f in offline}
-    out: dict[str, Any] = {"messages_live": len(live), "messages_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
-           "tolerance": tol.computed_rel, "tolerance_policy": tol.to_json(), "mismatches": []}
-    for stamp, lf in live:
-        of = off.get((stamp, lf["method"]))
-        if of is None:
-            out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "problem": "no offline result"})
-            continue
-        out["matched"] += 1
-        for key in ("coefficient", "valid", "reason", "cycles", "names", "cycle"):
-            if lf[key] != of[key]:
-                out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "field": key,
-                                          "live": lf[key], "offline": of[key]})
-        se = np.fmax(np.abs(lf["stderr"]), np.abs(of["stderr"])) if lf["stderr"].shape == of["stderr"].shape else None
-        for key in NUMERIC_FIELDS:
-            d = _rel(lf[key], of[key])
-            out["max_rel_diff"] = max(out["max_rel_diff"], d)
-            if not tol.field_within(key, lf[key], of[key], se):
-                out["mismatches"].append({"stamp_ns": stamp, "method": lf["method"], "field": key,
-                                          "rel_diff": d})
-    live_keys = {(s, f["method"]) for s, f in live}
-    extra = [k for k in off if k not in live_keys]
-    out["offline_only"] = len(extra)
-    out["equal"] = bool(live) and not out["mismatches"] and out["matched"] == len(live)
-    return out
-
-
-# -- results -----------------------------------------------------------------------------
-@dataclass
-class Analysis:
-    """Everything :func:`analyze_bag` found; ``to_json()`` gives the documented schema."""
-
-    bag: str
-    cfg: dict
-    coefficient: str | None
-    reports: list = field(default_factory=list)
-    summaries: list = field(default_factory=list)
-    ck: list = field(default_factory=list)
-    lco_reports: list = field(default_factory=list)
-    lco_channel: str | None = None
-    live_lco: list = field(default_factory=list)
-    flutter_live: dict | None = None
-    flutter_offline: dict | None = None
-    problems: list = field(default_factory=list)
-    comparison: dict | None = None
-    lco_comparison: dict | None = None
-    data_seconds: float = 0.0
-    cpu_seconds: float = 0.0
-    events: list = field(default_factory=list)
-    truncated: bool = False
-
-    def to_json(self, per_cycle: bool = False) -> dict:
-        return analysis_json(self, per_cycle)
-
-
-def _coeff_block(names: Iterable[str], values: Iterable[float], stderr: Iterable[float],
-                 scatter: Iterable[float]) -> dict:
-    return {str(n): {"value": _num(v), "stderr": _num(e), "scatter": _num(s)}
-            for n, v, e, s in zip(names, values, stderr, scatter)}
-
-
-def _num(v: float) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-def analysis_json(a: Analysis, per_cycle: bool = False) -> dict:
-    """The ``store-rig analyze --json`` document (schema in docs/analyze-json.md)."""
-    run = a.cfg["run"]
-    runs = []
-    for s in a.summaries:
-        entry = {"coefficient": s.coefficient, "t_start": s.k0 * (1.0 / run["sample_rate"]),
-                 "t_end": s.k1 * (1.0 / run["sample_rate"]), "airspeed": s.airspeed,
-                 "theta0_deg": math.degrees(s.theta0), "frequency_hz": s.frequency, "step": s.step,
-                 "lift": None, "moment": None}
-        block = {}
-        for m, v in s.methods.items():
-            block[m] = {"coefficients": _coeff_block(v["names"], v["values"], v["stderr"], v["scatter"]),
-                        "cycles": v["cycles"], "how": v.get("how", "")}
-        entry[NAMES[s.coefficient]] = block
-        runs.append(entry)
-    last = {}
-    valid_counts = {m: 0 for m in METHODS}
-    reasons: dict = {}
-    for rep in a.reports:
-        for m, res in rep.methods.items():
-            if res.valid:
-                valid_counts[m] += 1
-                last[m] = {"t_end": rep.t_end, "cycles": res.cycles, "step": res.step,
-                           "condition_number": _num(res.condition_number),
-                           "coefficients": _coeff_block(res.names, res.values, res.stderr, res.scatter)}
-            elif res.reason:
-                key = _reason_key(res.reason)
-                reasons[key] = reasons.get(key, 0) + 1
-    ck = []
-    for p in a.ck:
-        th = complex(theodorsen(p.k))
-        d = {"coefficient": p.coefficient, "frequency_hz": p.frequency, "k": p.k, "real": p.real, "imag": p.imag,
-             "gain": p.gain, "gain_sigma": p.gain_sigma, "phase_deg": math.degrees(p.phase),
-             "phase_sigma_deg": math.degrees(p.phase_sigma), "cycles": p.cycles, "airspeed": p.airspeed,
-             "t_start": p.t_start, "t_end": p.t_end,
-             "theodorsen": {"gain": abs(th), "phase_deg": math.degrees(math.atan2(th.imag, th.real))}}
-        rp = _rp(a.cfg)
-        lam, dl, slope = ((rp.lambda_L, rp.delta_L, rp.a_L) if p.coefficient == "L" else
-                          (rp.lambda_M, rp.delta_M, rp.a_M))
-        on = complex(onera_ck(p.k, lam, dl, slope))
-        d["onera_configured"] = {"gain": abs(on), "phase_deg": math.degrees(math.atan2(on.imag, on.real))}
-        ck.append(d)
-    lco = None
-    if a.lco_channel is not None:
-        events, prev = [], None
-        counts: dict = {}
-        for r in a.lco_reports:
-            counts[r.classification] = counts.get(r.classification, 0) + 1
-            if r.classification != prev:
-                events.append(_lco_event(r))
-                prev = r.classification
-        lco = {"channel": a.lco_channel, "reports": len(a.lco_reports), "counts": counts, "events": events,
-               "final": _lco_event(a.lco_reports[-1]) if a.lco_reports else None}
-    doc: dict[str, Any] = {
-        "schema": "store_rig.analyze/1",
-        "bag": a.bag,
-        "run": {"name": run["name"], "mode": run["mode"], "dof_mode": run["dof_mode"],
-                "aero_model": run["aero_model"], "airspeed": run["airspeed"], "theta0_deg": run["theta0_deg"],
-                "gust_frequency_hz": a.cfg["gust"]["frequency"], "duration": run["duration"],
-                "sample_rate": run["sample_rate"], "seed": run["seed"]},
-        "truncated": a.truncated,
-        "problems": list(a.problems),
-        "identification": None if a.coefficient is None else {
-            "coefficient": a.coefficient, "runs": runs, "last": last,
-            "cycles": {"reports": len(a.reports), "valid": valid_counts, "invalid_reasons": reasons},
-            "data_events": [{"channel": e.channel, "t_start": e.k0 / run["sample_rate"],
-                             "t_end": e.k1 / run["sample_rate"], "cause": e.cause} for e in a.events],
-        },
-        "runs": runs,
-        "ck": ck,
-        "lco": lco,
-        "flutter_speed": _flutter_json(a),
-        "live_comparison": {"identification": a.comparison, "lco": a.lco_comparison},
-        "timing": {"data_seconds": a.data_seconds, "cpu_seconds": a.cpu_seconds,
-                   "speed_x_real_time": (a.data_seconds / a.cpu_seconds) if a.cpu_seconds > 0 else None},
-    }
-    if per_cycle and a.coefficient is not None:
-        doc["identification"]["per_cycle"] = [_cycle_json(r) for r in a.reports]
-    return doc
-
-
-def _flutter_json(a: Analysis) -> dict:
-    """Predicted flutter speed: offline (same monitor as the lco_detector node) and live."""
-    off = a.flutter_offline or {}
-    live = a.flutter_live or {}
-    value = off.get("value")
-    source = "offline" if value is not None else None
-    if value is None and live.get("value") is not None:
-        value, source = live["value"], "live"
-    return {"value": value, "stderr": off.get("stderr") if source == "offline" else live.get("stderr"),
-            "source": source, "offline": a.flutter_offline, "live": a.flutter_live}
-
-
-def _reason_key(reason: str) -> str:
-    """Group reasons by their kind (numbers stripped)."""
-    return reason.split(":")[0] if ":" in reason else reason
-
-
-def _lco_event(r: LcoReport) -> dict:
-    freqs = [float(f) for f in np.asarray(r.frequencies).ravel()]
-    return {"t": r.t, "airspeed": _num(r.airspeed), "amplitude_peak": _num(r.amplitude_peak),
-            "amplitude_rms": _num(r.amplitude_rms), "frequency_hz": freqs[0] if freqs else None,
-            "frequencies_hz": freqs, "class": r.classification, "growth_rate": _num(r.growth_rate)}
-
-
-def _cycle_json(rep: CycleReport) -> dict:
-    return {"index": rep.index, "t_start": rep.t_start, "t_end": rep.t_end, "frequency_hz": _num(rep.frequency),
-            "snr": _num(rep.snr), "reason": rep.reason,
-            "methods": {m: {"valid": r.valid, "reason": r.reason, "step": r.step, "cycles": r.cycles,
-                            "condition_number": _num(r.condition_number),
-                            "coefficients": _coeff_block(r.names, r.values, r.stderr, r.scatter) if r.valid else {},
-                            "cycle_values": [_num(v) for v in r.cycle_values]}
-                        for m, r in rep.methods.items()}}
-
-
-_RP_CACHE: dict = {}
-
-
-def _rp(cfg: dict) -> RigParams:
-    from ..model.params import rig_params
-
-    key = id(cfg)
-    if key not in _RP_CACHE:
-        _RP_CACHE[key] = rig_params(cfg)
-    return _RP_CACHE[key]
 
 
 # -- the replay ---------------------------------------------------------------------------
@@ -909,58 +474,3 @@ def analyze_bag(path: str | os.PathLike[str], *, options: IdentOptions | None = 
     return a
 
 
-def live_tolerance_for(mcap_path: str | os.PathLike[str]) -> LiveTolerance:
-    """Exact if the bag at ``mcap_path`` was recorded on a machine like this one, else cross-machine."""
-    from ..bag import recording_host
-    from ..ident.live_tolerance import CROSS_MACHINE, EXACT
-
-    same, why = recording_host.same_machine(recording_host.read(mcap_path))
-    return (EXACT if same else CROSS_MACHINE).with_reason(why)
-
-
-def reader_decode(reader: BagReader, bm: BagMessage) -> Any:
-    """Decode one sparse-topic message (RunConditions, AeroCoefficients, LcoStatus) in the
-    layout of the bag's schema; None if the type is unknown or the bytes do not parse."""
-    dec = DECODERS.get(bm.type)
-    if dec is None:
-        return None
-    try:
-        if bm.type in CYCLE_TYPES:
-            info = reader.topics.get(bm.topic)
-            return dec(bm.data, legacy_layout(info.schema_text) if info is not None and info.schema_text else False)
-        return dec(bm.data)
-    except (ValueError, struct.error, UnicodeDecodeError, IndexError):
-        return None
-
-
-def compare_lco(live: list, offline: list, base_ns: int, tol: LiveTolerance) -> dict:
-    """Live /lco/status messages against the offline detector's reports (by time); every
-    number within ``tol.computed_rel`` (:mod:`store_rig.ident.live_tolerance`)."""
-    off = {int(round(r.t * 1e9)) + base_ns: r for r in offline}
-    out: dict[str, Any] = {"messages_live": len(live), "reports_offline": len(offline), "matched": 0, "max_rel_diff": 0.0,
-           "tolerance": tol.computed_rel, "tolerance_policy": tol.to_json(), "mismatches": []}
-    for m in live:
-        st = _stamp_ns(m)
-        r = off.get(st)
-        if r is None:
-            # stamps may be rounded to the sample: nearest within half a microsecond
-            near = [k for k in off if abs(k - st) < 500]
-            r = off[near[0]] if near else None
-        if r is None:
-            out["mismatches"].append({"stamp_ns": st, "problem": "no offline report"})
-            continue
-        out["matched"] += 1
-        if m.label != r.classification:
-            out["mismatches"].append({"stamp_ns": st, "field": "label", "live": m.label, "offline": r.classification})
-        if m.cycle != r.cycle:
-            out["mismatches"].append({"stamp_ns": st, "field": "cycle", "live": m.cycle, "offline": r.cycle})
-        for key, lv, ov in (("amplitude_peak", m.amplitude_peak, r.amplitude_peak),
-                            ("amplitude_rms", m.amplitude_rms, r.amplitude_rms),
-                            ("growth_rate", m.growth_rate, r.growth_rate),
-                            ("frequencies", np.asarray(m.frequencies, float), np.asarray(r.frequencies, float))):
-            d = _rel(lv, ov)
-            out["max_rel_diff"] = max(out["max_rel_diff"], d)
-            if not within(lv, ov, tol.computed_rel):
-                out["mismatches"].append({"stamp_ns": st, "field": key, "rel_diff": d})
-    out["equal"] = bool(live) and not out["mismatches"] and out["matched"] == len(live)
-    return out

@@ -4,7 +4,7 @@ The layout of the RMW's own serializer: a 4-byte encapsulation header (0x00 0x01
 each field aligned to its size (counted from the end of that header) with zero padding; a
 string is a uint32 length including the terminating NUL, then its bytes; a sequence is a
 uint32 count, then its elements.  Equal values therefore give equal bytes.  The inverse is
-:class:`store_rig.offline.replay.CdrReader`.
+:class:`store_rig.bag.decode.CdrReader`.
 """
 from __future__ import annotations
 
