@@ -33,7 +33,7 @@ sys.path.insert(0, str(REPO / "src"))
 
 from store_rig.ident.synthetic import write_bag  # noqa: E402
 from store_rig.model.config import load_run  # noqa: E402
-from store_rig.monitor import lco as lco_module  # noqa: E402
+from store_rig.monitor.lco import detector as lco_module  # noqa: E402
 from store_rig.offline.replay import analyze_bag  # noqa: E402
 
 CASES = [("identification_lift", {}), ("identification_moment", {}), ("sweep_ck", {})]

@@ -49,7 +49,8 @@ sys.path.insert(0, os.path.join(HERE, "..", "src"))
 from store_rig.model.config import load_run  # noqa: E402
 from store_rig.model.params import rig_params  # noqa: E402
 from store_rig.model.pipeline import blocks, build_rig, simulate_run  # noqa: E402
-from store_rig.monitor.lco import ALARM_CLASSES, LcoDetector, detect_record  # noqa: E402
+from store_rig.monitor.lco.classes import ALARM_CLASSES  # noqa: E402
+from store_rig.monitor.lco.detector import LcoDetector, detect_record  # noqa: E402
 from store_rig.stability import flutter  # noqa: E402
 
 RUN = os.path.join(HERE, "..", "config", "runs", "flutter_ramp_theta10.yaml")

@@ -10,7 +10,7 @@ from conftest import CONFIG
 from store_rig.model.config import ConfigError, load_run
 from store_rig.model.params import rig_params
 from store_rig.monitor.campaign import Campaign, CampaignSettings, campaign_overrides, plot_campaign, run_offline
-from store_rig.monitor.lco import CycleReport
+from store_rig.monitor.lco.classes import CycleReport
 from store_rig.stability import flutter
 
 RAMP = str(CONFIG / "runs/flutter_ramp_theta10.yaml")

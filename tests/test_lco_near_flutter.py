@@ -35,14 +35,9 @@ from store_rig.model.config import load_run
 from store_rig.model.params import rig_params
 from store_rig.model.pipeline import simulate_run
 from store_rig.monitor.campaign import CampaignSettings, campaign_overrides, run_offline
-from store_rig.monitor.lco import (
-    ALARM_CLASSES,
-    LcoThresholds,
-    detect_record,
-    envelope_growth,
-    envelope_wander,
-    random_walk_slope_var,
-)
+from store_rig.monitor.lco.classes import ALARM_CLASSES, LcoThresholds
+from store_rig.monitor.lco.detector import detect_record
+from store_rig.monitor.lco.features import envelope_growth, envelope_wander, random_walk_slope_var
 from store_rig.stability import flutter, response
 
 RAMP = str(CONFIG / "runs/flutter_ramp_theta10.yaml")

@@ -69,7 +69,7 @@ def _launch(run_file, bag, tmp_path, env):
 def test_live_status_equals_replay_and_offline_chain(tmp_path, lco_env):
     from store_rig.model.config import load_run
     from store_rig.model.pipeline import simulate_run
-    from store_rig.monitor.lco import detect_record
+    from store_rig.monitor.lco.detector import detect_record
     from store_rig.offline.replay import analyze_bag
 
     # a 40 s stretch of the theta0 = 10 deg configuration above its flutter speed: growth

@@ -31,7 +31,8 @@ from conftest import CONFIG
 from store_rig.model.config import load_run
 from store_rig.model.params import rig_params
 from store_rig.model.pipeline import simulate_run
-from store_rig.monitor.lco import ALARM_CLASSES, detect_record
+from store_rig.monitor.lco.classes import ALARM_CLASSES
+from store_rig.monitor.lco.detector import detect_record
 from store_rig.stability import flutter
 
 RIG = str(CONFIG / "rig_flutter.yaml")

@@ -16,17 +16,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from store_rig.monitor.lco import (
-    ALARM_CLASSES,
-    LcoDetector,
-    LcoThresholds,
-    classify_record,
-    commensurate,
-    detect_record,
-    envelope_growth,
-    lyapunov_rosenstein,
-    noise_std,
-)
+from store_rig.monitor.lco.classes import ALARM_CLASSES, LcoThresholds
+from store_rig.monitor.lco.detector import LcoDetector, classify_record, detect_record
+from store_rig.monitor.lco.features import commensurate, envelope_growth, lyapunov_rosenstein, noise_std
 
 DT = 1.0 / 800.0
 NOISE = 2e-4
@@ -351,7 +343,8 @@ def test_lyapunov_neighbour_search_is_the_k_d_tree_one():
 def test_welch_filters_block_means_and_periodicity_match_numpy_scipy():
     from scipy import signal
 
-    from store_rig.monitor.lco import block_means, periodic_multiple, welch_psd
+    from store_rig.monitor.lco.cycles import block_means
+    from store_rig.monitor.lco.features import periodic_multiple, welch_psd
 
     rng = np.random.default_rng(12)
     for _ in range(200):
@@ -379,7 +372,7 @@ def test_welch_filters_block_means_and_periodicity_match_numpy_scipy():
         return 0
 
     # the high-pass and the stop reference, chunk by chunk with their states carried over
-    from store_rig.monitor.lco import lfilter_1d, sosfilt_1d
+    from store_rig.monitor.lco.cycles import lfilter_1d, sosfilt_1d
 
     sos = signal.butter(2, 0.3, btype="highpass", fs=800.0, output="sos")
     b, a = signal.butter(1, 0.02, fs=800.0)
@@ -409,7 +402,8 @@ def test_welch_filters_block_means_and_periodicity_match_numpy_scipy():
 
 
 def test_spectrum_is_updated_once_per_spectrum_update():
-    from store_rig.monitor.lco import block_means, spectral_peaks
+    from store_rig.monitor.lco.cycles import block_means
+    from store_rig.monitor.lco.features import spectral_peaks
 
     t = _t(90)
     x = 0.03 * np.sin(2 * math.pi * 1.63 * t) + 0.025 * np.sin(2 * math.pi * 2.2 * t + 1.0) + _noise(t.size)

@@ -259,7 +259,7 @@ def _time_history(ax: Axes, analysis: Analysis, channel: str, scale: float, labe
 def _lco_figure(a: Analysis, summary: dict):
     import matplotlib.pyplot as plt
 
-    from ..monitor.lco import CLASSES
+    from ..monitor.lco.classes import CLASSES
 
     classes = list(CLASSES)
     t = np.array([r.t for r in a.lco_reports])

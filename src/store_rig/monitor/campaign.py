@@ -33,7 +33,8 @@ import numpy as np
 
 from ..model.config import ConfigError
 from .flutter_margin import FlutterPrediction, MarginMonitor
-from .lco import ALARM_CLASSES, CLASSES, CycleReport, LcoDetector
+from .lco.classes import ALARM_CLASSES, CLASSES, CycleReport
+from .lco.detector import LcoDetector
 
 STATES = ("idle", "start_hold", "climb", "hold", "backoff", "recover", "done")
 

@@ -193,7 +193,7 @@ def _json_numbers(a, n: int) -> list[str]:
 
 def lco_row(m) -> dict:
     """``/live/lco`` from a decoded LcoStatus."""
-    from .lco import ALARM_CLASSES
+    from .lco.classes import ALARM_CLASSES
 
     f = np.asarray(m.frequencies, dtype=float)
     return {"t": _stamp_s(m), "cycle": int(m.cycle), "label": m.label, "classification": int(m.classification),

@@ -40,7 +40,7 @@ from ..model.airspeed import ConditionsAirspeed
 from ..model.config import ConfigError
 from ..monitor.campaign import Campaign, CampaignSettings
 from ..monitor.flutter_margin import FlutterPrediction
-from ..monitor.lco import CLASSES, CycleReport
+from ..monitor.lco.classes import CLASSES, CycleReport
 from ..ros import topics
 from ..ros.crosstalk import InputGuard
 from ..util import yamlio

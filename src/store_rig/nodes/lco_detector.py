@@ -43,14 +43,8 @@ from ..model.airspeed import ConditionsAirspeed
 from ..model.config import ConfigError
 from ..model.sensors import CHANNELS
 from ..monitor.flutter_margin import FlutterMarginTracker, IdentSettings, MarginMonitor
-from ..monitor.lco import (
-    CLASS_CODES,
-    LcoDetector,
-    LcoThresholds,
-    channel_for_config,
-    excitation_for_config,
-    thresholds_for_config,
-)
+from ..monitor.lco.classes import CLASS_CODES, LcoThresholds
+from ..monitor.lco.detector import LcoDetector, channel_for_config, excitation_for_config, thresholds_for_config
 from ..monitor.pairing import BlockPairer
 from ..ros import topics
 from ..ros.crosstalk import InputGuard
@@ -60,7 +54,7 @@ from .common import Diagnostics, RigNode
 
 if TYPE_CHECKING:
     from ..monitor.flutter_margin import FlutterPrediction
-    from ..monitor.lco import CycleReport
+    from ..monitor.lco.classes import CycleReport
 
 PLUNGE = "rvdt_plunge"
 PROBE = "gust_probe"

@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
     from ..ident.streaming import CycleReport
     from ..model.params import RigParams
-    from ..monitor.lco import CycleReport as LcoReport
+    from ..monitor.lco.classes import CycleReport as LcoReport
 
 
 NAMES = {"L": "lift", "M": "moment"}

@@ -51,7 +51,7 @@ if TYPE_CHECKING:
     from ..bag.reader import BagMessage, BagReader
     from ..ident.streaming import CycleReport
     from ..monitor.flutter_margin import MarginMonitor
-    from ..monitor.lco import LcoDetector
+    from ..monitor.lco.detector import LcoDetector
 
 #: s of log time a sensor block waits for RunConditions recorded after it but stamped before it
 REORDER_S = 1.0
@@ -138,7 +138,12 @@ def _lco_detector(a: Analysis, reader: BagReader, top: _Topics,
     if top.lco_status in top.have:
         top.wanted.add(top.lco_status)
     try:
-        from ..monitor.lco import LcoDetector, channel_for_config, excitation_for_config, thresholds_for_config
+        from ..monitor.lco.detector import (
+            LcoDetector,
+            channel_for_config,
+            excitation_for_config,
+            thresholds_for_config,
+        )
     except ImportError:
         a.problems.append("LCO detection skipped: store_rig.monitor.lco is not available")
         return None, None

@@ -175,7 +175,7 @@ def _classify(phi_rel_deg: np.ndarray, dt: float, kw: dict) -> tuple[str | None,
     not installed.
     """
     try:
-        from ..monitor import lco
+        from ..monitor.lco import detector as lco
     except ImportError:
         return None, None
     import dataclasses
