@@ -5,6 +5,7 @@ reads and updates.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,136 +22,215 @@ from .features import (
 )
 
 
+@dataclass
+class _Verdict:
+    """One cycle's class while it is made: the class and why, the envelope growth rate g (1/s)
+    with its standard error and interval (lo, hi), the frequencies (Hz), the largest Lyapunov
+    exponent, the limit cycle's period multiple (0: none), whether step 6 was taken and
+    whether a significant growth above the floor was seen."""
+
+    freqs: np.ndarray
+    cls: str = "unknown"
+    reason: str = ""
+    g: float = math.nan
+    se: float = math.nan
+    lo: float = math.nan
+    hi: float = math.nan
+    lyap: float = math.nan
+    pmult: int = 0
+    sustained: bool = False
+    sig_up_seen: bool = False
+
+
+@dataclass
+class _Trend:
+    """Step 4: significant growth / decay of the envelope; last and mean amplitude (signal units)."""
+
+    sig_up: bool
+    sig_dn: bool
+    amp_last: float
+    amp_ref: float
+
+
+@dataclass
+class _Steady:
+    """Step 5: cycles per test K, the amplitude tolerance, the period multiple the periodicity
+    test alone found (0: none), why the envelope is (not) steady, and the decay the trend
+    evidence showed instead ((g, lo, hi) or None)."""
+
+    K: int
+    tol: float
+    periodic: int
+    why: str
+    decay_ev: tuple | None
+
+
 class _Classification:
     """The classification steps of :class:`.detector.LcoDetector`, on its state (a mixin)."""
 
     def _classify(self, t: float, u: float) -> CycleReport:
+        """The class at the end of the latest cycle: steps 4 (envelope trend), 5 (steadiness),
+        the decision between them and step 6, then what the class leaves for the next cycle."""
         th = self.th
         cy = self._cycles
         last = cy[-1]
         floor = self._floor()
         ncyc = len(cy)
-        freqs = np.array([1.0 / last["T"]])
-        lyap = math.nan
-        pmult = 0
-        g = se = lo = hi = math.nan
-        reason = ""
-        cls = "unknown"
-        sustained_branch = False
-        sig_up_seen = False
+        v = _Verdict(freqs=np.array([1.0 / last["T"]]))
         if ncyc < th.min_cycles:
-            reason = f"{ncyc} cycle(s), {th.min_cycles} needed"
+            v.reason = f"{ncyc} cycle(s), {th.min_cycles} needed"
         else:
-            hist = self._hist
-            amp_w = hist.last("amp", th.growth_cycles)
-            g, se, lo, hi = envelope_growth(hist.last("tm", th.growth_cycles), amp_w, th.confidence)
-            amp_last = last["amp"]
-            amp_ref = float(np.add.reduce(amp_w)) / amp_w.size     # = np.mean
-            sig_up = math.isfinite(lo) and lo > 0 and g >= th.growth_rate_min
-            sig_dn = math.isfinite(hi) and hi < 0 and g <= -th.growth_rate_min
-            if sig_up or sig_dn:
-                self._trend = (self._n_cycles, g)
-            self._grow_streak = self._grow_streak + 1 if (sig_up and amp_last >= floor) else 0
-            sig_up_seen = sig_up and amp_last >= floor
-            self._decay_streak = self._decay_streak + 1 if sig_dn else 0
-            self._note_decay(t, g, sig_dn and amp_last >= floor)
-            if self._last_class in ("limit_cycle", "forced", "quasi_periodic", "chaotic") and \
-                    self._decay_streak < th.confirm_cycles:
-                sig_dn = False      # an established oscillation: one dip is not a decay
-            # limit cycle first: the last cycles are steady even if the longer window still
-            # holds the growth that led to it
-            amps = hist.last("amp", ncyc)
-            pers = hist.last("T", ncyc)
-            tol = th.steady_tolerance * min(2.0, max(1.0, 2.0 * self._sigma / max(amp_last * th.steady_tolerance, 1e-300)))
-            grew = self._n_cycles - self._grew_at <= 3 * th.growth_cycles
-            in_lco = self._n_cycles - self._lco_at <= 3 * th.growth_cycles
-            K = th.steady_cycles if (grew or in_lco) else th.steady_cycles_entry
-            pmult = periodic_multiple(amps, pers, K, th.max_period_multiple, tol)
-            steady_why, decay_ev = "", None
-            periodic = pmult       # the periodicity test alone (before the trend evidence)
-            if pmult:
-                mode = "held" if in_lco else ("growth" if grew else "entry")
-                pmult, steady_why, decay_ev = self._limit_cycle_evidence(pmult, K, tol, amps, floor, mode)
-            confirm = th.confirm_cycles if math.isfinite(self.background) else th.confirm_cycles_cold
-            if pmult:
-                cls = "limit_cycle"
-                reason = (f"amplitude steady within +-{100 * tol:.3g}% over {pmult * K} cycles"
-                          + (f", period {pmult} cycles" if pmult > 1 else "") + f"; {steady_why}")
-                share, f_c = self._excitation_share(pmult * K)
-                if share >= th.forced_share:
-                    cls = "forced"
-                    reason += (f"; locked to the excitation: {100 * share:.0f}% of its variance is at the response "
-                               f"frequency {f_c:.4g} Hz (a forced response, not self-excited)")
-                elif math.isfinite(share):
-                    reason += f"; {100 * share:.0f}% of the excitation's variance at {f_c:.4g} Hz (self-excited)"
-            elif sig_up and amp_last >= floor and self._grow_streak >= confirm:
-                cls = "growing"
-                reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] > 0"
-            elif sig_dn:
-                cls = "decaying"
-                reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] < 0"
-            elif decay_ev is not None:
-                cls = "decaying"
-                g, lo, hi = decay_ev
-                reason = f"steady over {K} cycles, not a limit cycle: {steady_why}"
-            elif sig_up:
-                cls = self._last_class if self._last_class == "growing" else "unknown"
-                reason = (f"growth g = {g:.4g} 1/s significant but amplitude {amp_last:.3g} below floor "
-                          f"{floor:.3g}" if amp_last < floor else
-                          f"growth g = {g:.4g} 1/s significant, confirming ({self._grow_streak}/{confirm})")
-            elif amp_ref < floor:
-                cls = "unknown"
-                reason = f"no significant trend; mean amplitude {amp_ref:.3g} below floor {floor:.3g}"
-                self._add_background(last)
-            else:
-                sustained_branch = True
-                self._sustain += 1
-                steady_rms = self._rms_steady()
-                tent = self._sustained(freqs)
-                lco_floor = max(floor, th.lco_snr_min * self._sigma)
-                if self._sustain >= th.sustain_cycles and steady_rms[0] and amp_ref >= lco_floor:
-                    cls, reason, freqs, lyap = tent
-                    if cls in ("chaotic", "quasi_periodic") and periodic:
-                        # step 6 is for motion that is not periodic: cycles steady in amplitude and
-                        # period over p K cycles are neither (a slowly modulated resonance is)
-                        cls, reason = "unknown", (f"not {tent[0]}: steady over {periodic * K} cycles "
-                                                  f"({tent[1]})")
-                    if cls == "unknown" and steady_why:
-                        reason += f"; no limit cycle: {steady_why}"
-                else:
-                    cls = "unknown"
-                    lyap = tent[3]
-                    reason = (f"oscillation above the floor, no limit cycle ({steady_why or 'amplitudes vary'}), "
-                              f"sustained {self._sustain}/{th.sustain_cycles} cycles; {steady_rms[1]}; "
-                              f"tests so far: {tent[0]}")
-                # the background learns the oscillation whose rms varies (not a steady
-                # attractor): the turbulence response of a stable model (not while the rms test
-                # cannot be made yet or sees a monotonic transient)
-                if steady_rms[0] is False and cls == "unknown":
-                    self._add_background(last)
-        if not sustained_branch:
+            tr = self._envelope_trend(v, t, last, floor)
+            st = self._steadiness(v, last, floor, ncyc)
+            self._decide(v, tr, st, last, floor)
+        self._carry_over(v, last, floor, ncyc)
+        return self._report(t, v.cls, u, v.g, (v.lo, v.hi), v.freqs, v.pmult, v.lyap, v.reason, floor)
+
+    def _envelope_trend(self, v: _Verdict, t: float, last: dict, floor: float) -> _Trend:
+        """Step 4: the envelope's growth rate g (1/s) over the last ``growth_cycles`` with its
+        interval, whether it is significant either way, and the streaks that confirm it."""
+        th = self.th
+        hist = self._hist
+        amp_w = hist.last("amp", th.growth_cycles)
+        v.g, v.se, v.lo, v.hi = envelope_growth(hist.last("tm", th.growth_cycles), amp_w, th.confidence)
+        g, lo, hi = v.g, v.lo, v.hi
+        amp_last = last["amp"]
+        amp_ref = float(np.add.reduce(amp_w)) / amp_w.size     # = np.mean
+        sig_up = math.isfinite(lo) and lo > 0 and g >= th.growth_rate_min
+        sig_dn = math.isfinite(hi) and hi < 0 and g <= -th.growth_rate_min
+        if sig_up or sig_dn:
+            self._trend = (self._n_cycles, g)
+        self._grow_streak = self._grow_streak + 1 if (sig_up and amp_last >= floor) else 0
+        v.sig_up_seen = sig_up and amp_last >= floor
+        self._decay_streak = self._decay_streak + 1 if sig_dn else 0
+        self._note_decay(t, g, sig_dn and amp_last >= floor)
+        if self._last_class in ("limit_cycle", "forced", "quasi_periodic", "chaotic") and \
+                self._decay_streak < th.confirm_cycles:
+            sig_dn = False      # an established oscillation: one dip is not a decay
+        return _Trend(sig_up, sig_dn, amp_last, amp_ref)
+
+    def _steadiness(self, v: _Verdict, last: dict, floor: float, ncyc: int) -> _Steady:
+        """Step 5: the period-multiple test of the cycle amplitudes and periods, then the trend
+        evidence a limit cycle needs (limit cycle first: the last cycles are steady even if the
+        longer window still holds the growth that led to it)."""
+        th = self.th
+        hist = self._hist
+        amp_last = last["amp"]
+        amps = hist.last("amp", ncyc)
+        pers = hist.last("T", ncyc)
+        tol = th.steady_tolerance * min(2.0, max(1.0, 2.0 * self._sigma / max(amp_last * th.steady_tolerance, 1e-300)))
+        grew = self._n_cycles - self._grew_at <= 3 * th.growth_cycles
+        in_lco = self._n_cycles - self._lco_at <= 3 * th.growth_cycles
+        K = th.steady_cycles if (grew or in_lco) else th.steady_cycles_entry
+        v.pmult = periodic_multiple(amps, pers, K, th.max_period_multiple, tol)
+        steady_why, decay_ev = "", None
+        periodic = v.pmult       # the periodicity test alone (before the trend evidence)
+        if v.pmult:
+            mode = "held" if in_lco else ("growth" if grew else "entry")
+            v.pmult, steady_why, decay_ev = self._limit_cycle_evidence(v.pmult, K, tol, amps, floor, mode)
+        return _Steady(K, tol, periodic, steady_why, decay_ev)
+
+    def _decide(self, v: _Verdict, tr: _Trend, st: _Steady, last: dict, floor: float) -> None:
+        """The class from steps 4 and 5, in order: limit cycle (or forced), confirmed growth,
+        decay, decay shown by the trend evidence, unconfirmed growth, quiet, else step 6."""
+        th = self.th
+        g, lo, hi = v.g, v.lo, v.hi
+        confirm = th.confirm_cycles if math.isfinite(self.background) else th.confirm_cycles_cold
+        if v.pmult:
+            self._limit_cycle_class(v, st)
+        elif tr.sig_up and tr.amp_last >= floor and self._grow_streak >= confirm:
+            v.cls = "growing"
+            v.reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] > 0"
+        elif tr.sig_dn:
+            v.cls = "decaying"
+            v.reason = f"g = {g:.4g} 1/s, {100 * th.confidence:g}% interval [{lo:.3g}, {hi:.3g}] < 0"
+        elif st.decay_ev is not None:
+            v.cls = "decaying"
+            v.g, v.lo, v.hi = st.decay_ev
+            v.reason = f"steady over {st.K} cycles, not a limit cycle: {st.why}"
+        elif tr.sig_up:
+            v.cls = self._last_class if self._last_class == "growing" else "unknown"
+            v.reason = (f"growth g = {g:.4g} 1/s significant but amplitude {tr.amp_last:.3g} below floor "
+                        f"{floor:.3g}" if tr.amp_last < floor else
+                        f"growth g = {g:.4g} 1/s significant, confirming ({self._grow_streak}/{confirm})")
+        elif tr.amp_ref < floor:
+            v.cls = "unknown"
+            v.reason = f"no significant trend; mean amplitude {tr.amp_ref:.3g} below floor {floor:.3g}"
+            self._add_background(last)
+        else:
+            self._sustained_class(v, tr, st, last, floor)
+
+    def _limit_cycle_class(self, v: _Verdict, st: _Steady) -> None:
+        """A steady envelope: limit cycle, or forced when locked to the measured excitation."""
+        th = self.th
+        pmult, K = v.pmult, st.K
+        v.cls = "limit_cycle"
+        v.reason = (f"amplitude steady within +-{100 * st.tol:.3g}% over {pmult * K} cycles"
+                    + (f", period {pmult} cycles" if pmult > 1 else "") + f"; {st.why}")
+        share, f_c = self._excitation_share(pmult * K)
+        if share >= th.forced_share:
+            v.cls = "forced"
+            v.reason += (f"; locked to the excitation: {100 * share:.0f}% of its variance is at the response "
+                         f"frequency {f_c:.4g} Hz (a forced response, not self-excited)")
+        elif math.isfinite(share):
+            v.reason += f"; {100 * share:.0f}% of the excitation's variance at {f_c:.4g} Hz (self-excited)"
+
+    def _sustained_class(self, v: _Verdict, tr: _Trend, st: _Steady, last: dict, floor: float) -> None:
+        """Step 6: an oscillation above the floor with no trend and no limit cycle, classed by
+        its spectrum and dynamics once sustained with a steady rms."""
+        th = self.th
+        v.sustained = True
+        self._sustain += 1
+        steady_rms = self._rms_steady()
+        tent = self._sustained(v.freqs)
+        lco_floor = max(floor, th.lco_snr_min * self._sigma)
+        if self._sustain >= th.sustain_cycles and steady_rms[0] and tr.amp_ref >= lco_floor:
+            v.cls, v.reason, v.freqs, v.lyap = tent
+            if v.cls in ("chaotic", "quasi_periodic") and st.periodic:
+                # step 6 is for motion that is not periodic: cycles steady in amplitude and
+                # period over p K cycles are neither (a slowly modulated resonance is)
+                v.cls, v.reason = "unknown", (f"not {tent[0]}: steady over {st.periodic * st.K} cycles "
+                                              f"({tent[1]})")
+            if v.cls == "unknown" and st.why:
+                v.reason += f"; no limit cycle: {st.why}"
+        else:
+            v.cls = "unknown"
+            v.lyap = tent[3]
+            v.reason = (f"oscillation above the floor, no limit cycle ({st.why or 'amplitudes vary'}), "
+                        f"sustained {self._sustain}/{th.sustain_cycles} cycles; {steady_rms[1]}; "
+                        f"tests so far: {tent[0]}")
+        # the background learns the oscillation whose rms varies (not a steady
+        # attractor): the turbulence response of a stable model (not while the rms test
+        # cannot be made yet or sees a monotonic transient)
+        if steady_rms[0] is False and v.cls == "unknown":
+            self._add_background(last)
+
+    def _carry_over(self, v: _Verdict, last: dict, floor: float, ncyc: int) -> None:
+        """What the class leaves for the next cycles (the sustain count, when a limit cycle or a
+        growth was last seen, the hold of an established class) and the frequencies it reports."""
+        th = self.th
+        if not v.sustained:
             self._sustain = 0
-        if cls in ("limit_cycle", "forced"):
+        if v.cls in ("limit_cycle", "forced"):
             self._lco_at = self._n_cycles
-        if cls == "growing" or sig_up_seen:
+        if v.cls == "growing" or v.sig_up_seen:
             if self._n_cycles - self._grew_at > 3 * th.growth_cycles:
                 self._g_up = 0.0            # a new growth episode
-            self._g_up = max(self._g_up, g)
+            self._g_up = max(self._g_up, v.g)
             self._grew_at = self._n_cycles
         # hold an established oscillation class over a few unconfirmed cycles
         held = ("limit_cycle", "forced", "quasi_periodic", "chaotic")
-        if cls == "unknown" and self._last_class in held and ncyc >= th.min_cycles and \
+        if v.cls == "unknown" and self._last_class in held and ncyc >= th.min_cycles and \
                 last["amp"] >= floor and self._held < th.release_cycles:
             self._held += 1
-            cls = self._last_class
-            reason = f"held ({self._held}/{th.release_cycles}): {reason}"
-        elif cls != "unknown":
+            v.cls = self._last_class
+            v.reason = f"held ({self._held}/{th.release_cycles}): {v.reason}"
+        elif v.cls != "unknown":
             self._held = 0
-        if cls in ("limit_cycle", "forced", "growing", "decaying") or (cls == "unknown" and ncyc >= th.min_cycles):
+        if v.cls in ("limit_cycle", "forced", "growing", "decaying") or (v.cls == "unknown" and ncyc >= th.min_cycles):
             f = self._spectrum()[0]
             if f.size:
-                freqs = f
-        return self._report(t, cls, u, g, (lo, hi), freqs, pmult, lyap, reason, floor)
+                v.freqs = f
 
     def _excitation_share(self, n: int) -> tuple[float, float]:
         """(share, f): the fraction of the excitation's variance at the mean frequency f (Hz)
