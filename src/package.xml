@@ -20,6 +20,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>store_rig_msgs</exec_depend>
 
   <!-- Python libraries by their rosdep keys (rosdistro rosdep/python.yaml);
