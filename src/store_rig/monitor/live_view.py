@@ -29,6 +29,7 @@ import bisect
 import json
 import math
 import struct
+from typing import TYPE_CHECKING, Any, cast
 
 import foxglove
 import numpy as np
@@ -36,6 +37,11 @@ from foxglove.websocket import Capability, Parameter, ServerListener, StatusLeve
 
 from ..errors import UserError
 from ..ros import names
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
+
+    from foxglove.websocket import ChannelView, Client
 
 # Imported where first used, not here: the CDR decoders (store_rig.offline.replay, which brings
 # the identification: numba, about 0.7 s), the gust generator's and the tunnel's limits
@@ -88,7 +94,7 @@ def relative(topic: str, namespace: str) -> str:
     return topic[len(ns):] if ns and topic.startswith(ns + "/") else topic
 
 
-def _num(v):
+def _num(v: float) -> float | None:
     """JSON-safe number: NaN and infinities become null (JSON has no NaN)."""
     v = float(v)
     return v if math.isfinite(v) else None
@@ -111,7 +117,7 @@ def decode_gust_block(data: bytes) -> tuple[int, int, float, np.ndarray]:
     return h.stamp.sec * 10 ** 9 + h.stamp.nanosec, k0, dt, r.f64_seq()
 
 
-def _sensor_decoder():
+def _sensor_decoder() -> Callable[[bytes], tuple[int, int, float, np.ndarray]]:
     """``f(SensorSamples CDR bytes) -> (stamp ns, first sample, sample period s, samples)``."""
     from ..bag.decode import decode_sensor_samples
 
@@ -135,7 +141,7 @@ class ResponseSeries:
 
     FIELDS = ("h", "phi", "gust", "probe")
 
-    def __init__(self, fields=FIELDS, rate: float = SERIES_RATE):
+    def __init__(self, fields: Iterable[str] = FIELDS, rate: float = SERIES_RATE):
         self.rate = float(rate)
         self.fields = set(fields)
         self.pending: dict[int, dict] = {}     # first sample -> {"t": ns array, "n": samples, field: values}
@@ -143,7 +149,7 @@ class ResponseSeries:
         self.next_k = 0                        # blocks before this first sample are out
         self._steps: dict[float, int] = {}     # sample period -> decimation step
 
-    def add(self, field: str, stamp_ns: int, k0: int, dt: float, samples) -> list[tuple[int, str]]:
+    def add(self, field: str, stamp_ns: int, k0: int, dt: float, samples: np.ndarray) -> list[tuple[int, str]]:
         """One block of ``field``; returns the rows now complete as (log time ns, JSON text)."""
         if k0 < self.next_k:
             return []
@@ -182,7 +188,7 @@ class ResponseSeries:
 _ROW = '{"t":%r,"h":%s,"phi":%s,"gust":%s,"probe":%s}'
 
 
-def _json_numbers(a, n: int) -> list[str]:
+def _json_numbers(a: np.ndarray | None, n: int) -> list[str]:
     """``a`` as JSON numbers (shortest round-trip text; NaN/inf as null); n nulls if absent."""
     if a is None or a.size != n:
         return ["null"] * n
@@ -191,7 +197,7 @@ def _json_numbers(a, n: int) -> list[str]:
     return [repr(v) if math.isfinite(v) else "null" for v in a.tolist()]
 
 
-def lco_row(m) -> dict:
+def lco_row(m: Any) -> dict:
     """``/live/lco`` from a decoded LcoStatus."""
     from .lco.classes import ALARM_CLASSES
 
@@ -202,7 +208,7 @@ def lco_row(m) -> dict:
             "growth_rate": _num(m.growth_rate), "airspeed": _num(m.airspeed)}
 
 
-def flutter_row(m) -> dict:
+def flutter_row(m: Any) -> dict:
     """``/live/flutter`` from a decoded LcoStatus: the prediction and its band of two standard
     deviations (about 95 %) beside the airspeed of the report."""
     u, s = float(m.flutter_speed_predicted), float(m.flutter_speed_stderr)
@@ -210,7 +216,7 @@ def flutter_row(m) -> dict:
             "band_low": _num(u - 2 * s), "band_high": _num(u + 2 * s)}
 
 
-def coefficient_row(m, configured: dict) -> dict:
+def coefficient_row(m: Any, configured: dict) -> dict:
     """``/live/coefficients`` from a decoded AeroCoefficients; ``configured``: coefficient
     ("L"/"M") -> {name: value of the run's rig}."""
     ident = dict(zip(m.names, map(_num, m.values))) if m.valid else {}
@@ -236,11 +242,11 @@ def _json(row: dict) -> str:
     return json.dumps(row, allow_nan=False)
 
 
-def _stamp_s(m) -> float:
+def _stamp_s(m: Any) -> float:
     return (int(m.header.stamp.sec) * 10 ** 9 + int(m.header.stamp.nanosec)) * 1e-9
 
 
-def series_fields(topics) -> list[str]:
+def series_fields(topics: Iterable[str]) -> list[str]:
     """The /live/response fields whose source topics (relative names) the run has."""
     have = {t.lstrip("/") for t in topics}
     return [f for src, f in SERIES_SOURCES.items() if src in have]
@@ -253,11 +259,12 @@ class Derived:
     no one subscribed to.  :meth:`handler` gives the work for one topic once (the node calls
     it per message without looking the topic up again)."""
 
-    def __init__(self, fields, cfg: dict | None = None, rate: float = SERIES_RATE, wanted=lambda ch: True):
+    def __init__(self, fields: Iterable[str], cfg: dict | None = None, rate: float = SERIES_RATE,
+                 wanted: Callable[[str], bool] = lambda ch: True):
         self.series = ResponseSeries(fields, rate)
         self.configured = configured_coefficients(cfg)
         self.wanted = wanted
-        self._handlers: dict[tuple[str, str], object] = {}
+        self._handlers: dict[tuple[str, str], Callable[[bytes], list[tuple[str, int, str]]]] = {}
 
     def feed(self, rel: str, type_name: str, data: bytes) -> list[tuple[str, int, str]]:
         h = self._handlers.get((rel, type_name))
@@ -265,14 +272,14 @@ class Derived:
             h = self._handlers[(rel, type_name)] = self.handler(rel, type_name)
         return h(data)
 
-    def handler(self, rel: str, type_name: str):
+    def handler(self, rel: str, type_name: str) -> Callable[[bytes], list[tuple[str, int, str]]]:
         """``f(CDR bytes) -> [(channel, log time ns, JSON text)]`` for messages of ``rel``."""
         field = SERIES_SOURCES.get(rel.lstrip("/"))
         if field is not None:
             decode = decode_gust_block if field == "gust" else _sensor_decoder()
             add, wanted = self.series.add, self.wanted
 
-            def series(data):
+            def series(data: bytes):
                 if not wanted(RESPONSE):
                     return []
                 rows = add(field, *decode(data))
@@ -284,7 +291,7 @@ class Derived:
             return self._coefficients
         return _nothing
 
-    def _lco(self, data):
+    def _lco(self, data: bytes) -> list[tuple[str, int, str]]:
         if not (self.wanted(LCO) or self.wanted(FLUTTER)):
             return []
         from ..bag.decode import decode_lco_status
@@ -293,7 +300,7 @@ class Derived:
         ns = int(round(_stamp_s(m) * 1e9))
         return [(LCO, ns, _json(lco_row(m))), (FLUTTER, ns, _json(flutter_row(m)))]
 
-    def _coefficients(self, data):
+    def _coefficients(self, data: bytes) -> list[tuple[str, int, str]]:
         if not self.wanted(COEFFICIENTS):
             return []
         from ..bag.decode import decode_aero_coefficients
@@ -302,7 +309,7 @@ class Derived:
         return [(COEFFICIENTS, int(round(_stamp_s(m) * 1e9)), _json(coefficient_row(m, self.configured)))]
 
 
-def _nothing(data) -> list:
+def _nothing(data: bytes) -> list:
     return []
 
 
@@ -320,7 +327,8 @@ class Steering:
     ``backoff_to`` at ``backoff_rate``; the present airspeed, from RunConditions, when that is
     lower already: down, never up) and reads false again (an action, not a state)."""
 
-    def __init__(self, cfg: dict, send_gust, send_airspeed, backoff_to: float, backoff_rate: float):
+    def __init__(self, cfg: dict, send_gust: Callable[[bool, float, float], None],
+                 send_airspeed: Callable[[float, float], None], backoff_to: float, backoff_rate: float):
         g = cfg["gust"]
         self.values = {GUST_FREQUENCY: float(g["frequency"]), GUST_AMPLITUDE: float(g["amplitude_deg"]),
                        GUST_ENABLED: bool(g.get("enabled", True)), AIRSPEED_TARGET: float(cfg["run"]["airspeed"]),
@@ -329,7 +337,7 @@ class Steering:
         self.backoff = (float(backoff_to), float(backoff_rate))
         self.airspeed = float(cfg["run"]["airspeed"])     # m/s, the latest RunConditions
 
-    def check(self, name: str, value) -> str | None:
+    def check(self, name: str, value: Any) -> str | None:
         """Why ``value`` cannot be set on ``name`` (None if it can)."""
         if name not in self.values:
             return f"unknown parameter {name!r} (known: {', '.join(self.values)})"
@@ -384,7 +392,7 @@ class Steering:
             new = {GUST_ENABLED: enabled, **({GUST_FREQUENCY: f} if math.isfinite(f) else {}),
                    **({GUST_AMPLITUDE: math.degrees(a)} if math.isfinite(a) else {})}
         elif type_name == "store_rig_msgs/msg/RunConditions":
-            self.airspeed = float(decode_run_conditions(data).airspeed)
+            self.airspeed = float(cast(Any, decode_run_conditions(data)).airspeed)
             return False
         elif type_name == "store_rig_msgs/msg/AirspeedCommand":
             r = CdrReader(data)
@@ -407,11 +415,12 @@ class LiveServer:
     port, see :attr:`port`).  Raises :class:`store_rig.errors.UserError` when it cannot listen."""
 
     def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, name: str = "store_rig",
-                 steering: Steering | None = None, backlog: int = DEFAULT_BACKLOG, on_status=None, topics=()):
+                 steering: Steering | None = None, backlog: int = DEFAULT_BACKLOG,
+                 on_status: Callable[[str], None] | None = None, topics: Iterable[tuple[str, str, str]] = ()):
         self.ctx = foxglove.Context()
         self.steering = steering
         self.subscribers = 0                  # subscriptions made by clients so far
-        self.channels: dict[str, object] = {}
+        self.channels: dict[str, foxglove.Channel] = {}
         # every channel known before the server starts is in the advertisement a client gets
         # on connecting (one made while a client connects could miss both that and a later one)
         self.derived_channels = {t: foxglove.Channel(t, schema=s, context=self.ctx) for t, s in SCHEMAS.items()}
@@ -444,7 +453,7 @@ class LiveServer:
         ch = self.channels.get(topic)
         return ch is not None and ch.has_sinks()
 
-    def advertise(self, topic: str, type_name: str, schema_text: str):
+    def advertise(self, topic: str, type_name: str, schema_text: str) -> foxglove.Channel:
         """The channel of ``topic`` (made on first use; advertised to clients from then on)."""
         ch = self.channels.get(topic)
         if ch is None:
@@ -457,11 +466,11 @@ class LiveServer:
         """Log one ROS message (CDR bytes, unchanged) on ``topic`` with its ros2msg schema."""
         self.logger(topic, type_name, schema_text)(bytes(data), int(log_time))
 
-    def logger(self, topic: str, type_name: str, schema_text: str):
+    def logger(self, topic: str, type_name: str, schema_text: str) -> Callable[[bytes, int], None]:
         """``log(CDR bytes, log time ns)`` of ``topic``'s channel, for one call per message."""
         return _raw_log(self.advertise(topic, type_name, schema_text))
 
-    def emit(self, rows) -> None:
+    def emit(self, rows: Iterable[tuple[str, int, str]]) -> None:
         """Log derived rows ``[(channel, log time ns, JSON text)]``."""
         logs = self._derived_logs
         for topic, ns, text in rows:
@@ -475,14 +484,15 @@ class LiveServer:
         if self.steering is not None:
             self.server.publish_parameter_values(self._parameters())
 
-    def _parameters(self, only=None) -> list:
+    def _parameters(self, only: set[str] | None = None) -> list[Parameter]:
+        assert self.steering is not None        # its callers check
         return [Parameter(n, value=v) for n, v in self.steering.values.items() if not only or n in only]
 
     def stop(self) -> None:
         self.server.stop()
 
 
-def _raw_log(channel):
+def _raw_log(channel: foxglove.Channel) -> Callable[[bytes, int], None]:
     """``log(bytes, log time ns)`` of a foxglove Channel: its native channel's log when the SDK
     has one (what ``Channel.log`` calls after its type checks; bytes need none), else that."""
     base = getattr(channel, "base", None)
@@ -494,19 +504,21 @@ def _raw_log(channel):
 class _Listener(ServerListener):
     """The SDK's callbacks (from its own thread): subscriptions counted, parameters get/set."""
 
-    def __init__(self, live: LiveServer, on_status):
+    def __init__(self, live: LiveServer, on_status: Callable[[str], None] | None):
         self.live = live
         self.on_status = on_status or (lambda text: None)
 
-    def on_subscribe(self, client, channel) -> None:
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         self.live.subscribers += 1
 
-    def on_get_parameters(self, client, param_names, request_id=None) -> list:
+    def on_get_parameters(self, client: Client, param_names: list[str],
+                          request_id: str | None = None) -> list[Parameter]:
         if self.live.steering is None:
             return []
         return self.live._parameters(set(param_names))
 
-    def on_set_parameters(self, client, parameters, request_id=None) -> list:
+    def on_set_parameters(self, client: Client, parameters: list[Parameter],
+                          request_id: str | None = None) -> list[Parameter]:
         st = self.live.steering
         if st is None:
             return []

@@ -30,6 +30,7 @@ with the readers' best-effort profile.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from rclpy.clock import Clock, ClockType
 from store_rig_msgs.msg import (
@@ -52,6 +53,10 @@ from ..ros import topics
 from ..ros.lockstep import LockstepParticipant
 from . import common
 from .common import Diagnostics, RigNode
+
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
+    from rclpy.subscription import Subscription
 
 SUBSCRIBE_PERIOD = 0.1      # s (wall) between checks of what the clients subscribe to
 _TYPES = {GustState: "store_rig_msgs/msg/GustState", PlantState: "store_rig_msgs/msg/PlantState",
@@ -132,7 +137,7 @@ class LiveViewNode(RigNode):
             elif not want and rel in self.stream_subs:
                 self.destroy_subscription(self.stream_subs.pop(rel))
 
-    def _subscribe(self, topic: str, cls, qos):
+    def _subscribe(self, topic: str, cls: type, qos: QoSProfile) -> Subscription:
         type_name = _TYPES[cls]
         rel = self._served(topic)
         log = self.live.logger(rel, type_name, msg_definition(type_name))
@@ -142,7 +147,7 @@ class LiveViewNode(RigNode):
         # only the command and conditions topics can change a parameter (Steering.observe)
         steered = cls in (GustCommand, AirspeedCommand, RunConditions)
 
-        def callback(data):
+        def callback(data: bytes) -> None:
             if self.cpu_first is None:
                 self.cpu_first = time.process_time()
             stamp = cdr_stamp_ns(data)
@@ -176,7 +181,7 @@ class LiveViewNode(RigNode):
                   "streams_read": len(self.stream_subs)}
         return Diagnostics.OK, "serving", values
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         if self.cpu_first is not None:      # one parseable line: what serving the run cost this process
             print(f"live_view: {self.forwarded} messages forwarded, {time.process_time() - self.cpu_first:.3f} s "
                   "of CPU from the first one", flush=True)
@@ -184,7 +189,7 @@ class LiveViewNode(RigNode):
         super().destroy_node()
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     import sys
 
     sys.exit(common.run_node(LiveViewNode, "live_view", args))

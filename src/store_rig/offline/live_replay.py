@@ -64,6 +64,7 @@ def serve_bag(reader: BagReader, live: LiveServer, rate: float = 1.0) -> int:
         if first is None:
             t0, first = time.monotonic(), m.log_time
         if rate > 0:
+            assert t0 is not None           # set with first
             delay = t0 + (m.log_time - first) * 1e-9 / rate - time.monotonic()
             if delay > 0:
                 time.sleep(delay)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,10 @@ from .features import (
     periodic_multiple,
     spectral_peaks,
 )
+
+if TYPE_CHECKING:
+    from .classes import LcoThresholds
+    from .cycles import _CycleHistory, _Ring
 
 
 @dataclass
@@ -62,11 +67,52 @@ class _Steady:
     tol: float
     periodic: int
     why: str
-    decay_ev: tuple | None
+    decay_ev: tuple[float, float, float] | None
 
 
 class _Classification:
     """The classification steps of :class:`.detector.LcoDetector`, on its state (a mixin)."""
+
+    # the detector's state these steps read and update (set in LcoDetector.__init__ and reset)
+    th: LcoThresholds
+    dt: float                       # s, sample period
+    reports: int                    # reports issued
+    _sigma: float                   # signal unit, measurement-noise estimate sigma_n
+    _cycles: list[dict[str, float]]     # the latest completed cycles: ts, te, tm, T (s), amp, peak, ymax, rms, u (m/s)
+    _hist: _CycleHistory            # the same cycles' values as arrays
+    _n_cycles: int                  # cycles completed since the start
+    _ring_y: _Ring                  # the high-passed signal y
+    _ring_e: _Ring                  # the excitation (NaN where none was given)
+    _ring_base: int                 # global index of the first sample in the rings
+    _upto: int                      # global index (exclusive) of the sample being classified
+    _n_update: int                  # samples per spectrum update
+    # ((ring base, update index), (freqs Hz, powers, bin width Hz, line widths bins)) of the latest update
+    _spec_cache: tuple[tuple[int, int], tuple[np.ndarray, np.ndarray, float, np.ndarray]] | None
+    _lyap_cache: tuple[tuple[int, int], float] | None   # ((ring base, update index), exponent 1/s)
+    _last_class: str
+    _onset: float                   # s, first report of the present class (NaN: unknown)
+    _grow_streak: int
+    _decay_streak: int
+    _sustain: int
+    _held: int
+    _grew_at: int                   # cycle index of the last significant growth
+    _trend: tuple[int, float]       # (cycle index, rate 1/s) of the last significant trend
+    _g_up: float                    # 1/s, largest significant growth rate of the present growth episode
+    _lco_at: int                    # cycle index of the last limit_cycle or forced report
+    _decays: list[tuple[float, float]]          # (t s, -g 1/s) of the significant decays measured
+    _last_report_t: float           # s
+    _bg: list[tuple[float, float, float]]       # (t s, rms signal unit, T s) of stationary background cycles
+    _bg_value: float | None         # signal unit, their background level (None: to be computed)
+    _diverged_reason: str
+    _settled: bool
+
+    if TYPE_CHECKING:               # the detector's members these steps call
+        @property
+        def background(self) -> float: ...
+
+        def _floor(self) -> float: ...
+
+        def _win(self, ring: _Ring, seconds: float) -> np.ndarray: ...
 
     def _classify(self, t: float, u: float) -> CycleReport:
         """The class at the end of the latest cycle: steps 4 (envelope trend), 5 (steadiness),
@@ -86,7 +132,7 @@ class _Classification:
         self._carry_over(v, last, floor, ncyc)
         return self._report(t, v.cls, u, v.g, (v.lo, v.hi), v.freqs, v.pmult, v.lyap, v.reason, floor)
 
-    def _envelope_trend(self, v: _Verdict, t: float, last: dict, floor: float) -> _Trend:
+    def _envelope_trend(self, v: _Verdict, t: float, last: dict[str, float], floor: float) -> _Trend:
         """Step 4: the envelope's growth rate g (1/s) over the last ``growth_cycles`` with its
         interval, whether it is significant either way, and the streaks that confirm it."""
         th = self.th
@@ -109,7 +155,7 @@ class _Classification:
             sig_dn = False      # an established oscillation: one dip is not a decay
         return _Trend(sig_up, sig_dn, amp_last, amp_ref)
 
-    def _steadiness(self, v: _Verdict, last: dict, floor: float, ncyc: int) -> _Steady:
+    def _steadiness(self, v: _Verdict, last: dict[str, float], floor: float, ncyc: int) -> _Steady:
         """Step 5: the period-multiple test of the cycle amplitudes and periods, then the trend
         evidence a limit cycle needs (limit cycle first: the last cycles are steady even if the
         longer window still holds the growth that led to it)."""
@@ -130,7 +176,7 @@ class _Classification:
             v.pmult, steady_why, decay_ev = self._limit_cycle_evidence(v.pmult, K, tol, amps, floor, mode)
         return _Steady(K, tol, periodic, steady_why, decay_ev)
 
-    def _decide(self, v: _Verdict, tr: _Trend, st: _Steady, last: dict, floor: float) -> None:
+    def _decide(self, v: _Verdict, tr: _Trend, st: _Steady, last: dict[str, float], floor: float) -> None:
         """The class from steps 4 and 5, in order: limit cycle (or forced), confirmed growth,
         decay, decay shown by the trend evidence, unconfirmed growth, quiet, else step 6."""
         th = self.th
@@ -175,7 +221,7 @@ class _Classification:
         elif math.isfinite(share):
             v.reason += f"; {100 * share:.0f}% of the excitation's variance at {f_c:.4g} Hz (self-excited)"
 
-    def _sustained_class(self, v: _Verdict, tr: _Trend, st: _Steady, last: dict, floor: float) -> None:
+    def _sustained_class(self, v: _Verdict, tr: _Trend, st: _Steady, last: dict[str, float], floor: float) -> None:
         """Step 6: an oscillation above the floor with no trend and no limit cycle, classed by
         its spectrum and dynamics once sustained with a steady rms."""
         th = self.th
@@ -205,7 +251,7 @@ class _Classification:
         if steady_rms[0] is False and v.cls == "unknown":
             self._add_background(last)
 
-    def _carry_over(self, v: _Verdict, last: dict, floor: float, ncyc: int) -> None:
+    def _carry_over(self, v: _Verdict, last: dict[str, float], floor: float, ncyc: int) -> None:
         """What the class leaves for the next cycles (the sustain count, when a limit cycle or a
         growth was last seen, the hold of an established class) and the frequencies it reports."""
         th = self.th
@@ -251,12 +297,12 @@ class _Classification:
         E = complex(e @ np.cos(ph), -(e @ np.sin(ph)))
         return 2.0 * abs(E) ** 2 / (e.size ** 2 * var), f
 
-    def _update_key(self):
+    def _update_key(self) -> tuple[int, int]:
         """(ring base, global index of the latest spectrum update at or before the sample being
         classified): the update instants are the multiples of ``spectrum_update`` s of samples."""
         return self._ring_base, (self._upto // self._n_update) * self._n_update
 
-    def _spectrum(self):
+    def _spectrum(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         """Spectral peaks of step 6: ``(freqs, powers, bin width, line widths)`` over the
         ``spectrum_window`` ending at the latest spectrum update; computed once per update and
         held until the next."""
@@ -278,7 +324,7 @@ class _Classification:
             self._lyap_cache = (key, lyap)
         return self._lyap_cache[1]
 
-    def _spectrum_at(self, end: int):
+    def _spectrum_at(self, end: int) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         """:meth:`_spectrum` over the window ending at global sample index ``end`` (exclusive)."""
         th = self.th
         y = self._ring_y.window(end - self._ring_base, int(round(th.spectrum_window / self.dt)))
@@ -291,7 +337,8 @@ class _Classification:
                                    th.max_peaks)
         return f, pw, df, line_widths(z, r * self.dt, th.width_segment, f)
 
-    def _limit_cycle_evidence(self, p: int, K: int, tol: float, amps: np.ndarray, floor: float, mode: str):
+    def _limit_cycle_evidence(self, p: int, K: int, tol: float, amps: np.ndarray, floor: float,
+                              mode: str) -> tuple[int, str, tuple[float, float, float] | None]:
         """Step 5 after the periodicity test found p: ``(p or 0, why, decay)`` from the
         equivalence test (:meth:`_steady_trend`, in ``mode``; a held limit cycle that fails
         its short test may still pass the entry test) and the LCO floor."""
@@ -308,7 +355,8 @@ class _Classification:
             return 0, f"steady amplitude {a_steady:.3g} below the LCO floor {lco_floor:.3g}", decay
         return (p if ok else 0), why, decay
 
-    def _steady_trend(self, p: int, K: int, tol: float, g_long: float | None = None, mode: str = "held"):
+    def _steady_trend(self, p: int, K: int, tol: float, g_long: float | None = None,
+                      mode: str = "held") -> tuple[bool, str, tuple[float, float, float] | None]:
         """Equivalence test of step 5: the envelope trend is shown to be small.
 
         Returns ``(ok, why, decay)``; decay is ``(g, lo, hi)`` when the evidence shows a
@@ -420,7 +468,7 @@ class _Classification:
         while self._decays and self._decays[0][0] < t_min:
             self._decays.pop(0)
 
-    def _rms_steady(self):
+    def _rms_steady(self) -> tuple[bool | None, str]:
         """Whether the rms of y in the four quarters of ``sustain_window`` agree (step 6).
 
         Returns ``(ok, why)``; ok is None while less than ``sustain_window`` of data exists
@@ -440,7 +488,7 @@ class _Classification:
             return None, why + ", monotonic (a transient)"
         return ok, why
 
-    def _sustained(self, freqs):
+    def _sustained(self, freqs: np.ndarray) -> tuple[str, str, np.ndarray, float]:
         """Step 6: sustained, not periodic: chaotic, quasi-periodic or unknown."""
         th = self.th
         f, pw, df, wd = self._spectrum()
@@ -465,7 +513,7 @@ class _Classification:
                f"peaks broader than {th.line_width_bins:g} bins (a resonance, not a line)")
         return "unknown", (f"sustained, modulated, {why}; Lyapunov-like {per_cycle:.3g} per cycle"), f, lyap
 
-    def _add_background(self, cyc) -> None:
+    def _add_background(self, cyc: dict[str, float]) -> None:
         self._bg.append((cyc["te"], cyc["rms"], cyc["T"]))
         self._bg_value = None
         t_min = cyc["te"] - self.th.background_seconds
@@ -481,7 +529,8 @@ class _Classification:
         out[:, 1] = ym[1:]
         return out
 
-    def _report(self, t, cls, u, g, ci, freqs, pmult, lyap, reason, floor) -> CycleReport:
+    def _report(self, t: float, cls: str, u: float, g: float, ci: tuple[float, float], freqs: np.ndarray, pmult: int,
+                lyap: float, reason: str, floor: float) -> CycleReport:
         if cls != self._last_class:
             self._onset = t if cls != "unknown" else math.nan
         self._last_class = cls

@@ -22,7 +22,7 @@ except ImportError:                          # pragma: no cover - another scipy 
 # zero crossing), 2 wait for y > +h
 # float state: [y_prev, t_start, ymax, ymin, sumsq, count, k_max, k_prev_valid]
 @njit(cache=True)
-def _scan(y, k0, h, max_len, ist, fst, out):
+def _scan(y: np.ndarray, k0: int, h: float, max_len: float, ist: np.ndarray, fst: np.ndarray, out: np.ndarray) -> int:
     """Run the Schmitt trigger over ``y`` (global index of y[0] is ``k0``).
 
     Writes one row per completed cycle into ``out``: [t_start, t_end (fractional sample
@@ -74,7 +74,7 @@ def _scan(y, k0, h, max_len, ist, fst, out):
 
 
 @njit(cache=True)
-def _pairwise_sum(a, s, n, step=1):
+def _pairwise_sum(a: np.ndarray, s: int, n: int, step: int = 1) -> float:
     """numpy's pairwise sum of a[s], a[s + step], ... (n terms, n <= 128: one leaf,
     sequential below 8 terms, else eight running sums combined as
     ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), then the remainder), so that the
@@ -106,7 +106,7 @@ def _pairwise_sum(a, s, n, step=1):
 
 
 @njit(cache=True)
-def _block_means_kernel(y, start, m, r):
+def _block_means_kernel(y: np.ndarray, start: int, m: int, r: int) -> np.ndarray:
     out = np.empty(m)
     for k in range(m):
         out[k] = _pairwise_sum(y, start + k * r, r, 1) / r
@@ -124,7 +124,7 @@ def block_means(y: np.ndarray, r: int, align_end: bool = False) -> np.ndarray:
     return _block_means_kernel(y, start, m, r)
 
 
-def sosfilt_1d(sos: np.ndarray, x: np.ndarray, zi: np.ndarray):
+def sosfilt_1d(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``scipy.signal.sosfilt(sos, x, zi=zi)`` for a 1-D float64 x: ``(y, zf)``, computed by
     the same compiled routine (so identically), without the wrapper's validation."""
     if _sosfilt is None:
@@ -135,7 +135,7 @@ def sosfilt_1d(sos: np.ndarray, x: np.ndarray, zi: np.ndarray):
     return y.reshape(-1), z.reshape(-1, 2)
 
 
-def lfilter_1d(b: np.ndarray, a: np.ndarray, x: np.ndarray, zi: np.ndarray):
+def lfilter_1d(b: np.ndarray, a: np.ndarray, x: np.ndarray, zi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``scipy.signal.lfilter(b, a, x, zi=zi)`` for 1-D float64 b, a (len(a) > 1), x:
     ``(y, zf)`` by the same compiled routine."""
     if _linear_filter is None or len(a) < 2:
@@ -221,7 +221,7 @@ class _CycleHistory:
         self.end = 0                # columns [end - size, end) are valid
         self.size = 0
 
-    def append(self, values) -> None:
+    def append(self, values: tuple[float, ...]) -> None:
         if self.end == self.cap:     # move the kept ones to the front
             self.a[:, : self.keep - 1] = self.a[:, self.cap - self.keep + 1:]
             self.end = self.keep - 1

@@ -32,6 +32,15 @@ class LcoDetector(_Classification):
         Fields of :class:`LcoThresholds` to change.
     """
 
+    # state set by reset() (the state the classification steps share is declared in the mixin)
+    t_first: float | None           # s, time of sample 0 (None before the first block)
+    _zi: np.ndarray | None          # high-pass filter state (None until init_seconds are in)
+    _x0: float | None               # signal unit, first sample (None until then)
+    _h: float | None                # signal unit, hysteresis of the trigger (None: to be computed)
+    _init_x: list[np.ndarray]       # blocks held until the filter is initialised (signal unit)
+    _init_u: list[np.ndarray]       # their airspeeds, m/s
+    _init_e: list[np.ndarray]       # their excitations
+
     def __init__(self, dt: float, channel: str = "rvdt_pitch", **thresholds):
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"sample period dt must be > 0, got {dt!r}")
@@ -228,6 +237,7 @@ class LcoDetector(_Classification):
         instants, not at chunk ends, so that the block split does not change a report.
         """
         th = self.th
+        assert self.t_first is not None and self._zi is not None    # set before the first chunk (update, _consume)
         if self._h is None or self.k % self._noise_every == 0:
             self._h = self._hysteresis()
         y, self._zi = sosfilt_1d(self._sos, x, self._zi)
@@ -300,7 +310,7 @@ class LcoDetector(_Classification):
                 self._bg_value = float(np.median([b[1] for b in self._bg]))
         return self._bg_value
 
-    def _on_cycle(self, row, u: float) -> CycleReport:
+    def _on_cycle(self, row: np.ndarray, u: float) -> CycleReport:
         th = self.th
         ts = self.t_first + row[0] * self.dt
         te = self.t_first + row[1] * self.dt
@@ -355,8 +365,8 @@ def excitation_for_config(cfg: dict, channel: str, excitation: str | None) -> st
     return None if excitation in (channel, "rvdt_plunge") else excitation
 
 
-def detect_record(x: np.ndarray, dt: float, t0: float = 0.0, airspeed=None, block: int = 4000,
-                  excitation=None, **thresholds) -> list[CycleReport]:
+def detect_record(x: np.ndarray, dt: float, t0: float = 0.0, airspeed: float | np.ndarray | None = None,
+                  block: int = 4000, excitation: np.ndarray | None = None, **thresholds) -> list[CycleReport]:
     """All reports of :class:`LcoDetector` over a whole record (fed in blocks of ``block``);
     ``excitation``: the measured excitation, one value per sample (e.g. the gust probe), or None."""
     det = LcoDetector(dt, **thresholds)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import TYPE_CHECKING, Literal, cast, overload
 
 import numpy as np
 import scipy.fft
@@ -15,10 +16,16 @@ from scipy import special
 
 from .cycles import _pairwise_sum, block_means
 
+if TYPE_CHECKING:
+    #: what :func:`spectral_peaks` returns: (frequencies Hz, powers, bin width Hz), and with
+    #: ``with_widths`` the half-power widths (Hz) as well
+    _Peaks = tuple[np.ndarray, np.ndarray, float]
+    _PeaksWidths = tuple[np.ndarray, np.ndarray, float, np.ndarray]
+
 
 # -- statistics -----------------------------------------------------------------------------
 @njit(cache=True)
-def _noise_std_kernel(x):
+def _noise_std_kernel(x: np.ndarray) -> float:
     d1 = x[1:] - x[:-1]
     d2 = d1[1:] - d1[:-1]                   # np.diff(x, 2)
     return 1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)
@@ -107,7 +114,7 @@ def random_walk_slope_var(t: np.ndarray) -> float:
 
 
 def envelope_growth(t: np.ndarray, amp: np.ndarray, confidence: float = 0.99, scatter_floor: float = 0.0,
-                    wander: float = 0.0):
+                    wander: float = 0.0) -> tuple[float, float, float, float]:
     """Slope of ln(amp) against t by least squares: ``(g, se, lo, hi)`` in 1/s.
 
     se is the OLS standard error inflated for serially correlated residuals (a randomly
@@ -162,7 +169,7 @@ def _hann_periodic(n: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=64)
-def _welch_plan(nper: int, fs: float):
+def _welch_plan(nper: int, fs: float) -> tuple[np.ndarray, np.ndarray]:
     """Scaled Hann window and frequencies (Hz) of :func:`welch_psd` for ``nper``-sample segments.
 
     The window is scaled to a density as scipy.signal.welch scales it (ShortTimeFFT
@@ -178,7 +185,7 @@ def _welch_plan(nper: int, fs: float):
     return win, f
 
 
-def welch_psd(y: np.ndarray, fs: float, nper: int):
+def welch_psd(y: np.ndarray, fs: float, nper: int) -> tuple[np.ndarray, np.ndarray]:
     """One-sided Welch PSD ``(f Hz, P unit^2/Hz)`` of ``y``: Hann segments of ``nper``
     samples, 50 % overlap, each segment's mean removed, periodograms averaged.
 
@@ -201,8 +208,18 @@ def welch_psd(y: np.ndarray, fs: float, nper: int):
     return f, (P.mean(axis=-1) if nseg > 1 else P.reshape(P.shape[0]))
 
 
+@overload
 def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max: float,
-                   rel_power: float, max_peaks: int, with_widths: bool = False):
+                   rel_power: float, max_peaks: int, with_widths: Literal[False] = False) -> _Peaks: ...
+
+
+@overload
+def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max: float,
+                   rel_power: float, max_peaks: int, with_widths: Literal[True]) -> _PeaksWidths: ...
+
+
+def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max: float,
+                   rel_power: float, max_peaks: int, with_widths: bool = False) -> _Peaks | _PeaksWidths:
     """Welch PSD peaks of ``y``: ``(freqs Hz, powers, bin width Hz[, half-power widths Hz])``,
     strongest first.
 
@@ -213,12 +230,14 @@ def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max
     y = np.asarray(y, dtype=float)
     nper = int(min(y.size, round(segment / dt)))
     if nper < 16:
-        return (np.zeros(0), np.zeros(0), math.nan) + ((np.zeros(0),) if with_widths else ())
+        return cast("_Peaks | _PeaksWidths",
+                    (np.zeros(0), np.zeros(0), math.nan) + ((np.zeros(0),) if with_widths else ()))
     f, p = welch_psd(y, 1.0 / dt, nper)
     df = f[1] - f[0]
     band = (f >= f_min) & (f <= f_max)
     if not band.any() or p[band].max() <= 0:
-        return (np.zeros(0), np.zeros(0), df) + ((np.zeros(0),) if with_widths else ())
+        return cast("_Peaks | _PeaksWidths",
+                    (np.zeros(0), np.zeros(0), df) + ((np.zeros(0),) if with_widths else ()))
     pmax = p[band].max()
     i = np.flatnonzero(band)
     i = i[(i > 0) & (i < f.size - 1)]
@@ -237,7 +256,7 @@ def spectral_peaks(y: np.ndarray, dt: float, segment: float, f_min: float, f_max
     return np.array(fr), np.array(pw), df
 
 
-def line_widths(y: np.ndarray, dt: float, segment: float, freqs) -> np.ndarray:
+def line_widths(y: np.ndarray, dt: float, segment: float, freqs: np.ndarray) -> np.ndarray:
     """Half-power widths (in bins of a Welch PSD with ``segment`` s Hann segments, 50 %
     overlap) of the peaks nearest ``freqs``: about 1.44 for a spectral line, more for the
     resonance of a damped mode excited by broadband turbulence.  Averaging several
@@ -289,7 +308,7 @@ def commensurate(f1: float, f2: float, tol: float, qmax: int) -> tuple[int, int]
 
 
 @njit(cache=True, inline="always")
-def _sq_dist(u, v, t, dim):
+def _sq_dist(u: np.ndarray, v: np.ndarray, t: int, dim: int) -> float:
     """Squared Euclidean distance of the vectors u and v[t] (length dim), summed as scipy's
     cKDTree sums it (four running sums over blocks of four coordinates, added in order,
     then the remaining coordinates one by one), so the same neighbour is the nearest."""
@@ -320,7 +339,8 @@ def _sq_dist(u, v, t, dim):
 
 
 @njit(cache=True)
-def _nearest_far(z, dim, tau, nref, step, theiler):
+def _nearest_far(z: np.ndarray, dim: int, tau: int, nref: int, step: int,
+                 theiler: int) -> tuple[np.ndarray, np.ndarray]:
     """For the reference points i = 0, step, 2 step, ... < nref of the delay embedding
     e(j) = (z[j + d tau])_{d < dim}: the nearest e(j), j < nref (Euclidean, :func:`_sq_dist`),
     with |j - i| > theiler.
@@ -404,7 +424,7 @@ def _nearest_far(z, dim, tau, nref, step, theiler):
 
 
 @njit(cache=True)
-def _pair_distances(z, i_ref, j_ref, dim, tau, kmax):
+def _pair_distances(z: np.ndarray, i_ref: np.ndarray, j_ref: np.ndarray, dim: int, tau: int, kmax: int) -> np.ndarray:
     """dd[a, k] = |e(i_ref[a] + k) - e(j_ref[a] + k)| for k = 0 .. kmax, e(j) = (z[j + d tau])_d
     the delay vectors (squares summed over d in order, as numpy.linalg.norm sums fewer than 8
     terms; the loop over k is innermost so that it vectorises)."""
@@ -473,7 +493,7 @@ def lyapunov_rosenstein(y: np.ndarray, dt: float, f0: float, dim: int = 4, horiz
 
 
 @njit(cache=True)
-def _class_steady(x, s, step, k, tol):
+def _class_steady(x: np.ndarray, s: int, step: int, k: int, tol: float) -> bool:
     """Whether x[s], x[s + step], ... (k terms) all lie within +-tol (relative) of their
     mean, the mean > 0 (mean and deviations as numpy computes them; a NaN deviation
     does not count against, as numpy's max of it does not compare greater)."""
@@ -491,7 +511,7 @@ def _class_steady(x, s, step, k, tol):
 
 
 @njit(cache=True)
-def _periodic_multiple(amp, per, k, pmax, tol):
+def _periodic_multiple(amp: np.ndarray, per: np.ndarray, k: int, pmax: int, tol: float) -> int:
     for p in range(1, pmax + 1):
         n = p * k
         if amp.size < n:
@@ -520,7 +540,7 @@ def periodic_multiple(amp: np.ndarray, per: np.ndarray, k: int, pmax: int, tol: 
     return int(_periodic_multiple(amp, per, int(k), int(pmax), float(tol)))
 
 
-def _periodic_multiple_np(amp, per, k, pmax, tol) -> int:
+def _periodic_multiple_np(amp: np.ndarray, per: np.ndarray, k: int, pmax: int, tol: float) -> int:
     for p in range(1, pmax + 1):
         n = p * k
         if amp.size < n:
