@@ -22,10 +22,12 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import re
 import signal
 import struct
 import sys
+import threading
 import time
 from typing import TYPE_CHECKING, Any, Callable, Collection, Iterable, Sequence
 
@@ -294,6 +296,19 @@ class RigNode(Node):
     EVENTS_EXECUTOR_OK = False
     #: run parameters (:func:`run_fields`) this node lets change during the run
     SETPOINTS: tuple = ()
+
+    def destroy_node(self) -> None:
+        """rclpy's teardown of the node; in a node process (:func:`run_node`) not forever: rclpy
+        can block in it (a handle still "in use", ros2/rclpy#456), after the node's own final
+        work is done, so the process then exits with its code after TEARDOWN_TIMEOUT_S."""
+        done = threading.Event()
+        if _own_process:
+            code = int(getattr(self, "exit_code", 0) or 0)
+            threading.Thread(target=_exit_unless, args=(done, self.get_name(), code), daemon=True).start()
+        try:
+            super().destroy_node()
+        finally:
+            done.set()
 
     def __init__(self, name: str, **kwargs):
         super().__init__(name, **kwargs)
@@ -616,9 +631,24 @@ def spin(nodes: Sequence[Node], executor: Executor | None = None) -> int:
     return max((getattr(n, "exit_code", 0) for n in nodes), default=0)
 
 
+#: s: how long rclpy's teardown of the node may take in a node process before it exits anyway
+#: (within the runner's STOP_TIMEOUT_S, so the run is not marked failed for it)
+TEARDOWN_TIMEOUT_S = 5.0
+_own_process = False        # run_node: this process runs one node of the suite
+
+
+def _exit_unless(done: threading.Event, name: str, code: int) -> None:
+    if not done.wait(TEARDOWN_TIMEOUT_S):
+        print(f"{name}: rclpy did not release the node within {TEARDOWN_TIMEOUT_S:g} s of its teardown "
+              f"(its results were sent before); exiting with {code}", file=sys.stderr, flush=True)
+        os._exit(code)
+
+
 def run_node(cls: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
     """``main()`` of a node executable: init (DDS on this host unless set), build (refusing a
     bad config), spin, shut down."""
+    global _own_process
+    _own_process = True
     process_setup()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     install_stop_handlers()
