@@ -43,6 +43,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--live-host", default="127.0.0.1", metavar="ADDR", help="address of the live view "
                                                                              "(default 127.0.0.1)")
     p.add_argument("--live-port", type=int, default=8765, metavar="PORT", help="port of the live view (default 8765)")
+    p.add_argument("--live-linger", type=float, default=2.0, metavar="S",
+                   help="--live: seconds the server stays up after the last message, so that a client behind "
+                        "the replay (--fast) still receives what is queued for it (default 2)")
     p.set_defaults(func=run)
 
 
@@ -78,9 +81,12 @@ def run(args: argparse.Namespace) -> int:
 def _serve_live(reader: BagReader, args: argparse.Namespace) -> int:
     import time
 
+    from ..errors import UserError
     from ..monitor.live_view import LiveServer
     from ..offline.live_replay import bag_channels, serve_bag, wait_for_clients
 
+    if not args.live_linger >= 0:
+        raise UserError(f"--live-linger {args.live_linger:g}: must be >= 0 s")
     live = LiveServer(args.live_host, args.live_port, name=f"store_rig play {args.bag}", topics=bag_channels(reader))
     try:
         print(f"store-rig play: serving {args.bag} on {live.url}", flush=True)
@@ -89,6 +95,8 @@ def _serve_live(reader: BagReader, args: argparse.Namespace) -> int:
         if args.delay:
             time.sleep(args.delay)
         n = serve_bag(reader, live, 0.0 if args.fast else float(args.rate))
+        # what the server still holds for a slow client goes out before it stops
+        time.sleep(args.live_linger)
         print(f"store-rig play: {n} messages served", flush=True)
         return 0
     except KeyboardInterrupt:

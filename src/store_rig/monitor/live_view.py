@@ -49,9 +49,11 @@ if TYPE_CHECKING:
 # (``store-rig play --live``) needs none of them before it serves.
 
 SERIES_RATE = 200.0      # Hz, rate of the decimated time series
-#: blocks a response row waits for a missing signal before it goes out without it: in sim time
-#: the gust blocks run up to the lockstep window (8) ahead of the sensors, so more than that;
-#: in real time (20 blocks/s) a lost block delays the rows by 1 s
+#: blocks a response row waits for a missing signal before it goes out without it, in real
+#: time (20 blocks/s: a lost block delays the rows by 1 s).  In sim time nothing is lost, but
+#: the viewer's executor may take one stream's blocks well after another's (seen: more than
+#: 20 behind under load), so there the node waits up to the streams' reader depth
+#: (topics.LOCKSTEP_DEPTH), beyond which DDS would have skipped the block anyway
 HOLD_BLOCKS = 20
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
 DEFAULT_BACKLOG = 1024   # messages queued per client (the SDK's default)
@@ -133,7 +135,7 @@ class ResponseSeries:
     Sample k is kept when k is a multiple of ``round(fs / rate)`` (800 Hz -> every 4th, 200 Hz),
     so the kept samples of all signals coincide.  ``fields``: the signals the run has.  A
     block's rows go out once each of them delivered that block, or, when one is missing (a
-    lost real-time block), once ``HOLD_BLOCKS`` later blocks wait: then with null for it.  A
+    lost real-time block), once ``hold`` later blocks wait: then with null for it.  A
     block older than rows already out is dropped (each sample time goes out once).
 
     Per block, not per sample: the kept samples are one slice of the block, the sample
@@ -141,8 +143,9 @@ class ResponseSeries:
 
     FIELDS = ("h", "phi", "gust", "probe")
 
-    def __init__(self, fields: Iterable[str] = FIELDS, rate: float = SERIES_RATE):
+    def __init__(self, fields: Iterable[str] = FIELDS, rate: float = SERIES_RATE, hold: int = HOLD_BLOCKS):
         self.rate = float(rate)
+        self.hold = int(hold)
         self.fields = set(fields)
         self.pending: dict[int, dict] = {}     # first sample -> {"t": ns array, "n": samples, field: values}
         self.order: list[int] = []             # the first samples of ``pending``, ascending
@@ -169,7 +172,7 @@ class ResponseSeries:
         while self.order:
             k = self.order[0]
             entry = self.pending[k]
-            if not self.fields <= entry["have"] and len(self.pending) <= HOLD_BLOCKS:
+            if not self.fields <= entry["have"] and len(self.pending) <= self.hold:
                 break
             del self.pending[k]
             self.order.pop(0)
@@ -260,8 +263,8 @@ class Derived:
     it per message without looking the topic up again)."""
 
     def __init__(self, fields: Iterable[str], cfg: dict | None = None, rate: float = SERIES_RATE,
-                 wanted: Callable[[str], bool] = lambda ch: True):
-        self.series = ResponseSeries(fields, rate)
+                 wanted: Callable[[str], bool] = lambda ch: True, hold: int = HOLD_BLOCKS):
+        self.series = ResponseSeries(fields, rate, hold)
         self.configured = configured_coefficients(cfg)
         self.wanted = wanted
         self._handlers: dict[tuple[str, str], Callable[[bytes], list[tuple[str, int, str]]]] = {}

@@ -93,7 +93,9 @@ class LiveViewNode(RigNode):
             raise ConfigError("port", str(exc)) from None
         self.forwarded = 0
         self.cpu_first = None      # process CPU time (s) at the first message forwarded
-        self.derived = core.Derived(core.series_fields(t for t, _, _ in streams), self.cfg, rate, self.live.wanted)
+        hold = topics.LOCKSTEP_DEPTH if self.deterministic else core.HOLD_BLOCKS
+        self.derived = core.Derived(core.series_fields(t for t, _, _ in streams), self.cfg, rate, self.live.wanted,
+                                    hold)
         self.always = [self._subscribe(*i) for i in others]
         # a block stream is read only while a client wants it (itself, or /live/response it feeds)
         self.streams = {self._served(t): (t, cls, q) for t, cls, q in streams}
