@@ -207,6 +207,12 @@ class RecorderNode(Node):
         p, cfg, run_config_text = self._read_parameters(run_config_text)
         self.p = p
         self.deterministic = p["mode"] == "sim_time"
+        # start_topics and, in sim time, the run's clock: the master publishes /clock only while
+        # the run goes, so a recorder whose graph poll found it after the last tick (a short
+        # run, a slow discovery) would hold none
+        clock = self.resolve_topic_name(T.CLOCK)
+        self._start_topics = p["start_topics"] + (
+            [clock] if self.deterministic and clock not in p["start_topics"] else [])
         follow_run_mode(self, self.deterministic)
         self._streams = {self.resolve_topic_name(t) for t in T.STREAM_TOPICS} | set(p["lockstep_topics"])
         self._ns = self.get_namespace().rstrip("/") + "/"
@@ -391,7 +397,7 @@ class RecorderNode(Node):
         if self._t_first_stream is None:
             self._t_first_stream = time.monotonic()
         waited = time.monotonic() - self._t_first_stream
-        unheard = [t for t in self._start_topics() if self._wanted(t)
+        unheard = [t for t in self._start_topics if self._wanted(t)
                    and (t not in self._subs or self._subs[t].get_publisher_count() == 0)]
         missing = sorted(set(wanted) - set(present)) + unheard
         if missing and waited < float(self.p["lockstep_start_timeout"]):
@@ -403,17 +409,9 @@ class RecorderNode(Node):
         self._participant = self._joining or LockstepParticipant(self)
         self._participant.start()           # a joining one: ready now
         self._ack()
-        heard = [t for t in self._start_topics() if t not in missing]
+        heard = [t for t in self._start_topics if t not in missing]
         self.get_logger().info("lockstep participant on " + ", ".join(present)
                                + ("; results subscribed: " + ", ".join(heard) if heard else ""))
-
-    def _start_topics(self) -> list[str]:
-        """``start_topics`` and, in sim time, the run's clock: the master publishes /clock only
-        while the run goes, so a recorder whose graph poll found it after the last tick (a
-        short run, a slow discovery) would hold none."""
-        clock = self.resolve_topic_name(T.CLOCK)
-        extra = [clock] if self.deterministic and clock not in self.p["start_topics"] else []
-        return self.p["start_topics"] + extra
 
     # --------------------------------------------------------------- messages
     def _callback_for(self, topic: str) -> Callable[..., None]:
