@@ -190,6 +190,8 @@ class GustGeneratorNode(RigNode):
         # every participant, the recorder included, acknowledges "ready" (block 0) once its
         # readers have matched the stream writers; in real time that only gates the start
         why = [f"participant {p}" for p in self.master.missing()]
+        if self.master.join_window_open():
+            why.append("nodes that ask to join the lockstep")
         if not self.pub.matched():
             name = self.pub.pub.topic_name
             why.append(f"{name} readers ({self.pub.pub.get_subscription_count()} matched of "

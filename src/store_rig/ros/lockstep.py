@@ -14,7 +14,8 @@ namespace, so a run in ``/rig1`` waits only for the nodes of ``/rig1``.
 A node not in the master's list can ask to be waited for: it publishes its fully qualified
 name on ``lockstep/join`` (std_msgs/String, transient-local) as soon as it starts
 (:class:`LockstepParticipant` with ``joining=True``), before it is ready.  A master with
-participants that hears this before its first block takes the node into the run, waits for
+participants that hears this before its first block (or sees a writer of that topic in the
+graph: the message may still be on the way) takes the node into the run, waits for
 its "ready" (0) like the others', and drops it with a warning if that does not come within
 ``JOIN_TIMEOUT_S``.  So a recorder started by hand (``ros2 run store_rig recorder``) beside a
 suite of ``ros2 run`` nodes holds the run's start until it has subscribed to every stream,
@@ -39,6 +40,10 @@ if TYPE_CHECKING:
 #: s (wall): a node that asked to join and has not acknowledged "ready" this long after is
 #: dropped from the run (with a warning)
 JOIN_TIMEOUT_S = 30.0
+#: s (wall): a master that takes joiners does not start before it has existed this long, so
+#: that DDS has discovered a node that was started just before it (or with it) and delivered
+#: its join: the other participants' "ready" can come sooner than that
+JOIN_WINDOW_S = 1.5
 
 
 class LockstepParticipant:
@@ -134,17 +139,22 @@ class LockstepMaster:
         # nodes that asked to join (fully qualified name -> monotonic s when heard); only a
         # master that waits for participants at all takes joiners, and only before it starts
         self.joined: dict[str, float] = {}
+        self.dropped: set[str] = set()         # joiners that were not ready in time
         self.joinable = bool(self.participants)
+        self.t_created = time.monotonic()
         # transient-local, so acks sent before we joined arrive too; a deep queue, because all
         # participants share this one reader and simultaneous acks must not displace each other
         node.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._on_ack, topics.ACK_READER)
         node.create_subscription(String, topics.LOCKSTEP_JOIN, self._on_join, topics.ACK_READER)
 
     def _on_join(self, msg: String) -> None:
-        if self.joinable and msg.data not in self.participants:
-            self.participants[msg.data] = None
-            self.joined[msg.data] = time.monotonic()
-            self.node.get_logger().info(f"lockstep: {msg.data} asked to be waited for; it is a participant of this run")
+        self._take_joiner(msg.data)
+
+    def _take_joiner(self, name: str) -> None:
+        if self.joinable and name not in self.participants and name not in self.dropped:
+            self.participants[name] = None
+            self.joined[name] = time.monotonic()
+            self.node.get_logger().info(f"lockstep: {name} asked to be waited for; it is a participant of this run")
 
     def _on_ack(self, msg: LockstepAck) -> None:
         if msg.node in self.participants:
@@ -162,16 +172,32 @@ class LockstepMaster:
             if self.participants.get(name) is None and now - t > JOIN_TIMEOUT_S:
                 del self.participants[name]
                 del self.joined[name]
+                self.dropped.add(name)
                 self.node.get_logger().warn(f"lockstep: {name} asked to join but was not ready after "
                                             f"{JOIN_TIMEOUT_S:g} s; running without it")
 
+    def join_window_open(self) -> bool:
+        """A master that takes joiners is younger than JOIN_WINDOW_S: it waits before starting."""
+        return self.joinable and time.monotonic() - self.t_created < JOIN_WINDOW_S
+
+    def _graph_joiners(self) -> None:
+        """Before the start, a writer on lockstep/join that the graph shows counts as a join
+        even while its transient-local message is still on the way."""
+        if not self.joinable:
+            return
+        topic = self.node.resolve_topic_name(topics.LOCKSTEP_JOIN)
+        for e in self.node.get_publishers_info_by_topic(topic):
+            self._take_joiner(join(e.node_namespace, e.node_name))
+
     @property
     def ready(self) -> bool:
-        """Every participant has been heard from."""
+        """Every participant has been heard from (and the join window is closed)."""
+        self._graph_joiners()
         self._expire()
-        return all(v is not None for v in self.participants.values())
+        return all(v is not None for v in self.participants.values()) and not self.join_window_open()
 
     def missing(self) -> list[str]:
+        self._graph_joiners()
         self._expire()
         return [p for p, v in self.participants.items() if v is None]
 
