@@ -70,6 +70,7 @@ class Viewer(threading.Thread):
                 self._read(sock)
         except Exception as exc:       # reported in the results, not hidden
             self.error = f"{type(exc).__name__}: {exc}"
+        self.cpu_thread = time.thread_time()
 
     def _connect(self):
         while not self.stop.is_set():
@@ -104,20 +105,21 @@ class Viewer(threading.Thread):
         subs: dict[int, str] = {}
         buf = self._buf
         while not self.stop.is_set():
-            while len(buf) >= 2:                       # one complete server frame (unmasked)
-                n, o = buf[1] & 0x7F, 2
+            o = 0                                      # parse by offset: no copy per frame
+            while len(buf) - o >= 2:                   # one complete server frame (unmasked)
+                n, h = buf[o + 1] & 0x7F, o + 2
                 if n == 126:
-                    n, o = (struct.unpack_from(">H", buf, 2)[0], 4) if len(buf) >= 4 else (None, 0)
+                    n, h = (struct.unpack_from(">H", buf, o + 2)[0], o + 4) if len(buf) - o >= 4 else (None, 0)
                 elif n == 127:
-                    n, o = (struct.unpack_from(">Q", buf, 2)[0], 10) if len(buf) >= 10 else (None, 0)
-                if n is None or len(buf) < o + n:
+                    n, h = (struct.unpack_from(">Q", buf, o + 2)[0], o + 10) if len(buf) - o >= 10 else (None, 0)
+                if n is None or len(buf) < h + n:
                     break
-                op, payload, buf = buf[0] & 0x0F, buf[o:o + n], buf[o + n:]
-                if op == 2 and payload[:1] == b"\x01":
-                    t = subs[struct.unpack_from("<I", payload, 1)[0]]
+                op = buf[o] & 0x0F
+                if op == 2 and buf[h] == 0x01:
+                    t = subs[struct.unpack_from("<I", buf, h + 1)[0]]
                     self.counts[t] = self.counts.get(t, 0) + 1
                 elif op == 1:
-                    m = json.loads(payload)
+                    m = json.loads(bytes(buf[h:h + n]))
                     if m["op"] == "advertise":
                         new = {c["id"]: c["topic"] for c in m["channels"] if c["topic"] in self.topics}
                         subs.update(new)
@@ -125,6 +127,8 @@ class Viewer(threading.Thread):
                             {"id": i, "channelId": i} for i in new]}))
                 elif op == 8:                          # close: the run ended and its server with it
                     return
+                o = h + n
+            buf = buf[o:]
             try:
                 chunk = sock.recv(1 << 20)
             except socket.timeout:

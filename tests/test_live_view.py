@@ -209,6 +209,8 @@ def test_live_run_every_message_schema_steering_and_bad_clients(run_file, ros_en
     from store_rig.bag.schema import msg_definition
 
     col, proc, bag = _run(run_file, ros_env, tmp_path, duration=4.0)
+    from test_nodes_integration import STREAMS as REFERENCE_STREAMS  # what the reference acknowledges
+
     clients = []
     try:
         # port 0: the node takes a free port and logs it (the launcher writes its output here)
@@ -239,7 +241,10 @@ def test_live_run_every_message_schema_steering_and_bad_clients(run_file, ros_en
         def tick():
             n = len(good.payloads("/gust_generator/gust"))
             if n >= 20 and "freq" not in sent:
-                sent["freq"] = n
+                # the client's count, and the DDS reference's (a lockstep participant, so the
+                # master is at most lockstep_window blocks past it); the viewer forwards in
+                # batches, so the client may be behind the reference
+                sent["freq"], sent["freq_ref"] = n, min(len(col.raw[t]) for t in REFERENCE_STREAMS)
                 good.set_parameters("freq", gust__frequency=5.5)
             if n >= 40 and "back" not in sent:
                 sent["back"] = n
@@ -282,9 +287,10 @@ def test_live_run_every_message_schema_steering_and_bad_clients(run_file, ros_en
     fcmd = [g.frequency_cmd for g in gust]
     switch = fcmd.index(5.5)
     assert set(fcmd[:switch]) == {4.29} and set(fcmd[switch:]) == {5.5}
-    # sent when the client had 20 blocks; the master runs at most lockstep_window (8) blocks
-    # ahead of the slowest participant, so the next block computed is at most 8 + 1 later
-    assert sent["freq"] <= switch <= sent["freq"] + 9
+    # sent when the client had 20 blocks (all before the switch); the master runs at most
+    # lockstep_window (8) blocks ahead of the slowest participant, the DDS reference at most,
+    # so the next block computed is at most 8 + 1 after the reference's count
+    assert sent["freq"] <= switch <= sent["freq_ref"] + 9
     assert any(p["name"] == core.GUST_FREQUENCY and p["value"] == 5.5 for p in good.params["freq"])
     # back-off: the plant's airspeed ramps to the campaign's back-off at its rate
     from store_rig.monitor.campaign import CampaignSettings
@@ -310,6 +316,9 @@ def test_live_run_every_message_schema_steering_and_bad_clients(run_file, ros_en
                 topics=["/gust_generator/command", "/store_plant/airspeed_command"]):
             cmds.setdefault(channel.topic, []).append(msg)
     assert [m.frequency for m in cmds["/gust_generator/command"]] == [5.5]
+    # stamped in the run's time: the viewer's clock follows /clock (taken in its batches)
+    for m in cmds["/gust_generator/command"] + cmds["/store_plant/airspeed_command"]:
+        assert 0.0 < m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec <= 4.0, m.header
     assert [(m.target, m.rate) for m in cmds["/store_plant/airspeed_command"]] == \
         [(back.backoff_to, back.backoff_rate)]
     from store_rig.bag import BagReader
@@ -454,6 +463,20 @@ def test_response_series_decimates_and_joins():
     # non-finite samples are JSON null, not NaN (which JSON lacks)
     s2 = core.ResponseSeries(("h",), rate=200.0)
     assert [r["h"] for _, r in rowsof(s2.add("h", 0, 0, dt, [math.nan, 0, 0, 0, math.inf, 0, 0, 0]))] == [None, None]
+    # every signal there: the rows' text is JSON with each value's shortest round-trip text
+    s4 = core.ResponseSeries(rate=200.0)
+    vals = {f: np.linspace(0.1, 0.9, 8) * (i + 1) / 3 for i, f in enumerate(core.ResponseSeries.FIELDS)}
+    out = []
+    for f, v in vals.items():
+        out = s4.add(f, 0, 0, dt, v)
+    assert [json.loads(text) for _, text in out] == [{"t": k * dt, **{f: v[k] for f, v in vals.items()}}
+                                                    for k in (0, 4)]
+    assert out[1][1] == '{"t":%r,"h":%r,"phi":%r,"gust":%r,"probe":%r}' % (4 * dt, *(float(v[4]) for v in vals.values()))
+    vals["phi"][4] = math.nan                                            # one non-finite value: null
+    s4 = core.ResponseSeries(rate=200.0)
+    for f, v in vals.items():
+        out = s4.add(f, 0, 0, dt, v)
+    assert [json.loads(text)["phi"] for _, text in out] == [vals["phi"][0], None]
 
 
 def test_steering_commands_and_refusals():

@@ -181,22 +181,29 @@ class ResponseSeries:
         return out
 
     def _rows(self, entry: dict) -> list[tuple[int, str]]:
-        """The JSON text of each kept sample (formatted here: json.dumps per row cost 5 us)."""
+        """The JSON text of each kept sample: one float formatting per row when every signal
+        is there and finite (the common case), else numbers one by one with null for the
+        missing or non-finite ones."""
         t = entry["t"]
-        cols = [_json_numbers(entry.get(f), t.size) for f in self.FIELDS]
-        return list(zip(t.astype(np.int64).tolist(),
-                        map(_ROW.__mod__, zip((t * 1e-9).tolist(), *cols))))
+        cols: list[np.ndarray | None] = [entry.get(f) for f in self.FIELDS]
+        ns = t.astype(np.int64).tolist()
+        full = [c for c in cols if c is not None and c.size == t.size]
+        if len(full) == len(cols):
+            table = np.column_stack([t * 1e-9, *full])
+            if np.isfinite(table).all():
+                return list(zip(ns, map(_ROW_FLOATS.__mod__, map(tuple, table.tolist()))))
+        texts = [_json_numbers(c, t.size) for c in cols]
+        return list(zip(ns, map(_ROW.__mod__, zip((t * 1e-9).tolist(), *texts))))
 
 
 _ROW = '{"t":%r,"h":%s,"phi":%s,"gust":%s,"probe":%s}'
+_ROW_FLOATS = '{"t":%r,"h":%r,"phi":%r,"gust":%r,"probe":%r}'     # %r of a float: its shortest round-trip text
 
 
 def _json_numbers(a: np.ndarray | None, n: int) -> list[str]:
     """``a`` as JSON numbers (shortest round-trip text; NaN/inf as null); n nulls if absent."""
     if a is None or a.size != n:
         return ["null"] * n
-    if np.isfinite(a).all():
-        return list(map(float.__repr__, a.tolist()))
     return [repr(v) if math.isfinite(v) else "null" for v in a.tolist()]
 
 

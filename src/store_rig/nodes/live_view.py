@@ -8,10 +8,14 @@ schema (:func:`store_rig.bag.schema.msg_definition`, as the recorder stores it),
 the message's header stamp (the run's time); the gust blocks also set the clients' clock.
 The derived channels (``/live/response``, ``/live/lco``, ``/live/coefficients``,
 ``/live/flutter``: :class:`store_rig.monitor.live_view.Derived`) are computed from the same
-blocks, only while a client subscribes to them.  No per-sample subscriber: one callback per
-block (40 samples), and a block stream is subscribed only while a client wants it or the
+blocks, only while a client subscribes to them.  The block streams are not read through the
+executor, one wake-up per block, but in batches (:class:`store_rig.ros.batch_reader.BatchReader`):
+every ``BATCH_PERIOD`` s (wall) the node takes what each stream's queue holds and forwards it,
+the clients' clock set once per batch (to the latest gust block); a viewer refreshes at about
+that rate anyway.  A block stream is subscribed only while a client wants it or the
 ``/live/response`` it feeds (checked every 0.1 s; in sim time the streams are
-transient-local, so the blocks published since the start still arrive).
+transient-local, so the blocks published since the start still arrive).  The low-rate topics
+(conditions, commands, results) keep their callbacks.
 
 Steering: the server's parameters (Foxglove parameter protocol) ``gust.frequency`` (Hz),
 ``gust.amplitude_deg`` (deg), ``gust.enabled``, ``airspeed_target`` (m/s), ``airspeed_rate``
@@ -50,15 +54,25 @@ from ..model.config import ConfigError
 from ..monitor import live_view as core
 from ..monitor.campaign import CampaignSettings
 from ..ros import topics
+from ..ros.batch_reader import BatchReader
 from ..ros.lockstep import LockstepParticipant
 from . import common
 from .common import Diagnostics, RigNode
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from rclpy.qos import QoSProfile
     from rclpy.subscription import Subscription
 
 SUBSCRIBE_PERIOD = 0.1      # s (wall) between checks of what the clients subscribe to
+#: s (wall) between two batches of block-stream messages: a viewer's frame (50 Hz); in sim
+#: time at 25x real time a batch holds about 12 blocks per stream, far below the readers'
+#: depth (LOCKSTEP_DEPTH), in real time one or two (depth 100)
+BATCH_PERIOD = 0.02
+#: s the server stays up after forwarding the blocks taken at the node's end, so that they
+#: leave its queues (the SDK's stop drops what is still queued)
+FLUSH_S = 0.2
 _TYPES = {GustState: "store_rig_msgs/msg/GustState", PlantState: "store_rig_msgs/msg/PlantState",
           SensorSamples: "store_rig_msgs/msg/SensorSamples", RunConditions: "store_rig_msgs/msg/RunConditions",
           GustCommand: "store_rig_msgs/msg/GustCommand", AirspeedCommand: "store_rig_msgs/msg/AirspeedCommand",
@@ -92,15 +106,21 @@ class LiveViewNode(RigNode):
         except UserError as exc:
             raise ConfigError("port", str(exc)) from None
         self.forwarded = 0
+        self.latest_gust_ns: int | None = None     # stamp of the newest gust block of the batch
         self.cpu_first = None      # process CPU time (s) at the first message forwarded
         hold = topics.LOCKSTEP_DEPTH if self.deterministic else core.HOLD_BLOCKS
         self.derived = core.Derived(core.series_fields(t for t, _, _ in streams), self.cfg, rate, self.live.wanted,
                                     hold)
         self.always = [self._subscribe(*i) for i in others]
-        # a block stream is read only while a client wants it (itself, or /live/response it feeds)
+        # a block stream is read only while a client wants it (itself, or /live/response it
+        # feeds), in batches
         self.streams = {self._served(t): (t, cls, q) for t, cls, q in streams}
-        self.stream_subs: dict = {}
-        self.create_timer(SUBSCRIBE_PERIOD, self._follow_clients, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.reader = BatchReader(self)
+        self.reader.follow_clock()         # sim time: /clock in batches too
+        self.stream_subs: dict[str, tuple[Subscription, Callable[[bytes], None]]] = {}
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(SUBSCRIBE_PERIOD, self._follow_clients, clock=steady)
+        self.create_timer(BATCH_PERIOD, self._take_streams, clock=steady)
         self.diag = Diagnostics(self, self._status)
         # a lockstep participant only to hold the start until the server listens: it
         # acknowledges every block at once, so it never slows the run
@@ -135,35 +155,53 @@ class LiveViewNode(RigNode):
         for rel, (topic, cls, qos) in self.streams.items():
             want = self.live.has_sinks(rel) or (response and rel.lstrip("/") in core.SERIES_SOURCES)
             if want and rel not in self.stream_subs:
-                self.stream_subs[rel] = self._subscribe(topic, cls, qos)
+                self.stream_subs[rel] = (self.reader.subscribe(cls, topic, qos), self._forwarder(topic, cls))
             elif not want and rel in self.stream_subs:
-                self.destroy_subscription(self.stream_subs.pop(rel))
+                self.reader.unsubscribe(self.stream_subs.pop(rel)[0])
 
-    def _subscribe(self, topic: str, cls: type, qos: QoSProfile) -> Subscription:
+    def _take_streams(self) -> int:
+        """One batch: every block waiting on each stream, forwarded; the clients' clock to the
+        latest gust block's stamp.  Returns the number of blocks forwarded."""
+        self.reader.take_clock()
+        n = 0
+        for sub, forward in self.stream_subs.values():
+            for data in self.reader.take(sub):
+                forward(data)
+                n += 1
+        if self.latest_gust_ns is not None:
+            self.live.time(self.latest_gust_ns)
+            self.latest_gust_ns = None
+        return n
+
+    def _forwarder(self, topic: str, cls: type) -> Callable[[bytes], None]:
+        """``f(CDR bytes)``: forward one message of ``topic`` and what derives from it."""
         type_name = _TYPES[cls]
         rel = self._served(topic)
         log = self.live.logger(rel, type_name, msg_definition(type_name))
         derive = self.derived.handler(rel, type_name)
-        emit, broadcast_time = self.live.emit, self.live.time
+        emit = self.live.emit
         clock = rel.lstrip("/") == topics.GUST
         # only the command and conditions topics can change a parameter (Steering.observe)
         steered = cls in (GustCommand, AirspeedCommand, RunConditions)
 
-        def callback(data: bytes) -> None:
+        def forward(data: bytes) -> None:
             if self.cpu_first is None:
                 self.cpu_first = time.process_time()
             stamp = cdr_stamp_ns(data)
             log(data, stamp)
             self.forwarded += 1
             if clock:
-                broadcast_time(stamp)
+                self.latest_gust_ns = stamp
             rows = derive(data)
             if rows:
                 emit(rows)
             if steered and self.steering.observe(type_name, data):
                 self.live.publish_parameters()
+        return forward
 
-        return self.create_subscription(cls, topic, callback, qos, raw=True)
+    def _subscribe(self, topic: str, cls: type, qos: QoSProfile) -> Subscription:
+        """A low-rate topic, read with a callback."""
+        return self.create_subscription(cls, topic, self._forwarder(topic, cls), qos, raw=True)
 
     # -- steering (called from the server's thread) -------------------------------------
     def _send_gust(self, enabled: bool, frequency: float, amplitude: float) -> None:
@@ -184,10 +222,13 @@ class LiveViewNode(RigNode):
         return Diagnostics.OK, "serving", values
 
     def destroy_node(self) -> None:
+        if self._take_streams():      # blocks that came after the last batch: let them go out
+            time.sleep(FLUSH_S)
         if self.cpu_first is not None:      # one parseable line: what serving the run cost this process
             print(f"live_view: {self.forwarded} messages forwarded, {time.process_time() - self.cpu_first:.3f} s "
                   "of CPU from the first one", flush=True)
         self.live.stop()
+        self.reader.destroy()
         super().destroy_node()
 
 
