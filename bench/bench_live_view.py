@@ -2,11 +2,14 @@
 connected, against the same pipeline without it.
 
     source scripts/env.sh; python bench/bench_live_view.py [--duration 20] [--repeats 3] [--realtime 30]
+                                                          [--realtime-repeats 3]
 
 Runs ``store-rig launch`` (gust_generator, store_plant, sensor_emulator as processes, no
 recorder, as bench/bench_simtime.py) alternately without and with ``--live``; with it, a
 client in this process (:class:`Viewer`) connects and subscribes to the channels
-the committed layout (config/foxglove/store_rig.json) shows, and reads every frame.  The
+the committed layout (config/foxglove/store_rig.json) shows, and reads every frame; a third
+variant subscribes to the four block streams only (what forwarding the topics unchanged
+costs, without the derived channels).  The
 factor is simulated s / wall s from the first block to the last acknowledgement (measured by
 the gust generator); the ratio with/without compares medians of runs made alternately in the
 same invocation, so machine load drifts alike on both.  Target (issue 13): ratio >= 0.90.
@@ -56,9 +59,11 @@ class Viewer(threading.Thread):
     own CPU, which a viewer on another machine would not take from the rig, stays small
     beside the server's."""
 
-    def __init__(self, port: int, topics: set[str]):
+    def __init__(self, log: Path, topics: set[str]):
         super().__init__(daemon=True)
-        self.port, self.topics = port, topics
+        self.log, self.topics = log, topics
+        self.port: int | None = None
+        self.subscribed = threading.Event()     # every topic of ``topics`` subscribed
         self.counts: dict[str, int] = {}
         self.stop = threading.Event()
         self.error = None
@@ -73,12 +78,17 @@ class Viewer(threading.Thread):
         self.cpu_thread = time.thread_time()
 
     def _connect(self):
+        """Connect once the live view logged its port (port 0: it takes a free one)."""
         while not self.stop.is_set():
-            try:
-                sock = socket.create_connection(("127.0.0.1", self.port))
-                break
-            except OSError:
-                time.sleep(0.05)
+            m = re.search(r"live_view: serving ws://[\d.]+:(\d+)", self.log.read_text()) if self.log.exists() else None
+            if m:
+                self.port = int(m.group(1))
+                try:
+                    sock = socket.create_connection(("127.0.0.1", self.port))
+                    break
+                except OSError:
+                    pass
+            time.sleep(0.05)
         else:
             return None
         key = base64.b64encode(os.urandom(16)).decode()
@@ -125,6 +135,8 @@ class Viewer(threading.Thread):
                         subs.update(new)
                         self._send_text(sock, json.dumps({"op": "subscribe", "subscriptions": [
                             {"id": i, "channelId": i} for i in new]}))
+                        if set(subs.values()) >= self.topics:
+                            self.subscribed.set()
                 elif op == 8:                          # close: the run ended and its server with it
                     return
                 o = h + n
@@ -139,30 +151,82 @@ class Viewer(threading.Thread):
         sock.close()
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+#: what the client subscribes to: the committed layout's channels, or only the four block
+#: streams /live/response is made of (forwarded unchanged, no derived channel)
+VARIANTS = {"layout": "live view + 1 client (the layout's channels)",
+            "streams": "live view + 1 client (the 4 block streams only)"}
+STREAMS_ONLY = {"/gust_generator/gust", "/sensors/rvdt_plunge", "/sensors/rvdt_pitch", "/sensors/gust_probe"}
 
 
-def one(run_file: str, duration: float, live: bool, tmp: Path, tag: str):
-    port = free_port()
-    plan = runner.plan_run(run_file, duration=duration, mode="sim_time", record=False, run_dir=str(tmp / f"run_{tag}"),
-                           namespace="/", live=live, live_port=port)
-    viewer = Viewer(port, layout_topics()) if live else None
+GATE = "/bench_start_gate"
+#: s after the client subscribed before the gate lets the run start: the live view follows the
+#: clients' subscriptions every 0.1 s, and its new stream readers are matched before the first block
+GATE_DELAY_S = 1.0
+
+
+class StartGate(threading.Thread):
+    """A lockstep participant in this process (``GATE``) that holds the run's start until
+    ``ready()`` is true (+ GATE_DELAY_S), then acknowledges every block at once: so the client
+    is subscribed before the first block, in every variant alike (without a client: at once)."""
+
+    def __init__(self, ready, n_blocks: int):
+        super().__init__(daemon=True)
+        self.ready, self.n_blocks = ready, n_blocks
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from store_rig.ros.lockstep import LockstepParticipant
+
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        node = rclpy.create_node(GATE.lstrip("/"), context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        t_ready, t0 = None, time.monotonic()
+        self.timed_out = False
+        try:
+            while not self.done.is_set():
+                ex.spin_once(timeout_sec=0.05)
+                if t_ready is None and (self.ready() or time.monotonic() - t0 > 60):
+                    self.timed_out = not self.ready()      # the run goes on; its result is refused
+                    t_ready = time.monotonic()
+                if t_ready is not None and time.monotonic() - t_ready >= GATE_DELAY_S and not hasattr(self, "part"):
+                    self.part = LockstepParticipant(node)
+                    self.part.done(self.n_blocks)
+        finally:
+            node.destroy_node()
+            rclpy.shutdown(context=ctx)
+
+
+def one(run_file: str, duration: float, variant: str | None, tmp: Path, tag: str):
+    """One sim-time run; ``variant``: None (no live view) or a key of VARIANTS."""
+    run_dir = tmp / f"run_{tag}"
+    plan = runner.plan_run(run_file, duration=duration, mode="sim_time", record=False, run_dir=str(run_dir),
+                           namespace="/", live=variant is not None, live_port=0, extra_participants=[GATE])
+    topics = layout_topics() if variant == "layout" else STREAMS_ONLY
+    viewer = Viewer(run_dir / "live_view.log", topics) if variant else None
+    gate = StartGate(viewer.subscribed.is_set if viewer else lambda: True, int(round(duration * 20)))
+    gate.start()
     if viewer:
         viewer.start()
     try:
         res = runner.launch(plan, progress=False, out=io.StringIO())
     finally:
+        gate.done.set()
+        gate.join(5)
         if viewer:
             viewer.stop.set()
             viewer.join(5)
     run_wall = res.run_wall_s or master_wall(Path(res.run_dir))
+    if gate.timed_out:
+        raise SystemExit(f"run {tag}: the client had not subscribed to {sorted(topics)} 60 s after the start")
     if res.exit_code != 0 or not run_wall:
         raise SystemExit(f"run {tag} failed (exit {res.exit_code}); logs in {res.run_dir}")
     if viewer:
-        m = re.search(r"([\d.]+) s of CPU from the first one", (Path(res.run_dir) / "live_view.log").read_text())
+        m = re.search(r"([\d.]+) s of CPU from the first block", (Path(res.run_dir) / "live_view.log").read_text())
         viewer.cpu_s = float(m.group(1)) if m else float("nan")
     return duration / run_wall, run_wall, viewer
 
@@ -183,27 +247,29 @@ def main() -> int:
     ap.add_argument("--realtime", type=float, default=30.0, metavar="S",
                     help="also compare S-second real-time runs (bench_realtime.py) without / with the live view "
                          "(0: none)")
+    ap.add_argument("--realtime-repeats", type=int, default=3, metavar="N", help="real-time runs per variant")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "live_view.md"))
     a = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     load0 = os.getloadavg()[0]
     tmp = Path(tempfile.mkdtemp(prefix="bench_live_"))
-    off, on, received, cpu = [], [], [], []
+    factors: dict[str | None, list[float]] = {None: [], **{v: [] for v in VARIANTS}}
+    seen: dict[str, list] = {v: [] for v in VARIANTS}       # (counts, error, viewer CPU s, client CPU s, wall s)
     try:
         for i in range(a.repeats):
-            f, _, _ = one(a.run_file, a.duration, False, tmp, f"off{i}")
-            off.append(f)
-            f, wall, viewer = one(a.run_file, a.duration, True, tmp, f"on{i}")
-            on.append(f)
-            received.append((dict(viewer.counts), viewer.error))
-            cpu.append((viewer.cpu_s, wall))
-            print(f"repeat {i}: without {off[-1]:.1f}x, with live view + client {on[-1]:.1f}x; "
-                  f"client {sum(viewer.counts.values())} messages{', ' + viewer.error if viewer.error else ''}; "
-                  f"live_view CPU {viewer.cpu_s:.2f} s in {wall:.2f} s of run", flush=True)
+            for variant in (None, *VARIANTS):
+                f, wall, viewer = one(a.run_file, a.duration, variant, tmp, f"{variant}{i}")
+                factors[variant].append(f)
+                if viewer is not None:
+                    seen[variant].append((dict(viewer.counts), viewer.error, viewer.cpu_s,
+                                          getattr(viewer, "cpu_thread", float("nan")), wall))
+            print(f"repeat {i}: " + ", ".join(f"{v or 'without'} {factors[v][-1]:.1f}x" for v in factors), flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load1 = os.getloadavg()[0]
-    ratio = float(np.median(on) / np.median(off))
+    base = float(np.median(factors[None]))
+    ratios = {v: float(np.median(factors[v])) / base for v in VARIANTS}
+    ratio = ratios["layout"]
     nb = int(round(a.duration * 20))
     cmd = "python " + " ".join([os.path.relpath(sys.argv[0], REPO)] + sys.argv[1:])
     lines = [
@@ -214,32 +280,38 @@ def main() -> int:
         f"1-min load average {load0:.2f} at start, {load1:.2f} at end",
         "",
         f"Run: `{os.path.relpath(a.run_file, REPO)}`, {a.duration:g} s of samples at 800 Hz ({nb} blocks per stream), "
-        "gust_generator + store_plant + sensor_emulator as processes, no recorder; runs alternate without / with "
-        "`--live` and a WebSocket client (a thread of this process, WebSocket framing on a plain socket, so that "
-        "it costs little) subscribed to the channels of config/foxglove/store_rig.json.  Factor = simulated s / wall s from the first block to the last "
-        "acknowledgement (the gust generator's measurement).",
+        "gust_generator + store_plant + sensor_emulator as processes, no recorder; runs alternate without the live "
+        "view and with `--live` and a WebSocket client (a thread of this process, WebSocket framing on a plain "
+        "socket, frames parsed by their headers only, so that it costs little) subscribed to the channels of "
+        "config/foxglove/store_rig.json, or to the four block streams alone.  Factor = simulated s / wall s from "
+        "the first block to the last acknowledgement (the gust generator's measurement).",
         "",
-        "| variant | x real time, each run | median |",
-        "|---|---|---|",
-        f"| without live view | {', '.join(f'{v:.1f}' for v in off)} | {np.median(off):.1f} |",
-        f"| live view + 1 client | {', '.join(f'{v:.1f}' for v in on)} | {np.median(on):.1f} |",
+        "| variant | x real time, each run | median | ratio to without |",
+        "|---|---|---|---|",
+        f"| without live view | {', '.join(f'{v:.1f}' for v in factors[None])} | {base:.1f} | 1 |",
+        *(f"| {VARIANTS[v]} | {', '.join(f'{x:.1f}' for x in factors[v])} | {np.median(factors[v]):.1f} | "
+          f"{ratios[v]:.3f} |" for v in VARIANTS),
         "",
-        "Messages the client received per run (of the layout's channels): "
-        + "; ".join(f"{sum(c.values())}" + (f" ({e})" if e else "") for c, e in received) + ".  Per channel, last run: "
-        + ", ".join(f"{t} {n}" for t, n in sorted(received[-1][0].items())) + ".",
-        "",
-        "CPU of the live_view process from its first message to its end (its own figure), against the run's "
-        "wall time: " + "; ".join(f"{c:.2f} s in {w:.2f} s" for c, w in cpu)
-        + f" (median {np.median([c / w for c, w in cpu]) * 100:.0f} % of one core while the run lasts).",
-        "",
-        f"Result: ratio with / without = {ratio:.3f} "
-        + ("(target >= 0.90 met)." if ratio >= 0.9 else "(target >= 0.90 NOT met)."),
     ]
+    for v in VARIANTS:
+        runs = seen[v]
+        lines += [
+            f"{VARIANTS[v]}: messages the client received per run "
+            + "; ".join(f"{sum(c.values())}" + (f" ({e})" if e else "") for c, e, *_ in runs) + " (last run: "
+            + ", ".join(f"{t} {n}" for t, n in sorted(runs[-1][0].items())) + ").  CPU of the live_view process "
+            "from the first block it took to its end (its own figure): "
+            + "; ".join(f"{c:.2f} s" for _, _, c, _, _ in runs) + "; of the client thread: "
+            + "; ".join(f"{k:.2f} s" for _, _, _, k, _ in runs) + "; run wall times "
+            + "; ".join(f"{w:.2f} s" for *_, w in runs) + ".",
+            "",
+        ]
+    lines += [f"Result: ratio with / without (the layout's channels) = {ratio:.3f} "
+              + ("(target >= 0.90 met)." if ratio >= 0.9 else "(target >= 0.90 NOT met).")]
     ok = ratio >= 0.9
     if a.realtime:
         folder = Path(tempfile.mkdtemp(prefix="bench_live_rt_"))
         try:
-            rt_lines, rt_ok = realtime(a.realtime, a.repeats, folder)
+            rt_lines, rt_ok = realtime(a.realtime, a.realtime_repeats, folder)
         finally:
             shutil.rmtree(folder, ignore_errors=True)
         lines += ["", *rt_lines]

@@ -89,19 +89,22 @@ def main() -> int:
     cmd += ["--bag", str(tmp / "bag")] if a.record else ["--no-record"]
     viewer = None
     if a.live:
-        from bench_live_view import Viewer, free_port, layout_topics
+        from bench_live_view import GATE_DELAY_S, Viewer, layout_topics
 
-        port = free_port()
-        cmd += ["--live", "--live-port", str(port)]
-        viewer = Viewer(port, layout_topics())
+        cmd += ["--live", "--live-port", "0"]      # the node logs the port it took
+        viewer = Viewer(tmp / "run" / "live_view.log", layout_topics())
         viewer.start()
+    t_subscribed = None            # the client subscribed: the live view reads its streams soon after
     if a.realtime_priority:
         cmd += ["--realtime-priority", str(a.realtime_priority)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     while proc.poll() is None:
         ex.spin_once(timeout_sec=0.01)
-        if participant is None and all(sb.get_publisher_count() > 0 for sb in subs):
-            participant = LockstepParticipant(node)    # ready: every stream is connected
+        if viewer is not None and t_subscribed is None and viewer.subscribed.is_set():
+            t_subscribed = time.monotonic()
+        viewing = viewer is None or (t_subscribed is not None and time.monotonic() - t_subscribed >= GATE_DELAY_S)
+        if participant is None and viewing and all(sb.get_publisher_count() > 0 for sb in subs):
+            participant = LockstepParticipant(node)    # ready: every stream is connected (and the client)
     end = time.monotonic() + 0.5
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.01)

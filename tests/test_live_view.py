@@ -166,7 +166,12 @@ class Client:
             return [d for d, _ in self.data.get(topic, [])]
 
     def rows(self, topic: str) -> list[dict]:
-        return [json.loads(d) for d in self.payloads(topic)]
+        """The messages of ``topic`` as dicts: JSON parsed, CDR decoded with the channel's
+        advertised ros2msg schema by mcap_ros2's decoder (NaN as None)."""
+        chan = next(c for c in self.channels.values() if c["topic"] == topic)
+        if chan["encoding"] == "json":
+            return [json.loads(d) for d in self.payloads(topic)]
+        return [cdr_fields(chan["schemaName"], chan["schema"], d) for d in self.payloads(topic)]
 
     def close(self) -> None:
         self._stack.close()
@@ -421,6 +426,45 @@ def _outward_address() -> str | None:
     return None if addr.startswith("127.") else addr
 
 
+def test_a_client_subscribing_later_gets_the_run_conditions_in_force():
+    """RunConditions are latched in ROS (they change rarely): a client that subscribes after
+    they were sent gets the latest, once, and a client subscribed before gets each as sent."""
+    from store_rig.bag.schema import msg_definition
+
+    topic, type_name = "/store_plant/conditions", "store_rig_msgs/msg/RunConditions"
+    live = core.LiveServer("127.0.0.1", 0, topics=[(topic, type_name, msg_definition(type_name))])
+    clients = []
+    try:
+        def subscribed() -> Client:
+            c = Client(live.port)
+            clients.append(c)
+            c.advertised([topic])
+            n = live.subscribers
+            c.subscribe([topic])
+            c.start()
+            end = time.monotonic() + 10
+            while live.subscribers == n and time.monotonic() < end:     # the server took the subscription
+                time.sleep(0.01)
+            return c
+
+        early = subscribed()
+        log = live.logger(topic, type_name, msg_definition(type_name))
+        first, second = b"\x00\x01\x00\x00first", b"\x00\x01\x00\x00second"
+        log(first, 1)
+        log(second, 2)
+        late = subscribed()
+        end = time.monotonic() + 10
+        while (len(late.payloads(topic)) < 1 or len(early.payloads(topic)) < 2) and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(0.3)                                   # nothing more comes
+        assert late.payloads(topic) == [second]
+        assert early.payloads(topic) == [first, second]
+    finally:
+        for c in clients:
+            c.close()
+        live.stop()
+
+
 def test_server_listens_on_loopback_only_by_default():
     live = core.LiveServer(port=0)
     try:
@@ -435,9 +479,17 @@ def test_server_listens_on_loopback_only_by_default():
         live.stop()
 
 
+def cdr_fields(type_name: str, schema: str, data: bytes) -> dict:
+    """A CDR message's fields, decoded by mcap_ros2 from the ros2msg schema alone (NaN: None)."""
+    from mcap_ros2._dynamic import generate_dynamic
+
+    msg = generate_dynamic(type_name, schema)[type_name](data)
+    return {f: (None if math.isnan(v) else v) for f, v in ((f, getattr(msg, f)) for f in msg.__slots__)}
+
+
 def rowsof(out):
-    """(log time, row) of ResponseSeries output, the JSON text parsed (it must be JSON)."""
-    return [(ns, json.loads(text)) for ns, text in out]
+    """(log time, row) of ResponseSeries output, each row decoded with the advertised schema."""
+    return [(ns, cdr_fields(core.RESPONSE_TYPE, core.RESPONSE_SCHEMA, data)) for ns, data in out]
 
 
 def test_response_series_decimates_and_joins():
@@ -460,23 +512,20 @@ def test_response_series_decimates_and_joins():
         late += rowsof(s.add("h", round(b * 10 * dt * 1e9), b * 10, dt, np.ones(10)))
     assert late and [r["gust"] for _, r in late] == [None] * len(late)
     assert late[0][1]["t"] == pytest.approx(20 * dt)
-    # non-finite samples are JSON null, not NaN (which JSON lacks)
+    # non-finite samples are NaN (a gap in a plot), infinities too
     s2 = core.ResponseSeries(("h",), rate=200.0)
     assert [r["h"] for _, r in rowsof(s2.add("h", 0, 0, dt, [math.nan, 0, 0, 0, math.inf, 0, 0, 0]))] == [None, None]
-    # every signal there: the rows' text is JSON with each value's shortest round-trip text
+    # every signal there: each value exactly, and the message is what decode_response reads
     s4 = core.ResponseSeries(rate=200.0)
     vals = {f: np.linspace(0.1, 0.9, 8) * (i + 1) / 3 for i, f in enumerate(core.ResponseSeries.FIELDS)}
     out = []
     for f, v in vals.items():
         out = s4.add(f, 0, 0, dt, v)
-    assert [json.loads(text) for _, text in out] == [{"t": k * dt, **{f: v[k] for f, v in vals.items()}}
-                                                    for k in (0, 4)]
-    assert out[1][1] == '{"t":%r,"h":%r,"phi":%r,"gust":%r,"probe":%r}' % (4 * dt, *(float(v[4]) for v in vals.values()))
-    vals["phi"][4] = math.nan                                            # one non-finite value: null
-    s4 = core.ResponseSeries(rate=200.0)
-    for f, v in vals.items():
-        out = s4.add(f, 0, 0, dt, v)
-    assert [json.loads(text)["phi"] for _, text in out] == [vals["phi"][0], None]
+    want = [{"t": k * dt, **{f: float(v[k]) for f, v in vals.items()}} for k in (0, 4)]
+    assert [r for _, r in rowsof(out)] == want
+    assert [core.decode_response(data) for _, data in out] == want
+    with pytest.raises(ValueError, match="LiveResponse"):
+        core.decode_response(out[0][1][:-1])
 
 
 def test_steering_commands_and_refusals():
@@ -548,6 +597,9 @@ def test_layout_paths_exist_live_and_in_the_bags():
         field = path[len(topic):].lstrip(".").split("{")[-1].split("}")[-1].lstrip(".").split(".")[0].split("[")[0]
         if topic in core.SCHEMAS:
             assert not field or field in core.SCHEMAS[topic]["properties"], path
+        elif topic == core.RESPONSE:
+            assert not field or field in {line.split()[1] for line in core.RESPONSE_SCHEMA.splitlines()
+                                          if line.strip() and not line.startswith("#")}, path
         else:
             assert topic in schemas, path
             fields = {line.split()[1] for line in schemas[topic].split("=" * 80)[0].splitlines()

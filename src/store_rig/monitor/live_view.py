@@ -6,11 +6,12 @@ messages by the ``live_view`` node (live run) or by ``store-rig play --live`` (a
 - the run's topics, under their names relative to the run's namespace made absolute
   (``/<run id>/store_plant/state`` is served as ``/store_plant/state``, so one layout fits
   every run), each with its full ``ros2msg`` schema and the CDR bytes unchanged;
-- derived JSON channels that plot directly (:class:`Derived`): ``/live/response`` (h, phi,
-  gust angle and probe decimated to about ``SERIES_RATE`` Hz, one message per kept sample),
-  ``/live/lco`` (class, amplitude, frequency per cycle), ``/live/coefficients`` (identified
-  coefficients per cycle beside the configured ones) and ``/live/flutter`` (the predicted
-  flutter speed with its 2-sigma band against the airspeed).
+- derived channels that plot directly (:class:`Derived`): ``/live/response`` (h, phi,
+  gust angle and probe decimated to about ``SERIES_RATE`` Hz, one message per kept sample,
+  CDR with a ros2msg schema: 5 doubles need no text), and, in JSON, ``/live/lco`` (class,
+  amplitude, frequency per cycle), ``/live/coefficients`` (identified coefficients per cycle
+  beside the configured ones) and ``/live/flutter`` (the predicted flutter speed with its
+  2-sigma band against the airspeed).
 
 Steering (:class:`Steering`) maps the parameters a client sets (Foxglove parameter
 protocol) to the commands of the run's command topics: gust set-points (frequency in Hz,
@@ -29,6 +30,7 @@ import bisect
 import json
 import math
 import struct
+import threading
 from typing import TYPE_CHECKING, Any, cast
 
 import foxglove
@@ -59,19 +61,31 @@ DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
 DEFAULT_BACKLOG = 1024   # messages queued per client (the SDK's default)
 
 RESPONSE, LCO, COEFFICIENTS, FLUTTER = "/live/response", "/live/lco", "/live/coefficients", "/live/flutter"
+#: topics whose latest message a client gets when it subscribes (latched in ROS: the run
+#: conditions change rarely, and a viewer connecting mid-run should show those in force)
+LATCHED = frozenset({"/" + names.CONDITIONS})
 
 #: relative topic -> field of /live/response (h, phi and the probe as measured, the gust angle as generated)
 SERIES_SOURCES = {names.SENSOR_PREFIX + "rvdt_plunge": "h", names.SENSOR_PREFIX + "rvdt_pitch": "phi",
                   names.GUST: "gust", names.SENSOR_PREFIX + "gust_probe": "probe"}
 
+#: /live/response: one kept sample, CDR (little endian) of this ros2msg type
+RESPONSE_TYPE = "store_rig/msg/LiveResponse"
+RESPONSE_SCHEMA = """\
+# One sample of the run's response, decimated to about 200 Hz (series_rate).
+# NaN: the run lacks the signal, or its block was still missing when the row went out.
+float64 t      # s, run time of the sample
+float64 h      # m, plunge (rvdt_plunge)
+float64 phi    # rad, pitch (rvdt_pitch)
+float64 gust   # rad, gust angle alpha_G (gust_generator)
+float64 probe  # Pa, gust probe (gust_probe)
+"""
+_CDR_LE = b"\x00\x01\x00\x00"        # CDR encapsulation: plain CDR, little endian
+_ROW_BYTES = 5 * 8
+
 _NUM = {"type": ["number", "null"]}
+#: the JSON schemas of the other derived channels
 SCHEMAS = {
-    RESPONSE: {"type": "object", "title": "store_rig.LiveResponse", "properties": {
-        "t": {"type": "number", "description": "s, run time of the sample"},
-        "h": {**_NUM, "description": "m, plunge (rvdt_plunge)"},
-        "phi": {**_NUM, "description": "rad, pitch (rvdt_pitch)"},
-        "gust": {**_NUM, "description": "rad, gust angle alpha_G (gust_generator)"},
-        "probe": {**_NUM, "description": "Pa, gust probe (gust_probe)"}}},
     LCO: {"type": "object", "title": "store_rig.LiveLco", "properties": {
         "t": {"type": "number"}, "cycle": {"type": "integer"}, "label": {"type": "string"},
         "classification": {"type": "integer"}, "alarm": {"type": "boolean"},
@@ -139,7 +153,7 @@ class ResponseSeries:
     block older than rows already out is dropped (each sample time goes out once).
 
     Per block, not per sample: the kept samples are one slice of the block, the sample
-    times one array, and the rows' JSON text is formatted when the block goes out."""
+    times one array, and the rows' bytes are one array's when the block goes out."""
 
     FIELDS = ("h", "phi", "gust", "probe")
 
@@ -152,8 +166,8 @@ class ResponseSeries:
         self.next_k = 0                        # blocks before this first sample are out
         self._steps: dict[float, int] = {}     # sample period -> decimation step
 
-    def add(self, field: str, stamp_ns: int, k0: int, dt: float, samples: np.ndarray) -> list[tuple[int, str]]:
-        """One block of ``field``; returns the rows now complete as (log time ns, JSON text)."""
+    def add(self, field: str, stamp_ns: int, k0: int, dt: float, samples: np.ndarray) -> list[tuple[int, bytes]]:
+        """One block of ``field``; returns the rows now complete as (log time ns, CDR bytes)."""
         if k0 < self.next_k:
             return []
         step = self._steps.get(dt)
@@ -168,7 +182,7 @@ class ResponseSeries:
             bisect.insort(self.order, k0)
         entry[field] = np.asarray(samples, dtype=float)[i0::step]
         entry["have"].add(field)
-        out: list[tuple[int, str]] = []
+        out: list[tuple[int, bytes]] = []
         while self.order:
             k = self.order[0]
             entry = self.pending[k]
@@ -180,31 +194,27 @@ class ResponseSeries:
             out.extend(self._rows(entry))
         return out
 
-    def _rows(self, entry: dict) -> list[tuple[int, str]]:
-        """The JSON text of each kept sample: one float formatting per row when every signal
-        is there and finite (the common case), else numbers one by one with null for the
-        missing or non-finite ones."""
+    def _rows(self, entry: dict) -> list[tuple[int, bytes]]:
+        """Each kept sample as its CDR message (t and the FIELDS as doubles; NaN for a signal
+        that is missing, and for infinities, which a plot cannot place either)."""
         t = entry["t"]
-        cols: list[np.ndarray | None] = [entry.get(f) for f in self.FIELDS]
-        ns = t.astype(np.int64).tolist()
-        full = [c for c in cols if c is not None and c.size == t.size]
-        if len(full) == len(cols):
-            table = np.column_stack([t * 1e-9, *full])
-            if np.isfinite(table).all():
-                return list(zip(ns, map(_ROW_FLOATS.__mod__, map(tuple, table.tolist()))))
-        texts = [_json_numbers(c, t.size) for c in cols]
-        return list(zip(ns, map(_ROW.__mod__, zip((t * 1e-9).tolist(), *texts))))
+        table = np.full((t.size, 1 + len(self.FIELDS)), np.nan)
+        table[:, 0] = t * 1e-9
+        for j, f in enumerate(self.FIELDS, start=1):
+            c = entry.get(f)
+            if c is not None and c.size == t.size:
+                table[:, j] = c
+        table[np.isinf(table)] = np.nan
+        raw = table.astype("<f8").tobytes()
+        return list(zip(t.astype(np.int64).tolist(),
+                        [_CDR_LE + raw[i:i + _ROW_BYTES] for i in range(0, len(raw), _ROW_BYTES)]))
 
 
-_ROW = '{"t":%r,"h":%s,"phi":%s,"gust":%s,"probe":%s}'
-_ROW_FLOATS = '{"t":%r,"h":%r,"phi":%r,"gust":%r,"probe":%r}'     # %r of a float: its shortest round-trip text
-
-
-def _json_numbers(a: np.ndarray | None, n: int) -> list[str]:
-    """``a`` as JSON numbers (shortest round-trip text; NaN/inf as null); n nulls if absent."""
-    if a is None or a.size != n:
-        return ["null"] * n
-    return [repr(v) if math.isfinite(v) else "null" for v in a.tolist()]
+def decode_response(data: bytes) -> dict:
+    """A ``/live/response`` message as {"t", "h", "phi", "gust", "probe"} (NaN kept)."""
+    if len(data) != 4 + _ROW_BYTES or data[:2] != _CDR_LE[:2]:
+        raise ValueError(f"not a {RESPONSE_TYPE} message ({len(data)} bytes)")
+    return dict(zip(("t", *ResponseSeries.FIELDS), struct.unpack_from("<5d", data, 4)))
 
 
 def lco_row(m: Any) -> dict:
@@ -248,8 +258,8 @@ def configured_coefficients(cfg: dict | None) -> dict:
     return {z: {n: float(getattr(rp, f"{n}_{z}")) for n in ("lambda", "delta", "s")} for z in ("L", "M")}
 
 
-def _json(row: dict) -> str:
-    return json.dumps(row, allow_nan=False)
+def _json(row: dict) -> bytes:
+    return json.dumps(row, allow_nan=False).encode()
 
 
 def _stamp_s(m: Any) -> float:
@@ -264,7 +274,8 @@ def series_fields(topics: Iterable[str]) -> list[str]:
 
 class Derived:
     """The derived channels of one run: fed (relative topic, type, CDR bytes), returns
-    ``[(channel, log time ns, JSON text)]``; ``fields``: :func:`series_fields` of the run.
+    ``[(channel, log time ns, payload bytes)]`` (CDR for /live/response, JSON text for the
+    others); ``fields``: :func:`series_fields` of the run.
     ``wanted(channel)`` says whether any client listens, so nothing is decoded for channels
     no one subscribed to.  :meth:`handler` gives the work for one topic once (the node calls
     it per message without looking the topic up again)."""
@@ -274,16 +285,16 @@ class Derived:
         self.series = ResponseSeries(fields, rate, hold)
         self.configured = configured_coefficients(cfg)
         self.wanted = wanted
-        self._handlers: dict[tuple[str, str], Callable[[bytes], list[tuple[str, int, str]]]] = {}
+        self._handlers: dict[tuple[str, str], Callable[[bytes], list[tuple[str, int, bytes]]]] = {}
 
-    def feed(self, rel: str, type_name: str, data: bytes) -> list[tuple[str, int, str]]:
+    def feed(self, rel: str, type_name: str, data: bytes) -> list[tuple[str, int, bytes]]:
         h = self._handlers.get((rel, type_name))
         if h is None:
             h = self._handlers[(rel, type_name)] = self.handler(rel, type_name)
         return h(data)
 
-    def handler(self, rel: str, type_name: str) -> Callable[[bytes], list[tuple[str, int, str]]]:
-        """``f(CDR bytes) -> [(channel, log time ns, JSON text)]`` for messages of ``rel``."""
+    def handler(self, rel: str, type_name: str) -> Callable[[bytes], list[tuple[str, int, bytes]]]:
+        """``f(CDR bytes) -> [(channel, log time ns, payload)]`` for messages of ``rel``."""
         field = SERIES_SOURCES.get(rel.lstrip("/"))
         if field is not None:
             decode = decode_gust_block if field == "gust" else _sensor_decoder()
@@ -301,7 +312,7 @@ class Derived:
             return self._coefficients
         return _nothing
 
-    def _lco(self, data: bytes) -> list[tuple[str, int, str]]:
+    def _lco(self, data: bytes) -> list[tuple[str, int, bytes]]:
         if not (self.wanted(LCO) or self.wanted(FLUTTER)):
             return []
         from ..bag.decode import decode_lco_status
@@ -310,7 +321,7 @@ class Derived:
         ns = int(round(_stamp_s(m) * 1e9))
         return [(LCO, ns, _json(lco_row(m))), (FLUTTER, ns, _json(flutter_row(m)))]
 
-    def _coefficients(self, data: bytes) -> list[tuple[str, int, str]]:
+    def _coefficients(self, data: bytes) -> list[tuple[str, int, bytes]]:
         if not self.wanted(COEFFICIENTS):
             return []
         from ..bag.decode import decode_aero_coefficients
@@ -429,11 +440,16 @@ class LiveServer:
                  on_status: Callable[[str], None] | None = None, topics: Iterable[tuple[str, str, str]] = ()):
         self.ctx = foxglove.Context()
         self.steering = steering
+        self._latest: dict[str, tuple[bytes, int]] = {}     # LATCHED topic -> its latest (payload, log time)
+        self._latch_lock = threading.Lock()
         self.subscribers = 0                  # subscriptions made by clients so far
         self.channels: dict[str, foxglove.Channel] = {}
         # every channel known before the server starts is in the advertisement a client gets
         # on connecting (one made while a client connects could miss both that and a later one)
-        self.derived_channels = {t: foxglove.Channel(t, schema=s, context=self.ctx) for t, s in SCHEMAS.items()}
+        response = foxglove.Schema(name=RESPONSE_TYPE, encoding="ros2msg", data=RESPONSE_SCHEMA.encode())
+        self.derived_channels = {RESPONSE: foxglove.Channel(RESPONSE, schema=response, message_encoding="cdr",
+                                                            context=self.ctx),
+                                 **{t: foxglove.Channel(t, schema=s, context=self.ctx) for t, s in SCHEMAS.items()}}
         self._derived_logs = {t: _raw_log(ch) for t, ch in self.derived_channels.items()}
         for topic, type_name, schema_text in topics:
             self.advertise(topic, type_name, schema_text)
@@ -477,14 +493,31 @@ class LiveServer:
         self.logger(topic, type_name, schema_text)(bytes(data), int(log_time))
 
     def logger(self, topic: str, type_name: str, schema_text: str) -> Callable[[bytes, int], None]:
-        """``log(CDR bytes, log time ns)`` of ``topic``'s channel, for one call per message."""
-        return _raw_log(self.advertise(topic, type_name, schema_text))
+        """``log(CDR bytes, log time ns)`` of ``topic``'s channel, for one call per message
+        (a LATCHED topic's latest message is kept for the clients that subscribe later)."""
+        log = _raw_log(self.advertise(topic, type_name, schema_text))
+        if topic not in LATCHED:
+            return log
 
-    def emit(self, rows: Iterable[tuple[str, int, str]]) -> None:
-        """Log derived rows ``[(channel, log time ns, JSON text)]``."""
+        def latched(data: bytes, log_time: int) -> None:
+            with self._latch_lock:
+                self._latest[topic] = (data, log_time)
+                log(data, log_time)
+        return latched
+
+    def send_latest(self, client_id: int, topic: str) -> None:
+        """To one client that just subscribed to ``topic``: its latest message, if LATCHED
+        (under the lock the logger takes, so the client ends with the latest either way)."""
+        with self._latch_lock:
+            latest = self._latest.get(topic)
+            if latest is not None:
+                self.channels[topic].log(latest[0], log_time=latest[1], sink_id=client_id)
+
+    def emit(self, rows: Iterable[tuple[str, int, bytes]]) -> None:
+        """Log derived rows ``[(channel, log time ns, payload bytes)]``."""
         logs = self._derived_logs
-        for topic, ns, text in rows:
-            logs[topic](text.encode(), ns)
+        for topic, ns, payload in rows:
+            logs[topic](payload, ns)
 
     def time(self, ns: int) -> None:
         """The run's time (ns) for the clients' clock."""
@@ -520,6 +553,7 @@ class _Listener(ServerListener):
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         self.live.subscribers += 1
+        self.live.send_latest(client.id, channel.topic)
 
     def on_get_parameters(self, client: Client, param_names: list[str],
                           request_id: str | None = None) -> list[Parameter]:

@@ -107,7 +107,7 @@ class LiveViewNode(RigNode):
             raise ConfigError("port", str(exc)) from None
         self.forwarded = 0
         self.latest_gust_ns: int | None = None     # stamp of the newest gust block of the batch
-        self.cpu_first = None      # process CPU time (s) at the first message forwarded
+        self.cpu_first = None      # process CPU time (s) at the first block taken (the run's start)
         hold = topics.LOCKSTEP_DEPTH if self.deterministic else core.HOLD_BLOCKS
         self.derived = core.Derived(core.series_fields(t for t, _, _ in streams), self.cfg, rate, self.live.wanted,
                                     hold)
@@ -165,7 +165,10 @@ class LiveViewNode(RigNode):
         self.reader.take_clock()
         n = 0
         for sub, forward in self.stream_subs.values():
-            for data in self.reader.take(sub):
+            blocks = self.reader.take(sub)
+            if blocks and self.cpu_first is None:
+                self.cpu_first = time.process_time()
+            for data in blocks:
                 forward(data)
                 n += 1
         if self.latest_gust_ns is not None:
@@ -185,8 +188,6 @@ class LiveViewNode(RigNode):
         steered = cls in (GustCommand, AirspeedCommand, RunConditions)
 
         def forward(data: bytes) -> None:
-            if self.cpu_first is None:
-                self.cpu_first = time.process_time()
             stamp = cdr_stamp_ns(data)
             log(data, stamp)
             self.forwarded += 1
@@ -226,7 +227,7 @@ class LiveViewNode(RigNode):
             time.sleep(FLUSH_S)
         if self.cpu_first is not None:      # one parseable line: what serving the run cost this process
             print(f"live_view: {self.forwarded} messages forwarded, {time.process_time() - self.cpu_first:.3f} s "
-                  "of CPU from the first one", flush=True)
+                  "of CPU from the first block", flush=True)
         self.live.stop()
         self.reader.destroy()
         super().destroy_node()
