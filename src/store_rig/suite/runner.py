@@ -382,10 +382,16 @@ def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
             self.master_status: dict[str, str] = {}
             self.errors: dict[str, str] = {}     # node started here -> its latest ERROR status
             self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._diag, topics.RELIABLE)
+            self.reader = None
             if plan.deterministic:
+                # every participant acknowledges every block: taken in batches when the
+                # progress is asked for, not one executor callback each (800 a second and
+                # more at 20x real time; they took about a third of a core from the run)
                 from ..nodes.common import ACK_QOS
+                from ..ros.batch_reader import BatchReader
 
-                self.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._ack, ACK_QOS)
+                self.reader = BatchReader(self)
+                self.ack_sub = self.reader.subscribe(LockstepAck, topics.LOCKSTEP_ACK, ACK_QOS)
             else:
                 from ..nodes.common import reader_qos
 
@@ -412,11 +418,21 @@ def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
         def blocks_done(self) -> int:
             if not plan.deterministic:
                 return self.gust_blocks
+            from rclpy.serialization import deserialize_message
+
+            assert self.reader is not None      # made in sim time
+            for data in self.reader.take(self.ack_sub):
+                self._ack(deserialize_message(data, LockstepAck))
             vals = [self.acks.get(p) for p in plan.participants]
             return min(cast("list[int]", vals)) if vals and all(v is not None for v in vals) else 0
 
         def seen(self) -> set[str]:
             return {("/" + ns.strip("/") + "/" + n).replace("//", "/") for n, ns in self.get_node_names_and_namespaces()}
+
+        def destroy_node(self) -> None:
+            if self.reader is not None:
+                self.reader.destroy()
+            super().destroy_node()
 
     return RunMonitor()
 
@@ -518,10 +534,11 @@ def _watch(plan: RunPlan, children: list[Child], monitor: Any, ex: Executor, pro
     master = next(c for c in children if c.spec.role == "master")
     while True:
         ex.spin_once(timeout_sec=0.1)
-        seen = monitor.seen()
-        for c in children:
-            if c.poll() is None and c.state == "starting" and plan.fq(c.spec.name) in seen:
-                c.state = "running"
+        if any(c.state == "starting" for c in children):     # a graph query, only until all are up
+            seen = monitor.seen()
+            for c in children:
+                if c.poll() is None and c.state == "starting" and plan.fq(c.spec.name) in seen:
+                    c.state = "running"
         if not shown and all(c.state != "starting" for c in children):
             print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
             print(f"  logs and parameters: {plan.run_dir}", file=out)
