@@ -303,3 +303,36 @@ def test_sim_time_nodes_started_like_ros2_run_keep_one_clock(tmp_path):
     assert seen.get("/diagnostics", 0) >= 3 and seen.get("/lockstep/ack", 0) > 0, seen
     streams = ["/gust_generator/gust", "/store_plant/state", "/sensors/rvdt_plunge", "/clock"]
     assert all(seen.get(t, 0) == N_BLOCKS for t in streams), seen
+
+
+def test_a_join_writer_the_graph_has_not_named_yet_holds_the_start_briefly(ros_env):
+    """The graph can show a writer on lockstep/join before it knows the writer's node (rmw's
+    placeholder names _NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_).  Taken by that name it
+    was a participant that never acknowledges: the run waited 30 s (JOIN_TIMEOUT_S) in 2 of
+    6 recorder runs.  Now the start waits for the name at most UNNAMED_WAIT_S.  The graph's
+    answer is replaced here (the state lasts milliseconds, too short to catch for real)."""
+    from collections import namedtuple
+
+    import rclpy
+
+    from store_rig.ros import lockstep
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("gust_generator", context=ctx)
+        master = lockstep.LockstepMaster(node, ["/store_plant"])
+        master.participants["/store_plant"] = 0                 # the listed participant is ready
+        master.t_created -= lockstep.JOIN_WINDOW_S              # and the join window is over
+        endpoint = namedtuple("endpoint", "node_name node_namespace")
+        graph = [endpoint("_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_")]
+        node.get_publishers_info_by_topic = lambda topic: graph
+        assert not master.ready                                 # waits for the name...
+        assert master.missing() == [] and set(master.participants) == {"/store_plant"}
+        master.t_unnamed -= lockstep.UNNAMED_WAIT_S
+        assert master.ready                                     # ...not for a node that does not exist
+        graph[:] = [endpoint("recorder", "/")]                  # named: a joiner like any other
+        assert not master.ready and master.missing() == ["/recorder"]
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -44,6 +44,12 @@ JOIN_TIMEOUT_S = 30.0
 #: that DDS has discovered a node that was started just before it (or with it) and delivered
 #: its join: the other participants' "ready" can come sooner than that
 JOIN_WINDOW_S = 1.5
+#: s (wall): how long the start waits for the graph to name the node of a join writer it
+#: shows without one (or for that writer's message): the node's information follows its
+#: endpoints within milliseconds; taken by its placeholder name, such a writer held a run
+#: 30 s (JOIN_TIMEOUT_S) for a participant that does not exist
+UNNAMED_WAIT_S = 1.5
+_UNKNOWN_NODE, _UNKNOWN_NAMESPACE = "_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_"
 
 
 class LockstepParticipant:
@@ -142,6 +148,7 @@ class LockstepMaster:
         self.dropped: set[str] = set()         # joiners that were not ready in time
         self.joinable = bool(self.participants)
         self.t_created = time.monotonic()
+        self.t_unnamed: float | None = None     # since when a join writer's node has no name in the graph
         # transient-local, so acks sent before we joined arrive too; a deep queue, because all
         # participants share this one reader and simultaneous acks must not displace each other
         node.create_subscription(LockstepAck, topics.LOCKSTEP_ACK, self._on_ack, topics.ACK_READER)
@@ -182,19 +189,34 @@ class LockstepMaster:
 
     def _graph_joiners(self) -> None:
         """Before the start, a writer on lockstep/join that the graph shows counts as a join
-        even while its transient-local message is still on the way."""
+        even while its transient-local message is still on the way.  A writer whose node the
+        graph does not know yet (rmw names it _NODE_NAME_UNKNOWN_ until the node's
+        information arrives) is no joiner by that name: the start waits for its name, or its
+        message, at most UNNAMED_WAIT_S."""
         if not self.joinable:
             return
         topic = self.node.resolve_topic_name(topics.LOCKSTEP_JOIN)
+        unnamed = False
         for e in self.node.get_publishers_info_by_topic(topic):
-            self._take_joiner(join(e.node_namespace, e.node_name))
+            if e.node_name == _UNKNOWN_NODE or e.node_namespace == _UNKNOWN_NAMESPACE:
+                unnamed = True
+            else:
+                self._take_joiner(join(e.node_namespace, e.node_name))
+        if not unnamed:
+            self.t_unnamed = None
+        elif self.t_unnamed is None:
+            self.t_unnamed = time.monotonic()
+
+    def _unnamed_pending(self) -> bool:
+        return self.t_unnamed is not None and time.monotonic() - self.t_unnamed < UNNAMED_WAIT_S
 
     @property
     def ready(self) -> bool:
         """Every participant has been heard from (and the join window is closed)."""
         self._graph_joiners()
         self._expire()
-        return all(v is not None for v in self.participants.values()) and not self.join_window_open()
+        return (all(v is not None for v in self.participants.values()) and not self.join_window_open()
+                and not self._unnamed_pending())
 
     def missing(self) -> list[str]:
         self._graph_joiners()
