@@ -40,7 +40,7 @@ import time
 from typing import TYPE_CHECKING, Callable
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import ParameterType
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -55,6 +55,7 @@ from ..bag.reader import BagReader, ros_message_class
 from ..errors import UserError
 from ..ros import names
 from ..ros import topics as T
+from ..ros.descriptors import typed_descriptor
 from ..ros.host import main_on_this_host
 
 if TYPE_CHECKING:
@@ -66,44 +67,34 @@ DEFAULT_EXCLUDE = [T.CLOCK, names.join("/", T.LOCKSTEP_ACK), names.join("/", T.L
                    "/parameter_events"]
 
 
-def _descr(text: str, ptype: int, *, fmin: float | None = None, fmax: float | None = None, imin: int | None = None,
-           imax: int | None = None) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=text, type=ptype, read_only=True)
-    if fmin is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]  # type: ignore[arg-type]  # given with fmin
-    if imin is not None:
-        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]  # type: ignore[arg-type]  # given with imin
-    return d
-
-
 PARAMETERS = {
-    "bag": ("", _descr("bag folder (or .mcap file) to replay", ParameterType.PARAMETER_STRING)),
-    "rate": (1.0, _descr("playback speed factor on recorded timing; 0: as fast as possible",
-                         ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=1000.0)),
-    "topics": ([], _descr("topics to replay; empty: all recorded (minus exclude_topics)",
-                          ParameterType.PARAMETER_STRING_ARRAY)),
-    "exclude_topics": (DEFAULT_EXCLUDE, _descr("recorded topics not replayed",
-                                               ParameterType.PARAMETER_STRING_ARRAY)),
-    "clock": (True, _descr("publish /clock from the recorded log times", ParameterType.PARAMETER_BOOL)),
-    "qos_depth": (T.LOCKSTEP_DEPTH, _descr("keep-last depth of the replay publishers",
-                                           ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
-    "delay": (0.0, _descr("s (wall) to wait after creating the publishers, before the first message",
-                          ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
-    "wait_for_subscribers": (0, _descr("before starting, wait until every replayed topic has at "
-                                       "least this many matched subscriptions",
-                                       ParameterType.PARAMETER_INTEGER, imin=0, imax=1000)),
-    "wait_timeout": (30.0, _descr("s (wall): give up waiting for subscribers/participants (error)",
-                                  ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
-    "lockstep_participants": ([], _descr("node names (fully qualified) the player waits for as "
-                                         "lockstep master; empty: no lockstep",
-                                         ParameterType.PARAMETER_STRING_ARRAY)),
-    "lockstep_topics": (list(T.STREAM_TOPICS), _descr("topics gated by lockstep",
-                                                      ParameterType.PARAMETER_STRING_ARRAY)),
-    "lockstep_window": (8, _descr("messages per topic a participant may lag behind",
-                                  ParameterType.PARAMETER_INTEGER, imin=1, imax=T.LOCKSTEP_DEPTH)),
-    "lockstep_timeout": (30.0, _descr("s (wall) without lockstep progress before the player warns "
-                                      "and stops waiting (0: wait forever)",
-                                      ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
+    "bag": ("", typed_descriptor("bag folder (or .mcap file) to replay", ParameterType.PARAMETER_STRING)),
+    "rate": (1.0, typed_descriptor("playback speed factor on recorded timing; 0: as fast as possible",
+                                   ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=1000.0)),
+    "topics": ([], typed_descriptor("topics to replay; empty: all recorded (minus exclude_topics)",
+                                    ParameterType.PARAMETER_STRING_ARRAY)),
+    "exclude_topics": (DEFAULT_EXCLUDE, typed_descriptor("recorded topics not replayed",
+                                                         ParameterType.PARAMETER_STRING_ARRAY)),
+    "clock": (True, typed_descriptor("publish /clock from the recorded log times", ParameterType.PARAMETER_BOOL)),
+    "qos_depth": (T.LOCKSTEP_DEPTH, typed_descriptor("keep-last depth of the replay publishers",
+                                                     ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
+    "delay": (0.0, typed_descriptor("s (wall) to wait after creating the publishers, before the first message",
+                                    ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
+    "wait_for_subscribers": (0, typed_descriptor("before starting, wait until every replayed topic has at "
+                                                 "least this many matched subscriptions",
+                                                 ParameterType.PARAMETER_INTEGER, imin=0, imax=1000)),
+    "wait_timeout": (30.0, typed_descriptor("s (wall): give up waiting for subscribers/participants (error)",
+                                            ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
+    "lockstep_participants": ([], typed_descriptor("node names (fully qualified) the player waits for as "
+                                                   "lockstep master; empty: no lockstep",
+                                                   ParameterType.PARAMETER_STRING_ARRAY)),
+    "lockstep_topics": (list(T.STREAM_TOPICS), typed_descriptor("topics gated by lockstep",
+                                                                ParameterType.PARAMETER_STRING_ARRAY)),
+    "lockstep_window": (8, typed_descriptor("messages per topic a participant may lag behind",
+                                            ParameterType.PARAMETER_INTEGER, imin=1, imax=T.LOCKSTEP_DEPTH)),
+    "lockstep_timeout": (30.0, typed_descriptor("s (wall) without lockstep progress before the player warns "
+                                                "and stops waiting (0: wait forever)",
+                                                ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=3600.0)),
 }
 
 

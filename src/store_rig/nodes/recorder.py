@@ -72,7 +72,7 @@ from typing import TYPE_CHECKING, Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -89,6 +89,7 @@ from ..bag.writer import COMPRESSION, BagWriter
 from ..errors import UserError
 from ..ros import topics as T
 from ..ros.clock import follow_run_mode
+from ..ros.descriptors import typed_descriptor
 from ..ros.host import main_on_this_host
 
 if TYPE_CHECKING:
@@ -105,72 +106,60 @@ HOLD_MAX = 5000         # messages held for the log-time order (about 60 in lock
 DURABILITY = ("received", "file", "fsync")
 
 
-def _descr(text: str, ptype: int, *, fmin: float | None = None, fmax: float | None = None,
-           imin: int | None = None, imax: int | None = None, read_only: bool = True) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=text, type=ptype, read_only=read_only)
-    if fmin is not None:
-        assert fmax is not None     # a range is given as both ends
-        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
-    if imin is not None:
-        assert imax is not None
-        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
-    return d
-
-
 PARAMETERS = {
     # name: (default, descriptor)
-    "bag": ("", _descr("bag folder to create (metadata.yaml + .mcap); empty: bags/recording_<date>_<time>",
-                       ParameterType.PARAMETER_STRING)),
-    "topics": ([], _descr("topics to record; empty: every topic discovered (minus exclude_topics)",
-                          ParameterType.PARAMETER_STRING_ARRAY)),
-    "exclude_topics": (DEFAULT_EXCLUDE, _descr("topics never recorded when recording all",
-                                               ParameterType.PARAMETER_STRING_ARRAY)),
-    "mode": ("", _descr("real_time: sensor-data QoS on streams (acknowledges only 'ready', which gates "
-                        "the start); sim_time: reliable streams and lockstep participation; empty: run.mode of run_config, else real_time",
-                        ParameterType.PARAMETER_STRING)),
-    "lockstep_topics": ([], _descr(
-        "stream topics whose minimum message count is acknowledged as blocks_done (sim_time); "
-        "empty: the streams the run publishes (gust, plant state, enabled sensors) when run_config "
-        "is given, else all the suite's stream topics", ParameterType.PARAMETER_STRING_ARRAY)),
-    "start_topics": ([], _descr(
-        "topics that must have a publisher, and a subscription here, before the recorder lets the run "
-        "start (the live nodes' results, volatile: what is published before would be lost); waited for "
-        "as long as lockstep_start_timeout", ParameterType.PARAMETER_STRING_ARRAY)),
-    "lockstep_start_timeout": (5.0, _descr(
-        "s (wall): after the first lockstep topic is matched, how long to wait for the others "
-        "before acknowledging with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
-    "log_time": ("", _descr("what a message's MCAP log time is: receive (node clock at reception, as "
-                            "rosbag2) or header (the header/clock stamp for types that start with one, "
-                            "else the node clock); empty: header in sim_time mode, receive in real_time",
-                            ParameterType.PARAMETER_STRING)),
-    "chunk_size": (256 * 1024, _descr("bytes of uncompressed messages per MCAP chunk",
-                                      ParameterType.PARAMETER_INTEGER, imin=1024, imax=64 * 2**20)),
-    "flush_period": (0.5, _descr("s (wall): close the open chunk and refresh metadata.yaml this often; "
-                                 "bounds what a SIGKILL loses", ParameterType.PARAMETER_DOUBLE,
-                                 fmin=0.05, fmax=60.0)),
-    "compression": ("zstd", _descr("chunk compression: zstd, lz4 or none", ParameterType.PARAMETER_STRING)),
-    "durability": ("file", _descr(
-        "when a lockstep block is acknowledged (sim_time): file (its chunk handed to the operating system: "
-        "survives a kill of the process), fsync (forced to the device: survives a power loss), received "
-        "(on reception: the master may run up to flush_period ahead of the file)", ParameterType.PARAMETER_STRING)),
-    "ack_blocks": (4, _descr("close the chunk and acknowledge once this many lockstep blocks wait (durability "
-                             "file/fsync)", ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
-    "ack_period": (0.01, _descr("s (wall): and at least this often while a block waits", ParameterType.PARAMETER_DOUBLE,
-                                fmin=0.001, fmax=10.0)),
-    "queue_depth": (T.LOCKSTEP_DEPTH, _descr("history depth of non-stream subscriptions",
-                                             ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
-    "discovery_period": (0.2, _descr("s (wall) between graph polls for new topics/publishers",
-                                     ParameterType.PARAMETER_DOUBLE, fmin=0.01, fmax=10.0)),
-    "diagnostics_period": (1.0, _descr("s (wall) between /diagnostics reports",
-                                       ParameterType.PARAMETER_DOUBLE, fmin=0.1, fmax=60.0)),
-    "run_config": ("", _descr("run file (as the other nodes take it): validated with `overrides` and "
-                              "stored in the bag as store_rig.run_config; gives the defaults of mode, "
-                              "topics, bag and lockstep_topics (empty: none)", ParameterType.PARAMETER_STRING)),
-    "overrides": ("", _descr("YAML mapping merged over run_config (same layout as a run file)",
-                             ParameterType.PARAMETER_STRING)),
-    "overwrite": (False, _descr("replace an existing bag at `bag`", ParameterType.PARAMETER_BOOL)),
-    "duration": (0.0, _descr("s (wall): stop and close after this long; 0: until SIGINT/SIGTERM",
-                             ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=1e7)),
+    "bag": ("", typed_descriptor("bag folder to create (metadata.yaml + .mcap); empty: bags/recording_<date>_<time>",
+                                 ParameterType.PARAMETER_STRING)),
+    "topics": ([], typed_descriptor("topics to record; empty: every topic discovered (minus exclude_topics)",
+                                    ParameterType.PARAMETER_STRING_ARRAY)),
+    "exclude_topics": (DEFAULT_EXCLUDE, typed_descriptor("topics never recorded when recording all",
+                                                         ParameterType.PARAMETER_STRING_ARRAY)),
+    "mode": ("", typed_descriptor("real_time: sensor-data QoS on streams (acknowledges only 'ready', which gates "
+                                  "the start); sim_time: reliable streams and lockstep participation; empty: run.mode of run_config, else real_time",
+                                  ParameterType.PARAMETER_STRING)),
+    "lockstep_topics": ([], typed_descriptor(
+                  "stream topics whose minimum message count is acknowledged as blocks_done (sim_time); "
+                  "empty: the streams the run publishes (gust, plant state, enabled sensors) when run_config "
+                  "is given, else all the suite's stream topics", ParameterType.PARAMETER_STRING_ARRAY)),
+    "start_topics": ([], typed_descriptor(
+                  "topics that must have a publisher, and a subscription here, before the recorder lets the run "
+                  "start (the live nodes' results, volatile: what is published before would be lost); waited for "
+                  "as long as lockstep_start_timeout", ParameterType.PARAMETER_STRING_ARRAY)),
+    "lockstep_start_timeout": (5.0, typed_descriptor(
+                  "s (wall): after the first lockstep topic is matched, how long to wait for the others "
+                  "before acknowledging with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
+    "log_time": ("", typed_descriptor("what a message's MCAP log time is: receive (node clock at reception, as "
+                                      "rosbag2) or header (the header/clock stamp for types that start with one, "
+                                      "else the node clock); empty: header in sim_time mode, receive in real_time",
+                                      ParameterType.PARAMETER_STRING)),
+    "chunk_size": (256 * 1024, typed_descriptor("bytes of uncompressed messages per MCAP chunk",
+                                                ParameterType.PARAMETER_INTEGER, imin=1024, imax=64 * 2**20)),
+    "flush_period": (0.5, typed_descriptor("s (wall): close the open chunk and refresh metadata.yaml this often; "
+                                           "bounds what a SIGKILL loses", ParameterType.PARAMETER_DOUBLE,
+                                           fmin=0.05, fmax=60.0)),
+    "compression": ("zstd", typed_descriptor("chunk compression: zstd, lz4 or none", ParameterType.PARAMETER_STRING)),
+    "durability": ("file", typed_descriptor(
+                  "when a lockstep block is acknowledged (sim_time): file (its chunk handed to the operating system: "
+                  "survives a kill of the process), fsync (forced to the device: survives a power loss), received "
+                  "(on reception: the master may run up to flush_period ahead of the file)", ParameterType.PARAMETER_STRING)),
+    "ack_blocks": (4, typed_descriptor("close the chunk and acknowledge once this many lockstep blocks wait (durability "
+                                       "file/fsync)", ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
+    "ack_period": (0.01, typed_descriptor("s (wall): and at least this often while a block waits", ParameterType.PARAMETER_DOUBLE,
+                                          fmin=0.001, fmax=10.0)),
+    "queue_depth": (T.LOCKSTEP_DEPTH, typed_descriptor("history depth of non-stream subscriptions",
+                                                       ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
+    "discovery_period": (0.2, typed_descriptor("s (wall) between graph polls for new topics/publishers",
+                                               ParameterType.PARAMETER_DOUBLE, fmin=0.01, fmax=10.0)),
+    "diagnostics_period": (1.0, typed_descriptor("s (wall) between /diagnostics reports",
+                                                 ParameterType.PARAMETER_DOUBLE, fmin=0.1, fmax=60.0)),
+    "run_config": ("", typed_descriptor("run file (as the other nodes take it): validated with `overrides` and "
+                                        "stored in the bag as store_rig.run_config; gives the defaults of mode, "
+                                        "topics, bag and lockstep_topics (empty: none)", ParameterType.PARAMETER_STRING)),
+    "overrides": ("", typed_descriptor("YAML mapping merged over run_config (same layout as a run file)",
+                                       ParameterType.PARAMETER_STRING)),
+    "overwrite": (False, typed_descriptor("replace an existing bag at `bag`", ParameterType.PARAMETER_BOOL)),
+    "duration": (0.0, typed_descriptor("s (wall): stop and close after this long; 0: until SIGINT/SIGTERM",
+                                       ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=1e7)),
 }
 
 
