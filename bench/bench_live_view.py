@@ -187,15 +187,16 @@ class StartGate(threading.Thread):
         ex.add_node(node)
         t_ready, t0 = None, time.monotonic()
         self.timed_out = False
+        participant = None
         try:
             while not self.done.is_set():
                 ex.spin_once(timeout_sec=0.05)
                 if t_ready is None and (self.ready() or time.monotonic() - t0 > 60):
                     self.timed_out = not self.ready()      # the run goes on; its result is refused
                     t_ready = time.monotonic()
-                if t_ready is not None and time.monotonic() - t_ready >= GATE_DELAY_S and not hasattr(self, "part"):
-                    self.part = LockstepParticipant(node)
-                    self.part.done(self.n_blocks)
+                if participant is None and t_ready is not None and time.monotonic() - t_ready >= GATE_DELAY_S:
+                    participant = LockstepParticipant(node)
+                    participant.done(self.n_blocks)
         finally:
             node.destroy_node()
             rclpy.shutdown(context=ctx)

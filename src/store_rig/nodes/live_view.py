@@ -163,18 +163,17 @@ class LiveViewNode(RigNode):
         """One batch: every block waiting on each stream, forwarded; the clients' clock to the
         latest gust block's stamp.  Returns the number of blocks forwarded."""
         self.reader.take_clock()
-        n = 0
+        before = self.forwarded
         for sub, forward in self.stream_subs.values():
             blocks = self.reader.take(sub)
             if blocks and self.cpu_first is None:
                 self.cpu_first = time.process_time()
             for data in blocks:
                 forward(data)
-                n += 1
         if self.latest_gust_ns is not None:
             self.live.time(self.latest_gust_ns)
             self.latest_gust_ns = None
-        return n
+        return self.forwarded - before
 
     def _forwarder(self, topic: str, cls: type) -> Callable[[bytes], None]:
         """``f(CDR bytes)``: forward one message of ``topic`` and what derives from it."""

@@ -118,16 +118,16 @@ PARAMETERS = {
                                   "the start); sim_time: reliable streams and lockstep participation; empty: run.mode of run_config, else real_time",
                                   ParameterType.PARAMETER_STRING)),
     "lockstep_topics": ([], typed_descriptor(
-                  "stream topics whose minimum message count is acknowledged as blocks_done (sim_time); "
-                  "empty: the streams the run publishes (gust, plant state, enabled sensors) when run_config "
-                  "is given, else all the suite's stream topics", ParameterType.PARAMETER_STRING_ARRAY)),
+        "stream topics whose minimum message count is acknowledged as blocks_done (sim_time); "
+        "empty: the streams the run publishes (gust, plant state, enabled sensors) when run_config "
+        "is given, else all the suite's stream topics", ParameterType.PARAMETER_STRING_ARRAY)),
     "start_topics": ([], typed_descriptor(
-                  "topics that must have a publisher, and a subscription here, before the recorder lets the run "
-                  "start (the live nodes' results, volatile: what is published before would be lost); waited for "
-                  "as long as lockstep_start_timeout", ParameterType.PARAMETER_STRING_ARRAY)),
+        "topics that must have a publisher, and a subscription here, before the recorder lets the run "
+        "start (the live nodes' results, volatile: what is published before would be lost); waited for "
+        "as long as lockstep_start_timeout", ParameterType.PARAMETER_STRING_ARRAY)),
     "lockstep_start_timeout": (5.0, typed_descriptor(
-                  "s (wall): after the first lockstep topic is matched, how long to wait for the others "
-                  "before acknowledging with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
+        "s (wall): after the first lockstep topic is matched, how long to wait for the others "
+        "before acknowledging with the topics found", ParameterType.PARAMETER_DOUBLE, fmin=0.0, fmax=600.0)),
     "log_time": ("", typed_descriptor("what a message's MCAP log time is: receive (node clock at reception, as "
                                       "rosbag2) or header (the header/clock stamp for types that start with one, "
                                       "else the node clock); empty: header in sim_time mode, receive in real_time",
@@ -139,9 +139,9 @@ PARAMETERS = {
                                            fmin=0.05, fmax=60.0)),
     "compression": ("zstd", typed_descriptor("chunk compression: zstd, lz4 or none", ParameterType.PARAMETER_STRING)),
     "durability": ("file", typed_descriptor(
-                  "when a lockstep block is acknowledged (sim_time): file (its chunk handed to the operating system: "
-                  "survives a kill of the process), fsync (forced to the device: survives a power loss), received "
-                  "(on reception: the master may run up to flush_period ahead of the file)", ParameterType.PARAMETER_STRING)),
+        "when a lockstep block is acknowledged (sim_time): file (its chunk handed to the operating system: "
+        "survives a kill of the process), fsync (forced to the device: survives a power loss), received "
+        "(on reception: the master may run up to flush_period ahead of the file)", ParameterType.PARAMETER_STRING)),
     "ack_blocks": (4, typed_descriptor("close the chunk and acknowledge once this many lockstep blocks wait (durability "
                                        "file/fsync)", ParameterType.PARAMETER_INTEGER, imin=1, imax=100000)),
     "ack_period": (0.01, typed_descriptor("s (wall): and at least this often while a block waits", ParameterType.PARAMETER_DOUBLE,

@@ -367,6 +367,7 @@ def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
     """A small node that follows the run: lockstep acks (sim time) or gust blocks (real time)."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from rclpy.node import Node
+    from rclpy.serialization import deserialize_message
     from store_rig_msgs.msg import GustState, LockstepAck
 
     from ..ros import topics
@@ -418,8 +419,6 @@ def _make_monitor(plan: RunPlan, context: rclpy.Context | None = None) -> Any:
         def blocks_done(self) -> int:
             if not plan.deterministic:
                 return self.gust_blocks
-            from rclpy.serialization import deserialize_message
-
             assert self.reader is not None      # made in sim time
             for data in self.reader.take(self.ack_sub):
                 self._ack(deserialize_message(data, LockstepAck))
