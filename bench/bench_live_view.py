@@ -43,6 +43,15 @@ LAYOUT = REPO / "config" / "foxglove" / "store_rig.json"
 from store_rig.suite import runner  # noqa: E402
 
 
+def served(log_dir: Path) -> re.Match | None:
+    """The live view's "serving" line (port in group 1) in a log of ``log_dir``, if written."""
+    for log in sorted(log_dir.glob("*.log")):
+        m = re.search(r"live_view: serving ws://[\d.]+:(\d+)", log.read_text(errors="replace"))
+        if m:
+            return m
+    return None
+
+
 def layout_topics() -> set[str]:
     """The topics the committed layout's panels read."""
     cfg = json.loads(LAYOUT.read_text())["configById"].values()
@@ -59,9 +68,9 @@ class Viewer(threading.Thread):
     own CPU, which a viewer on another machine would not take from the rig, stays small
     beside the server's."""
 
-    def __init__(self, log: Path, topics: set[str]):
+    def __init__(self, log_dir: Path, topics: set[str]):
         super().__init__(daemon=True)
-        self.log, self.topics = log, topics
+        self.log_dir, self.topics = log_dir, topics
         self.port: int | None = None
         self.subscribed = threading.Event()     # every topic of ``topics`` subscribed
         self.counts: dict[str, int] = {}
@@ -78,9 +87,10 @@ class Viewer(threading.Thread):
         self.cpu_thread = time.thread_time()
 
     def _connect(self):
-        """Connect once the live view logged its port (port 0: it takes a free one)."""
+        """Connect once the live view logged its port (port 0: it takes a free one) in a log of
+        ``log_dir`` (its own, or its host process's)."""
         while not self.stop.is_set():
-            m = re.search(r"live_view: serving ws://[\d.]+:(\d+)", self.log.read_text()) if self.log.exists() else None
+            m = served(self.log_dir)
             if m:
                 self.port = int(m.group(1))
                 try:
@@ -151,10 +161,13 @@ class Viewer(threading.Thread):
         sock.close()
 
 
-#: what the client subscribes to: the committed layout's channels, or only the four block
-#: streams /live/response is made of (forwarded unchanged, no derived channel)
+#: what the client subscribes to (the committed layout's channels, or only the four block
+#: streams /live/response is made of: forwarded unchanged, no derived channel), and where the
+#: live view runs: in the sensor emulator's process (``store-rig launch --live``) or in a
+#: process of its own (``--live-process``, as ``ros2 run store_rig live_view`` beside the suite)
 VARIANTS = {"layout": "live view + 1 client (the layout's channels)",
-            "streams": "live view + 1 client (the 4 block streams only)"}
+            "streams": "live view + 1 client (the 4 block streams only)",
+            "layout_process": "live view in its own process + 1 client (the layout's channels)"}
 STREAMS_ONLY = {"/gust_generator/gust", "/sensors/rvdt_plunge", "/sensors/rvdt_pitch", "/sensors/gust_probe"}
 
 
@@ -206,9 +219,10 @@ def one(run_file: str, duration: float, variant: str | None, tmp: Path, tag: str
     """One sim-time run; ``variant``: None (no live view) or a key of VARIANTS."""
     run_dir = tmp / f"run_{tag}"
     plan = runner.plan_run(run_file, duration=duration, mode="sim_time", record=False, run_dir=str(run_dir),
-                           namespace="/", live=variant is not None, live_port=0, extra_participants=[GATE])
-    topics = layout_topics() if variant == "layout" else STREAMS_ONLY
-    viewer = Viewer(run_dir / "live_view.log", topics) if variant else None
+                           namespace="/", live=variant is not None, live_port=0, extra_participants=[GATE],
+                           live_process=variant == "layout_process")
+    topics = STREAMS_ONLY if variant == "streams" else layout_topics()
+    viewer = Viewer(run_dir, topics) if variant else None
     gate = StartGate(viewer.subscribed.is_set if viewer else lambda: True, int(round(duration * 20)))
     gate.start()
     if viewer:
@@ -227,8 +241,9 @@ def one(run_file: str, duration: float, variant: str | None, tmp: Path, tag: str
     if res.exit_code != 0 or not run_wall:
         raise SystemExit(f"run {tag} failed (exit {res.exit_code}); logs in {res.run_dir}")
     if viewer:
-        m = re.search(r"([\d.]+) s of CPU from the first block", (Path(res.run_dir) / "live_view.log").read_text())
-        viewer.cpu_s = float(m.group(1)) if m else float("nan")
+        m = re.search(r"([\d.]+) s of CPU from the first block \(([\d.]+) s of it in its batches\)",
+                      plan.log_path(runner.LIVE_VIEW).read_text())
+        viewer.cpu_s, viewer.cpu_batches = (float(m.group(1)), float(m.group(2))) if m else (float("nan"),) * 2
     return duration / run_wall, run_wall, viewer
 
 
@@ -255,14 +270,15 @@ def main() -> int:
     load0 = os.getloadavg()[0]
     tmp = Path(tempfile.mkdtemp(prefix="bench_live_"))
     factors: dict[str | None, list[float]] = {None: [], **{v: [] for v in VARIANTS}}
-    seen: dict[str, list] = {v: [] for v in VARIANTS}       # (counts, error, viewer CPU s, client CPU s, wall s)
+    # (counts, error, CPU s of the live view's process and of its batches, client CPU s, wall s)
+    seen: dict[str, list] = {v: [] for v in VARIANTS}
     try:
         for i in range(a.repeats):
             for variant in (None, *VARIANTS):
                 f, wall, viewer = one(a.run_file, a.duration, variant, tmp, f"{variant}{i}")
                 factors[variant].append(f)
                 if viewer is not None:
-                    seen[variant].append((dict(viewer.counts), viewer.error, viewer.cpu_s,
+                    seen[variant].append((dict(viewer.counts), viewer.error, viewer.cpu_s, viewer.cpu_batches,
                                           getattr(viewer, "cpu_thread", float("nan")), wall))
             print(f"repeat {i}: " + ", ".join(f"{v or 'without'} {factors[v][-1]:.1f}x" for v in factors), flush=True)
     finally:
@@ -282,10 +298,12 @@ def main() -> int:
         "",
         f"Run: `{os.path.relpath(a.run_file, REPO)}`, {a.duration:g} s of samples at 800 Hz ({nb} blocks per stream), "
         "gust_generator + store_plant + sensor_emulator as processes, no recorder; runs alternate without the live "
-        "view and with `--live` and a WebSocket client (a thread of this process, WebSocket framing on a plain "
-        "socket, frames parsed by their headers only, so that it costs little) subscribed to the channels of "
-        "config/foxglove/store_rig.json, or to the four block streams alone.  Factor = simulated s / wall s from "
-        "the first block to the last acknowledgement (the gust generator's measurement).",
+        "view and with `--live` (the live view in the sensor emulator's process, as `store-rig launch --live` runs "
+        "it, or with `--live-process` in a process of its own) and a WebSocket client (a thread of this process, "
+        "WebSocket framing on a plain socket, frames parsed by their headers only, so that it costs little) "
+        "subscribed to the channels of config/foxglove/store_rig.json, or to the four block streams alone.  "
+        "Factor = simulated s / wall s from the first block to the last acknowledgement (the gust generator's "
+        "measurement).",
         "",
         "| variant | x real time, each run | median | ratio to without |",
         "|---|---|---|---|",
@@ -299,10 +317,11 @@ def main() -> int:
         lines += [
             f"{VARIANTS[v]}: messages the client received per run "
             + "; ".join(f"{sum(c.values())}" + (f" ({e})" if e else "") for c, e, *_ in runs) + " (last run: "
-            + ", ".join(f"{t} {n}" for t, n in sorted(runs[-1][0].items())) + ").  CPU of the live_view process "
-            "from the first block it took to its end (its own figure): "
-            + "; ".join(f"{c:.2f} s" for _, _, c, _, _ in runs) + "; of the client thread: "
-            + "; ".join(f"{k:.2f} s" for _, _, _, k, _ in runs) + "; run wall times "
+            + ", ".join(f"{t} {n}" for t, n in sorted(runs[-1][0].items())) + ").  CPU of the live view's "
+            "process (with the sensor emulator in it unless in its own) from the first block the view took to its "
+            "end (its own figure): " + "; ".join(f"{c:.2f} s" for _, _, c, *_ in runs)
+            + "; of the view's batches in it (thread time): " + "; ".join(f"{b:.2f} s" for _, _, _, b, *_ in runs)
+            + "; of the client thread: " + "; ".join(f"{k:.2f} s" for *_, k, _ in runs) + "; run wall times "
             + "; ".join(f"{w:.2f} s" for *_, w in runs) + ".",
             "",
         ]

@@ -92,7 +92,7 @@ def main() -> int:
         from bench_live_view import GATE_DELAY_S, Viewer, layout_topics
 
         cmd += ["--live", "--live-port", "0"]      # the node logs the port it took
-        viewer = Viewer(tmp / "run" / "live_view.log", layout_topics())
+        viewer = Viewer(tmp / "run", layout_topics())      # its log: the sensor emulator's, which hosts it
         viewer.start()
     t_subscribed = None            # the client subscribed: the live view reads its streams soon after
     if a.realtime_priority:

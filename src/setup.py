@@ -38,6 +38,7 @@ setup(
             'lco_detector = store_rig.nodes.lco_detector:main',
             'campaign = store_rig.nodes.campaign:main',
             'live_view = store_rig.nodes.live_view:main',
+            'container = store_rig.nodes.container:main',
         ],
     },
 )

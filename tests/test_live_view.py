@@ -219,7 +219,7 @@ def test_live_run_every_message_schema_steering_and_bad_clients(run_file, ros_en
     clients = []
     try:
         # port 0: the node takes a free port and logs it (the launcher writes its output here)
-        port = served_port(log_lines(tmp_path / "rundir" / "live_view.log"), "live_view")
+        port = served_port(log_lines(tmp_path / "rundir" / "sensor_emulator.log"), "live_view")   # its host process
         good = Client(port)
         clients.append(good)
         everything = list(STREAMS) + ["/store_plant/conditions", "/gust_generator/command",

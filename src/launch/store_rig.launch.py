@@ -10,7 +10,8 @@ the launch before any node starts) by :func:`store_rig.suite.runner.plan_run`, w
 nodes as ``store-rig launch`` does: plant, sensor emulator and gust generator, the live
 ``online_identifier`` (``identifier``) and ``lco_detector`` (``detector``), the ``campaign``
 (``campaign``), the ``live_view`` (``live``: a Foxglove WebSocket server, ``live_host``,
-``live_port``) and the recorder (``record``: empty = the run file's ``run.record``).  The
+``live_port``; run in the sensor emulator's process by the ``container`` executable unless
+``live_process``) and the recorder (``record``: empty = the run file's ``run.record``).  The
 parameters file is the one ``store-rig launch`` writes (one section per node) and every node
 gets it as ``--params-file``.  The launch ends when the gust generator has published the
 run's duration (in sim_time once every block is acknowledged), or when a node fails.
@@ -35,6 +36,7 @@ ARGUMENTS = {
     "live": ("false", "start the live_view node: a Foxglove WebSocket server of the run (steering included)"),
     "live_host": ("", "address the live view listens on (empty: 127.0.0.1)"),
     "live_port": ("", "port of the live view (empty: 8765)"),
+    "live_process": ("false", "run the live view in a process of its own, not in the sensor_emulator's"),
 }
 _BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
 
@@ -76,11 +78,15 @@ def _suite(context, *args, **kwargs):
                            live=bool(_flag(context, "live")),
                            live_host=LaunchConfiguration("live_host").perform(context).strip() or None,
                            live_port=int(port) if (port := LaunchConfiguration("live_port").perform(context).strip())
-                           else None)
+                           else None, live_process=bool(_flag(context, "live_process")))
     params_file = str(runner.write_params(plan))
     actions = []
-    for spec in plan.nodes:
-        node = Node(package="store_rig", executable=spec.name, name=spec.name, ros_arguments=plan.ros_args,
+    for spec, hosted in plan.processes():
+        # a process that hosts nodes beside its own is the container of them all; no name=
+        # there, as a process-wide node-name remapping would rename every node in it
+        program = (dict(executable="container", arguments=[spec.name] + [h.name for h in hosted]) if hosted
+                   else dict(executable=spec.name, name=spec.name))
+        node = Node(package="store_rig", **program, ros_arguments=plan.ros_args,
                     parameters=[params_file], output="screen", emulate_tty=True)
         actions.append(node)
         actions.append(RegisterEventHandler(OnProcessExit(

@@ -34,6 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--live-host", metavar="ADDR", help="address the live view listens on (default 127.0.0.1; "
                                                       "0.0.0.0 for every interface)")
     p.add_argument("--live-port", type=int, metavar="PORT", help="port of the live view (default 8765)")
+    p.add_argument("--live-process", action="store_true",
+                   help="run the live view in a process of its own (by default it runs in the sensor_emulator's "
+                        "process, where every stream it serves already is: cheaper for the run)")
     p.add_argument("--bag", metavar="DIR", help="bag folder to record to (default: run.bag or bags/<name>_<time>)")
     p.add_argument("--namespace", metavar="NS",
                    help="ROS namespace of the run's nodes, topics and /clock (default: /<run id>, unique per run, "
@@ -70,5 +73,6 @@ def run(args: argparse.Namespace) -> int:
                            extra_participants=args.participant, timing_log=args.timing_log, run_dir=args.run_dir,
                            realtime_priority=args.realtime_priority, identifier=args.identifier,
                            detector=args.detector, campaign=args.campaign, namespace=args.namespace,
-                           live=args.live, live_host=args.live_host, live_port=args.live_port)
+                           live=args.live, live_host=args.live_host, live_port=args.live_port,
+                           live_process=args.live_process)
     return runner.launch(plan, progress=not args.no_progress).exit_code

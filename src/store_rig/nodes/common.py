@@ -634,7 +634,7 @@ def spin(nodes: Sequence[Node], executor: Executor | None = None) -> int:
 #: s: how long rclpy's teardown of the node may take in a node process before it exits anyway
 #: (within the runner's STOP_TIMEOUT_S, so the run is not marked failed for it)
 TEARDOWN_TIMEOUT_S = 5.0
-_own_process = False        # run_node: this process runs one node of the suite
+_own_process = False        # run_nodes: this process runs nodes of the suite
 
 
 def _exit_unless(done: threading.Event, name: str, code: int) -> None:
@@ -645,23 +645,31 @@ def _exit_unless(done: threading.Event, name: str, code: int) -> None:
 
 
 def run_node(cls: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
-    """``main()`` of a node executable: init (DDS on this host unless set), build (refusing a
-    bad config), spin, shut down."""
+    """``main()`` of a node executable: :func:`run_nodes` with this one node."""
+    return run_nodes([(name, cls)], args)
+
+
+def run_nodes(nodes: Sequence[tuple[str, Callable[[], Node]]], args: list[str] | None = None) -> int:
+    """Init (DDS on this host unless set), build each (name, class) of ``nodes`` in order
+    (refusing a bad config, named by the node), spin them on one executor, destroy them in
+    reverse order, shut down; the largest exit code."""
     global _own_process
     _own_process = True
     process_setup()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     install_stop_handlers()
+    built: list[Node] = []
     try:
-        try:
-            node = cls()
-        except ConfigError as exc:
-            print(f"{name}: error: {exc}", file=sys.stderr)
-            return EXIT_CONFIG
-        code = spin([node])
-        node.destroy_node()
-        return code
+        for name, cls in nodes:
+            try:
+                built.append(cls())
+            except ConfigError as exc:
+                print(f"{name}: error: {exc}", file=sys.stderr)
+                return EXIT_CONFIG
+        return spin(built)
     finally:
+        for node in reversed(built):
+            node.destroy_node()
         rclpy.try_shutdown()
 
 

@@ -24,6 +24,12 @@ Steering: the server's parameters (Foxglove parameter protocol) ``gust.frequency
 or an AirspeedCommand on ``store_plant/airspeed_command``, the topics ``ros2 param set`` and
 the campaign use, so the bag records it; commands from elsewhere update the parameters.
 
+``store-rig launch --live`` runs this node in the sensor emulator's process
+(:mod:`store_rig.nodes.container`), where every stream it forwards is published or received
+already: serving the run then costs no delivery of each block to one more process, which
+cost the sim-time pipeline more than the node's own work (docs/live-view.md, "Cost").  As
+``ros2 run store_rig live_view`` (or ``--live-process``) it is a process of its own.
+
 The node joins the lockstep only to hold the run's start until its server listens (so the
 first blocks are not missed, and its start-up does not compete with the run): it
 acknowledges every block of the run at once, so a viewer never slows a run.  In sim time the
@@ -108,6 +114,7 @@ class LiveViewNode(RigNode):
         self.forwarded = 0
         self.latest_gust_ns: int | None = None     # stamp of the newest gust block of the batch
         self.cpu_first = None      # process CPU time (s) at the first block taken (the run's start)
+        self.cpu_batches = 0.0     # CPU time (s) of this node's batches (its own share in a shared process)
         hold = topics.LOCKSTEP_DEPTH if self.deterministic else core.HOLD_BLOCKS
         self.derived = core.Derived(core.series_fields(t for t, _, _ in streams), self.cfg, rate, self.live.wanted,
                                     hold)
@@ -162,6 +169,7 @@ class LiveViewNode(RigNode):
     def _take_streams(self) -> int:
         """One batch: every block waiting on each stream, forwarded; the clients' clock to the
         latest gust block's stamp.  Returns the number of blocks forwarded."""
+        t0 = time.thread_time()
         self.reader.take_clock()
         before = self.forwarded
         for sub, forward in self.stream_subs.values():
@@ -173,6 +181,7 @@ class LiveViewNode(RigNode):
         if self.latest_gust_ns is not None:
             self.live.time(self.latest_gust_ns)
             self.latest_gust_ns = None
+        self.cpu_batches += time.thread_time() - t0
         return self.forwarded - before
 
     def _forwarder(self, topic: str, cls: type) -> Callable[[bytes], None]:
@@ -226,7 +235,7 @@ class LiveViewNode(RigNode):
             time.sleep(FLUSH_S)
         if self.cpu_first is not None:      # one parseable line: what serving the run cost this process
             print(f"live_view: {self.forwarded} messages forwarded, {time.process_time() - self.cpu_first:.3f} s "
-                  "of CPU from the first block", flush=True)
+                  f"of CPU from the first block ({self.cpu_batches:.3f} s of it in its batches)", flush=True)
         self.live.stop()
         self.reader.destroy()
         super().destroy_node()

@@ -7,7 +7,9 @@ stop it in order.
 2. :func:`launch` starts one process per node (``python -m store_rig.nodes.<node> --ros-args
    -r __ns:=<namespace> -r /clock:=<namespace>/clock --params-file <run folder>/params.yaml``)
    in its own session, the recorder first and the
-   time master last, or with ``composed`` all nodes in this process on one executor.
+   time master last, or with ``composed`` all nodes in this process on one executor.  The
+   ``live_view`` runs in the ``sensor_emulator``'s process (``python -m
+   store_rig.nodes.container sensor_emulator live_view ...``), unless ``live_process``.
    Every run has a run id (run name, host, pid, start time) and a namespace (``--namespace``,
    default ``/<run id>``): its topics, its /clock and its lockstep live there, so any number
    of runs share one ROS domain without touching each other's data (:mod:`store_rig.ros.names`).
@@ -26,7 +28,8 @@ stop it in order.
    last so its bag is closed after everything it could receive, and escalates to SIGTERM /
    SIGKILL only after a timeout.
 
-Child output goes to ``<run folder>/<node>.log`` (the run folder is printed); ROS variables
+Child output goes to ``<run folder>/<node>.log`` (a hosted node's to its host's:
+:meth:`RunPlan.log_path`; the run folder is printed); ROS variables
 (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE = LOCALHOST unless set) pass to the children.
 """
 from __future__ import annotations
@@ -66,6 +69,11 @@ IDENTIFIER, DETECTOR, CAMPAIGN = "online_identifier", "lco_detector", "campaign"
 #: the Foxglove WebSocket view of the run: a participant that holds the start until it listens
 #: and acknowledges every block at once (a viewer never slows the run)
 LIVE_VIEW = "live_view"
+#: the node whose process runs the live view (``live_process``: none): it publishes the sensor
+#: streams and receives the gust and plant-state streams, all the view forwards
+LIVE_VIEW_HOST = "sensor_emulator"
+#: the executable of a process that runs several nodes
+CONTAINER_MODULE = "store_rig.nodes.container"
 RECORDER = "recorder"
 STOP_TIMEOUT_S = 10.0
 RECORDER_STOP_TIMEOUT_S = 60.0
@@ -82,6 +90,7 @@ class NodeSpec:
     module: str
     params: dict
     role: str            # "master", "participant", "recorder" or "companion" (may exit 0 before the run ends)
+    host: str = ""       # another node of the run whose process also runs this one ("": a process of its own)
 
 
 @dataclass
@@ -102,6 +111,15 @@ class RunPlan:
     def fq(self, node: str) -> str:
         """Fully qualified name of ``node`` of this run."""
         return names.join(self.namespace, node)
+
+    def processes(self) -> list[tuple[NodeSpec, list[NodeSpec]]]:
+        """The run's processes in start order: (its node, the nodes it hosts beside it)."""
+        return [(n, [h for h in self.nodes if h.host == n.name]) for n in self.nodes if not n.host]
+
+    def log_path(self, node: str) -> Path:
+        """The log file of ``node``'s process (``<run folder>/<node or its host>.log``)."""
+        spec = next(n for n in self.nodes if n.name == node)
+        return self.run_dir / f"{spec.host or spec.name}.log"
 
     @property
     def ros_args(self) -> list[str]:
@@ -148,7 +166,7 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
              extra_participants: Iterable[str] = (), timing_log: str | None = None, run_dir: str | None = None,
              realtime_priority: int = 0, identifier: bool = False, detector: bool = False,
              campaign: bool = False, namespace: str | None = None, live: bool = False,
-             live_host: str | None = None, live_port: int | None = None) -> RunPlan:
+             live_host: str | None = None, live_port: int | None = None, live_process: bool = False) -> RunPlan:
     """Validate ``run_file`` (a path or an installed run's name, with the command-line
     overrides) and lay out the run: the suite plus the live nodes switched on (here off by
     default, so a caller such as the demo or a benchmark names them; ``store-rig launch``
@@ -156,7 +174,10 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
 
     ``namespace``: the run's ROS namespace (None: ``/<run id>``, unique on the domain);
     ``extra_participants``: node names in it, or fully qualified; ``live``: the ``live_view``
-    node, a Foxglove WebSocket server on ``live_host``:``live_port`` (None: 127.0.0.1:8765).
+    node, a Foxglove WebSocket server on ``live_host``:``live_port`` (None: 127.0.0.1:8765),
+    run in the ``sensor_emulator``'s process (:mod:`store_rig.nodes.container`: every stream it
+    forwards is published or received there, so serving the run costs no delivery to one
+    more process), or with ``live_process`` in a process of its own.
 
     Raises :class:`ConfigError` (a key of the file is wrong) or :class:`UserError` (a
     command-line choice cannot be honoured); nothing has been started then.
@@ -206,7 +227,8 @@ def plan_run(run_file: str, *, duration: float | None = None, mode: str | None =
     if live:
         view = dict(common, **({"host": live_host} if live_host else {}),
                     **({"port": int(live_port)} if live_port is not None else {}))
-        nodes.append(NodeSpec(LIVE_VIEW, f"store_rig.nodes.{LIVE_VIEW}", view, "participant"))
+        nodes.append(NodeSpec(LIVE_VIEW, f"store_rig.nodes.{LIVE_VIEW}", view, "participant",
+                              host="" if live_process or composed else LIVE_VIEW_HOST))
     participants = [p if p.startswith("/") else names.join(ns, p)
                     for p in [n.name for n in nodes if n.role != "companion"] + list(extra_participants)]
     master = dict(common, lockstep_participants=participants, exit_on_complete=True)
@@ -282,11 +304,17 @@ def child_env() -> dict:
 
 
 class Child:
-    def __init__(self, spec: NodeSpec, params_file: Path, run_dir: Path, ros_args: Sequence[str] = ()) -> None:
+    """The process of node ``spec``, and of the nodes ``hosted`` beside it (then the
+    :mod:`store_rig.nodes.container` of them all)."""
+
+    def __init__(self, spec: NodeSpec, params_file: Path, run_dir: Path, ros_args: Sequence[str] = (),
+                 hosted: Sequence[NodeSpec] = ()) -> None:
         self.spec = spec
+        self.names = [spec.name] + [h.name for h in hosted]
         self.log_path = run_dir / f"{spec.name}.log"
         self._log = open(self.log_path, "wb")
-        cmd = [sys.executable, "-m", spec.module, "--ros-args", *ros_args, "--params-file", str(params_file)]
+        program = ["-m", CONTAINER_MODULE, *self.names] if hosted else ["-m", spec.module]
+        cmd = [sys.executable, *program, "--ros-args", *ros_args, "--params-file", str(params_file)]
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      env=child_env(), start_new_session=True, preexec_fn=_child_setup)
         self.state = "starting"
@@ -353,6 +381,14 @@ def _wait(group: list[Child], timeout: float, out: TextIO) -> None:
             break
     for c in group:
         c.poll()
+
+
+def _rows(children: list[Child]) -> Iterable[tuple[str, int, str]]:
+    """(node, pid, state) of every node of ``children``; a hosted node's state names its host."""
+    for c in children:
+        yield c.spec.name, c.pid, c.state
+        for n in c.names[1:]:
+            yield n, c.pid, f"{c.state} (in {c.spec.name}'s process)"
 
 
 def format_table(rows: Iterable[tuple[object, object, object]]) -> str:
@@ -536,10 +572,10 @@ def _watch(plan: RunPlan, children: list[Child], monitor: Any, ex: Executor, pro
         if any(c.state == "starting" for c in children):     # a graph query, only until all are up
             seen = monitor.seen()
             for c in children:
-                if c.poll() is None and c.state == "starting" and plan.fq(c.spec.name) in seen:
+                if c.poll() is None and c.state == "starting" and {plan.fq(n) for n in c.names} <= seen:
                     c.state = "running"
         if not shown and all(c.state != "starting" for c in children):
-            print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
+            print(format_table(_rows(children)), file=out)
             print(f"  logs and parameters: {plan.run_dir}", file=out)
             if plan.bag:
                 print(f"  recording to: {plan.bag}", file=out)
@@ -605,8 +641,8 @@ def _launch_processes(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
     monitor = ex = None
     context = None
     try:
-        for spec in plan.nodes:
-            children.append(Child(spec, params, plan.run_dir, plan.ros_args))
+        for spec, hosted in plan.processes():
+            children.append(Child(spec, params, plan.run_dir, plan.ros_args, hosted))
         context = rclpy.Context()
         rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
         monitor = _make_monitor(plan, context)
@@ -633,10 +669,10 @@ def _launch_processes(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
                 ex.shutdown()
             if context is not None:
                 rclpy.try_shutdown(context=context)
-    codes = {c.spec.name: c.proc.returncode for c in children}
+    codes = {n: c.proc.returncode for c in children for n in c.names}
     if w.failure is not None:
         _print_failure(w.failure)
-    print(format_table((c.spec.name, c.pid, c.state) for c in children), file=out)
+    print(format_table(_rows(children)), file=out)
     bad_stop = [n for n, rc in codes.items() if rc not in (0, -2, 130)]
     reported = _report_errors(errors, sys.stderr)
     if interrupted:
@@ -653,25 +689,6 @@ def _launch_processes(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
     if w.completed and code == 0:
         print(_complete_line(plan, wall, run_wall), file=out)
     return RunResult(code, w.completed, interrupted, wall, run_wall, blocks, plan.bag, plan.run_dir, codes)
-
-
-def _node_classes() -> dict[str, type]:
-    from ..nodes.campaign import CampaignNode
-    from ..nodes.gust_generator import GustGeneratorNode
-    from ..nodes.lco_detector import LcoDetectorNode
-    from ..nodes.live_view import LiveViewNode
-    from ..nodes.online_identifier import OnlineIdentifierNode
-    from ..nodes.sensor_emulator import SensorEmulatorNode
-    from ..nodes.store_plant import StorePlantNode
-
-    classes: dict[str, type] = {"gust_generator": GustGeneratorNode, "store_plant": StorePlantNode,
-               "sensor_emulator": SensorEmulatorNode, IDENTIFIER: OnlineIdentifierNode, DETECTOR: LcoDetectorNode,
-               CAMPAIGN: CampaignNode, LIVE_VIEW: LiveViewNode}
-    if recorder_available():
-        from ..nodes import recorder
-
-        classes["recorder"] = recorder.RecorderNode
-    return classes
 
 
 def _spin_composed(ex: Executor, ends_run: list, monitor: Any, prog: _Progress) -> float | None:
@@ -699,8 +716,9 @@ def _launch_composed(plan: RunPlan, progress: bool, out: TextIO) -> RunResult:
     from rclpy.signals import SignalHandlerOptions
 
     from ..model.config import ConfigError
+    from ..nodes.container import node_classes
 
-    classes = _node_classes()
+    classes = node_classes()
     missing = [n.name for n in plan.nodes if n.name not in classes]
     if missing:
         raise UserError(f"--composed cannot host {', '.join(missing)} (no node class found)")
