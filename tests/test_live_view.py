@@ -349,8 +349,11 @@ def test_play_live_serves_every_bag_message(ros_env, tmp_path):
 
     bag = REPO / "bags" / "reference" / "identification_lift"
     reader = BagReader(str(bag))
+    # 5x the recorded timing (about 1900 messages a second), not --fast: a client that falls a
+    # backlog (1024 messages) behind loses the oldest by design (the stalled client of the run test), and
+    # this test's Python client on a loaded 2-core machine could fall that far behind --fast
     proc = subprocess.Popen([sys.executable, "-m", "store_rig.cli", "play", str(bag), "--live", "--live-port", "0",
-                             "--fast", "--wait-subscribers", "1"], env=ros_env, stdout=subprocess.PIPE,
+                             "--rate", "5", "--wait-subscribers", "1"], env=ros_env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     client = None
     head = []
