@@ -40,7 +40,7 @@ with the readers' best-effort profile.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rclpy.clock import Clock, ClockType
 from store_rig_msgs.msg import (
@@ -124,7 +124,7 @@ class LiveViewNode(RigNode):
         self.streams = {self._served(t): (t, cls, q) for t, cls, q in streams}
         self.reader = BatchReader(self)
         self.reader.follow_clock()         # sim time: /clock in batches too
-        self.stream_subs: dict[str, tuple[Subscription, Callable[[bytes], None]]] = {}
+        self.stream_subs: dict[str, tuple[Subscription, Callable[[bytes], list]]] = {}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(SUBSCRIBE_PERIOD, self._follow_clients, clock=steady)
         self.create_timer(BATCH_PERIOD, self._take_streams, clock=steady)
@@ -172,45 +172,51 @@ class LiveViewNode(RigNode):
         t0 = time.thread_time()
         self.reader.take_clock()
         before = self.forwarded
+        rows: list[tuple[str, int, bytes]] = []
         for sub, forward in self.stream_subs.values():
             blocks = self.reader.take(sub)
             if blocks and self.cpu_first is None:
                 self.cpu_first = time.process_time()
             for data in blocks:
-                forward(data)
+                rows += forward(data)
+        # the batch's derived rows in one go: back-to-back, the SDK's sender is still awake for
+        # the next message (one wake-up per message when they came one block at a time)
+        self.live.emit(rows)
         if self.latest_gust_ns is not None:
             self.live.time(self.latest_gust_ns)
             self.latest_gust_ns = None
         self.cpu_batches += time.thread_time() - t0
         return self.forwarded - before
 
-    def _forwarder(self, topic: str, cls: type) -> Callable[[bytes], None]:
-        """``f(CDR bytes)``: forward one message of ``topic`` and what derives from it."""
+    def _forwarder(self, topic: str, cls: type) -> Callable[[bytes], list[tuple[str, int, bytes]]]:
+        """``f(CDR bytes) -> derived rows``: forward one message of ``topic``; what derives from
+        it is returned, for the caller to emit (:meth:`LiveServer.emit`)."""
         type_name = _TYPES[cls]
         rel = self._served(topic)
         log = self.live.logger(rel, type_name, msg_definition(type_name))
         derive = self.derived.handler(rel, type_name)
-        emit = self.live.emit
         clock = rel.lstrip("/") == topics.GUST
         # only the command and conditions topics can change a parameter (Steering.observe)
         steered = cls in (GustCommand, AirspeedCommand, RunConditions)
 
-        def forward(data: bytes) -> None:
+        def forward(data: bytes) -> list[tuple[str, int, bytes]]:
             stamp = cdr_stamp_ns(data)
             log(data, stamp)
             self.forwarded += 1
             if clock:
                 self.latest_gust_ns = stamp
-            rows = derive(data)
-            if rows:
-                emit(rows)
             if steered and self.steering.observe(type_name, data):
                 self.live.publish_parameters()
+            return derive(data)
         return forward
 
     def _subscribe(self, topic: str, cls: type, qos: QoSProfile) -> Subscription:
-        """A low-rate topic, read with a callback."""
-        return self.create_subscription(cls, topic, self._forwarder(topic, cls), qos, raw=True)
+        """A low-rate topic, read with a callback (its derived rows emitted at once)."""
+        forward, emit = self._forwarder(topic, cls), self.live.emit
+
+        def take(data: Any) -> None:       # bytes: the subscription is raw
+            emit(forward(data))
+        return self.create_subscription(cls, topic, take, qos, raw=True)
 
     # -- steering (called from the server's thread) -------------------------------------
     def _send_gust(self, enabled: bool, frequency: float, amplitude: float) -> None:
