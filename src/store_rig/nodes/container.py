@@ -46,11 +46,10 @@ def node_classes() -> dict[str, type]:
     return classes
 
 
-def parse(argv: list[str]) -> list[str]:
+def parse(argv: list[str], known: dict[str, type]) -> list[str]:
     """The node names before ``--ros-args``; SystemExit (2, one line) when there are none,
-    one is not a node of the suite, or one is named twice."""
+    one is not in ``known`` (:func:`node_classes`), or one is named twice."""
     names = argv[:argv.index("--ros-args")] if "--ros-args" in argv else list(argv)
-    known = node_classes()
     bad = [n for n in names if n not in known]
     if not names or bad or len(set(names)) != len(names):
         why = (f"unknown node {bad[0]!r} (one of {', '.join(sorted(known))})" if bad
@@ -62,8 +61,8 @@ def parse(argv: list[str]) -> list[str]:
 
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv[1:] if args is None else list(args)
-    names = parse(argv)
     classes = node_classes()
+    names = parse(argv, classes)
     rest = argv[len(names):]
     sys.exit(common.run_nodes([(n, classes[n]) for n in names], ["container", *rest]))
 

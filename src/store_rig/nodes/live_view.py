@@ -179,8 +179,8 @@ class LiveViewNode(RigNode):
                 self.cpu_first = time.process_time()
             for data in blocks:
                 rows += forward(data)
-        # the batch's derived rows in one go: back-to-back, the SDK's sender is still awake for
-        # the next message (one wake-up per message when they came one block at a time)
+        # the batch's derived rows in one go, back-to-back, so that the SDK's sender may still
+        # be awake for the next one (a gain too small to show in bench/bench_live_view.py)
         self.live.emit(rows)
         if self.latest_gust_ns is not None:
             self.live.time(self.latest_gust_ns)
